@@ -32,7 +32,7 @@ from ..errors import InputError
 from . import register, settings_and_findings
 from ._auto_core import edge_runs, is_triplets, make_edge_holdout, make_holdout, pchip_start
 from .linalg import relative_residual
-from .pca import pca
+from .pca import pca_fills
 from .result import CompletionResult
 
 Array = NDArray[np.float64]
@@ -163,25 +163,51 @@ def _pchip_model(m: Array, k: Mask, start: Array, interp: LinearRows) -> Array:
     return pchip_start(m, k)
 
 
-def _pca_model(sigma: float) -> Model:
-    def model(m: Array, k: Mask, start: Array, interp: LinearRows) -> Array:
-        res = pca(
+def _pca_family(sigmas: dict[str, float]) -> Callable[[Array, Mask, list[str]], dict[str, Array]]:
+    """The local PCA models (``pca-w``) as one call, which shares the work that does not depend
+    on the width (:func:`rankfill.solvers.pca.pca_fills`)."""
+
+    def run(m: Array, k: Mask, names: list[str]) -> dict[str, Array]:
+        outs, _ = pca_fills(
             m,
             k,
-            weight_scale=sigma,
-            units="mm",
+            [sigmas[n] for n in names],
             bridge=True,
             max_train_frames=PCA_TRAIN,
             max_markers=PCA_MARKERS,
         )
-        return res.matrix
+        if outs is None:
+            return {n: m.copy() for n in names}
+        return dict(zip(names, outs, strict=True))
 
-    return model
+    return run
+
+
+class _Models:
+    """The candidate models: each named model alone, the ``pca-w`` family in one call."""
+
+    def __init__(self, single: dict[str, Model], sigmas: dict[str, float]) -> None:
+        self.single = single
+        self.sigmas = sigmas
+        self.family = _pca_family(sigmas)
+
+    @property
+    def names(self) -> list[str]:
+        return [*self.single, *self.sigmas]
+
+    def run(
+        self, names: list[str], m: Array, k: Mask, start: Array, interp: LinearRows
+    ) -> dict[str, Array]:
+        out = {n: self.single[n](m, k, start, interp) for n in names if n in self.single}
+        family = [n for n in names if n in self.sigmas]
+        if family:
+            out.update(self.family(m, k, family))
+        return out
 
 
 def _candidates(
     start: Array, ranks: tuple[int, ...], widths: tuple[float, ...], triplets: bool
-) -> dict[str, Model]:
+) -> _Models:
     """The models validation chooses from, by the kind of gaps.
 
     Scattered entries: every frame keeps most coordinates, so the running fill is already close
@@ -190,16 +216,12 @@ def _candidates(
     it in the same frames (local PCA); on the benchmark the global low-rank models never beat it
     there and only misled the selection, so they are left out.
     """
-    models: dict[str, Model]
     if not triplets:
-        models = {f"smooth-{r}": _smooth_model(r) for r in ranks}
+        models: dict[str, Model] = {f"smooth-{r}": _smooth_model(r) for r in ranks}
         models["linear"] = _linear_model
-        return models
-    models = {"pchip": _pchip_model}
+        return _Models(models, {})
     scale = _median_distance(start)
-    for w in widths:
-        models[f"pca-{w:g}"] = _pca_model(w * scale)
-    return models
+    return _Models({"pchip": _pchip_model}, {f"pca-{w:g}": w * scale for w in widths})
 
 
 def _select(
@@ -329,7 +351,7 @@ def solve(
     # at the start of a take); scattered entries at the edges are as short as the others.
     real_edge = edge_runs(~mask)[0] if triplets else np.zeros_like(mask)
     # Per hidden entry: the model predictions, the truth, and whether it sits in an edge run.
-    errors: dict[str, list[Array]] = {name: [] for name in models}
+    errors: dict[str, list[Array]] = {name: [] for name in models.names}
     truth: list[Array] = []
     at_edge: list[Mask] = []
     for _ in range(max(1, folds)):
@@ -347,8 +369,9 @@ def solve(
         fold_start = fold_interp(matrix)
         truth.append(matrix[hide])
         at_edge.append(hide_edge[hide])
-        for name, model in models.items():
-            errors[name].append(model(matrix, fold_mask, fold_start, fold_interp)[hide])
+        preds_fold = models.run(models.names, matrix, fold_mask, fold_start, fold_interp)
+        for name, pred in preds_fold.items():
+            errors[name].append(pred[hide])
 
     fallback = [f"smooth-{rank_grid[0]}"] if not triplets else ["pchip"]
     target = np.concatenate(truth) if truth else np.zeros(0)
@@ -370,7 +393,8 @@ def solve(
         params["validation_rmse_edge_chosen"] = edge_best
         params["chosen_edge"] = chosen_edge
 
-    fits = {name: models[name](matrix, mask, start, interp) for name in {*chosen, *chosen_edge}}
+    used = [n for n in models.names if n in {*chosen, *chosen_edge}]
+    fits = models.run(used, matrix, mask, start, interp)
     out = np.mean([fits[name] for name in chosen], axis=0)
     if chosen_edge != chosen:
         out = np.where(real_edge, np.mean([fits[name] for name in chosen_edge], axis=0), out)

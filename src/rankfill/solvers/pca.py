@@ -50,6 +50,7 @@ Generalisations (documented, the paper assumes whole markers missing in gait dat
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -68,18 +69,17 @@ BoolArray = NDArray[np.bool_]
 NEGLIGIBLE_WEIGHT = 1e-6
 
 
-def _pca(data: Array) -> tuple[Array, Array]:
-    """Principal component vectors (columns) and square roots of the eigenvalues."""
-    n = data.shape[0]
-    y = data / np.sqrt(max(n - 1, 1))
-    if n < y.shape[1]:
+def _pca(y: Array, gram: Array | None) -> tuple[Array, Array]:
+    """Principal component vectors (columns) and singular values of ``y`` (already divided by
+    ``sqrt(n - 1)``), from its Gram matrix ``y.T @ y`` when given."""
+    if gram is None:
         # Fewer frames than coordinates (a short take, many markers): the thin SVD costs
         # O(n^2 d) where the d x d eigenproblem would cost O(d^3).
         _, s, vt = np.linalg.svd(y, full_matrices=False)
         return vt.T, s
     # The right singular vectors of the tall y are the eigenvectors of the small y^T y: the same
     # components as the paper's SVD, several times faster for long takes.
-    w, v = np.linalg.eigh(y.T @ y)
+    w, v = np.linalg.eigh(gram)
     order = np.argsort(w)[::-1]
     return v[:, order], np.sqrt(np.clip(w[order], 0.0, None))
 
@@ -107,40 +107,68 @@ def _mean_distances(pos: Array, obs_pt: BoolArray, markers: NDArray[np.intp]) ->
     return out
 
 
-def _reconstruct(
-    data: Array,
-    weights_pt: Array,
-    gap_cols: BoolArray,
-    dims: int,
-    min_cum_sv: float,
-) -> Array | None:
-    """Federolf's reconstruction of the NaN columns ``gap_cols`` of ``data`` (frames x coords).
+class _Reconstruction:
+    """Federolf's reconstruction of the NaN columns ``gap_cols`` of ``data`` (frames x coords),
+    prepared once for any marker weights.
 
-    Returns the reconstructed matrix (all columns), or None when there is no complete frame.
+    The training frames are the rows of ``data`` without NaN; they are centred and scaled by
+    their standard deviation here, so that a weighting only multiplies columns: the weighted
+    Gram matrix is the unweighted one times ``w w^T``, and the zeroed copy's (the paper's
+    ``N_zeros``, gapped columns 0 after centring) is the same matrix with the gapped rows and
+    columns set to 0. Only the rows ``want`` and the gapped columns are reconstructed: that is
+    all a fill uses.
     """
-    complete = ~np.isnan(data).any(axis=1)
-    if not complete.any():
-        return None
-    w = np.repeat(weights_pt, dims)
-    m_zeros = np.where(gap_cols[None, :], 0.0, data)
-    n_no_gaps = data[complete]
-    n_zeros = n_no_gaps.copy()
-    n_zeros[:, gap_cols] = 0.0
-    mean_full = n_no_gaps.mean(axis=0)
-    mean_zeros = n_zeros.mean(axis=0)
-    std = n_no_gaps.std(axis=0)
-    std[std == 0] = 1.0
-    m_zeros = (m_zeros - mean_zeros) / std * w
-    n_no_gaps = (n_no_gaps - mean_full) / std * w
-    n_zeros = (n_zeros - mean_zeros) / std * w
-    v_full, s_full = _pca(n_no_gaps)
-    v_zero, s_zero = _pca(n_zeros)
-    k = max(_n_components(s_full, min_cum_sv), _n_components(s_zero, min_cum_sv))
-    k = min(k, v_full.shape[1], v_zero.shape[1])
-    v_full, v_zero = v_full[:, :k], v_zero[:, :k]
-    t = v_full.T @ v_zero
-    rec = m_zeros @ v_zero @ t @ v_full.T
-    return np.asarray(mean_full + rec * std / w)
+
+    def __init__(self, data: Array, gap_cols: BoolArray, want: NDArray[np.intp]) -> None:
+        complete = ~np.isnan(data).any(axis=1)
+        self.ok = bool(complete.any())
+        if not self.ok:
+            return
+        train = data[complete]
+        n = train.shape[0]
+        self.mean = train.mean(axis=0)
+        std = train.std(axis=0)
+        std[std == 0] = 1.0
+        self.std = std
+        self.gap_cols = gap_cols
+        self.z = (train - self.mean) / std / np.sqrt(max(n - 1, 1))
+        self.gram = self.z.T @ self.z if n >= train.shape[1] else None
+        # M_zeros at the wanted rows: the gapped columns are 0 after centring.
+        self.z_want = np.where(gap_cols[None, :], 0.0, (data[want] - self.mean) / std)
+
+    def fill(self, weights_pt: Array, dims: int, min_cum_sv: float) -> Array:
+        """The gapped columns at the wanted rows, for these point weights."""
+        w = np.repeat(weights_pt, dims)
+        gap = self.gap_cols
+        if self.gram is not None:
+            g = self.gram * np.outer(w, w)
+            g0 = g.copy()
+            g0[gap, :] = 0.0
+            g0[:, gap] = 0.0
+            v_full, s_full = _pca(self.z, g)
+            v_zero, s_zero = _pca(self.z, g0)
+        else:
+            y = self.z * w
+            y0 = y.copy()
+            y0[:, gap] = 0.0
+            v_full, s_full = _pca(y, None)
+            v_zero, s_zero = _pca(y0, None)
+        k = max(_n_components(s_full, min_cum_sv), _n_components(s_zero, min_cum_sv))
+        k = min(k, v_full.shape[1], v_zero.shape[1])
+        v_full, v_zero = v_full[:, :k], v_zero[:, :k]
+        rec = (self.z_want * w) @ v_zero @ (v_full.T @ v_zero) @ v_full[gap].T
+        return np.asarray(self.mean[gap] + rec * self.std[gap] / w[gap])
+
+
+def _bridge_rows(frames: NDArray[np.intp], seen: NDArray[np.intp]) -> NDArray[np.intp]:
+    """The rows of ``seen`` that linear interpolation at ``frames`` reads: each frame's nearest
+    seen row on either side (the end rows where a frame lies beyond them)."""
+    if not seen.size:
+        return seen
+    at = np.searchsorted(seen, frames)
+    last = seen.size - 1
+    near = np.concatenate([seen[np.clip(at - 1, 0, last)], seen[np.clip(at, 0, last)]])
+    return np.unique(near)
 
 
 @register("pca")
@@ -203,7 +231,6 @@ def pca(
     if mm_weight <= 0 or weight_scale <= 0:
         raise InputError("mm_weight and weight_scale must be > 0")
     sigma = weight_scale * conversion_factor("mm", units) if units != "mm" else weight_scale
-    n_pts = n_rows // dims
     params: dict[str, Any] = {
         "algorithm": algorithm,
         "weight_scale": weight_scale,
@@ -216,15 +243,72 @@ def pca(
         "max_train_frames": max_train_frames,
         "max_markers": max_markers,
     }
+    outs, n_fallback = pca_fills(
+        matrix,
+        mask,
+        [sigma],
+        algorithm=algorithm,
+        mm_weight=mm_weight,
+        distal_threshold=distal_threshold,
+        min_cum_sv=min_cum_sv,
+        dims=dims,
+        bridge=bridge,
+        max_train_frames=max_train_frames,
+        max_markers=max_markers,
+    )
+    if outs is None:
+        settings, found = settings_and_findings("pca", params)
+        return CompletionResult(
+            matrix.copy(), None, 0, True, 0.0, params=settings, info=found, message="no gaps"
+        )
+    complete_pts = np.asarray(mask.reshape(-1, dims, n_frames).all(axis=1))
+    n_gapped = int((~complete_pts.all(axis=1)).sum())
+    params["n_fallback"] = n_fallback[0]
+    msg = f"Gløersen-Federolf PCA, strategy R{algorithm}"
+    if n_fallback[0]:
+        msg += f"; {n_fallback[0]} entries without a complete training frame filled by PCHIP"
+    settings, found = settings_and_findings("pca", params)
+    return CompletionResult(
+        matrix=np.ascontiguousarray(outs[0]),
+        rank=None,
+        n_iter=n_gapped if algorithm == 2 else 1,
+        converged=True,
+        residual=0.0,
+        params=settings,
+        info=found,
+        message=msg,
+    )
+
+
+def pca_fills(
+    matrix: Array,
+    mask: BoolArray,
+    sigmas: Sequence[float],
+    *,
+    algorithm: int = 2,
+    mm_weight: float = 0.02,
+    distal_threshold: float = 0.5,
+    min_cum_sv: float = 0.99,
+    dims: int = 3,
+    bridge: bool = False,
+    max_train_frames: int | None = None,
+    max_markers: int | None = None,
+) -> tuple[list[Array] | None, list[int]]:
+    """:func:`pca`'s fill for each weight width in ``sigmas`` (in the matrix's units), sharing
+    the work that does not depend on the width: the markers' mean distances, and for each
+    marker its training frames and their Gram matrix. Options as :func:`pca` (checked there).
+
+    Returns the filled matrices (``None`` when nothing is missing) and, per width, the number
+    of entries that had no complete training frame and were filled by PCHIP.
+    """
+    n_rows, n_frames = matrix.shape
+    n_pts = n_rows // dims
     # Frames x coordinates, NaN where unobserved: the paper's orientation.
     data = np.where(mask, matrix, np.nan).T.copy()
     obs_pt: BoolArray = np.asarray(mask.reshape(n_pts, dims, n_frames).all(axis=1).T)  # (F, P)
     gapped = np.flatnonzero(~obs_pt.all(axis=0))
     if gapped.size == 0:
-        settings, found = settings_and_findings("pca", params)
-        return CompletionResult(
-            matrix.copy(), None, 0, True, 0.0, params=settings, info=found, message="no gaps"
-        )
+        return None, [0] * len(sigmas)
     # A point counts as unobserved in a frame as a whole, as in the paper.
     data[np.repeat(~obs_pt, dims, axis=1)] = np.nan
 
@@ -238,8 +322,7 @@ def pca(
         ref = np.nanmean(interp.reshape(n_pts, dims, n_frames), axis=0).T
         ref = np.where(np.isfinite(ref), ref, 0.0)
     centred = (pos - ref[:, None, :]).reshape(n_frames, n_rows)
-    filled = centred.copy()
-    n_fallback = 0
+    filled = [centred.copy() for _ in sigmas]
     if max_train_frames is not None and n_frames > max_train_frames:
         # A mean distance over evenly spaced frames is as good and bounds the cost.
         step = int(np.ceil(n_frames / max_train_frames))
@@ -247,7 +330,7 @@ def pca(
     else:
         dist = _mean_distances(pos, obs_pt, gapped)  # (n_gapped, P)
 
-    def weights_for(d: Array, target: NDArray[np.intp]) -> Array:
+    def weights_for(d: Array, sigma: float, target: NDArray[np.intp]) -> Array:
         w = np.exp(-(d**2) / (2.0 * sigma**2))
         w[~np.isfinite(d)] = 0.0
         w[target] = mm_weight
@@ -255,85 +338,109 @@ def pca(
         return np.maximum(w, 1e-12)
 
     if algorithm == 1:
-        w = weights_for(dist.min(axis=0), gapped)
         gap_cols = np.repeat(~obs_pt.all(axis=0), dims)
-        rec = _reconstruct(centred, w, gap_cols, dims, min_cum_sv)
-        if rec is not None:
-            nan = np.isnan(centred)
-            filled[nan] = rec[nan]
+        rec = _Reconstruction(centred, gap_cols, np.arange(n_frames))
+        if rec.ok:
+            nan = np.isnan(centred[:, gap_cols])
+            for out, sigma in zip(filled, sigmas, strict=True):
+                values = rec.fill(weights_for(dist.min(axis=0), sigma, gapped), dims, min_cum_sv)
+                block = out[:, gap_cols]
+                block[nan] = values[nan]
+                out[:, gap_cols] = block
     else:
+        has_gap = ~obs_pt.all(axis=0)
         for k, i in enumerate(gapped):
             d = dist[k]
             finite = np.isfinite(d)
             thresh = distal_threshold * (d[finite].mean() if finite.any() else 0.0)
-            has_gap = ~obs_pt.all(axis=0)
-            drop = (d > thresh) & has_gap
             gap_i = ~obs_pt[:, i]
+            base = (d > thresh) & has_gap
             # Markers missing in any frame where marker i is missing cannot help there.
-            drop |= (~obs_pt[gap_i]).any(axis=0)
-            drop[i] = False
-            w = weights_for(d, np.array([i]))
-            # Markers whose weight is negligible change nothing but the cost: leave them out
-            # (the paper zeroes the dropped ones, which is the same as leaving them out).
-            drop |= w < NEGLIGIBLE_WEIGHT
-            drop[i] = False
-            if max_markers is not None and int((~drop).sum()) > max_markers + 1:
-                order = np.argsort(np.where(drop, np.inf, d), kind="stable")
-                far = np.ones(n_pts, dtype=bool)
-                far[order[: max_markers + 1]] = False
-                drop |= far
+            base |= (~obs_pt[gap_i]).any(axis=0)
+            base[i] = False
+            prepared: dict[bytes, tuple[_Reconstruction, NDArray[np.intp], NDArray[np.intp]]]
+            prepared = {}
+            for out, sigma in zip(filled, sigmas, strict=True):
+                w = weights_for(d, sigma, np.array([i]))
+                # Markers whose weight is negligible change nothing but the cost: leave them
+                # out (the paper zeroes the dropped ones, which is the same as leaving them out).
+                drop = base | (w < NEGLIGIBLE_WEIGHT)
                 drop[i] = False
-            kept = np.flatnonzero(~drop)
-            kept_cols = (kept[:, None] * dims + np.arange(dims)).ravel()
-            sub = centred[:, kept_cols]
-            complete = ~np.isnan(sub).any(axis=1)
-            if max_train_frames is not None and complete.sum() > max_train_frames:
-                keep = np.zeros(n_frames, dtype=bool)
-                idx = np.flatnonzero(complete)
-                keep[idx[np.linspace(0, idx.size - 1, max_train_frames).astype(np.intp)]] = True
-                # The frames beside each gap stay in: the bridge is anchored on them.
-                edge = np.zeros(n_frames, dtype=bool)
-                edge[:-1] |= gap_i[1:]
-                edge[1:] |= gap_i[:-1]
-                complete &= keep | edge
-            rows = np.flatnonzero(complete | gap_i)
-            me = int(np.searchsorted(kept, i))
-            gap_cols = np.zeros(kept_cols.size, dtype=bool)
-            gap_cols[me * dims : (me + 1) * dims] = True
-            rec = _reconstruct(sub[rows], w[kept], gap_cols, dims, min_cum_sv)
-            if rec is None:
-                continue
-            frames = rows[gap_i[rows]]
-            cols = slice(i * dims, (i + 1) * dims)
-            values = rec[gap_i[rows], me * dims : (me + 1) * dims]
-            if bridge:
-                seen = rows[~gap_i[rows]]
-                if seen.size:
-                    err = centred[seen, cols] - rec[~gap_i[rows], me * dims : (me + 1) * dims]
-                    values = values + np.stack(
+                if max_markers is not None and int((~drop).sum()) > max_markers + 1:
+                    order = np.argsort(np.where(drop, np.inf, d), kind="stable")
+                    far = np.ones(n_pts, dtype=bool)
+                    far[order[: max_markers + 1]] = False
+                    drop |= far
+                    drop[i] = False
+                key = drop.tobytes()
+                if key not in prepared:
+                    prepared[key] = _prepare(
+                        centred, gap_i, drop, int(i), dims, max_train_frames, bridge
+                    )
+                rec, frames, seen = prepared[key]
+                if not rec.ok:
+                    continue
+                values = rec.fill(w[~drop], dims, min_cum_sv)
+                cols = slice(i * dims, (i + 1) * dims)
+                if bridge and seen.size:
+                    err = centred[seen, cols] - values[frames.size :]
+                    values = values[: frames.size] + np.stack(
                         [np.interp(frames, seen, err[:, c]) for c in range(dims)], axis=1
                     )
-            filled[frames, cols] = values
+                else:
+                    values = values[: frames.size]
+                out[frames, cols] = values
 
-    out = (filled.reshape(n_frames, n_pts, dims) + ref[:, None, :]).reshape(n_frames, n_rows).T
-    out = np.where(mask, matrix, out)
-    left = ~np.isfinite(out)
-    if left.any():
-        fb, _ = interpolate_rows(matrix, mask, "pchip")
-        out[left] = fb[left]
-        n_fallback = int(left.sum())
-    params["n_fallback"] = n_fallback
-    msg = f"Gløersen-Federolf PCA, strategy R{algorithm}"
-    if n_fallback:
-        msg += f"; {n_fallback} entries without a complete training frame filled by PCHIP"
-    settings, found = settings_and_findings("pca", params)
-    return CompletionResult(
-        matrix=np.ascontiguousarray(out),
-        rank=None,
-        n_iter=int(gapped.size if algorithm == 2 else 1),
-        converged=True,
-        residual=0.0,
-        params=settings,
-        info=found,
-        message=msg,
-    )
+    results: list[Array] = []
+    fallbacks: list[int] = []
+    fb: Array | None = None
+    for f in filled:
+        out = (f.reshape(n_frames, n_pts, dims) + ref[:, None, :]).reshape(n_frames, n_rows).T
+        out = np.where(mask, matrix, out)
+        left = ~np.isfinite(out)
+        if left.any():
+            if fb is None:
+                fb, _ = interpolate_rows(matrix, mask, "pchip")
+            out[left] = fb[left]
+        results.append(out)
+        fallbacks.append(int(left.sum()))
+    return results, fallbacks
+
+
+def _prepare(
+    centred: Array,
+    gap_i: BoolArray,
+    drop: BoolArray,
+    i: int,
+    dims: int,
+    max_train_frames: int | None,
+    bridge: bool,
+) -> tuple[_Reconstruction, NDArray[np.intp], NDArray[np.intp]]:
+    """Strategy R2 for marker ``i`` with the markers ``drop`` left out: its reconstruction,
+    the gap frames and the frames the bridge reads."""
+    n_frames = centred.shape[0]
+    kept = np.flatnonzero(~drop)
+    kept_cols = (kept[:, None] * dims + np.arange(dims)).ravel()
+    sub = centred[:, kept_cols]
+    complete = ~np.isnan(sub).any(axis=1)
+    if max_train_frames is not None and complete.sum() > max_train_frames:
+        keep = np.zeros(n_frames, dtype=bool)
+        idx = np.flatnonzero(complete)
+        keep[idx[np.linspace(0, idx.size - 1, max_train_frames).astype(np.intp)]] = True
+        # The frames beside each gap stay in: the bridge is anchored on them.
+        edge = np.zeros(n_frames, dtype=bool)
+        edge[:-1] |= gap_i[1:]
+        edge[1:] |= gap_i[:-1]
+        complete &= keep | edge
+    me = int(np.searchsorted(kept, i))
+    gap_cols = np.zeros(kept_cols.size, dtype=bool)
+    gap_cols[me * dims : (me + 1) * dims] = True
+    frames = np.flatnonzero(gap_i)
+    seen = _bridge_rows(frames, np.flatnonzero(complete & ~gap_i)) if bridge else frames[:0]
+    # Training rows are the complete ones; the reconstruction is wanted at the gap frames and
+    # at the frames the bridge reads.
+    train = sub[complete | gap_i]
+    order = np.flatnonzero(complete | gap_i)
+    want = np.searchsorted(order, np.concatenate([frames, seen]))
+    rec = _Reconstruction(train, gap_cols, want)
+    return rec, frames, seen
