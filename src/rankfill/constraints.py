@@ -21,7 +21,6 @@ import warnings
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
@@ -342,10 +341,6 @@ def project_distances(
     b = np.array([c.b for c in cons], dtype=np.intp)
     lo = np.array([c.limits[0] for c in cons])
     hi = np.array([c.limits[1] for c in cons])
-    e = np.arange(a.size)
-    ones = np.ones(a.size)
-    inc_a = sp.csr_matrix((ones, (a, e)), shape=(n_points, a.size))
-    inc_b = sp.csr_matrix((ones, (b, e)), shape=(n_points, a.size))
     rows = np.flatnonzero((filled[:, a] | filled[:, b]).any(axis=1))
     sq_before = sq_after = 0.0
     n_terms = 0
@@ -357,33 +352,48 @@ def project_distances(
         fl = filled[fr]
         fa, fb = fl[:, a], fl[:, b]
         active = (fa | fb) & np.isfinite(sub[:, a, 0]) & np.isfinite(sub[:, b, 0])
-        work = np.where(np.isfinite(sub), sub, 0.0)
-        wa = np.where(active, np.where(fa & fb, 0.5, fa.astype(np.float64)), 0.0)
-        wb = np.where(active, np.where(fa & fb, 0.5, fb.astype(np.float64)), 0.0)
-        v0 = _violation(work[:, b] - work[:, a], lo, hi)[active]
+        # Only the (frame, pair) terms with a filled end do anything: work on those alone, the
+        # samples flattened to frame * n_points + point.
+        t_frame, t_pair = np.nonzero(active)
+        ia = t_frame * n_points + a[t_pair]
+        ib = t_frame * n_points + b[t_pair]
+        both = fa[t_frame, t_pair] & fb[t_frame, t_pair]
+        wa = np.where(both, 0.5, fa[t_frame, t_pair].astype(np.float64))
+        wb = np.where(both, 0.5, fb[t_frame, t_pair].astype(np.float64))
+        tlo, thi = lo[t_pair], hi[t_pair]
+        n_samples = fr.size * n_points
+        work = np.where(np.isfinite(sub), sub, 0.0).reshape(n_samples, 3)
+        v0 = _violation(work[ib] - work[ia], tlo, thi)
         for _ in range(iterations):
-            d = work[:, b] - work[:, a]  # (n, E, 3)
-            norm = np.linalg.norm(d, axis=2)
-            target = np.clip(norm, lo, hi)
+            d = work[ib] - work[ia]  # (terms, 3)
+            norm = np.linalg.norm(d, axis=1)
+            target = np.clip(norm, tlo, thi)
             with np.errstate(invalid="ignore", divide="ignore"):
                 factor = np.where(norm > 1e-12, (norm - target) / norm, 0.0)
-            corr = factor[:, :, None] * d
-            viol = active & (np.abs(factor) > 1e-9)
+            viol = np.abs(factor) > 1e-9
             if not viol.any():
                 break
+            corr = factor[:, None] * d
             # Each sample moves by the mean of the corrections of its *violated* pairs: pairs
             # already in their band must not slow the others down.
-            count = np.asarray(inc_a @ ((wa > 0) & viol).T + inc_b @ ((wb > 0) & viol).T).T
-            count = np.maximum(count, 1.0)[:, :, None]
-            ca = (wa[:, :, None] * corr).transpose(1, 0, 2).reshape(a.size, -1)
-            cb = (wb[:, :, None] * corr).transpose(1, 0, 2).reshape(a.size, -1)
-            delta = (inc_a @ ca - inc_b @ cb).reshape(n_points, fr.size, 3).transpose(1, 0, 2)
-            work += delta / count
-        v1 = _violation(work[:, b] - work[:, a], lo, hi)[active]
+            count = np.bincount(ia[viol & (wa > 0)], minlength=n_samples) + np.bincount(
+                ib[viol & (wb > 0)], minlength=n_samples
+            )
+            count = np.maximum(count, 1.0)
+            delta = np.stack(
+                [
+                    np.bincount(ia, wa * corr[:, c], n_samples)
+                    - np.bincount(ib, wb * corr[:, c], n_samples)
+                    for c in range(3)
+                ],
+                axis=1,
+            )
+            work += delta / count[:, None]
+        v1 = _violation(work[ib] - work[ia], tlo, thi)
         sq_before += float(np.sum(v0**2))
         sq_after += float(np.sum(v1**2))
         n_terms += int(v0.size)
-        new = np.where(fl[:, :, None] & np.isfinite(sub), work, sub)
+        new = np.where(fl[:, :, None] & np.isfinite(sub), work.reshape(sub.shape), sub)
         moved += int(np.count_nonzero(np.any(new != sub, axis=2)))
         positions[fr] = new
     if n_terms:

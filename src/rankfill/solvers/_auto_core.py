@@ -213,11 +213,17 @@ def make_holdout(
     if lengths.size == 0 or budget < 1 or n_frames < 3:
         return np.zeros_like(mask)
     # Length of the observed run starting at each sample (0 where missing), right to left.
-    run_from = np.zeros(units.shape, dtype=np.int64)
-    acc = np.zeros(units.shape[0], dtype=np.int64)
-    for f in range(n_frames - 1, -1, -1):
-        acc = np.where(units[:, f], acc + 1, 0)
-        run_from[:, f] = acc
+    frame = np.arange(n_frames, dtype=np.int64)
+    next_missing = np.minimum.accumulate(
+        np.where(units, n_frames, frame[None, :])[:, ::-1], axis=1
+    )[:, ::-1]
+    run_from = np.where(units, next_missing - frame[None, :], 0)
+    # Hide runs in the units that have gaps: those are the ones whose fill is judged, and
+    # hiding runs in the others would leave every unit with a gap, which a real take does not
+    # (local PCA, for one, then loses the complete markers it learns from).
+    gapped = (~units).any(axis=1)
+    if gapped.any() and not gapped.all():
+        run_from[~gapped] = 0
     per_frame = units.sum(axis=0)
     cap_unit = units.sum(axis=1) // 2
     used = np.zeros(units.shape[0], dtype=np.int64)
@@ -231,7 +237,8 @@ def make_holdout(
         cu, ca = np.nonzero(run_from[:, : n_frames - ell - 1] >= ell + 2)
         if cu.size == 0:
             continue
-        pick = rng.permutation(cu.size)[: 3 * want]
+        # A sample of the starts, not a permutation of all of them (long takes have millions).
+        pick = rng.choice(cu.size, size=min(cu.size, 3 * want), replace=False)
         got = 0
         for k in pick:
             u, a = int(cu[k]), int(ca[k]) + 1

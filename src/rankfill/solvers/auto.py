@@ -50,6 +50,8 @@ PCA_MARKERS = 60
 SCALE_POINTS = 400
 #: Iterations of the bridged low-rank model; it settles in 2-4 (measured on CMU walks).
 HYBRID_ITERATIONS = 4
+#: Power steps refining the bridged model's directions after its first iteration.
+REFINE_STEPS = 1
 #: Models whose validation error is within this fraction of the best one's are averaged in.
 AVERAGE_BAND = 0.35
 #: Scattered entries: relative validation gain an extra model must bring to be averaged in.
@@ -73,9 +75,10 @@ class LinearRows:
     """Linear interpolation over time of every row at once, holding the end values.
 
     The index work depends only on the mask, so it is done once and reused for every call (the
-    models interpolate a new residual at each iteration). All rows go through one ``np.interp``
-    call: row ``i`` is shifted to abscissae ``i * 2F + t`` so the rows never overlap. A row with
-    no observed entry gets 0.
+    models interpolate a new residual at each iteration): each missing entry is a fixed blend of
+    the observed entries on either side of it in its row (the same one at both sides when it lies
+    beyond the row's first or last observation, which holds the end value). A row with no
+    observed entry gets 0.
     """
 
     def __init__(self, mask: Mask) -> None:
@@ -90,20 +93,37 @@ class LinearRows:
         keep = has[miss_r]
         self.miss = (miss_r[keep], miss_c[keep])
         self.obs = (obs_r, obs_c)
-        self.x_obs = (obs_r * stride + obs_c).astype(np.float64)
+        # Rows laid end to end (row i at abscissae i * 2F + t) so one search serves them all.
+        x_obs = obs_r * stride + obs_c
         query = np.clip(self.miss[1], first[self.miss[0]], last[self.miss[0]])
-        self.x_miss = (self.miss[0] * stride + query).astype(np.float64)
+        x_miss = self.miss[0] * stride + query
+        right = np.minimum(np.searchsorted(x_obs, x_miss), max(x_obs.size - 1, 0))
+        exact = x_obs[right] == x_miss if x_obs.size else np.ones(x_miss.size, dtype=bool)
+        left = np.where(exact, right, right - 1)
+        span = (x_obs[right] - x_obs[left]).astype(np.float64)
+        self.left, self.right = left, right
+        self.t = np.where(exact, 0.0, (x_miss - x_obs[left]) / np.where(exact, 1.0, span))
 
     def __call__(self, values: Array) -> Array:
         out = np.where(self.mask, values, 0.0)
-        if self.x_miss.size and self.x_obs.size:
-            out[self.miss] = np.interp(self.x_miss, self.x_obs, values[self.obs])
+        if self.t.size and self.obs[0].size:
+            v = values[self.obs]
+            a, b = v[self.left], v[self.right]
+            out[self.miss] = a + self.t * (b - a)
         return out
 
 
 def _top_subspace(x: Array, rank: int) -> Array:
     _, u = np.linalg.eigh(x @ x.T)
     return np.ascontiguousarray(u[:, ::-1][:, :rank])
+
+
+def _refine_subspace(x: Array, u: Array) -> Array:
+    """One block power step of ``x x^T`` from ``u``: the top subspace of a matrix that changed a
+    little since ``u`` was exact, without a new eigendecomposition."""
+    for _ in range(REFINE_STEPS):
+        u, _ = np.linalg.qr(x @ (x.T @ u))
+    return np.asarray(u)
 
 
 def hybrid(
@@ -117,15 +137,19 @@ def hybrid(
 
     Each iteration projects the running fill onto its top ``rank`` principal directions and
     adds back the projection's error on the observed samples, interpolated across each gap.
+    The first iteration finds the directions exactly; the later ones, whose fill has moved only
+    by a bridged residual, refine the previous directions by one power step.
     """
     x = start
     rank = max(1, min(rank, matrix.shape[0] - 1, matrix.shape[1] - 1))
     if interp is None:
         interp = LinearRows(mask)
+    u: Array | None = None
     for _ in range(HYBRID_ITERATIONS):
         mean = x.mean(axis=1, keepdims=True)
-        u = _top_subspace(x - mean, rank)
-        low = mean + u @ (u.T @ (x - mean))
+        xc = x - mean
+        u = _top_subspace(xc, rank) if u is None else _refine_subspace(xc, u)
+        low = mean + u @ (u.T @ xc)
         # Bridge: the model's error on observed samples, interpolated across each gap.
         x = np.where(mask, matrix, low + interp(matrix - low))
     return x
@@ -230,6 +254,7 @@ def _select(
     which: NDArray[np.bool_],
     max_models: int,
     hedge: bool = True,
+    runs: NDArray[np.intp] | None = None,
 ) -> tuple[list[str], dict[str, float], float | None]:
     """The models to average, chosen on the hidden entries ``which``.
 
@@ -245,7 +270,12 @@ def _select(
         return [], {}, None
     t = target[which]
     sub = {name: p[which] for name, p in preds.items()}
-    scores = {name: _rmse(p, t) for name, p in sub.items()}
+    r = runs[which] if (hedge and runs is not None and runs.size) else None
+
+    def measure(p: Array) -> float:
+        return _rmse(p, t) if r is None else _run_score(p, t, r)
+
+    scores = {name: measure(p) for name, p in sub.items()}
     ranked = sorted(scores, key=lambda n: (not np.isfinite(scores[n]), scores[n]))
     structural = [n for n in ranked if n not in INTERPOLATION and np.isfinite(scores[n])]
     best_name = ranked[0]
@@ -267,8 +297,34 @@ def _select(
             if score < (1.0 - AVERAGE_GAIN) * best:
                 pool.append(n)
                 best = score
-    score = _rmse(np.mean([sub[n] for n in pool], axis=0), t)
+    score = measure(np.mean([sub[n] for n in pool], axis=0))
     return pool, {n: round(scores[n], 6) for n in ranked}, round(score, 6)
+
+
+def _run_labels(hide: Mask, unit_rows: int) -> NDArray[np.intp]:
+    """For each hidden entry (in ``matrix[hide]`` order), the hidden run it belongs to: a run is
+    a point's (or an entry row's) consecutive hidden frames."""
+    n_frames = hide.shape[1]
+    units = hide.reshape(-1, unit_rows, n_frames)[:, 0, :]
+    begins = units & ~np.pad(units, ((0, 0), (1, 0)))[:, :-1]
+    labels = np.cumsum(begins.ravel()).reshape(units.shape) - 1
+    rows = np.repeat(labels, unit_rows, axis=0) if unit_rows > 1 else labels
+    return np.asarray(rows[hide], dtype=np.intp)
+
+
+def _run_score(a: Array, b: Array, runs: NDArray[np.intp]) -> float:
+    """Geometric mean over hidden runs of each run's RMSE: one run a model cannot reach (a
+    hidden run that leaves it no training frame, which real gaps rarely do) counts as one bad
+    run, not as most of the score."""
+    if not a.size:
+        return float("nan")
+    _, inv = np.unique(runs, return_inverse=True)
+    sq = np.bincount(inv, (a - b) ** 2)
+    n = np.bincount(inv)
+    rmse = np.sqrt(sq / np.maximum(n, 1))
+    if not np.isfinite(rmse).all():
+        return float("inf")
+    return float(np.exp(np.mean(np.log(np.maximum(rmse, 1e-12)))))
 
 
 def _rmse(a: Array, b: Array) -> float:
@@ -354,6 +410,8 @@ def solve(
     errors: dict[str, list[Array]] = {name: [] for name in models.names}
     truth: list[Array] = []
     at_edge: list[Mask] = []
+    run_ids: list[NDArray[np.intp]] = []
+    n_runs = 0
     for _ in range(max(1, folds)):
         hide = make_holdout(mask, unit_rows, rng, max_fraction=holdout_fraction)
         hide_edge = (
@@ -369,6 +427,9 @@ def solve(
         fold_start = fold_interp(matrix)
         truth.append(matrix[hide])
         at_edge.append(hide_edge[hide])
+        ids = _run_labels(hide, unit_rows)
+        run_ids.append(ids + n_runs)
+        n_runs += int(ids.max()) + 1
         preds_fold = models.run(models.names, matrix, fold_mask, fold_start, fold_interp)
         for name, pred in preds_fold.items():
             errors[name].append(pred[hide])
@@ -378,7 +439,8 @@ def solve(
     edge_hidden: Mask = np.concatenate(at_edge) if at_edge else np.zeros(0, dtype=bool)
     preds = {name: np.concatenate(v) if v else np.zeros(0) for name, v in errors.items()}
     params["n_holdout"] = int(target.size)
-    chosen, scores, best = _select(preds, target, ~edge_hidden, max_models, triplets)
+    runs: NDArray[np.intp] = np.concatenate(run_ids) if run_ids else np.zeros(0, dtype=np.intp)
+    chosen, scores, best = _select(preds, target, ~edge_hidden, max_models, triplets, runs)
     params["validation_rmse"] = scores
     params["validation_rmse_chosen"] = best
     chosen = chosen or fallback
@@ -387,7 +449,9 @@ def solve(
     if real_edge.any():
         # Gaps at the start or end of the take are judged on hidden edge runs alone: there,
         # interpolation can only hold a value, and what wins between measurements may not.
-        picked, edge_scores, edge_best = _select(preds, target, edge_hidden, max_models, triplets)
+        picked, edge_scores, edge_best = _select(
+            preds, target, edge_hidden, max_models, triplets, runs
+        )
         chosen_edge = picked or chosen
         params["validation_rmse_edge"] = edge_scores
         params["validation_rmse_edge_chosen"] = edge_best

@@ -96,15 +96,21 @@ def _mean_distances(pos: Array, obs_pt: BoolArray, markers: NDArray[np.intp]) ->
 
     ``pos`` is ``(F, P, dims)`` with NaN where unobserved; returns ``(len(markers), P)``.
     """
-    out = np.empty((markers.size, pos.shape[1]))
-    for k, i in enumerate(markers):
-        d = np.linalg.norm(pos - pos[:, i : i + 1, :], axis=2)  # (F, P)
-        both = obs_pt & obs_pt[:, i : i + 1]
-        cnt = both.sum(axis=0)
-        tot = np.where(both, d, 0.0).sum(axis=0)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            out[k] = np.where(cnt > 0, tot / np.maximum(cnt, 1), np.inf)
-    return out
+    n_frames, n_pts = obs_pt.shape
+    tot = np.zeros((markers.size, n_pts))
+    cnt = np.zeros((markers.size, n_pts))
+    clean = np.where(obs_pt[:, :, None], pos, 0.0)
+    # Frames in chunks: the (frames, markers, points) distances of one chunk stay near 16 MB.
+    step = max(1, 2_000_000 // max(1, markers.size * n_pts))
+    for a in range(0, n_frames, step):
+        p = clean[a : a + step]
+        o = obs_pt[a : a + step]
+        d = np.sqrt(np.sum((p[:, markers, None, :] - p[:, None, :, :]) ** 2, axis=3))
+        both = o[:, markers, None] & o[:, None, :]
+        tot += np.where(both, d, 0.0).sum(axis=0)
+        cnt += both.sum(axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(cnt > 0, tot / np.maximum(cnt, 1), np.inf)
 
 
 class _Reconstruction:
