@@ -1,0 +1,96 @@
+"""How ``auto`` validates: where it hides runs, how it scores models, and the shared work of its
+local PCA widths, each against an independent reference (a definition, a plain loop, or the
+single-width solver)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import rankfill
+from rankfill.solvers._auto_core import make_holdout
+from rankfill.solvers.auto import LinearRows, _run_labels, _run_score
+from rankfill.solvers.pca import pca, pca_fills
+from test_fill_behaviour import _motion, _point_gaps, _rmse
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 10_000), st.floats(0.05, 0.95))
+def test_linear_rows_is_np_interp_row_by_row(seed: int, keep: float) -> None:
+    rng = np.random.default_rng(seed)
+    mask = rng.random((6, 25)) < keep
+    mask[rng.integers(6)] = False  # a row never observed gets 0
+    values = rng.normal(size=mask.shape)
+    want = np.where(mask, values, 0.0)
+    for i in range(mask.shape[0]):
+        if mask[i].any():
+            t = np.flatnonzero(mask[i])
+            want[i, ~mask[i]] = np.interp(np.flatnonzero(~mask[i]), t, values[i, t])
+    np.testing.assert_allclose(LinearRows(mask)(values), want, atol=1e-12)
+
+
+def test_holdout_hides_runs_only_in_points_with_gaps() -> None:
+    """Hiding runs in markers without gaps would leave every marker with a gap, which the take
+    does not have; the hidden runs stay in the gapped points."""
+    rng = np.random.default_rng(0)
+    mask = np.ones((3 * 12, 500), dtype=bool)
+    gapped_points = [1, 4, 9]
+    for p in gapped_points:
+        a = int(rng.integers(50, 400))
+        mask[3 * p : 3 * p + 3, a : a + 40] = False
+    for seed in range(5):
+        hide = make_holdout(mask, 3, np.random.default_rng(seed))
+        assert hide.any()
+        assert not (hide & ~mask).any()
+        hidden_points = np.flatnonzero(hide.reshape(12, 3, -1).any(axis=(1, 2)))
+        assert set(hidden_points.tolist()) <= set(gapped_points)
+
+
+def test_run_labels_and_score_follow_their_definitions() -> None:
+    hide = np.zeros((6, 12), dtype=bool)
+    hide[0:3, 2:5] = True  # point 0, one run
+    hide[0:3, 7:9] = True  # point 0, a second run
+    hide[3:6, 4:6] = True  # point 1, one run
+    labels = _run_labels(hide, 3)
+    rows, cols = np.nonzero(hide)
+    point = rows // 3
+    expected = np.where(point == 0, np.where(cols < 6, 0, 1), 2)
+    np.testing.assert_array_equal(labels, expected)
+    err = np.where(labels == 0, 1.0, np.where(labels == 1, 4.0, 16.0))
+    # Per-run RMSE 1, 4, 16: geometric mean 4, while the pooled RMSE is dominated by the 16.
+    assert _run_score(err, np.zeros_like(err), labels) == pytest.approx(4.0)
+
+
+def test_pca_widths_together_equal_pca_alone() -> None:
+    motion = _point_gaps(_motion(seed=3))
+    m = motion.to_matrix()
+    k = np.isfinite(m)
+    m0 = np.where(k, m, 0.0)
+    sigmas = [150.0, 300.0, 600.0]
+    together, _ = pca_fills(m0, k, sigmas, bridge=True, max_train_frames=200, max_markers=6)
+    assert together is not None
+    for sigma, got in zip(sigmas, together, strict=True):
+        alone = pca(m0, k, weight_scale=sigma, bridge=True, max_train_frames=200, max_markers=6)
+        np.testing.assert_allclose(got, alone.matrix, atol=1e-9)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_auto_is_never_far_worse_than_its_best_model(seed: int) -> None:
+    """On a small marker set with overlapping gaps, validation must not prefer interpolation
+    over time (tens of mm) when the markers' coordination gets well under 2 mm."""
+    motion = _motion(seed=seed)
+    truth = motion.to_matrix()
+    given_ = _point_gaps(motion).to_matrix()
+    gap = np.isnan(given_)
+    auto = rankfill.complete(given_, method="auto")
+    best = min(
+        _rmse(
+            rankfill.complete(given_, method="auto", pca_widths=[w], max_models=1).matrix,
+            truth,
+            gap,
+        )
+        for w in (0.35, 0.5, 0.7, 1.0)
+    )
+    assert _rmse(auto.matrix, truth, gap) < 2.0 * best + 0.5
