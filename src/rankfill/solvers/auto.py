@@ -132,23 +132,29 @@ def hybrid(
     start: Array,
     rank: int,
     interp: LinearRows | None = None,
+    directions: Array | None = None,
 ) -> Array:
     """Low rank bridged over time, at a fixed rank (``smooth-r``; see the module docstring).
 
     Each iteration projects the running fill onto its top ``rank`` principal directions and
     adds back the projection's error on the observed samples, interpolated across each gap.
     The first iteration finds the directions exactly; the later ones, whose fill has moved only
-    by a bridged residual, refine the previous directions by one power step.
+    by a bridged residual, refine the previous directions by one power step. ``directions``,
+    when given, are the principal directions of ``start`` (leading columns first), shared by
+    the models of several ranks.
     """
     x = start
     rank = max(1, min(rank, matrix.shape[0] - 1, matrix.shape[1] - 1))
     if interp is None:
         interp = LinearRows(mask)
-    u: Array | None = None
-    for _ in range(HYBRID_ITERATIONS):
+    u: Array | None = None if directions is None else directions[:, :rank]
+    for it in range(HYBRID_ITERATIONS):
         mean = x.mean(axis=1, keepdims=True)
         xc = x - mean
-        u = _top_subspace(xc, rank) if u is None else _refine_subspace(xc, u)
+        if u is None:
+            u = _top_subspace(xc, rank)
+        elif it > 0:
+            u = _refine_subspace(xc, u)
         low = mean + u @ (u.T @ xc)
         # Bridge: the model's error on observed samples, interpolated across each gap.
         x = np.where(mask, matrix, low + interp(matrix - low))
@@ -170,13 +176,6 @@ def _median_distance(start: Array) -> float:
         return 1.0
     med = float(np.median(upper))
     return med if med > 0 else float(np.median(apart))
-
-
-def _smooth_model(rank: int) -> Model:
-    def model(m: Array, k: Mask, start: Array, interp: LinearRows) -> Array:
-        return hybrid(m, k, start, rank, interp)
-
-    return model
 
 
 def _linear_model(m: Array, k: Mask, start: Array, interp: LinearRows) -> Array:
@@ -208,21 +207,33 @@ def _pca_family(sigmas: dict[str, float]) -> Callable[[Array, Mask, list[str]], 
 
 
 class _Models:
-    """The candidate models: each named model alone, the ``pca-w`` family in one call."""
+    """The candidate models: each named model alone, the ``smooth-r`` family from one
+    eigendecomposition of the start, the ``pca-w`` family in one call."""
 
-    def __init__(self, single: dict[str, Model], sigmas: dict[str, float]) -> None:
+    def __init__(
+        self, single: dict[str, Model], ranks: dict[str, int], sigmas: dict[str, float]
+    ) -> None:
         self.single = single
+        self.ranks = ranks
         self.sigmas = sigmas
         self.family = _pca_family(sigmas)
 
     @property
     def names(self) -> list[str]:
-        return [*self.single, *self.sigmas]
+        return [*self.ranks, *self.single, *self.sigmas]
 
     def run(
         self, names: list[str], m: Array, k: Mask, start: Array, interp: LinearRows
     ) -> dict[str, Array]:
-        out = {n: self.single[n](m, k, start, interp) for n in names if n in self.single}
+        out: dict[str, Array] = {}
+        smooth = [n for n in names if n in self.ranks]
+        if smooth:
+            top = max(self.ranks[n] for n in smooth)
+            top = max(1, min(top, m.shape[0] - 1, m.shape[1] - 1))
+            directions = _top_subspace(start - start.mean(axis=1, keepdims=True), top)
+            for n in smooth:
+                out[n] = hybrid(m, k, start, self.ranks[n], interp, directions)
+        out.update({n: self.single[n](m, k, start, interp) for n in names if n in self.single})
         family = [n for n in names if n in self.sigmas]
         if family:
             out.update(self.family(m, k, family))
@@ -241,11 +252,9 @@ def _candidates(
     there and only misled the selection, so they are left out.
     """
     if not triplets:
-        models: dict[str, Model] = {f"smooth-{r}": _smooth_model(r) for r in ranks}
-        models["linear"] = _linear_model
-        return _Models(models, {})
+        return _Models({"linear": _linear_model}, {f"smooth-{r}": r for r in ranks}, {})
     scale = _median_distance(start)
-    return _Models({"pchip": _pchip_model}, {f"pca-{w:g}": w * scale for w in widths})
+    return _Models({"pchip": _pchip_model}, {}, {f"pca-{w:g}": w * scale for w in widths})
 
 
 def _select(
