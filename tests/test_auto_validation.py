@@ -1,6 +1,6 @@
-"""How ``auto`` validates: where it hides runs, how it scores models, and the shared work of its
-local PCA widths, each against an independent reference (a definition, a plain loop, or the
-single-width solver)."""
+"""How ``auto`` validates: where it hides runs, and the shared work of its local PCA widths,
+each against an independent reference (a definition, a plain loop, or the single-width
+solver)."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 import rankfill
 from rankfill.solvers._auto_core import make_holdout
-from rankfill.solvers.auto import LinearRows, _run_labels, _run_score
+from rankfill.solvers.auto import LinearRows
 from rankfill.solvers.pca import pca, pca_fills
 from test_fill_behaviour import _motion, _point_gaps, _rmse
 
@@ -46,21 +46,6 @@ def test_holdout_hides_runs_only_in_points_with_gaps() -> None:
         assert not (hide & ~mask).any()
         hidden_points = np.flatnonzero(hide.reshape(12, 3, -1).any(axis=(1, 2)))
         assert set(hidden_points.tolist()) <= set(gapped_points)
-
-
-def test_run_labels_and_score_follow_their_definitions() -> None:
-    hide = np.zeros((6, 12), dtype=bool)
-    hide[0:3, 2:5] = True  # point 0, one run
-    hide[0:3, 7:9] = True  # point 0, a second run
-    hide[3:6, 4:6] = True  # point 1, one run
-    labels = _run_labels(hide, 3)
-    rows, cols = np.nonzero(hide)
-    point = rows // 3
-    expected = np.where(point == 0, np.where(cols < 6, 0, 1), 2)
-    np.testing.assert_array_equal(labels, expected)
-    err = np.where(labels == 0, 1.0, np.where(labels == 1, 4.0, 16.0))
-    # Per-run RMSE 1, 4, 16: geometric mean 4, while the pooled RMSE is dominated by the 16.
-    assert _run_score(err, np.zeros_like(err), labels) == pytest.approx(4.0)
 
 
 def test_pca_widths_together_equal_pca_alone() -> None:

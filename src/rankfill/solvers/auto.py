@@ -263,7 +263,6 @@ def _select(
     which: NDArray[np.bool_],
     max_models: int,
     hedge: bool = True,
-    runs: NDArray[np.intp] | None = None,
 ) -> tuple[list[str], dict[str, float], float | None]:
     """The models to average, chosen on the hidden entries ``which``.
 
@@ -279,12 +278,7 @@ def _select(
         return [], {}, None
     t = target[which]
     sub = {name: p[which] for name, p in preds.items()}
-    r = runs[which] if (hedge and runs is not None and runs.size) else None
-
-    def measure(p: Array) -> float:
-        return _rmse(p, t) if r is None else _run_score(p, t, r)
-
-    scores = {name: measure(p) for name, p in sub.items()}
+    scores = {name: _rmse(p, t) for name, p in sub.items()}
     ranked = sorted(scores, key=lambda n: (not np.isfinite(scores[n]), scores[n]))
     structural = [n for n in ranked if n not in INTERPOLATION and np.isfinite(scores[n])]
     best_name = ranked[0]
@@ -306,34 +300,8 @@ def _select(
             if score < (1.0 - AVERAGE_GAIN) * best:
                 pool.append(n)
                 best = score
-    score = measure(np.mean([sub[n] for n in pool], axis=0))
+    score = _rmse(np.mean([sub[n] for n in pool], axis=0), t)
     return pool, {n: round(scores[n], 6) for n in ranked}, round(score, 6)
-
-
-def _run_labels(hide: Mask, unit_rows: int) -> NDArray[np.intp]:
-    """For each hidden entry (in ``matrix[hide]`` order), the hidden run it belongs to: a run is
-    a point's (or an entry row's) consecutive hidden frames."""
-    n_frames = hide.shape[1]
-    units = hide.reshape(-1, unit_rows, n_frames)[:, 0, :]
-    begins = units & ~np.pad(units, ((0, 0), (1, 0)))[:, :-1]
-    labels = np.cumsum(begins.ravel()).reshape(units.shape) - 1
-    rows = np.repeat(labels, unit_rows, axis=0) if unit_rows > 1 else labels
-    return np.asarray(rows[hide], dtype=np.intp)
-
-
-def _run_score(a: Array, b: Array, runs: NDArray[np.intp]) -> float:
-    """Geometric mean over hidden runs of each run's RMSE: one run a model cannot reach (a
-    hidden run that leaves it no training frame, which real gaps rarely do) counts as one bad
-    run, not as most of the score."""
-    if not a.size:
-        return float("nan")
-    _, inv = np.unique(runs, return_inverse=True)
-    sq = np.bincount(inv, (a - b) ** 2)
-    n = np.bincount(inv)
-    rmse = np.sqrt(sq / np.maximum(n, 1))
-    if not np.isfinite(rmse).all():
-        return float("inf")
-    return float(np.exp(np.mean(np.log(np.maximum(rmse, 1e-12)))))
 
 
 def _rmse(a: Array, b: Array) -> float:
@@ -419,8 +387,6 @@ def solve(
     errors: dict[str, list[Array]] = {name: [] for name in models.names}
     truth: list[Array] = []
     at_edge: list[Mask] = []
-    run_ids: list[NDArray[np.intp]] = []
-    n_runs = 0
     for _ in range(max(1, folds)):
         hide = make_holdout(mask, unit_rows, rng, max_fraction=holdout_fraction)
         hide_edge = (
@@ -436,9 +402,6 @@ def solve(
         fold_start = fold_interp(matrix)
         truth.append(matrix[hide])
         at_edge.append(hide_edge[hide])
-        ids = _run_labels(hide, unit_rows)
-        run_ids.append(ids + n_runs)
-        n_runs += int(ids.max()) + 1
         preds_fold = models.run(models.names, matrix, fold_mask, fold_start, fold_interp)
         for name, pred in preds_fold.items():
             errors[name].append(pred[hide])
@@ -448,8 +411,7 @@ def solve(
     edge_hidden: Mask = np.concatenate(at_edge) if at_edge else np.zeros(0, dtype=bool)
     preds = {name: np.concatenate(v) if v else np.zeros(0) for name, v in errors.items()}
     params["n_holdout"] = int(target.size)
-    runs: NDArray[np.intp] = np.concatenate(run_ids) if run_ids else np.zeros(0, dtype=np.intp)
-    chosen, scores, best = _select(preds, target, ~edge_hidden, max_models, triplets, runs)
+    chosen, scores, best = _select(preds, target, ~edge_hidden, max_models, triplets)
     params["validation_rmse"] = scores
     params["validation_rmse_chosen"] = best
     chosen = chosen or fallback
@@ -458,9 +420,7 @@ def solve(
     if real_edge.any():
         # Gaps at the start or end of the take are judged on hidden edge runs alone: there,
         # interpolation can only hold a value, and what wins between measurements may not.
-        picked, edge_scores, edge_best = _select(
-            preds, target, edge_hidden, max_models, triplets, runs
-        )
+        picked, edge_scores, edge_best = _select(preds, target, edge_hidden, max_models, triplets)
         chosen_edge = picked or chosen
         params["validation_rmse_edge"] = edge_scores
         params["validation_rmse_edge_chosen"] = edge_best
