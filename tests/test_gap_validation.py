@@ -46,3 +46,31 @@ def test_prediction_is_the_scaled_geometric_mean_of_the_hidden_runs() -> None:
     preds, checks = out["constrained"]
     assert len(checks[0]) >= 2 and np.allclose(checks[0], 5000.0)
     assert preds[0] is not None and abs(preds[0] - PREDICTION_SCALE * 5000.0) < 1e-6
+
+
+def test_validated_sample_spreads_over_points_and_lengths() -> None:
+    """A take with more gaps than the limit validates a sample that still holds every point and
+    length class (each stratum before any gets a second), and borrows for the rest."""
+    from rankfill.gap_validation import validated_sample
+
+    rng = np.random.default_rng(0)
+    shapes = []
+    for p in range(10):
+        for k in range(30):
+            ell = [3, 20, 100][k % 3]
+            a = 10 + 150 * k
+            shapes.append(GapShape(p, a, a + ell))
+    assert validated_sample(shapes[:50], rng, limit=60) == list(range(50))
+    picked = validated_sample(shapes, rng, limit=40)
+    assert len(picked) == 40 and len(set(picked)) == 40
+    strata = {(shapes[i].point, int(np.log2(shapes[i].stop - shapes[i].start))) for i in picked}
+    assert len(strata) == 30  # 10 points x 3 length classes, each once before any twice
+
+
+def test_gaps_without_runs_borrow_from_their_own_point_first() -> None:
+    from rankfill.gap_validation import _predictions
+
+    shapes = [GapShape(0, 10, 30), GapShape(1, 50, 70), GapShape(0, 100, 125)]
+    errors = [[2.0, 2.0], [50.0, 50.0], []]
+    got = _predictions(shapes, errors, 1000)
+    assert got[2] == PREDICTION_SCALE * 2.0

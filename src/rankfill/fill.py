@@ -51,7 +51,7 @@ CONSTRAINT_MODES = ("auto", "learned", "skeleton", "none")
 #: long-gap skin markers of a rigid segment it halves the error (peer findings of helper i9p).
 RIGID_MARGIN = 0.5
 #: Validation fills only the frames within this many seconds (and at least twice the longest
-#: gap) of a gap or hidden run: a hidden run needs local context, not the whole take.
+#: gap) of a hidden run: a hidden run needs local context, not the whole take.
 VALIDATION_CONTEXT_SECONDS = 5.0
 RIGID_MIN_CHECKS = 2
 
@@ -313,7 +313,8 @@ def fill(
             given[hidden] = np.nan
             want = target | hidden
             out: dict[str, NDArray[np.float64]] = {}
-            for a, b in _local_spans(want, context):
+            # Only the frames around the hidden runs: the real gaps elsewhere tell nothing.
+            for a, b in _local_spans(hidden, context):
                 est, _, _, _, free = _fill_positions(given[a:b], want[a:b], *fill_args, None)
                 parts = {"constrained": est} if free is None else {"constrained": est, "free": free}
                 if method != "rigid":

@@ -35,8 +35,14 @@ CONTEXT_QUANTILE = 0.5
 #: (benchmarks/fill_calibration.py and the 51 peer cases) the median actual / geometric mean of
 #: the runs was 0.56-0.76; predictions are scaled by this factor.
 PREDICTION_SCALE = 0.7
-#: Gaps pooled as "alike" when one has no hidden run of its own: same kind, length within x2.
+#: Gaps pooled as "alike" when one has no hidden run of its own: same kind, length within x2
+#: (the same point's first, when it has any).
 POOL_LENGTH_RATIO = 2.0
+#: A take with more gaps than this has hidden runs for a sample of them only: one gap of each
+#: point and length class (powers of 2 in frames) in turn, in random order, until this many
+#: are chosen; the others borrow the runs of alike gaps. This bounds the cost of validating a
+#: long take (each round fills the frames around every hidden run).
+MAX_VALIDATED_GAPS = 400
 
 
 @dataclass
@@ -81,12 +87,41 @@ def _interior_starts(obs: Mask, length: int) -> NDArray[np.intp]:
     return np.asarray(np.flatnonzero(ok) + 1, dtype=np.intp)
 
 
+def validated_sample(
+    shapes: list[GapShape], rng: np.random.Generator, limit: int = MAX_VALIDATED_GAPS
+) -> list[int]:
+    """Indices of the gaps that get hidden runs of their own (see :data:`MAX_VALIDATED_GAPS`):
+    all of them up to ``limit``, else a sample spread over points and length classes."""
+    if len(shapes) <= limit:
+        return list(range(len(shapes)))
+    strata: dict[tuple[int, int], list[int]] = {}
+    for i in rng.permutation(len(shapes)):
+        sh = shapes[int(i)]
+        key = (sh.point, int(np.log2(max(1, sh.stop - sh.start))))
+        strata.setdefault(key, []).append(int(i))
+    queues = [strata[k] for k in sorted(strata)]
+    picked: list[int] = []
+    depth = 0
+    while len(picked) < limit:
+        layer = [q[depth] for q in queues if depth < len(q)]
+        if not layer:
+            break
+        picked.extend(layer[: limit - len(picked)])
+        depth += 1
+    return sorted(picked)
+
+
 def place_hidden(
-    missing: Mask, shapes: list[GapShape], round_index: int, rng: np.random.Generator
+    missing: Mask,
+    shapes: list[GapShape],
+    round_index: int,
+    rng: np.random.Generator,
+    active: list[int] | None = None,
 ) -> tuple[Mask, list[Hidden]]:
     """One round of hidden runs imitating ``shapes`` (see the module docstring).
 
-    Returns the hidden mask ``(F, P)`` (a subset of the observed samples) and the runs.
+    Only the gaps ``active`` (default all) get runs. Returns the hidden mask ``(F, P)`` (a
+    subset of the observed samples) and the runs.
     """
     n_frames, n_points = missing.shape
     obs = ~missing
@@ -98,7 +133,11 @@ def place_hidden(
     total = 0
     per = RUNS_PER_ROUND
     others_missing = missing.sum(axis=1).astype(np.float64)
-    for g in rng.permutation(len(shapes)):
+    order = rng.permutation(len(shapes))
+    if active is not None:
+        keep = set(active)
+        order = np.array([g for g in order if int(g) in keep], dtype=np.intp)
+    for g in order:
         shape = shapes[int(g)]
         p, ell = shape.point, shape.stop - shape.start
         kind = shape.kind(n_frames)
@@ -187,9 +226,10 @@ def predict(
     none either).
     """
     rng = np.random.default_rng(seed)
+    active = validated_sample(shapes, rng)
     by_variant: dict[str, list[list[float]]] = {}
     for r in range(max(1, rounds)):
-        hidden, runs = place_hidden(missing, shapes, r, rng)
+        hidden, runs = place_hidden(missing, shapes, r, rng, active)
         if not runs:
             continue
         for name, est in fill_hidden(hidden).items():
@@ -214,14 +254,15 @@ def _predictions(
         mine = errors[i]
         if not mine:
             kind, ell = shape.kind(n_frames), shape.stop - shape.start
-            mine = [
-                e
+            alike = [
+                j
                 for j, other in enumerate(shapes)
                 if other.kind(n_frames) == kind
                 and max(ell, other.stop - other.start)
                 <= POOL_LENGTH_RATIO * min(ell, other.stop - other.start)
-                for e in errors[j]
             ]
+            own = [j for j in alike if shapes[j].point == shape.point and errors[j]]
+            mine = [e for j in (own or alike) for e in errors[j]]
         out.append(PREDICTION_SCALE * _geomean(mine) if mine else None)
     return out
 

@@ -435,7 +435,7 @@ def solve(
     if not np.isfinite(out).all():
         # Rows no model could reach (never observed): PCHIP's documented finite guess.
         out = np.where(np.isfinite(out), out, pchip_start(matrix, mask))
-    ranks_used = [int(n.split("-")[1]) for n in {*chosen, *chosen_edge} if n.startswith("smooth-")]
+    ranks_used = [int(n.split("-")[1]) for n in used if n.startswith("smooth-")]
     rank = max(ranks_used) if ranks_used else None
     settings, found = settings_and_findings("auto", params)
     return CompletionResult(
