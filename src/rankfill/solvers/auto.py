@@ -101,15 +101,19 @@ class LinearRows:
         exact = x_obs[right] == x_miss if x_obs.size else np.ones(x_miss.size, dtype=bool)
         left = np.where(exact, right, right - 1)
         span = (x_obs[right] - x_obs[left]).astype(np.float64)
-        self.left, self.right = left, right
         self.t = np.where(exact, 0.0, (x_miss - x_obs[left]) / np.where(exact, 1.0, span))
+        # Flat indices into the matrix: one gather per side and one scatter per call.
+        obs_flat = obs_r * f + obs_c
+        self.left = obs_flat[left] if obs_flat.size else left
+        self.right = obs_flat[right] if obs_flat.size else right
+        self.miss_flat = self.miss[0] * f + self.miss[1]
 
     def __call__(self, values: Array) -> Array:
         out = np.where(self.mask, values, 0.0)
         if self.t.size and self.obs[0].size:
-            v = values[self.obs]
-            a, b = v[self.left], v[self.right]
-            out[self.miss] = a + self.t * (b - a)
+            flat = values.ravel()
+            a = flat.take(self.left)
+            out.ravel()[self.miss_flat] = a + self.t * (flat.take(self.right) - a)
         return out
 
 
