@@ -15,6 +15,7 @@ repaired back into a valid motion.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -46,7 +47,16 @@ SETTLE_TOL = 2e-3
 #: jitter of a per-frame regression without lagging the motion.
 SMOOTH_SECONDS = 0.02
 #: A segment counts as stretched by an edit beyond this fraction of the median segment length.
-BONE_TOL = 0.01
+#: Leave-subject-out edit bench (57 CMU takes, seed 0), median RMSE cut: 0.02 -> 6.9x,
+#: 0.01 -> 9.4x, 0.005 -> 12.2x (50 takes at 3x or more), 0.0025 -> 13.5x (49), 0.001 -> 13.1x
+#: (48): below 0.005 the gain is within noise and real skeletons' rounding would count.
+BONE_TOL = 0.005
+#: After the re-made samples took the segment corrections, frames with a segment still off by
+#: more than this fraction of the median segment are projected again moving any unpinned end.
+SETTLE_EDIT = 1e-4
+#: Jacobi rounds of the bone stage of :func:`validity`'s projection: 20 give the score of 160
+#: to 0.5 % (CMU 01_01, 1000 frames) in an eighth of the time.
+VALIDITY_BONE_ITERATIONS = 20
 #: Rank of the valid structure in repair_edit: the whole-take energy rule picks 3 or so on CMU
 #: takes (translation dominates), which cannot re-make a limb; 12 holds a walk's coordination.
 REPAIR_RANK = 12
@@ -237,7 +247,7 @@ class RepairReport:
     after: Validity
     n_pinned: int
     n_released: int  # samples found off the valid structure and re-made from it
-    iterations: int  # hard-impute rounds
+    method: str  # the fill method that re-made the released samples
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-friendly form."""
@@ -246,7 +256,7 @@ class RepairReport:
             "after": self.after.as_dict(),
             "n_pinned": self.n_pinned,
             "n_released": self.n_released,
-            "iterations": self.iterations,
+            "method": self.method,
         }
 
 
@@ -287,7 +297,10 @@ def validity(motion: Motion, *, rank: int | None = None, smooth_seconds: float =
         ell = motion.skeleton.edge_lengths(x)
         bone_err = float(np.sqrt(np.nanmean((ell - rest[None]) ** 2)))
         project_bone_lengths(
-            proj, np.ones(x.shape[:2], dtype=bool), Skeleton(motion.skeleton.edges, list(rest))
+            proj,
+            np.ones(x.shape[:2], dtype=bool),
+            Skeleton(motion.skeleton.edges, list(rest)),
+            iterations=VALIDITY_BONE_ITERATIONS,
         )
 
     def rms(d: NDArray[np.float64]) -> float:
@@ -336,19 +349,22 @@ def repair_edit(
     rank: int | None = None,
     smooth_seconds: float = 0.05,
     threshold: float = 6.0,
-    iterations: int = 30,
+    bone_tolerance: float = BONE_TOL,
+    method: str = "auto",
 ) -> Motion:
     """Move an edited motion as little as needed to make it valid again, keeping the pins.
 
     The paper's (2)-(3) with zero-width boxes at the pins: pinned samples are equalities;
     every other sample keeps its edited value (a zero-width box too) unless it is found to break
-    the motion's structure, which opens its box: with a skeleton, a joint whose segments changed
-    length (more than half of them, beyond 1 % of the median segment); without one, a sample
-    more than ``threshold`` robust standard deviations off the rank-``rank`` smooth fit.
-    Released samples (a few frames around each, as edits rise and fall smoothly) are completed
-    from the other samples by a rank-``rank`` hard-impute, low-passed in time, then segment
-    lengths are restored, the pins held. With a ``prior`` of the same points, released samples
-    are re-made from it instead, conditioned on each frame's other points.
+    the motion's structure, which opens its box. With a skeleton, a joint is released in a
+    frame when its segments changed length: a joint whose segments are all stretched first,
+    then one with more than half of its segments stretched that are not explained by a joint
+    already released, then a leaf whose one segment is still unexplained (an edit moves a joint
+    and stretches all its segments, its neighbours only the one they share with it). Without a
+    skeleton, a sample more than ``threshold`` robust standard deviations off the rank-``rank``
+    smooth fit is released. Released samples (a few frames around each, as edits rise and fall
+    smoothly) are gaps filled by :func:`rankfill.fill` from every other sample, pins included
+    (measured samples), then segment lengths are restored with the pins held.
 
     Parameters
     ----------
@@ -358,15 +374,21 @@ def repair_edit(
         Boolean ``(n_frames, n_points)``: True where the edited position is what the animator
         meant. Kept exactly.
     prior
-        Optional library prior.
+        Optional library prior: a point released in every frame (nothing of it left to fill
+        from) is placed from it (see :func:`rankfill.fill`).
     rank
-        Rank of the valid structure (default :data:`REPAIR_RANK`).
+        Rank of the valid structure of the validity score and of the release test without a
+        skeleton (default :data:`REPAIR_RANK`).
     smooth_seconds
-        Temporal low-pass (Gaussian sigma, seconds) of the valid structure.
+        Temporal low-pass (Gaussian sigma, seconds) of the release test without a skeleton.
     threshold
-        Release threshold, in robust standard deviations of the residual.
-    iterations
-        Hard-impute rounds.
+        Release threshold without a skeleton, in robust standard deviations of the residual.
+    bone_tolerance
+        A segment counts as stretched when its length is off its rest length by more than
+        this fraction of the median segment (or, when the take's own segment lengths vary,
+        by more than 6 robust standard deviations of that variation).
+    method
+        The :func:`rankfill.fill` method that fills the released samples.
 
     Returns
     -------
@@ -382,61 +404,122 @@ def repair_edit(
         raise InputError(f"pins must be (n_frames, n_points) = {x0.shape[:2]}, got {pin.shape}")
     before = validity(edited, rank=rank)
     r = REPAIR_RANK if rank is None else int(rank)
-    sigma = smooth_seconds * edited.frame_rate
     skel = edited.skeleton if edited.skeleton is not None and edited.skeleton.edges else None
     rest = None if skel is None else rest_lengths(x0, np.ones(x0.shape[:2], dtype=bool), skel)
-    released = np.zeros(x0.shape[:2], dtype=bool)
     if skel is not None and rest is not None:
-        released = _stretched(x0, skel, rest)
+        released = _stretched(x0, skel, rest, bone_tolerance)
     else:
         # No segments to tell: samples far off the motion's own low-rank, smooth structure.
-        structure = _smooth(_lowrank(x0, r), sigma)
+        structure = _smooth(_lowrank(x0, r), smooth_seconds * edited.frame_rate)
         resid = np.linalg.norm(x0 - structure, axis=2)
         med = float(np.median(resid))
         mad = float(np.median(np.abs(resid - med))) * 1.4826 + 1e-12
         released = resid > med + threshold * mad
-    released &= ~pin
     # An edit rises and falls smoothly: release a few frames around what was caught.
-    released = _dilate(released, DILATE_FRAMES) & ~pin
-    current = _impute_lowrank(x0, released, r, start=x0, iters=iterations)
-    if prior is not None and released.any():
-        current = _remake_from_prior(current, released, edited, prior)
-    # Re-made samples follow the motion's own time course: low-pass them, not the others.
-    current = np.where(released[..., None], _smooth(current, sigma), x0)
+    released = _dilate(released & ~pin, DILATE_FRAMES) & ~pin
+    current = _rebuild(edited, released, prior, method, r)
     current[pin] = x0[pin]
     if skel is not None and rest is not None:
         bones = Skeleton(skel.edges, [float(v) for v in rest])
         # Re-made samples take the segment corrections first; what is left (a segment between
-        # two kept samples an edit stretched) is shared by every unpinned end.
-        project_bone_lengths(current, released, bones)
-        project_bone_lengths(current, ~pin, bones)
+        # two kept samples an edit stretched below the tolerance) is shared by every unpinned
+        # end. Only the frames that need it are projected: the others are valid already.
+        _project_frames(current, released, bones, np.flatnonzero(released.any(axis=1)))
+        off = np.abs(skel.edge_lengths(current) - rest[None]).max(axis=1)
+        _project_frames(current, ~pin, bones, np.flatnonzero(off > SETTLE_EDIT * np.median(rest)))
     current[pin] = x0[pin]
     out = edited.replace(positions=current, filled=released)
     after = validity(out, rank=rank)
-    out.fill_report = RepairReport(before, after, int(pin.sum()), int(released.sum()), iterations)
+    out.fill_report = RepairReport(before, after, int(pin.sum()), int(released.sum()), method)
     return out
 
 
-def _stretched(x: Array, skel: Skeleton, rest: Array) -> NDArray[np.bool_]:
+def _rebuild(
+    edited: Motion, released: NDArray[np.bool_], prior: Prior | None, method: str, rank: int
+) -> Array:
+    """Released samples as gaps, filled from everything else (pins are measured samples).
+
+    The fill is asked for every gap (no error limit, no edge limit, no error prediction: the
+    released samples must be re-made, and their validation rounds would double the time);
+    anything it still leaves missing is completed by a rank-``rank`` hard-impute.
+    """
+    from .fill import fill
+
+    x0 = edited.positions
+    if not released.any():
+        return x0.copy()
+    holed = edited.replace(positions=np.where(released[..., None], np.nan, x0))
+    with warnings.catch_warnings():
+        # the fill's advice on what to leave unfilled does not apply: everything is asked for
+        warnings.simplefilter("ignore")
+        got = fill(
+            holed,
+            method,
+            max_error=None,
+            max_edge_gap=None,
+            validation_rounds=0,
+            prior=prior,
+        )
+    current = np.array(got.positions, dtype=np.float64)
+    left: NDArray[np.bool_] = np.asarray(~np.isfinite(current).all(axis=2))
+    if left.any():
+        current = np.where(left[..., None], x0, current)
+        current = _impute_lowrank(current, left, rank, start=current)
+    return current
+
+
+def _project_frames(
+    positions: Array, movable: NDArray[np.bool_], bones: Skeleton, frames: NDArray[np.intp]
+) -> None:
+    """:func:`project_bone_lengths` on ``frames`` only (in place)."""
+    if frames.size == 0:
+        return
+    sub = positions[frames]
+    project_bone_lengths(sub, movable[frames], bones)
+    positions[frames] = sub
+
+
+def _stretched(x: Array, skel: Skeleton, rest: Array, tol: float = BONE_TOL) -> NDArray[np.bool_]:
     """Samples an edit moved, as told by rigid segments that changed length.
 
-    A moved joint stretches all its segments, its neighbours only the one they share with it:
-    a joint is flagged in a frame when more than half of its segments are off their rest
-    length (a leaf, with one segment, when that one is).
+    A moved joint stretches all its segments, its unmoved neighbours only the one they share
+    with it. Per frame, the stretched segments form a forest over the joints and the edited
+    joints are a smallest set that touches every one of them (a vertex cover; on a forest,
+    taking the inner end of every segment that hangs from a leaf of the forest, repeatedly, is
+    optimal): an edited knee between an unedited hip and ankle is the inner joint of two
+    stretched segments, and two edited hips explain the segments of the root between them,
+    which stays. A lone stretched segment is ambiguous; it is given to its end that is a leaf
+    of the skeleton (a fingertip or toe; their parents have more segments to tell) and
+    otherwise left: releasing both ends re-made unedited joints (measured: median cut 12x ->
+    7x on the edit bench).
     """
-    dev = np.abs(skel.edge_lengths(x) - rest[None])
-    bad = dev > BONE_TOL * float(np.nanmedian(rest))
+    stretched = np.abs(skel.edge_lengths(x) - rest[None]) > tol * float(np.nanmedian(rest))
     n = x.shape[1]
-    degree = np.zeros(n)
-    count = np.zeros(x.shape[:2])
-    for k, (a, b) in enumerate(skel.edges):
-        degree[a] += 1
-        degree[b] += 1
-        count[:, a] += bad[:, k]
-        count[:, b] += bad[:, k]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        frac = np.where(degree > 0, count / np.maximum(degree, 1), 0.0)
-    return np.asarray((frac > 0.5) | ((degree == 1) & (count > 0)))
+    edges = np.asarray(skel.edges, dtype=np.intp).reshape(-1, 2)
+    a, b = edges[:, 0], edges[:, 1]
+    flag = np.zeros(x.shape[:2], dtype=bool)
+    left = stretched.copy()
+
+    def degree(mask: NDArray[np.bool_]) -> NDArray[np.int64]:
+        count = np.zeros(x.shape[:2], dtype=np.int64)
+        np.add.at(count.T, a, mask.T)
+        np.add.at(count.T, b, mask.T)
+        return count
+
+    for _ in range(n):  # a forest of n joints peels in fewer rounds
+        d = degree(left)
+        take_b = left & (d[:, a] == 1) & (d[:, b] > 1)
+        take_a = left & (d[:, b] == 1) & (d[:, a] > 1)
+        if not (take_a.any() or take_b.any()):
+            break
+        np.logical_or.at(flag.T, b, take_b.T)
+        np.logical_or.at(flag.T, a, take_a.T)
+        left &= ~(flag[:, a] | flag[:, b])
+    leaf = np.bincount(edges.ravel(), minlength=n) == 1
+    np.logical_or.at(flag.T, b[leaf[b]], left[:, leaf[b]].T)
+    rest_a = leaf[a] & ~leaf[b]
+    np.logical_or.at(flag.T, a[rest_a], left[:, rest_a].T)
+    return flag
 
 
 def _impute_lowrank(
@@ -460,34 +543,3 @@ def _dilate(mask: NDArray[np.bool_], frames: int) -> NDArray[np.bool_]:
     lo = np.clip(np.arange(f) - frames, 0, f)
     hi = np.clip(np.arange(f) + frames + 1, 0, f)
     return np.asarray((c[hi] - c[lo]) > 0)
-
-
-def _remake_from_prior(
-    current: Array, released: NDArray[np.bool_], edited: Motion, prior: Prior
-) -> Array:
-    """Released samples from the prior, conditioned on each frame's trusted points."""
-    names = edited.point_names
-    known = [i for i, n in enumerate(names) if n in prior.point_names]
-    if len(known) < 3:
-        return current
-    up = up_axis(edited)
-    z = to_z_up(current, up)
-    rel = released[:, known]
-    patterns, inverse = np.unique(rel, axis=0, return_inverse=True)
-    inverse = inverse.reshape(-1)
-    for k, pat in enumerate(patterns):
-        if not pat.any():
-            continue
-        obs = [known[j] for j in np.flatnonzero(~pat)]
-        if len(obs) < 3:
-            continue
-        frames = np.flatnonzero(inverse == k)
-        pidx = [prior.point_names.index(names[i]) for i in obs]
-        order = np.argsort(pidx)
-        model = prior.conditional(pidx)
-        got, _ = model.predict(z[frames][:, [obs[o] for o in order]])
-        for j in np.flatnonzero(pat):
-            i = known[j]
-            col = model.predicted.index(prior.point_names.index(names[i]))
-            z[frames, i] = got[:, col]
-    return from_z_up(z, up)
