@@ -112,18 +112,28 @@ def main(argv: list[str]) -> None:
             ["rmse_mm", "seconds"],
         )
     if "repair" in which:
+        rows = A.repair(lib)
         table(
             "edit repair: RMSE to the original (mm)",
-            A.repair(lib),
+            rows,
             [
                 "edited_rmse_mm",
                 "repaired_rmse_mm",
+                "cut",
+                "untouched_rmse_mm",
+                "recall",
+                "precision",
                 "max_bone_error_mm",
                 "pins_exact",
                 "validity_before_mm",
                 "validity_after_mm",
                 "seconds",
             ],
+        )
+        cuts = np.array([r.values["cut"] for r in rows])
+        print(
+            f"\ncut (edited / repaired RMSE): median {np.median(cuts):.3g}, min {cuts.min():.3g},"
+            f" max {cuts.max():.3g}; {int((cuts >= 3).sum())} of {cuts.size} takes at 3x or more"
         )
     if "time" in which:
         timing(lib, Path("/tmp/rankfill_bench.prior"))

@@ -162,7 +162,12 @@ def test_parse_pins(take: rankfill.Motion) -> None:
             parse_pins(bad, take)
 
 
-@pytest.mark.parametrize("seed", [3, 5])
+def _rms(x: np.ndarray, truth: rankfill.Motion, where: np.ndarray | None = None) -> float:
+    d = np.sum((x - truth.positions) ** 2, axis=2)
+    return float(np.sqrt(np.mean(d if where is None else d[where])) * _mm(truth))
+
+
+@pytest.mark.parametrize("seed", [1, 5])
 def test_repair_edit_keeps_pins_restores_bones_and_cuts_error(
     take: rankfill.Motion, seed: int
 ) -> None:
@@ -175,23 +180,73 @@ def test_repair_edit_keeps_pins_restores_bones_and_cuts_error(
     assert skel is not None and skel.lengths is not None
     dev = np.abs(skel.edge_lengths(got.positions) - np.asarray(skel.lengths)[None])
     assert dev.max() * _mm(take) < 1.0
-
-    def rms(x: np.ndarray) -> float:
-        return float(np.sqrt(np.mean(np.sum((x - take.positions) ** 2, axis=2))))
-
-    # measured: 2.3x (seed 3) and 4.8x (seed 5) closer to the original than the edit
-    assert rms(got.positions) * 2 <= rms(edited.positions)
+    # measured: 6.2x (seed 1) and 11.9x (seed 5) closer to the original than the edit
+    assert _rms(got.positions, take) * 3 <= _rms(edited.positions, take)
+    # samples the edit did not touch stay where they were (measured 0.09 and 0.04 mm)
+    untouched = np.all(edited.positions == take.positions, axis=2)
+    assert _rms(got.positions, take, untouched) < 0.5
     rep = got.fill_report
     assert rep.after.bone_error < rep.before.bone_error
     assert validity(take).score < rep.before.score
+    assert rep.n_released == int(got.filled.sum()) and not got.filled[pins].any()
 
 
-def test_repair_edit_without_skeleton_and_bad_pins(take: rankfill.Motion) -> None:
-    bare = take.replace(skeleton=None)
-    got = rankfill.repair_edit(bare, np.zeros(take.missing.shape, dtype=bool))
-    assert got.positions.shape == take.positions.shape
+def test_stretched_finds_the_edited_joints(take: rankfill.Motion) -> None:
+    """The joints an edit moved, not their neighbours: a knee between an intact hip and ankle,
+    two hips but not the root between them, a foot but not its toe, a toe but not its foot."""
+    from rankfill.animation import BONE_TOL, _pair_violation, _rigid_pairs, _stretched
+
+    names = take.point_names
+    offset = np.array([0.6, -0.4, 0.5])  # about 50 mm in ASF units
+    pairs = _rigid_pairs(take)  # rest lengths from the unedited take
+    tol = BONE_TOL * float(np.median([c.length for c in pairs]))
+    for moved in (["rfemur"], ["lhipjoint", "rhipjoint"], ["rfoot"], ["rtoes"], ["thorax"]):
+        x = take.positions.copy()
+        idx = [names.index(n) for n in moved]
+        x[100:140, idx] += offset
+        flag = _stretched(x, pairs, tol)
+        assert not flag[:100].any() and not flag[140:].any()
+        # The frames where the offset stretches every segment of the moved joints (in the
+        # others it is nearly perpendicular to one, and which end moved is ambiguous there).
+        mine = [k for k, c in enumerate(pairs) if c.a in idx or c.b in idx]
+        clear = np.flatnonzero((_pair_violation(x, pairs)[:, mine] > tol).all(axis=1))
+        assert clear.size >= 30, moved
+        want = np.zeros(take.n_points, dtype=bool)
+        want[idx] = True
+        for t in clear:
+            assert np.array_equal(flag[t], want), (moved, t, np.flatnonzero(flag[t]))
+
+
+def test_repair_edit_without_skeleton_uses_rigid_pairs(take: rankfill.Motion) -> None:
+    from rankfill.experiments.animation import make_edit
+
+    edited, pins = make_edit(take, np.random.default_rng(0))
+    bare = edited.replace(skeleton=None)
+    got = rankfill.repair_edit(bare, pins)
+    np.testing.assert_array_equal(got.positions[pins], edited.positions[pins])
+    # measured 10x: the pairs of near-constant distance learned from the take include every
+    # segment of the skeleton it was not given, which ends within 1 mm of its lengths
+    assert _rms(got.positions, take) * 3 <= _rms(edited.positions, take)
+    skel = take.skeleton
+    assert skel is not None and skel.lengths is not None
+    dev = np.abs(skel.edge_lengths(got.positions) - np.asarray(skel.lengths)[None])
+    assert dev.max() * _mm(take) < 1.0
+    nothing = rankfill.repair_edit(bare, np.zeros(take.missing.shape, dtype=bool))
+    assert nothing.positions.shape == take.positions.shape
+
+
+def test_repair_edit_refuses_what_it_cannot_judge(take: rankfill.Motion) -> None:
     with pytest.raises(InputError, match="pins"):
         rankfill.repair_edit(take, np.zeros((3, 3), dtype=bool))
+    # independent random walks: no skeleton and no pair of near-constant distance
+    walk = np.cumsum(np.random.default_rng(0).standard_normal((200, 5, 3)), axis=0)
+    loose = rankfill.Motion(walk, [f"p{i}" for i in range(5)], 100.0, "mm")
+    with pytest.raises(InputError, match="near-constant"):
+        rankfill.repair_edit(loose, np.zeros((200, 5), dtype=bool))
+    holed = take.copy()
+    holed.positions[5, 3] = np.nan
+    with pytest.raises(InputError, match="missing"):
+        rankfill.repair_edit(holed, np.zeros(take.missing.shape, dtype=bool))
 
 
 def test_cli_prior_sketch_repair(take: rankfill.Motion, tmp_path: Path) -> None:
@@ -344,3 +399,28 @@ def test_complete_from_window_used_only_with_enough_library(
     assert skel is not None and skel.lengths is not None
     dev = np.abs(skel.edge_lengths(got.positions) - np.asarray(skel.lengths)[None])
     assert dev.max() * _mm(test) < 1.0
+
+
+def test_repair_edit_on_shared_cmu_takes(shared_data: Path) -> None:
+    """The edit bench's regime on the first take of 5 shared CMU subjects: pins exact, bones
+    within 1 mm, and the median cut of the RMSE to the original at least 3x (measured on the
+    whole bench: median 13x, 50 of 57 takes at 3x or more)."""
+    cmu = shared_data / "cmu" / "asf_amc"
+    if not cmu.is_dir():
+        pytest.skip("no CMU ASF/AMC in the shared data")
+    from rankfill.experiments.animation import load_cmu, make_edit
+
+    lib = load_cmu(cmu, max_takes_per_subject=1)
+    rng = np.random.default_rng(0)
+    cuts = []
+    for takes in list(lib.values())[:5]:
+        m = takes[0].select_frames(0, min(takes[0].n_frames, 600))
+        edited, pins = make_edit(m, rng)
+        got = rankfill.repair_edit(edited, pins)
+        np.testing.assert_array_equal(got.positions[pins], edited.positions[pins])
+        skel = m.skeleton
+        assert skel is not None and skel.lengths is not None
+        dev = np.abs(skel.edge_lengths(got.positions) - np.asarray(skel.lengths)[None])
+        assert dev.max() * _mm(m) < 1.0
+        cuts.append(_rms(edited.positions, m) / _rms(got.positions, m))
+    assert np.median(cuts) >= 3.0, cuts

@@ -24,7 +24,14 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.ndimage import gaussian_filter1d
 
-from .constraints import project_bone_lengths, rest_lengths
+from .constraints import (
+    ITERATIONS,
+    Distance,
+    learn_distances,
+    project_bone_lengths,
+    project_distances,
+    rest_lengths,
+)
 from .errors import InputError
 from .motion import Motion, Skeleton
 from .prior import (
@@ -347,8 +354,6 @@ def repair_edit(
     prior: Prior | None = None,
     *,
     rank: int | None = None,
-    smooth_seconds: float = 0.05,
-    threshold: float = 6.0,
     bone_tolerance: float = BONE_TOL,
     method: str = "auto",
 ) -> Motion:
@@ -356,15 +361,14 @@ def repair_edit(
 
     The paper's (2)-(3) with zero-width boxes at the pins: pinned samples are equalities;
     every other sample keeps its edited value (a zero-width box too) unless it is found to break
-    the motion's structure, which opens its box. With a skeleton, a joint is released in a
-    frame when its segments changed length: a joint whose segments are all stretched first,
-    then one with more than half of its segments stretched that are not explained by a joint
-    already released, then a leaf whose one segment is still unexplained (an edit moves a joint
-    and stretches all its segments, its neighbours only the one they share with it). Without a
-    skeleton, a sample more than ``threshold`` robust standard deviations off the rank-``rank``
-    smooth fit is released. Released samples (a few frames around each, as edits rise and fall
+    the motion's structure, which opens its box. What tells an edit is rigidity: the
+    skeleton's segments, or without a skeleton the point pairs that keep a near-constant
+    distance over the take (:func:`rankfill.constraints.learn_distances`). An edit moves a
+    point and stretches all its pairs, its neighbours only the one they share with it, so in
+    each frame the released points are a smallest set that explains every stretched pair (see
+    :func:`_stretched`). Released samples (a few frames around each, as edits rise and fall
     smoothly) are gaps filled by :func:`rankfill.fill` from every other sample, pins included
-    (measured samples), then segment lengths are restored with the pins held.
+    (they are measured samples there), then the pairs' lengths are restored with the pins held.
 
     Parameters
     ----------
@@ -377,16 +381,11 @@ def repair_edit(
         Optional library prior: a point released in every frame (nothing of it left to fill
         from) is placed from it (see :func:`rankfill.fill`).
     rank
-        Rank of the valid structure of the validity score and of the release test without a
-        skeleton (default :data:`REPAIR_RANK`).
-    smooth_seconds
-        Temporal low-pass (Gaussian sigma, seconds) of the release test without a skeleton.
-    threshold
-        Release threshold without a skeleton, in robust standard deviations of the residual.
+        Rank of the valid structure of the validity score (default :data:`REPAIR_RANK`).
     bone_tolerance
-        A segment counts as stretched when its length is off its rest length by more than
-        this fraction of the median segment (or, when the take's own segment lengths vary,
-        by more than 6 robust standard deviations of that variation).
+        A pair counts as stretched when its length is outside its band (the rest length of a
+        segment; median +- 2 robust spreads of a learned pair) by more than this fraction of
+        the median pair length.
     method
         The :func:`rankfill.fill` method that fills the released samples.
 
@@ -395,6 +394,12 @@ def repair_edit(
     Motion
         The repaired motion; ``filled`` flags the samples that were re-made, and
         ``fill_report`` holds a :class:`RepairReport` (validity before and after).
+
+    Raises
+    ------
+    InputError
+        Missing samples, pins of the wrong shape, or nothing rigid to tell an edit by (no
+        skeleton and no point pair of near-constant distance).
     """
     x0 = edited.positions
     if not np.isfinite(x0).all():
@@ -402,36 +407,56 @@ def repair_edit(
     pin = np.asarray(pins, dtype=bool)
     if pin.shape != x0.shape[:2]:
         raise InputError(f"pins must be (n_frames, n_points) = {x0.shape[:2]}, got {pin.shape}")
+    pairs = _rigid_pairs(edited)
+    if not pairs:
+        raise InputError(
+            "nothing tells what the edit broke: the motion has no skeleton and no point pair "
+            "keeps a near-constant distance (give a skeleton, e.g. --skeleton for AMC)"
+        )
     before = validity(edited, rank=rank)
     r = REPAIR_RANK if rank is None else int(rank)
-    skel = edited.skeleton if edited.skeleton is not None and edited.skeleton.edges else None
-    rest = None if skel is None else rest_lengths(x0, np.ones(x0.shape[:2], dtype=bool), skel)
-    if skel is not None and rest is not None:
-        released = _stretched(x0, skel, rest, bone_tolerance)
-    else:
-        # No segments to tell: samples far off the motion's own low-rank, smooth structure.
-        structure = _smooth(_lowrank(x0, r), smooth_seconds * edited.frame_rate)
-        resid = np.linalg.norm(x0 - structure, axis=2)
-        med = float(np.median(resid))
-        mad = float(np.median(np.abs(resid - med))) * 1.4826 + 1e-12
-        released = resid > med + threshold * mad
+    scale = float(np.median([c.length for c in pairs]))
+    released = _stretched(x0, pairs, bone_tolerance * scale)
     # An edit rises and falls smoothly: release a few frames around what was caught.
     released = _dilate(released & ~pin, DILATE_FRAMES) & ~pin
     current = _rebuild(edited, released, prior, method, r)
     current[pin] = x0[pin]
-    if skel is not None and rest is not None:
-        bones = Skeleton(skel.edges, [float(v) for v in rest])
-        # Re-made samples take the segment corrections first; what is left (a segment between
-        # two kept samples an edit stretched below the tolerance) is shared by every unpinned
-        # end. Only the frames that need it are projected: the others are valid already.
-        _project_frames(current, released, bones, np.flatnonzero(released.any(axis=1)))
-        off = np.abs(skel.edge_lengths(current) - rest[None]).max(axis=1)
-        _project_frames(current, ~pin, bones, np.flatnonzero(off > SETTLE_EDIT * np.median(rest)))
+    # Re-made samples take the length corrections first; what is left (a pair between two kept
+    # samples an edit stretched below the tolerance) is shared by every unpinned end. Only the
+    # frames that need it are projected: the others are valid already.
+    _project_frames(current, released, pairs, np.flatnonzero(released.any(axis=1)), edited.units)
+    off = _pair_violation(current, pairs).max(axis=1, initial=0.0)
+    _project_frames(current, ~pin, pairs, np.flatnonzero(off > SETTLE_EDIT * scale), edited.units)
     current[pin] = x0[pin]
     out = edited.replace(positions=current, filled=released)
     after = validity(out, rank=rank)
     out.fill_report = RepairReport(before, after, int(pin.sum()), int(released.sum()), method)
     return out
+
+
+def _rigid_pairs(motion: Motion) -> list[Distance]:
+    """The skeleton's segments at their rest lengths, else the take's near-rigid point pairs."""
+    x = motion.positions
+    everything = np.ones(x.shape[:2], dtype=bool)
+    skel = motion.skeleton
+    if skel is not None and skel.edges:
+        rest = rest_lengths(x, everything, skel)
+        return [
+            Distance(int(a), int(b), float(length), 0.0, x.shape[0], "skeleton")
+            for (a, b), length in zip(skel.edges, rest, strict=True)
+            if np.isfinite(length) and length > 0
+        ]
+    return learn_distances(x, everything, units=motion.units)
+
+
+def _pair_violation(x: Array, pairs: list[Distance]) -> Array:
+    """``(frames, pairs)``: how far each pair's length is outside its band."""
+    a = np.array([c.a for c in pairs], dtype=np.intp)
+    b = np.array([c.b for c in pairs], dtype=np.intp)
+    lo = np.array([c.limits[0] for c in pairs])
+    hi = np.array([c.limits[1] for c in pairs])
+    d = np.linalg.norm(x[:, b] - x[:, a], axis=2)
+    return np.asarray(np.abs(d - np.clip(d, lo, hi)))
 
 
 def _rebuild(
@@ -469,34 +494,37 @@ def _rebuild(
 
 
 def _project_frames(
-    positions: Array, movable: NDArray[np.bool_], bones: Skeleton, frames: NDArray[np.intp]
+    positions: Array,
+    movable: NDArray[np.bool_],
+    pairs: list[Distance],
+    frames: NDArray[np.intp],
+    units: str,
 ) -> None:
-    """:func:`project_bone_lengths` on ``frames`` only (in place)."""
+    """Pairs back into their bands on ``frames`` only, moving ``movable`` samples (in place)."""
     if frames.size == 0:
         return
     sub = positions[frames]
-    project_bone_lengths(sub, movable[frames], bones)
+    project_distances(sub, movable[frames], pairs, units=units, iterations=4 * ITERATIONS)
     positions[frames] = sub
 
 
-def _stretched(x: Array, skel: Skeleton, rest: Array, tol: float = BONE_TOL) -> NDArray[np.bool_]:
-    """Samples an edit moved, as told by rigid segments that changed length.
+def _stretched(x: Array, pairs: list[Distance], tol: float) -> NDArray[np.bool_]:
+    """Samples an edit moved, as told by rigid pairs that changed length (beyond ``tol``).
 
-    A moved joint stretches all its segments, its unmoved neighbours only the one they share
-    with it. Per frame, the stretched segments form a forest over the joints and the edited
-    joints are a smallest set that touches every one of them (a vertex cover; on a forest,
-    taking the inner end of every segment that hangs from a leaf of the forest, repeatedly, is
-    optimal): an edited knee between an unedited hip and ankle is the inner joint of two
-    stretched segments, and two edited hips explain the segments of the root between them,
-    which stays. A lone stretched segment is ambiguous; it is given to its end that is a leaf
-    of the skeleton (a fingertip or toe; their parents have more segments to tell) and
-    otherwise left: releasing both ends re-made unedited joints (measured: median cut 12x ->
-    7x on the edit bench).
+    A moved point stretches all its pairs, its unmoved neighbours only the one they share
+    with it. Per frame, the stretched pairs form a graph over the points (a forest for a
+    skeleton) and the edited points are a smallest set that touches every one of them (a
+    vertex cover; on a forest, taking the inner end of every pair that hangs from a leaf of
+    the forest, repeatedly, is optimal): an edited knee between an unedited hip and ankle is
+    the inner point of two stretched segments, and two edited hips explain the segments of the
+    root between them, which stays. A lone stretched pair is ambiguous; it is given to its end
+    that has no other pair (a fingertip or toe of a skeleton) and otherwise left: releasing
+    both ends re-made unedited joints (measured: median cut 12x -> 7x on the edit bench).
     """
-    stretched = np.abs(skel.edge_lengths(x) - rest[None]) > tol * float(np.nanmedian(rest))
+    stretched = _pair_violation(x, pairs) > tol
     n = x.shape[1]
-    edges = np.asarray(skel.edges, dtype=np.intp).reshape(-1, 2)
-    a, b = edges[:, 0], edges[:, 1]
+    a = np.array([c.a for c in pairs], dtype=np.intp)
+    b = np.array([c.b for c in pairs], dtype=np.intp)
     flag = np.zeros(x.shape[:2], dtype=bool)
     left = stretched.copy()
 
@@ -506,7 +534,7 @@ def _stretched(x: Array, skel: Skeleton, rest: Array, tol: float = BONE_TOL) -> 
         np.add.at(count.T, b, mask.T)
         return count
 
-    for _ in range(n):  # a forest of n joints peels in fewer rounds
+    for _ in range(n):  # a forest of n points peels in fewer rounds
         d = degree(left)
         take_b = left & (d[:, a] == 1) & (d[:, b] > 1)
         take_a = left & (d[:, b] == 1) & (d[:, a] > 1)
@@ -515,10 +543,10 @@ def _stretched(x: Array, skel: Skeleton, rest: Array, tol: float = BONE_TOL) -> 
         np.logical_or.at(flag.T, b, take_b.T)
         np.logical_or.at(flag.T, a, take_a.T)
         left &= ~(flag[:, a] | flag[:, b])
-    leaf = np.bincount(edges.ravel(), minlength=n) == 1
+    leaf = np.bincount(np.concatenate([a, b]), minlength=n) == 1
     np.logical_or.at(flag.T, b[leaf[b]], left[:, leaf[b]].T)
-    rest_a = leaf[a] & ~leaf[b]
-    np.logical_or.at(flag.T, a[rest_a], left[:, rest_a].T)
+    only_a = leaf[a] & ~leaf[b]
+    np.logical_or.at(flag.T, a[only_a], left[:, only_a].T)
     return flag
 
 

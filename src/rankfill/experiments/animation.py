@@ -10,8 +10,9 @@ and used on this subject's takes.
 * ``whole_point``: one joint removed for the whole take, filled by
   :func:`rankfill.prior.fill_with_prior`; RMSE (mm) of the removed joint.
 * ``repair``: X' = X + smooth random perturbations (20-100 mm) on a few joints over some
-  frames, a few entries pinned to X; :func:`rankfill.repair_edit`; RMSE to X before/after,
-  bone-length error, pins kept.
+  frames, a few entries pinned to X; :func:`rankfill.repair_edit`; RMSE to X before/after and
+  on the samples the edit left alone, how many edited samples were released (recall) and how
+  many released samples were edited (precision), bone-length error, pins kept.
 """
 
 from __future__ import annotations
@@ -34,6 +35,8 @@ from ..units import conversion_factor
 Array = NDArray[np.float64]
 
 SKETCH_KEEP = ("root", "head", "lhand", "rhand", "lfoot", "rfoot")
+#: The edit bench's detection figures count a sample as edited beyond this (mm).
+DETECT_MM = 5.0
 CMU_DIR = Path("/work/shared/data/cmu/asf_amc")
 
 
@@ -209,14 +212,29 @@ def repair(library: dict[str, list[Motion]], seed: int = 0, use_prior: bool = Fa
                 np.abs(skel.edge_lengths(got.positions) - np.asarray(skel.lengths)[None]).max() * mm
             )
             rep = got.fill_report
+            moved = np.linalg.norm(edited.positions - m.positions, axis=2) * mm
+            touched = moved > 0
+            big = moved > DETECT_MM
+            released = got.filled
+            edited_rmse = _rms_mm(edited.positions, m)
+            repaired_rmse = _rms_mm(got.positions, m)
             rows.append(
                 Row(
                     subject,
                     _label(m),
                     m.n_frames,
                     {
-                        "edited_rmse_mm": _rms_mm(edited.positions, m),
-                        "repaired_rmse_mm": _rms_mm(got.positions, m),
+                        "edited_rmse_mm": edited_rmse,
+                        "repaired_rmse_mm": repaired_rmse,
+                        "cut": edited_rmse / max(repaired_rmse, 1e-12),
+                        # the repair's own damage: error on the samples the edit left alone
+                        "untouched_rmse_mm": _rms_mm(got.positions, m, ~touched),
+                        # samples moved more than DETECT_MM that were released, and released
+                        # samples that the edit had moved at all
+                        "recall": float((released & big).sum() / max(int(big.sum()), 1)),
+                        "precision": float(
+                            (released & touched).sum() / max(int(released.sum()), 1)
+                        ),
                         "max_bone_error_mm": bone,
                         "pins_exact": float(
                             np.array_equal(got.positions[pins], edited.positions[pins])
@@ -230,8 +248,12 @@ def repair(library: dict[str, list[Motion]], seed: int = 0, use_prior: bool = Fa
     return rows
 
 
-def _rms_mm(a: Array, truth: Motion) -> float:
+def _rms_mm(a: Array, truth: Motion, where: NDArray[np.bool_] | None = None) -> float:
     d = np.sum((a - truth.positions) ** 2, axis=2)
+    if where is not None:
+        if not where.any():
+            return 0.0
+        d = d[where]
     return float(np.sqrt(np.mean(d)) * _mm(truth))
 
 
