@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -40,23 +41,36 @@ def timing(lib: dict[str, list[rankfill.Motion]], tmp: Path) -> None:
     subject = next(s for s, ms in lib.items() if max(m.n_frames for m in ms) >= 1000)
     take = next(m for m in lib[subject] if m.n_frames >= 1000).select_frames(0, 1000)
     Prior.build([m for s, ms in lib.items() if s != subject for m in ms]).save(tmp)
+    # the timings are of the work, not of first imports
+    import rankfill.fill
+    import rankfill.solvers.auto
+
     print(
         f"\n## time for a 1000-frame take ({take.source_path.name if take.source_path else ''})\n"
     )
-    print("| step | seconds |\n|---|---:|")
-    t0 = time.perf_counter()
-    prior = Prior.load(tmp)
-    rankfill.complete_from(take, list(A.SKETCH_KEEP), prior)
-    print(f"| load prior + complete_from (6 joints) | {time.perf_counter() - t0:.2f} |")
+    print(
+        "(wall seconds, and the CPU seconds of this process, which depend less on other jobs"
+        " sharing the machine)\n"
+    )
+    print("| step | wall seconds | CPU seconds |\n|---|---:|---:|")
+
+    def timed(label: str, work: Callable[[], object]) -> None:
+        t0, c0 = time.perf_counter(), time.process_time()
+        work()
+        print(f"| {label} | {time.perf_counter() - t0:.2f} | {time.process_time() - c0:.2f} |")
+
+    timed(
+        "load prior + complete_from (6 joints)",
+        lambda: rankfill.complete_from(take, list(A.SKETCH_KEEP), Prior.load(tmp)),
+    )
     holed = take.copy()
     holed.positions[:, take.point_names.index("lhumerus")] = np.nan
-    t0 = time.perf_counter()
-    fill_with_prior(holed, Prior.load(tmp))
-    print(f"| load prior + fill_with_prior (1 joint) | {time.perf_counter() - t0:.2f} |")
+    timed("load prior + fill_with_prior (1 joint)", lambda: fill_with_prior(holed, Prior.load(tmp)))
     edited, pins = A.make_edit(take, np.random.default_rng(0))
-    t0 = time.perf_counter()
-    rankfill.repair_edit(edited, pins)
-    print(f"| repair_edit (no prior) | {time.perf_counter() - t0:.2f} |")
+    timed("repair_edit (no prior)", lambda: rankfill.repair_edit(edited, pins))
+    loadavg = Path("/proc/loadavg")
+    if loadavg.exists():
+        print(f"\nload average (1, 5, 15 min): {' '.join(loadavg.read_text().split()[:3])}")
 
 
 def figures(lib: dict[str, list[rankfill.Motion]], out: Path) -> None:

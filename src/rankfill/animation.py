@@ -69,6 +69,10 @@ VALIDITY_BONE_ITERATIONS = 20
 REPAIR_RANK = 12
 #: Frames released on each side of a sample found off the valid structure.
 DILATE_FRAMES = 3
+#: Options of the ``auto`` fill that re-makes released samples: one validation split instead of
+#: two. Edit bench (57 CMU takes, seed 0): median cut 13.2x -> 13.0x, takes at 3x or more
+#: 50 -> 49; CPU time for a 1000-frame take (CMU 01_01) 0.84 s -> 0.60 s (best of 3).
+REPAIR_FILL_OPTIONS: dict[str, Any] = {"n_folds": 1}
 
 
 def _point_index(motion: Motion, names: Sequence[str]) -> list[int]:
@@ -91,6 +95,7 @@ def complete_from(
     smooth_seconds: float = SMOOTH_SECONDS,
     bones: bool = True,
     window: Sequence[float] = SKETCH_WINDOW,
+    local: bool = True,
 ) -> Motion:
     """Produce every point of ``prior`` from the trajectories of the ``keep`` points.
 
@@ -111,6 +116,9 @@ def complete_from(
     window
         Seconds before and after each frame at which the kept joints are regression inputs
         too (their motion tells what their pose alone does not); ``()`` for per-frame inputs.
+    local
+        Add to the regression its mean error on the library frames nearest to each frame
+        (see :data:`rankfill.prior.LOCAL_K`).
 
     Returns
     -------
@@ -127,7 +135,7 @@ def complete_from(
     if not np.isfinite(given).all():
         bad = [keep[j] for j in range(len(keep)) if not np.isfinite(given[:, j]).all()]
         raise InputError(f"kept joints must be present in every frame; missing in: {bad}")
-    model = prior.conditional(pk, window=window)
+    model = prior.conditional(pk, window=window, local=local)
     order = np.argsort(pk)
     up = up_axis(motion)
     z = to_z_up(given, up)[:, order]  # sorted prior order, as the model expects
@@ -484,6 +492,7 @@ def _rebuild(
             max_edge_gap=None,
             validation_rounds=0,
             prior=prior,
+            **(REPAIR_FILL_OPTIONS if method == "auto" else {}),
         )
     current = np.array(got.positions, dtype=np.float64)
     left: NDArray[np.bool_] = np.asarray(~np.isfinite(current).all(axis=2))

@@ -64,6 +64,16 @@ SKETCH_WINDOW = (0.05, 0.125, 0.25)
 #: window multiplies the inputs (141 for 6 points) and a small library would be overfitted
 #: (a 200-frame prior: 17 mm with the window against 15 mm without).
 MIN_FRAMES_PER_FEATURE = 20
+#: Local correction of the ridge (``conditional(local=True)``, used by complete_from): the mean
+#: ridge residual of the LOCAL_K library frames nearest to the query, in the top LOCAL_DIMS
+#: principal directions of the standardised inputs, times LOCAL_WEIGHT, is added. Measured on
+#: held-out CMU subjects 64, 02, 07 (prior from the 12 others; regression alone, before the
+#: bone projection): 40.95 mm -> 38.76 mm (k 32, 16 directions, weight 0.5); k 16-64, 16 or 32
+#: directions and weight 0.5-0.75 within 0.4 mm of it; weight 1 overshoots (07 alone: 33.7 ->
+#: 30.7 mm at weight 1, 30.2 mm at 0.5); the neighbours' own targets (k-NN) 80 mm.
+LOCAL_K = 32
+LOCAL_DIMS = 16
+LOCAL_WEIGHT = 0.5
 
 
 def single_blas_thread(func: F) -> F:
@@ -206,6 +216,22 @@ def _features(canonical_obs: Array) -> Array:
     return np.concatenate([flat, pair_distances(canonical_obs)], axis=1)
 
 
+@dataclass
+class _LocalCorrection:
+    """The ridge's mean residual on the library frames nearest to a query (see LOCAL_K)."""
+
+    directions: Array  # (inputs, LOCAL_DIMS): principal directions of the standardised inputs
+    tree: Any  # scipy.spatial.cKDTree of the library's inputs in those directions
+    residual: NDArray[np.float32]  # (library frames, outputs)
+    k: int
+    weight: float
+
+    def __call__(self, fz: Array) -> Array:
+        _, nn = self.tree.query(fz @ self.directions, k=self.k)
+        nn = np.asarray(nn).reshape(len(fz), -1)
+        return np.asarray(self.weight * self.residual[nn].mean(axis=1, dtype=np.float64))
+
+
 # ---------------------------------------------------------------------------- the prior
 @dataclass
 class Conditional:
@@ -220,6 +246,7 @@ class Conditional:
     my: Array
     weights: Array
     window: tuple[float, ...] = ()  # seconds; see SKETCH_WINDOW
+    local: _LocalCorrection | None = None  # see LOCAL_K
 
     def features(self, canonical_obs: Array) -> Array:
         return np.asarray((_features(canonical_obs) - self.mu) / self.sd)
@@ -236,7 +263,10 @@ class Conditional:
                 raise InputError("a windowed conditional needs the query's frame rate")
             offs = window_offsets(self.window, frame_rate)
             f = np.concatenate([f, window_features(x_obs, frame, offs)], axis=1)
-        y = ((f - self.mu) / self.sd) @ self.weights + self.my
+        fz = (f - self.mu) / self.sd
+        y = fz @ self.weights + self.my
+        if self.local is not None:
+            y = y + self.local(fz)
         canon = y.reshape(x_obs.shape[0], len(self.predicted), 3)
         return frame.to_world(canon), frame
 
@@ -396,7 +426,9 @@ class Prior:
         return [self.point_names.index(n) for n in names]
 
     @single_blas_thread
-    def conditional(self, observed: Sequence[int], window: Sequence[float] = ()) -> Conditional:
+    def conditional(
+        self, observed: Sequence[int], window: Sequence[float] = (), local: bool = False
+    ) -> Conditional:
         """Ridge regression from the points ``observed`` (indices) to all the others.
 
         The library is normalised with the rule a query can apply to itself (see the module
@@ -405,14 +437,16 @@ class Prior:
         are inputs too (the query must then be whole, consecutive frames); it is ignored when
         the prior does not know its frame rate or has fewer than
         :data:`MIN_FRAMES_PER_FEATURE` frames per input (the returned model's ``window`` says
-        what was used). Cached per subset and requested window.
+        what was used). With ``local``, the ridge's mean residual on the nearest library
+        frames is added to each prediction (see :data:`LOCAL_K`). Cached per subset, requested
+        window and ``local``.
         """
         obs = sorted({int(i) for i in observed})
         if len(obs) < 2:
             raise InputError("a prior needs at least 2 observed points to place a body")
         win = tuple(float(t) for t in window if t > 0) if self.frame_rate else ()
         offs = window_offsets(win, self.frame_rate) if self.frame_rate and win else []
-        key = (*obs, "window", *win)
+        key = (*obs, "window", *win, "local", local)
         if key in self._cache:
             return self._cache[key]
         pred = [i for i in range(self.n_points) if i not in set(obs)]
@@ -446,7 +480,18 @@ class Prior:
         my = y.mean(axis=0)
         gram = fz.T @ fz + RIDGE * n * np.eye(fz.shape[1])
         w = np.linalg.solve(gram, fz.T @ (y - my))
-        model = Conditional(obs, pred, ref_obs, float(np.median(sizes)), mu, sd, my, w, win)
+        correction = None
+        if local and n > LOCAL_K:
+            from scipy.spatial import cKDTree
+
+            _, _, vt = np.linalg.svd(fz[:: max(1, n // 5000)], full_matrices=False)
+            directions = np.ascontiguousarray(vt[:LOCAL_DIMS].T)
+            residual = (y - (fz @ w + my)).astype(np.float32)
+            tree = cKDTree(fz @ directions)
+            correction = _LocalCorrection(directions, tree, residual, LOCAL_K, LOCAL_WEIGHT)
+        model = Conditional(
+            obs, pred, ref_obs, float(np.median(sizes)), mu, sd, my, w, win, correction
+        )
         self._cache[key] = model
         return model
 
