@@ -424,3 +424,35 @@ def test_repair_edit_on_shared_cmu_takes(shared_data: Path) -> None:
         assert dev.max() * _mm(m) < 1.0
         cuts.append(_rms(edited.positions, m) / _rms(got.positions, m))
     assert np.median(cuts) >= 3.0, cuts
+
+
+def test_local_correction_is_the_mean_residual_of_the_nearest_library_frames(
+    split: tuple[Prior, rankfill.Motion],
+) -> None:
+    """conditional(local=True) adds LOCAL_WEIGHT x the mean ridge residual of the LOCAL_K
+    library frames nearest in the model's directions, found here by brute force."""
+    from rankfill.prior import LOCAL_K, LOCAL_WEIGHT, _features, normalise, rotate_z
+
+    prior, test = split
+    plain = prior.conditional(prior.indices(KEEP))
+    model = prior.conditional(prior.indices(KEEP), local=True)
+    assert model.local is not None and plain.local is None
+    x = prior.frames.astype(np.float64)
+    c, frame = normalise(x[:, model.observed], model.ref_obs)
+    fz = (_features(c) - model.mu) / model.sd
+    y = (rotate_z(x[:, model.predicted] - frame.centre, -frame.theta) / frame.size).reshape(
+        len(x), -1
+    )
+    residual = y - (fz @ model.weights + model.my)
+    z = to_z_up(test.positions[:40, sorted(test.point_names.index(n) for n in KEEP)], 1)
+    cq, fq = normalise(z, model.ref_obs)
+    q = (_features(cq) - model.mu) / model.sd
+    d = model.local.directions
+    dist = np.linalg.norm((q @ d)[:, None, :] - (fz @ d)[None], axis=2)
+    nearest = np.argsort(dist, axis=1)[:, :LOCAL_K]
+    want = q @ model.weights + model.my + LOCAL_WEIGHT * residual[nearest].mean(axis=1)
+    got, _ = model.predict(z)
+    expect = fq.to_world(want.reshape(len(q), len(model.predicted), 3))
+    np.testing.assert_allclose(got, expect, atol=1e-5)
+    base, _ = plain.predict(z)
+    assert not np.allclose(got, base)
