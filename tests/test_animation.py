@@ -434,9 +434,13 @@ def test_local_correction_is_the_mean_residual_of_the_nearest_library_frames(
     from rankfill.prior import LOCAL_K, LOCAL_WEIGHT, _features, normalise, rotate_z
 
     prior, test = split
+    from dataclasses import replace
+
     plain = prior.conditional(prior.indices(KEEP))
-    model = prior.conditional(prior.indices(KEEP), local=True)
-    assert model.local is not None and plain.local is None
+    approx = prior.conditional(prior.indices(KEEP), local=True)
+    assert approx.local is not None and plain.local is None
+    model = replace(approx, local=replace(approx.local, eps=0.0))  # exact neighbours
+    assert model.local is not None
     x = prior.frames.astype(np.float64)
     c, frame = normalise(x[:, model.observed], model.ref_obs)
     fz = (_features(c) - model.mu) / model.sd

@@ -8,9 +8,9 @@ repaired back into a valid motion.
 * :func:`repair_edit` - "a novice animator modifies (nearly randomly) an originally smooth
   motion ... the computer discovers that the low-rank structure is destroyed": the paper's
   formulation (2)-(3) with zero-width boxes at the pins. Entries the animator pinned are
-  equalities; the others may move, and those that disagree with the motion's own low-rank,
-  smooth structure are released (an infinite box) and completed from it, then bone lengths
-  are restored.
+  equalities; the others may move, and those that broke the motion's rigidity (stretched
+  segments, or pairs of near-constant distance) are released (an infinite box) and filled
+  from the rest of the take by :func:`rankfill.fill`, then segment lengths are restored.
 """
 
 from __future__ import annotations
@@ -95,7 +95,7 @@ def complete_from(
     smooth_seconds: float = SMOOTH_SECONDS,
     bones: bool = True,
     window: Sequence[float] = SKETCH_WINDOW,
-    local: bool = True,
+    local: bool = False,
 ) -> Motion:
     """Produce every point of ``prior`` from the trajectories of the ``keep`` points.
 
@@ -118,7 +118,9 @@ def complete_from(
         too (their motion tells what their pose alone does not); ``()`` for per-frame inputs.
     local
         Add to the regression its mean error on the library frames nearest to each frame
-        (see :data:`rankfill.prior.LOCAL_K`).
+        (see :data:`rankfill.prior.LOCAL_K`): about 1 mm better on the leave-subject-out
+        bench, and 0.2 s more for a 1000-frame take, which takes it past 1 s (see
+        ``docs/animation.md``), hence off by default.
 
     Returns
     -------
