@@ -193,14 +193,22 @@ def test_repair_edit_keeps_pins_restores_bones_and_cuts_error(
 
 def test_stretched_finds_the_edited_joints(take: rankfill.Motion) -> None:
     """The joints an edit moved, not their neighbours: a knee between an intact hip and ankle,
-    two hips but not the root between them, a foot but not its toe, a toe but not its foot."""
+    two hips but not the root between them, a foot but not its toe, a toe but not its foot, a
+    hand and a thumb but not the wrist between them."""
     from rankfill.animation import BONE_TOL, _pair_violation, _rigid_pairs, _stretched
 
     names = take.point_names
     offset = np.array([0.6, -0.4, 0.5])  # about 50 mm in ASF units
     pairs = _rigid_pairs(take)  # rest lengths from the unedited take
     tol = BONE_TOL * float(np.median([c.length for c in pairs]))
-    for moved in (["rfemur"], ["lhipjoint", "rhipjoint"], ["rfoot"], ["rtoes"], ["thorax"]):
+    for moved in (
+        ["rfemur"],
+        ["lhipjoint", "rhipjoint"],
+        ["rfoot"],
+        ["rtoes"],
+        ["thorax"],
+        ["rhand", "rthumb"],  # both hang from the wrist, whose forearm stays intact
+    ):
         x = take.positions.copy()
         idx = [names.index(n) for n in moved]
         x[100:140, idx] += offset

@@ -528,9 +528,12 @@ def _stretched(x: Array, pairs: list[Distance], tol: float) -> NDArray[np.bool_]
     vertex cover; on a forest, taking the inner end of every pair that hangs from a leaf of
     the forest, repeatedly, is optimal): an edited knee between an unedited hip and ankle is
     the inner point of two stretched segments, and two edited hips explain the segments of the
-    root between them, which stays. A lone stretched pair is ambiguous; it is given to its end
-    that has no other pair (a fingertip or toe of a skeleton) and otherwise left: releasing
-    both ends re-made unedited joints (measured: median cut 12x -> 7x on the edit bench).
+    root between them, which stays. Where the hanging end has all its pairs stretched and the
+    inner end keeps one intact, the hanging end is taken instead (an edited hand and thumb
+    stretch the wrist's two pairs to them, not its forearm: the wrist stays). A lone stretched
+    pair is ambiguous; it is given to its end that has no other pair (a fingertip or toe of a
+    skeleton) and otherwise left: releasing both ends re-made unedited joints (measured: median
+    cut 12x -> 7x on the edit bench).
     """
     stretched = _pair_violation(x, pairs) > tol
     n = x.shape[1]
@@ -545,10 +548,21 @@ def _stretched(x: Array, pairs: list[Distance], tol: float) -> NDArray[np.bool_]
         np.add.at(count.T, b, mask.T)
         return count
 
+    full = np.bincount(np.concatenate([a, b]), minlength=n)
+    hit = degree(stretched)
+    # a point with every pair stretched (a thumb whose one segment is) against one that keeps
+    # a pair intact (the wrist it hangs from, whose forearm did not change)
+    whole = (hit == full[None]) & (full[None] > 0)
+    intact = hit < full[None]
     for _ in range(n):  # a forest of n points peels in fewer rounds
         d = degree(left)
-        take_b = left & (d[:, a] == 1) & (d[:, b] > 1)
-        take_a = left & (d[:, b] == 1) & (d[:, a] > 1)
+        leaf_a = left & (d[:, a] == 1) & (d[:, b] > 1)
+        leaf_b = left & (d[:, b] == 1) & (d[:, a] > 1)
+        # the hanging end itself when it is wholly stretched and the inner end is not
+        keep_a = whole[:, a] & intact[:, b]
+        keep_b = whole[:, b] & intact[:, a]
+        take_b = (leaf_a & ~keep_a) | (leaf_b & keep_b)
+        take_a = (leaf_b & ~keep_b) | (leaf_a & keep_a)
         if not (take_a.any() or take_b.any()):
             break
         np.logical_or.at(flag.T, b, take_b.T)
