@@ -58,6 +58,9 @@ SMOOTH_SECONDS = 0.02
 #: 0.01 -> 9.4x, 0.005 -> 12.2x (50 takes at 3x or more), 0.0025 -> 13.5x (49), 0.001 -> 13.1x
 #: (48): below 0.005 the gain is within noise and real skeletons' rounding would count.
 BONE_TOL = 0.005
+#: A learned pair (no skeleton) counts as stretched beyond this many robust spreads of its
+#: length (plus BONE_TOL): its own 2-spread band is crossed by real motion in a few % of frames.
+RELEASE_SPREADS = 6.0
 #: After the re-made samples took the segment corrections, frames with a segment still off by
 #: more than this fraction of the median segment are projected again moving any unpinned end.
 SETTLE_EDIT = 1e-4
@@ -435,8 +438,11 @@ def repair_edit(
     # samples an edit stretched below the tolerance) is shared by every unpinned end. Only the
     # frames that need it are projected: the others are valid already.
     _project_frames(current, released, pairs, np.flatnonzero(released.any(axis=1)), edited.units)
-    off = _pair_violation(current, pairs).max(axis=1, initial=0.0)
-    _project_frames(current, ~pin, pairs, np.flatnonzero(off > SETTLE_EDIT * scale), edited.units)
+    # Kept samples move only for what the release test calls stretched: a learned pair's
+    # length varies in real motion, and its own band is crossed in a few % of frames.
+    loose = [_widened(c) for c in pairs]
+    off = _pair_violation(current, loose).max(axis=1, initial=0.0)
+    _project_frames(current, ~pin, loose, np.flatnonzero(off > SETTLE_EDIT * scale), edited.units)
     current[pin] = x0[pin]
     out = edited.replace(positions=current, filled=released)
     after = validity(out, rank=rank)
@@ -459,12 +465,26 @@ def _rigid_pairs(motion: Motion) -> list[Distance]:
     return learn_distances(x, everything, units=motion.units)
 
 
-def _pair_violation(x: Array, pairs: list[Distance]) -> Array:
-    """``(frames, pairs)``: how far each pair's length is outside its band."""
+def _widened(pair: Distance) -> Distance:
+    """The pair with its band widened to RELEASE_SPREADS robust spreads (a bone: unchanged)."""
+    if pair.spread <= 0:
+        return pair
+    half = RELEASE_SPREADS * pair.spread
+    band = (max(0.0, pair.length - half), pair.length + half)
+    return Distance(pair.a, pair.b, pair.length, pair.spread, pair.n_frames, pair.source, band)
+
+
+def _pair_violation(x: Array, pairs: list[Distance], spreads: float | None = None) -> Array:
+    """``(frames, pairs)``: how far each pair's length is outside its band (its own limits, or
+    its median +- ``spreads`` robust spreads)."""
     a = np.array([c.a for c in pairs], dtype=np.intp)
     b = np.array([c.b for c in pairs], dtype=np.intp)
-    lo = np.array([c.limits[0] for c in pairs])
-    hi = np.array([c.limits[1] for c in pairs])
+    if spreads is None:
+        lo = np.array([c.limits[0] for c in pairs])
+        hi = np.array([c.limits[1] for c in pairs])
+    else:
+        lo = np.array([c.length - spreads * c.spread for c in pairs])
+        hi = np.array([c.length + spreads * c.spread for c in pairs])
     d = np.linalg.norm(x[:, b] - x[:, a], axis=2)
     return np.asarray(np.abs(d - np.clip(d, lo, hi)))
 
@@ -535,7 +555,7 @@ def _stretched(x: Array, pairs: list[Distance], tol: float) -> NDArray[np.bool_]
     skeleton) and otherwise left: releasing both ends re-made unedited joints (measured: median
     cut 12x -> 7x on the edit bench).
     """
-    stretched = _pair_violation(x, pairs) > tol
+    stretched = _pair_violation(x, pairs, RELEASE_SPREADS) > tol
     n = x.shape[1]
     a = np.array([c.a for c in pairs], dtype=np.intp)
     b = np.array([c.b for c in pairs], dtype=np.intp)
@@ -568,8 +588,11 @@ def _stretched(x: Array, pairs: list[Distance], tol: float) -> NDArray[np.bool_]
         np.logical_or.at(flag.T, b, take_b.T)
         np.logical_or.at(flag.T, a, take_a.T)
         left &= ~(flag[:, a] | flag[:, b])
+    # a pair whose two ends have no other pair (two markers of a learned pair alone) says
+    # nothing of which moved: neither is released
     leaf = np.bincount(np.concatenate([a, b]), minlength=n) == 1
-    np.logical_or.at(flag.T, b[leaf[b]], left[:, leaf[b]].T)
+    only_b = leaf[b] & ~leaf[a]
+    np.logical_or.at(flag.T, b[only_b], left[:, only_b].T)
     only_a = leaf[a] & ~leaf[b]
     np.logical_or.at(flag.T, a[only_a], left[:, only_a].T)
     return flag
