@@ -8,13 +8,14 @@ repaired back into a valid motion.
 * :func:`repair_edit` - "a novice animator modifies (nearly randomly) an originally smooth
   motion ... the computer discovers that the low-rank structure is destroyed": the paper's
   formulation (2)-(3) with zero-width boxes at the pins. Entries the animator pinned are
-  equalities; the others may move, and those that disagree with the motion's own low-rank,
-  smooth structure are released (an infinite box) and completed from it, then bone lengths
-  are restored.
+  equalities; the others may move, and those that broke the motion's rigidity (stretched
+  segments, or pairs of near-constant distance) are released (an infinite box) and filled
+  from the rest of the take by :func:`rankfill.fill`, then segment lengths are restored.
 """
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -23,7 +24,14 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.ndimage import gaussian_filter1d
 
-from .constraints import project_bone_lengths, rest_lengths
+from .constraints import (
+    ITERATIONS,
+    Distance,
+    learn_distances,
+    project_bone_lengths,
+    project_distances,
+    rest_lengths,
+)
 from .errors import InputError
 from .motion import Motion, Skeleton
 from .prior import (
@@ -46,12 +54,28 @@ SETTLE_TOL = 2e-3
 #: jitter of a per-frame regression without lagging the motion.
 SMOOTH_SECONDS = 0.02
 #: A segment counts as stretched by an edit beyond this fraction of the median segment length.
-BONE_TOL = 0.01
+#: Leave-subject-out edit bench (57 CMU takes, seed 0), median RMSE cut: 0.02 -> 6.9x,
+#: 0.01 -> 9.4x, 0.005 -> 12.2x (50 takes at 3x or more), 0.0025 -> 13.5x (49), 0.001 -> 13.1x
+#: (48): below 0.005 the gain is within noise and real skeletons' rounding would count.
+BONE_TOL = 0.005
+#: A learned pair (no skeleton) counts as stretched beyond this many robust spreads of its
+#: length (plus BONE_TOL): its own 2-spread band is crossed by real motion in a few % of frames.
+RELEASE_SPREADS = 6.0
+#: After the re-made samples took the segment corrections, frames with a segment still off by
+#: more than this fraction of the median segment are projected again moving any unpinned end.
+SETTLE_EDIT = 1e-4
+#: Jacobi rounds of the bone stage of :func:`validity`'s projection: 20 give the score of 160
+#: to 0.5 % (CMU 01_01, 1000 frames) in an eighth of the time.
+VALIDITY_BONE_ITERATIONS = 20
 #: Rank of the valid structure in repair_edit: the whole-take energy rule picks 3 or so on CMU
 #: takes (translation dominates), which cannot re-make a limb; 12 holds a walk's coordination.
 REPAIR_RANK = 12
 #: Frames released on each side of a sample found off the valid structure.
 DILATE_FRAMES = 3
+#: Options of the ``auto`` fill that re-makes released samples: one validation split instead of
+#: two. Edit bench (57 CMU takes, seed 0): median cut 13.2x -> 13.0x, takes at 3x or more
+#: 50 -> 49; CPU time for a 1000-frame take (CMU 01_01) 0.84 s -> 0.60 s (best of 3).
+REPAIR_FILL_OPTIONS: dict[str, Any] = {"n_folds": 1}
 
 
 def _point_index(motion: Motion, names: Sequence[str]) -> list[int]:
@@ -74,6 +98,7 @@ def complete_from(
     smooth_seconds: float = SMOOTH_SECONDS,
     bones: bool = True,
     window: Sequence[float] = SKETCH_WINDOW,
+    local: bool = False,
 ) -> Motion:
     """Produce every point of ``prior`` from the trajectories of the ``keep`` points.
 
@@ -94,6 +119,11 @@ def complete_from(
     window
         Seconds before and after each frame at which the kept joints are regression inputs
         too (their motion tells what their pose alone does not); ``()`` for per-frame inputs.
+    local
+        Add to the regression its mean error on the library frames nearest to each frame
+        (see :data:`rankfill.prior.LOCAL_K`): about 1 mm better on the leave-subject-out
+        bench, and 0.2 s more for a 1000-frame take, which takes it past 1 s (see
+        ``docs/animation.md``), hence off by default.
 
     Returns
     -------
@@ -110,7 +140,7 @@ def complete_from(
     if not np.isfinite(given).all():
         bad = [keep[j] for j in range(len(keep)) if not np.isfinite(given[:, j]).all()]
         raise InputError(f"kept joints must be present in every frame; missing in: {bad}")
-    model = prior.conditional(pk, window=window)
+    model = prior.conditional(pk, window=window, local=local)
     order = np.argsort(pk)
     up = up_axis(motion)
     z = to_z_up(given, up)[:, order]  # sorted prior order, as the model expects
@@ -237,7 +267,7 @@ class RepairReport:
     after: Validity
     n_pinned: int
     n_released: int  # samples found off the valid structure and re-made from it
-    iterations: int  # hard-impute rounds
+    method: str  # the fill method that re-made the released samples
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-friendly form."""
@@ -246,7 +276,7 @@ class RepairReport:
             "after": self.after.as_dict(),
             "n_pinned": self.n_pinned,
             "n_released": self.n_released,
-            "iterations": self.iterations,
+            "method": self.method,
         }
 
 
@@ -287,7 +317,10 @@ def validity(motion: Motion, *, rank: int | None = None, smooth_seconds: float =
         ell = motion.skeleton.edge_lengths(x)
         bone_err = float(np.sqrt(np.nanmean((ell - rest[None]) ** 2)))
         project_bone_lengths(
-            proj, np.ones(x.shape[:2], dtype=bool), Skeleton(motion.skeleton.edges, list(rest))
+            proj,
+            np.ones(x.shape[:2], dtype=bool),
+            Skeleton(motion.skeleton.edges, list(rest)),
+            iterations=VALIDITY_BONE_ITERATIONS,
         )
 
     def rms(d: NDArray[np.float64]) -> float:
@@ -334,21 +367,21 @@ def repair_edit(
     prior: Prior | None = None,
     *,
     rank: int | None = None,
-    smooth_seconds: float = 0.05,
-    threshold: float = 6.0,
-    iterations: int = 30,
+    bone_tolerance: float = BONE_TOL,
+    method: str = "auto",
 ) -> Motion:
     """Move an edited motion as little as needed to make it valid again, keeping the pins.
 
     The paper's (2)-(3) with zero-width boxes at the pins: pinned samples are equalities;
     every other sample keeps its edited value (a zero-width box too) unless it is found to break
-    the motion's structure, which opens its box: with a skeleton, a joint whose segments changed
-    length (more than half of them, beyond 1 % of the median segment); without one, a sample
-    more than ``threshold`` robust standard deviations off the rank-``rank`` smooth fit.
-    Released samples (a few frames around each, as edits rise and fall smoothly) are completed
-    from the other samples by a rank-``rank`` hard-impute, low-passed in time, then segment
-    lengths are restored, the pins held. With a ``prior`` of the same points, released samples
-    are re-made from it instead, conditioned on each frame's other points.
+    the motion's structure, which opens its box. What tells an edit is rigidity: the
+    skeleton's segments, or without a skeleton the point pairs that keep a near-constant
+    distance over the take (:func:`rankfill.constraints.learn_distances`). An edit moves a
+    point and stretches all its pairs, its neighbours only the one they share with it, so in
+    each frame the released points are a smallest set that explains every stretched pair (see
+    :func:`_stretched`). Released samples (a few frames around each, as edits rise and fall
+    smoothly) are gaps filled by :func:`rankfill.fill` from every other sample, pins included
+    (they are measured samples there), then the pairs' lengths are restored with the pins held.
 
     Parameters
     ----------
@@ -358,21 +391,28 @@ def repair_edit(
         Boolean ``(n_frames, n_points)``: True where the edited position is what the animator
         meant. Kept exactly.
     prior
-        Optional library prior.
+        Optional library prior: a point released in every frame (nothing of it left to fill
+        from) is placed from it (see :func:`rankfill.fill`).
     rank
-        Rank of the valid structure (default :data:`REPAIR_RANK`).
-    smooth_seconds
-        Temporal low-pass (Gaussian sigma, seconds) of the valid structure.
-    threshold
-        Release threshold, in robust standard deviations of the residual.
-    iterations
-        Hard-impute rounds.
+        Rank of the valid structure of the validity score (default :data:`REPAIR_RANK`).
+    bone_tolerance
+        A pair counts as stretched when its length is outside its band (the rest length of a
+        segment; median +- 2 robust spreads of a learned pair) by more than this fraction of
+        the median pair length.
+    method
+        The :func:`rankfill.fill` method that fills the released samples.
 
     Returns
     -------
     Motion
         The repaired motion; ``filled`` flags the samples that were re-made, and
         ``fill_report`` holds a :class:`RepairReport` (validity before and after).
+
+    Raises
+    ------
+    InputError
+        Missing samples, pins of the wrong shape, or nothing rigid to tell an edit by (no
+        skeleton and no point pair of near-constant distance).
     """
     x0 = edited.positions
     if not np.isfinite(x0).all():
@@ -380,63 +420,182 @@ def repair_edit(
     pin = np.asarray(pins, dtype=bool)
     if pin.shape != x0.shape[:2]:
         raise InputError(f"pins must be (n_frames, n_points) = {x0.shape[:2]}, got {pin.shape}")
+    pairs = _rigid_pairs(edited)
+    if not pairs:
+        raise InputError(
+            "nothing tells what the edit broke: the motion has no skeleton and no point pair "
+            "keeps a near-constant distance (give a skeleton, e.g. --skeleton for AMC)"
+        )
     before = validity(edited, rank=rank)
     r = REPAIR_RANK if rank is None else int(rank)
-    sigma = smooth_seconds * edited.frame_rate
-    skel = edited.skeleton if edited.skeleton is not None and edited.skeleton.edges else None
-    rest = None if skel is None else rest_lengths(x0, np.ones(x0.shape[:2], dtype=bool), skel)
-    released = np.zeros(x0.shape[:2], dtype=bool)
-    if skel is not None and rest is not None:
-        released = _stretched(x0, skel, rest)
-    else:
-        # No segments to tell: samples far off the motion's own low-rank, smooth structure.
-        structure = _smooth(_lowrank(x0, r), sigma)
-        resid = np.linalg.norm(x0 - structure, axis=2)
-        med = float(np.median(resid))
-        mad = float(np.median(np.abs(resid - med))) * 1.4826 + 1e-12
-        released = resid > med + threshold * mad
-    released &= ~pin
+    scale = float(np.median([c.length for c in pairs]))
+    released = _stretched(x0, pairs, bone_tolerance * scale)
     # An edit rises and falls smoothly: release a few frames around what was caught.
-    released = _dilate(released, DILATE_FRAMES) & ~pin
-    current = _impute_lowrank(x0, released, r, start=x0, iters=iterations)
-    if prior is not None and released.any():
-        current = _remake_from_prior(current, released, edited, prior)
-    # Re-made samples follow the motion's own time course: low-pass them, not the others.
-    current = np.where(released[..., None], _smooth(current, sigma), x0)
+    released = _dilate(released & ~pin, DILATE_FRAMES) & ~pin
+    current = _rebuild(edited, released, prior, method, r)
     current[pin] = x0[pin]
-    if skel is not None and rest is not None:
-        bones = Skeleton(skel.edges, [float(v) for v in rest])
-        # Re-made samples take the segment corrections first; what is left (a segment between
-        # two kept samples an edit stretched) is shared by every unpinned end.
-        project_bone_lengths(current, released, bones)
-        project_bone_lengths(current, ~pin, bones)
+    # Re-made samples take the length corrections first; what is left (a pair between two kept
+    # samples an edit stretched below the tolerance) is shared by every unpinned end. Only the
+    # frames that need it are projected: the others are valid already.
+    _project_frames(current, released, pairs, np.flatnonzero(released.any(axis=1)), edited.units)
+    # Kept samples move only for what the release test calls stretched: a learned pair's
+    # length varies in real motion, and its own band is crossed in a few % of frames.
+    loose = [_widened(c) for c in pairs]
+    off = _pair_violation(current, loose).max(axis=1, initial=0.0)
+    _project_frames(current, ~pin, loose, np.flatnonzero(off > SETTLE_EDIT * scale), edited.units)
     current[pin] = x0[pin]
     out = edited.replace(positions=current, filled=released)
     after = validity(out, rank=rank)
-    out.fill_report = RepairReport(before, after, int(pin.sum()), int(released.sum()), iterations)
+    out.fill_report = RepairReport(before, after, int(pin.sum()), int(released.sum()), method)
     return out
 
 
-def _stretched(x: Array, skel: Skeleton, rest: Array) -> NDArray[np.bool_]:
-    """Samples an edit moved, as told by rigid segments that changed length.
+def _rigid_pairs(motion: Motion) -> list[Distance]:
+    """The skeleton's segments at their rest lengths, else the take's near-rigid point pairs."""
+    x = motion.positions
+    everything = np.ones(x.shape[:2], dtype=bool)
+    skel = motion.skeleton
+    if skel is not None and skel.edges:
+        rest = rest_lengths(x, everything, skel)
+        return [
+            Distance(int(a), int(b), float(length), 0.0, x.shape[0], "skeleton")
+            for (a, b), length in zip(skel.edges, rest, strict=True)
+            if np.isfinite(length) and length > 0
+        ]
+    return learn_distances(x, everything, units=motion.units)
 
-    A moved joint stretches all its segments, its neighbours only the one they share with it:
-    a joint is flagged in a frame when more than half of its segments are off their rest
-    length (a leaf, with one segment, when that one is).
+
+def _widened(pair: Distance) -> Distance:
+    """The pair with its band widened to RELEASE_SPREADS robust spreads (a bone: unchanged)."""
+    if pair.spread <= 0:
+        return pair
+    half = RELEASE_SPREADS * pair.spread
+    band = (max(0.0, pair.length - half), pair.length + half)
+    return Distance(pair.a, pair.b, pair.length, pair.spread, pair.n_frames, pair.source, band)
+
+
+def _pair_violation(x: Array, pairs: list[Distance], spreads: float | None = None) -> Array:
+    """``(frames, pairs)``: how far each pair's length is outside its band (its own limits, or
+    its median +- ``spreads`` robust spreads)."""
+    a = np.array([c.a for c in pairs], dtype=np.intp)
+    b = np.array([c.b for c in pairs], dtype=np.intp)
+    if spreads is None:
+        lo = np.array([c.limits[0] for c in pairs])
+        hi = np.array([c.limits[1] for c in pairs])
+    else:
+        lo = np.array([c.length - spreads * c.spread for c in pairs])
+        hi = np.array([c.length + spreads * c.spread for c in pairs])
+    d = np.linalg.norm(x[:, b] - x[:, a], axis=2)
+    return np.asarray(np.abs(d - np.clip(d, lo, hi)))
+
+
+def _rebuild(
+    edited: Motion, released: NDArray[np.bool_], prior: Prior | None, method: str, rank: int
+) -> Array:
+    """Released samples as gaps, filled from everything else (pins are measured samples).
+
+    The fill is asked for every gap (no error limit, no edge limit, no error prediction: the
+    released samples must be re-made, and their validation rounds would double the time);
+    anything it still leaves missing is completed by a rank-``rank`` hard-impute.
     """
-    dev = np.abs(skel.edge_lengths(x) - rest[None])
-    bad = dev > BONE_TOL * float(np.nanmedian(rest))
+    from .fill import fill
+
+    x0 = edited.positions
+    if not released.any():
+        return x0.copy()
+    holed = edited.replace(positions=np.where(released[..., None], np.nan, x0))
+    with warnings.catch_warnings():
+        # the fill's advice on what to leave unfilled does not apply: everything is asked for
+        warnings.simplefilter("ignore")
+        got = fill(
+            holed,
+            method,
+            max_error=None,
+            max_edge_gap=None,
+            validation_rounds=0,
+            prior=prior,
+            **(REPAIR_FILL_OPTIONS if method == "auto" else {}),
+        )
+    current = np.array(got.positions, dtype=np.float64)
+    left: NDArray[np.bool_] = np.asarray(~np.isfinite(current).all(axis=2))
+    if left.any():
+        current = np.where(left[..., None], x0, current)
+        current = _impute_lowrank(current, left, rank, start=current)
+    return current
+
+
+def _project_frames(
+    positions: Array,
+    movable: NDArray[np.bool_],
+    pairs: list[Distance],
+    frames: NDArray[np.intp],
+    units: str,
+) -> None:
+    """Pairs back into their bands on ``frames`` only, moving ``movable`` samples (in place)."""
+    if frames.size == 0:
+        return
+    sub = positions[frames]
+    project_distances(sub, movable[frames], pairs, units=units, iterations=4 * ITERATIONS)
+    positions[frames] = sub
+
+
+def _stretched(x: Array, pairs: list[Distance], tol: float) -> NDArray[np.bool_]:
+    """Samples an edit moved, as told by rigid pairs that changed length (beyond ``tol``).
+
+    A moved point stretches all its pairs, its unmoved neighbours only the one they share
+    with it. Per frame, the stretched pairs form a graph over the points (a forest for a
+    skeleton) and the edited points are a smallest set that touches every one of them (a
+    vertex cover; on a forest, taking the inner end of every pair that hangs from a leaf of
+    the forest, repeatedly, is optimal): an edited knee between an unedited hip and ankle is
+    the inner point of two stretched segments, and two edited hips explain the segments of the
+    root between them, which stays. Where the hanging end has all its pairs stretched and the
+    inner end keeps one intact, the hanging end is taken instead (an edited hand and thumb
+    stretch the wrist's two pairs to them, not its forearm: the wrist stays). A lone stretched
+    pair is ambiguous; it is given to its end that has no other pair (a fingertip or toe of a
+    skeleton) and otherwise left: releasing both ends re-made unedited joints (measured: median
+    cut 12x -> 7x on the edit bench).
+    """
+    stretched = _pair_violation(x, pairs, RELEASE_SPREADS) > tol
     n = x.shape[1]
-    degree = np.zeros(n)
-    count = np.zeros(x.shape[:2])
-    for k, (a, b) in enumerate(skel.edges):
-        degree[a] += 1
-        degree[b] += 1
-        count[:, a] += bad[:, k]
-        count[:, b] += bad[:, k]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        frac = np.where(degree > 0, count / np.maximum(degree, 1), 0.0)
-    return np.asarray((frac > 0.5) | ((degree == 1) & (count > 0)))
+    a = np.array([c.a for c in pairs], dtype=np.intp)
+    b = np.array([c.b for c in pairs], dtype=np.intp)
+    flag = np.zeros(x.shape[:2], dtype=bool)
+    left = stretched.copy()
+
+    def degree(mask: NDArray[np.bool_]) -> NDArray[np.int64]:
+        count = np.zeros(x.shape[:2], dtype=np.int64)
+        np.add.at(count.T, a, mask.T)
+        np.add.at(count.T, b, mask.T)
+        return count
+
+    full = np.bincount(np.concatenate([a, b]), minlength=n)
+    hit = degree(stretched)
+    # a point with every pair stretched (a thumb whose one segment is) against one that keeps
+    # a pair intact (the wrist it hangs from, whose forearm did not change)
+    whole = (hit == full[None]) & (full[None] > 0)
+    intact = hit < full[None]
+    for _ in range(n):  # a forest of n points peels in fewer rounds
+        d = degree(left)
+        leaf_a = left & (d[:, a] == 1) & (d[:, b] > 1)
+        leaf_b = left & (d[:, b] == 1) & (d[:, a] > 1)
+        # the hanging end itself when it is wholly stretched and the inner end is not
+        keep_a = whole[:, a] & intact[:, b]
+        keep_b = whole[:, b] & intact[:, a]
+        take_b = (leaf_a & ~keep_a) | (leaf_b & keep_b)
+        take_a = (leaf_b & ~keep_b) | (leaf_a & keep_a)
+        if not (take_a.any() or take_b.any()):
+            break
+        np.logical_or.at(flag.T, b, take_b.T)
+        np.logical_or.at(flag.T, a, take_a.T)
+        left &= ~(flag[:, a] | flag[:, b])
+    # a pair whose two ends have no other pair (two markers of a learned pair alone) says
+    # nothing of which moved: neither is released
+    leaf = np.bincount(np.concatenate([a, b]), minlength=n) == 1
+    only_b = leaf[b] & ~leaf[a]
+    np.logical_or.at(flag.T, b[only_b], left[:, only_b].T)
+    only_a = leaf[a] & ~leaf[b]
+    np.logical_or.at(flag.T, a[only_a], left[:, only_a].T)
+    return flag
 
 
 def _impute_lowrank(
@@ -460,34 +619,3 @@ def _dilate(mask: NDArray[np.bool_], frames: int) -> NDArray[np.bool_]:
     lo = np.clip(np.arange(f) - frames, 0, f)
     hi = np.clip(np.arange(f) + frames + 1, 0, f)
     return np.asarray((c[hi] - c[lo]) > 0)
-
-
-def _remake_from_prior(
-    current: Array, released: NDArray[np.bool_], edited: Motion, prior: Prior
-) -> Array:
-    """Released samples from the prior, conditioned on each frame's trusted points."""
-    names = edited.point_names
-    known = [i for i, n in enumerate(names) if n in prior.point_names]
-    if len(known) < 3:
-        return current
-    up = up_axis(edited)
-    z = to_z_up(current, up)
-    rel = released[:, known]
-    patterns, inverse = np.unique(rel, axis=0, return_inverse=True)
-    inverse = inverse.reshape(-1)
-    for k, pat in enumerate(patterns):
-        if not pat.any():
-            continue
-        obs = [known[j] for j in np.flatnonzero(~pat)]
-        if len(obs) < 3:
-            continue
-        frames = np.flatnonzero(inverse == k)
-        pidx = [prior.point_names.index(names[i]) for i in obs]
-        order = np.argsort(pidx)
-        model = prior.conditional(pidx)
-        got, _ = model.predict(z[frames][:, [obs[o] for o in order]])
-        for j in np.flatnonzero(pat):
-            i = known[j]
-            col = model.predicted.index(prior.point_names.index(names[i]))
-            z[frames, i] = got[:, col]
-    return from_z_up(z, up)
