@@ -251,7 +251,7 @@ BAD_FILES = [
     (_edit(3, "60\t60\t4\t3\tmm\t60\t1"), 3, "7 header values for 8"),
     (_edit(2, "DataRate\tDataRate\tNumFrames\tNumMarkers\tUnits\tA\tB\tC"), 2, "twice"),
     (_edit(2, "Rate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tA\tB\tC"), 2, "DataRate"),
-    (_edit(3, "-60\t60\t4\t3\tmm\t60\t1\t9"), 3, "not positive"),
+    (_edit(3, "-60\t60\t4\t3\tmm\t60\t1\t9"), 3, "is outside"),
     (_edit(3, "inf\t60\t4\t3\tmm\t60\t1\t9"), 3, "infinite"),
     (_edit(3, "60\t60\t4.5\t3\tmm\t60\t1\t9"), 3, "whole number"),
     (_edit(3, "60\t60\tfour\t3\tmm\t60\t1\t9"), 3, "not a number"),
@@ -317,3 +317,18 @@ def test_cmu_joints_convert_from_asf_units_to_mm(tmp_path: Path) -> None:
     assert back.units == "mm" and back.frame_rate == 120.0
     assert back.point_names == src.point_names
     np.testing.assert_allclose(back.positions, src.to_units("mm").positions, rtol=1e-15)
+
+
+def test_a_subnormal_frame_rate_is_a_format_error(tmp_path) -> None:
+    """Hypothesis found DataRate 1e-320: it is positive, but no frame rate; the reader names the
+    file and line instead of letting Motion raise."""
+    p = tmp_path / "tiny.trc"
+    p.write_text(
+        "PathFileType\t4\t(X/Y/Z)\ttiny.trc\n"
+        "DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\tOrigDataStartFrame"
+        "\tOrigNumFrames\n1e-320\t1e-320\t2\t1\tmm\t1\t1\t2\n"
+        "Frame#\tTime\tA\t\t\n\t\tX1\tY1\tZ1\n\n1\t0\t1\t2\t3\n2\t1\t1\t2\t3\n"
+    )
+    with pytest.raises(FormatError) as err:
+        rankfill.read(p)
+    assert err.value.line == 3 and "DataRate" in err.value.message

@@ -39,7 +39,7 @@ import numpy as np
 
 from ..errors import FormatError, InputError
 from ..limits import check_motion
-from ..motion import Motion
+from ..motion import MAX_FRAME_RATE, MIN_FRAME_RATE, Motion
 from ..units import conversion_factor
 from ._text import parse_number, parse_numbers, read_text
 from .csv import (
@@ -161,8 +161,12 @@ def read(path: str | Path, *, units: str | None = None) -> Motion:
         if key not in header:
             raise FormatError(p, f"header key {key} is missing", line=2)
     rate = parse_number(header["DataRate"], p, 3, "DataRate", missing_ok=False)
-    if rate <= 0:
-        raise FormatError(p, f"DataRate={header['DataRate']} is not positive", line=3)
+    if not MIN_FRAME_RATE <= rate <= MAX_FRAME_RATE:
+        raise FormatError(
+            p,
+            f"DataRate={header['DataRate']} is outside {MIN_FRAME_RATE:g} to {MAX_FRAME_RATE:g} Hz",
+            line=3,
+        )
     n_frames = _count(header["NumFrames"], "NumFrames", p)
     n_markers = _count(header["NumMarkers"], "NumMarkers", p)
     if units is not None:
