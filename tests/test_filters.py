@@ -166,9 +166,16 @@ def test_lowrank_smooth_keeps_gaps_and_never_returns_zeros() -> None:
     assert np.mean((res.matrix[mask] - truth[mask]) ** 2) < np.mean(
         (noisy[mask] - truth[mask]) ** 2
     )
-    # A clean, constant-free matrix is left (nearly) as it is: there is no noise to remove.
+    # A clean, constant-free matrix is left (nearly) as it is: there is no noise to remove. What
+    # the smoother takes away is the walk's own detail at the level the noise estimate finds
+    # in it (its quantisation), well under that level, and no point more than the guard's.
     flat = complete(truth, method="lowrank-smooth")
-    assert np.abs(flat.matrix - truth).max() < 2 * 2.0 * max(flat.info["sigma_median"], 1e-12) * 3
+    level = flat.info["sigma_median"]
+    assert np.sqrt(np.mean((flat.matrix - truth) ** 2)) < level
+    per_point = np.sqrt(
+        np.mean(((flat.matrix - truth).reshape(-1, 3, truth.shape[1])) ** 2, (1, 2))
+    )
+    assert per_point.max() <= 2.0 * 3 * level
 
 
 def test_order_chosen_per_row_by_unbiased_risk() -> None:

@@ -3,8 +3,9 @@ for matrices (a :class:`CompletionResult`).
 
 ``denoise(motion)`` runs rankfill's default denoiser (``method="auto"``, the registered
 ``lowrank-smooth``): the noise level is estimated from the data, the motion is smoothed in time
-along its principal components across points, and no point moves by more than twice its noise
-level; gaps stay gaps. The baselines a biomechanist uses are methods too (``butterworth`` with
+along its principal components across points and shrunk band by band of frequencies, a
+skeleton's bones keep their length, and no point moves by more than twice its noise level;
+gaps stay gaps. The baselines a biomechanist uses are methods too (``butterworth`` with
 Winter's cutoff, ``gcvspl``, ``savgol``, ``tsvd-denoise``), as is the paper's ``svt-box``.
 
 ``denoise_matrix`` is the paper's problem (2)-(3): given a noisy observation ``M``, a guess
@@ -249,6 +250,9 @@ def denoise(
     opts = dict(options)
     if "frame_rate" in spec.options:
         opts.setdefault("frame_rate", motion.frame_rate)
+    if spec.uses_constraints and motion.skeleton is not None and motion.skeleton.edges:
+        # A skeleton's bones keep their length: the denoiser projects onto that (auto).
+        opts.setdefault("edges", [tuple(e) for e in motion.skeleton.edges])
     if level is not None:
         if "sigma" not in spec.options:
             raise InputError(f"method {method!r} takes no noise level (sigma / sigma_mm)")

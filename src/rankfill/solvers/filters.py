@@ -43,6 +43,9 @@ from scipy.signal import butter, savgol_coeffs, savgol_filter, sosfiltfilt
 from ..errors import InputError
 from ..layout import find_gaps
 from . import register
+from ._bandsvd import DEFAULT_LAYOUTS as BAND_LAYOUTS
+from ._bandsvd import band_shrink
+from ._lengths import project_lengths, rigid_edges
 from .linalg import numerical_rank, relative_residual, thin_svd
 from .result import CompletionResult
 
@@ -715,7 +718,54 @@ def guard_change(
     return np.where(mask, out, estimate), pulled
 
 
-@register("lowrank-smooth", kind="denoiser", options=["sigma", "guard", "order"])
+def _bones(
+    edges: ArrayLike | None, lengths: ArrayLike | None, rows: Mask, n_rows: int
+) -> tuple[NDArray[np.intp], Array | None]:
+    """Checked ``edges`` (those whose two ends are observed somewhere) and their ``lengths``."""
+    if edges is None:
+        if lengths is not None:
+            raise InputError("lengths= needs edges= (the bones they belong to)")
+        return np.zeros((0, 2), dtype=np.intp), None
+    e = np.asarray(edges)
+    if e.size == 0:
+        return np.zeros((0, 2), dtype=np.intp), None
+    n_points = n_rows // 3
+    if (
+        n_rows % 3
+        or e.ndim != 2
+        or e.shape[1] != 2
+        or not np.issubdtype(e.dtype, np.integer)
+        or (e < 0).any()
+        or (e >= n_points).any()
+        or (e[:, 0] == e[:, 1]).any()
+    ):
+        raise InputError(
+            f"edges must be (i, j) pairs of distinct point indices below {n_points} on a matrix "
+            "of 3 rows per point"
+        )
+    e = e.astype(np.intp)
+    lens = None
+    if lengths is not None:
+        lens = np.asarray(lengths, dtype=np.float64)
+        if lens.shape != (len(e),) or not (np.isfinite(lens) & (lens > 0)).all():
+            raise InputError(f"lengths must be {len(e)} positive numbers, one per edge")
+    seen = np.asarray(rows.reshape(n_points, 3).all(axis=1))
+    keep = seen[e[:, 0]] & seen[e[:, 1]]
+    return e[keep], None if lens is None else lens[keep]
+
+
+def _edge_index(edges: NDArray[np.intp], chosen: NDArray[np.intp]) -> NDArray[np.intp]:
+    """Positions in ``edges`` of the rows of ``chosen`` (a subset of them)."""
+    pos = {(int(a), int(b)): i for i, (a, b) in enumerate(edges)}
+    return np.array([pos[(int(a), int(b))] for a, b in chosen], dtype=np.intp)
+
+
+@register(
+    "lowrank-smooth",
+    kind="denoiser",
+    options=["sigma", "guard", "order", "bands", "edges", "lengths"],
+    uses_constraints=True,
+)
 def lowrank_smooth(
     matrix: Array,
     mask: Mask,
@@ -723,15 +773,22 @@ def lowrank_smooth(
     sigma: ArrayLike | None = None,
     guard: float = DEFAULT_GUARD,
     order: int | None = None,
+    bands: bool = True,
+    edges: ArrayLike | None = None,
+    lengths: ArrayLike | None = None,
 ) -> CompletionResult:
     """rankfill's default denoiser: smooth in time along the principal components across rows.
 
     Steps: complete the gaps (for the rotation only; they stay gaps in the result), whiten each
     row by its noise level, rotate onto the principal components of the row-centred matrix,
     smooth each component over time with the Whittaker smoother (each its own ``lam`` and, unless
-    ``order`` is given, its own difference order, both minimising Mallows' C_p), rotate back,
-    un-whiten, and pull every point whose RMS change exceeds ``guard`` times its noise level
-    back towards its observed values (:func:`guard_change`).
+    ``order`` is given, its own difference order, both minimising Mallows' C_p), rotate back;
+    average that with the band-wise singular-value shrinkage of the whitened matrix
+    (:func:`rankfill.solvers._bandsvd.band_shrink`, two band layouts; ``bands=False`` skips
+    it); un-whiten; where ``edges`` (bones) are given, project every frame onto the bones'
+    constant lengths (those bones that are rigid in the estimate,
+    :mod:`rankfill.solvers._lengths`); and pull every point whose RMS change exceeds ``guard``
+    times its noise level back towards its observed values (:func:`guard_change`).
 
     Parameters
     ----------
@@ -744,6 +801,15 @@ def lowrank_smooth(
         Difference order of the temporal smoother (3: discrete quintic spline). Default: chosen
         per component among :data:`AUTO_ORDERS` by C_p (the unbiased risk, comparable across
         orders because the noise level is known).
+    bands
+        Average the component smoother with the band-wise singular-value shrinkage (default).
+    edges
+        ``(i, j)`` point pairs joined by a bone (rows ``3i..3i+2`` and ``3j..3j+2``):
+        ``rankfill.denoise`` passes a motion's skeleton. Default: none.
+    lengths
+        The bones' lengths in the matrix's units. Default: each bone's median length in the
+        estimate (no units to get wrong); a bone whose length varies in the estimate by more
+        than its ends' noise level is not projected either way.
 
     Returns
     -------
@@ -776,11 +842,26 @@ def lowrank_smooth(
         comps, AUTO_ORDERS if order is None else (int(order),)
     )
     kept = np.sum(smooth**2, axis=1) / np.maximum(np.sum(comps**2, axis=1), 1e-300)
-    est = mean + (u @ smooth) * sig[:, None]
+    zhat = u @ smooth
+    if bands:
+        # Two estimates with different errors: one rotation for all time scales, smoothed per
+        # component, and one rotation per band of frequencies; their mean beat both on every
+        # case of the denoising bench (docs/denoise.md).
+        shrunk = [band_shrink(z, min_width=w, growth=g) for w, g in BAND_LAYOUTS]
+        zhat = (zhat + sum(shrunk)) / (1 + len(shrunk))
+    est = mean + zhat * sig[:, None]
     full_sig = np.zeros(matrix.shape[0])
     full_sig[rows] = sig
     out = matrix.copy()
     out[rows] = est
+    bone_edges, bone_lengths = _bones(edges, lengths, np.asarray(rows), matrix.shape[0])
+    n_projected = 0
+    if bone_edges.size:
+        point_sig = np.sqrt(np.mean(full_sig.reshape(-1, 3) ** 2, axis=1))
+        rigid, med = rigid_edges(out, bone_edges, point_sig)
+        target = med if bone_lengths is None else bone_lengths[_edge_index(bone_edges, rigid)]
+        out = project_lengths(out, rigid, target)
+        n_projected = len(rigid)
     out, pulled = guard_change(out, matrix, mask, full_sig, float(guard))
     n_frames = matrix.shape[1]
     params = {
@@ -792,6 +873,10 @@ def lowrank_smooth(
         "effective_rank": float(np.sum(edf) / n_frames),
         "components_kept": int(np.count_nonzero(kept > 0.5)),
         "guarded_groups": pulled.tolist(),
+        "bands": bool(bands),
+        "edges": None if edges is None else int(bone_edges.shape[0]),
+        "lengths": lengths,
+        "edges_projected": n_projected,
         "median_lam_top": float(lams[0]) if lams.size else None,
     }
     return _result(

@@ -1,0 +1,92 @@
+"""Low rank at each time scale: singular-value shrinkage of the frequency bands of a matrix.
+
+One rotation for the whole spectrum (the principal components of the take) is dominated by the
+large slow movements; the fast part of a motion is carried by other, fewer directions (a hand
+in a tennis serve). :func:`band_shrink` takes the orthonormal DCT of every row of a matrix
+with white noise of unit variance (still white and of unit variance after an orthonormal
+transform), cuts the coefficients into bands of frequencies and shrinks the singular values of
+each band's ``(n_rows, band width)`` block with Gavish & Donoho's optimal shrinker for the
+Frobenius loss (:func:`optimal_shrink`): each band keeps the directions in which it carries
+signal above the noise, each by its own amount.
+
+``lowrank-smooth`` averages this estimate (with two band layouts) with its per-component
+Whittaker smoother: the errors of the two kinds of estimate are far from equal, and on the
+denoising bench's takes the mean was better than either alone on every case.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.fft import dct, idct
+
+Array = NDArray[np.float64]
+
+#: Band layouts ``(smallest width, growth)`` averaged by ``lowrank-smooth`` (see
+#: :func:`frequency_bands`): narrow bands follow the spectrum closely, wide ones estimate each
+#: band's directions from more coefficients.
+DEFAULT_LAYOUTS: tuple[tuple[int, float], ...] = ((8, 0.15), (32, 0.4))
+
+
+def optimal_shrink(s: Array, shape: tuple[int, int]) -> Array:
+    """Gavish & Donoho's optimal shrinker (Frobenius loss) for white noise of unit variance.
+
+    ``s`` are the singular values of an ``m x n`` matrix ``X + Z`` with ``Z`` i.i.d. of unit
+    variance. With ``beta = min/max`` of the shape and ``y = s / sqrt(max(m, n))``, the shrunk
+    value is ``sqrt((y^2 - beta - 1)^2 - 4 beta) / y`` (times ``sqrt(max(m, n))``) above the
+    bulk edge ``1 + sqrt(beta)`` and 0 below it ("Optimal shrinkage of singular values", IEEE
+    Trans. Inf. Theory 2017, eq. (7)).
+    """
+    m, n = sorted(shape)
+    beta = m / n
+    scale = math.sqrt(n)
+    y = np.asarray(s, dtype=np.float64) / scale
+    out = np.zeros_like(y)
+    ok = y > 1.0 + math.sqrt(beta)
+    out[ok] = np.sqrt((y[ok] ** 2 - beta - 1.0) ** 2 - 4.0 * beta) / y[ok]
+    return out * scale
+
+
+def frequency_bands(n: int, min_width: int, growth: float) -> list[tuple[int, int]]:
+    """Consecutive ``(start, stop)`` bands of ``n`` DCT coefficients.
+
+    A band starting at coefficient ``k`` is ``max(min_width, growth * k)`` wide: constant
+    relative resolution at high frequencies, at least ``min_width`` coefficients everywhere.
+    """
+    out: list[tuple[int, int]] = []
+    k = 0
+    while k < n:
+        w = max(int(min_width), int(growth * k), 1)
+        out.append((k, min(n, k + w)))
+        k += w
+    return out
+
+
+def band_shrink(z: Array, *, min_width: int = 8, growth: float = 0.15) -> Array:
+    """Shrink the singular values of each frequency band of ``z`` (rows over time).
+
+    Parameters
+    ----------
+    z
+        ``(n_rows, n_frames)``, complete, with white noise of unit variance in every entry
+        (whitened) and the row means removed.
+    min_width, growth
+        The band layout (:func:`frequency_bands`).
+
+    Returns
+    -------
+    ndarray
+        The estimate of the signal, ``z``'s shape.
+    """
+    c = dct(z, norm="ortho", axis=1)
+    out = np.zeros_like(c)
+    for a, b in frequency_bands(z.shape[1], min_width, growth):
+        block = c[:, a:b]
+        u, s, vt = np.linalg.svd(block, full_matrices=False)
+        out[:, a:b] = (u * optimal_shrink(s, block.shape)) @ vt
+    return np.asarray(idct(out, norm="ortho", axis=1), dtype=np.float64)
+
+
+__all__ = ["DEFAULT_LAYOUTS", "band_shrink", "frequency_bands", "optimal_shrink"]

@@ -1,0 +1,105 @@
+"""Constant bone lengths: the nearest positions, frame by frame, whose bones keep their length.
+
+A skeleton's joints (CMU ASF/AMC, BVH) are joined by rigid segments: the distance between the
+two ends of a bone is the same in every frame. A smoothed estimate does not know it; projecting
+it onto that set removes the part of its error along each bone. :func:`project_lengths` solves,
+for every frame, ``min ||x - x_hat||^2`` subject to ``|x_a - x_b| = L_ab`` for every bone by
+Gauss-Newton steps on the constraints (each step the least change that meets their
+linearisation: ``x -= J^T (J J^T)^-1 c``), all frames at once.
+
+Only bones that are rigid in the estimate itself are used (:func:`rigid_edges`), so a "bone"
+that is not one (an edge between two skin markers, say) is left alone.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+Array = NDArray[np.float64]
+
+#: An edge is taken as rigid when the spread (standard deviation over frames) of its length in
+#: the smoothed estimate is at most this many times the noise level of its two ends together
+#: (``sqrt(s_a^2 + s_b^2)``). The smoothed length of a real bone varies by a fraction of that.
+RIGID_SPREAD = 1.0
+#: Gauss-Newton steps (the constraints are met to ~1e-9 of the length after 3-4).
+PROJECTION_STEPS = 6
+
+
+def _positions(matrix: Array) -> Array:
+    """``(3P, F)`` matrix as ``(F, P, 3)`` positions."""
+    n_rows, n_frames = matrix.shape
+    return matrix.reshape(n_rows // 3, 3, n_frames).transpose(2, 0, 1)
+
+
+def rigid_edges(
+    matrix: Array, edges: NDArray[np.intp], point_sigma: Array, *, spread: float = RIGID_SPREAD
+) -> tuple[NDArray[np.intp], Array]:
+    """The edges whose length varies little in ``matrix`` (a complete estimate), and their
+    median lengths.
+
+    Parameters
+    ----------
+    matrix
+        ``(3P, F)`` estimate, complete.
+    edges
+        ``(B, 2)`` point index pairs.
+    point_sigma
+        ``(P,)`` noise level of each point.
+    spread
+        Largest standard deviation of an edge's length, in multiples of its ends' joint noise
+        level.
+    """
+    if edges.size == 0:
+        return edges.reshape(0, 2), np.zeros(0)
+    pos = _positions(matrix)
+    d = np.linalg.norm(pos[:, edges[:, 0]] - pos[:, edges[:, 1]], axis=2)
+    level = np.sqrt(point_sigma[edges[:, 0]] ** 2 + point_sigma[edges[:, 1]] ** 2)
+    med = np.median(d, axis=0)
+    ok = (d.std(axis=0) <= spread * level) & (med > 0)
+    return edges[ok], med[ok]
+
+
+def project_lengths(
+    matrix: Array, edges: NDArray[np.intp], lengths: Array, *, steps: int = PROJECTION_STEPS
+) -> Array:
+    """Nearest positions (per frame, Euclidean) whose ``edges`` have the given ``lengths``.
+
+    Parameters
+    ----------
+    matrix
+        ``(3P, F)`` positions in the layout of ``Motion.to_matrix()``, complete.
+    edges
+        ``(B, 2)`` point index pairs (a tree, or any set of compatible constraints).
+    lengths
+        ``(B,)`` target lengths, > 0.
+
+    Returns
+    -------
+    ndarray
+        The projected matrix, ``matrix``'s shape.
+    """
+    if edges.size == 0:
+        return matrix.copy()
+    n_rows, n_frames = matrix.shape
+    x = _positions(matrix).copy()  # (F, P, 3)
+    a, b = edges[:, 0], edges[:, 1]
+    n_edges = len(edges)
+    incidence = np.zeros((n_edges, n_rows // 3))
+    incidence[np.arange(n_edges), a] = 1.0
+    incidence[np.arange(n_edges), b] = -1.0
+    shared = incidence @ incidence.T  # +-1 where two bones share a joint, 2 on the diagonal
+    target = np.asarray(lengths, dtype=np.float64) ** 2
+    ridge = 1e-12 * float(np.max(target)) * np.eye(n_edges)
+    for _ in range(steps):
+        d = x[:, a] - x[:, b]  # (F, B, 3)
+        c = np.einsum("fbk,fbk->fb", d, d) - target
+        # J = dc/dx: 2 d_e at x_a, -2 d_e at x_b; J J^T = 4 (d_e . d_f) * shared_ef.
+        jjt = 4.0 * np.einsum("fek,fgk->feg", d, d) * shared + ridge
+        lam = np.linalg.solve(jjt, c[:, :, None])[:, :, 0]  # (F, B)
+        step = np.tensordot(lam[:, :, None] * d, incidence, axes=([1], [0]))  # (F, 3, P)
+        x -= 2.0 * step.transpose(0, 2, 1)
+    return np.ascontiguousarray(x.transpose(1, 2, 0).reshape(n_rows, n_frames))
+
+
+__all__ = ["PROJECTION_STEPS", "RIGID_SPREAD", "project_lengths", "rigid_edges"]
