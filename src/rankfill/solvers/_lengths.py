@@ -4,8 +4,8 @@ A skeleton's joints (CMU ASF/AMC, BVH) are joined by rigid segments: the distanc
 two ends of a bone is the same in every frame. A smoothed estimate does not know it; projecting
 it onto that set removes the part of its error along each bone. :func:`project_lengths` solves,
 for every frame, ``min ||x - x_hat||^2`` subject to ``|x_a - x_b| = L_ab`` for every bone by
-Gauss-Newton steps on the constraints (each step the least change that meets their
-linearisation: ``x -= J^T (J J^T)^-1 c``), all frames at once.
+Gauss-Newton steps on the constraints (each step the point nearest to ``x_hat`` on their
+linearisation at the current point), all frames at once.
 
 Only bones that are rigid in the estimate itself are used (:func:`rigid_edges`), so a "bone"
 that is not one (an edge between two skin markers, say) is left alone.
@@ -22,8 +22,12 @@ Array = NDArray[np.float64]
 #: the smoothed estimate is at most this many times the noise level of its two ends together
 #: (``sqrt(s_a^2 + s_b^2)``). The smoothed length of a real bone varies by a fraction of that.
 RIGID_SPREAD = 1.0
-#: Gauss-Newton steps (the constraints are met to ~1e-9 of the length after 3-4).
-PROJECTION_STEPS = 6
+#: Gauss-Newton steps (each shrinks the distance to the nearest point by about the ratio of
+#: the change to the bone's length: a few mm against hundreds, so 8 steps are plenty).
+PROJECTION_STEPS = 8
+#: A projected frame is accepted when every bone is within this share of the longest bone's
+#: length of its target.
+CONVERGED = 1e-6
 
 
 def _positions(matrix: Array) -> Array:
@@ -77,7 +81,8 @@ def project_lengths(
     Returns
     -------
     ndarray
-        The projected matrix, ``matrix``'s shape.
+        The projected matrix, ``matrix``'s shape; a frame the steps do not bring onto the
+        lengths (to :data:`CONVERGED`) is returned as given.
     """
     if edges.size == 0:
         return matrix.copy()
@@ -91,15 +96,27 @@ def project_lengths(
     shared = incidence @ incidence.T  # +-1 where two bones share a joint, 2 on the diagonal
     target = np.asarray(lengths, dtype=np.float64) ** 2
     ridge = 1e-12 * float(np.max(target)) * np.eye(n_edges)
+    y = x.copy()
     for _ in range(steps):
         d = x[:, a] - x[:, b]  # (F, B, 3)
+        # The nearest point to the data y on the constraints linearised at x:
+        # x' = y - J^T (J J^T)^-1 (c(x) + J (y - x)); its fixed point is the KKT point of
+        # min ||x - y||^2 subject to c(x) = 0 (x - y = -J^T mu, c = 0).
+        off = y - x
         c = np.einsum("fbk,fbk->fb", d, d) - target
+        c += 2.0 * np.einsum("fbk,fbk->fb", d, off[:, a] - off[:, b])
         # J = dc/dx: 2 d_e at x_a, -2 d_e at x_b; J J^T = 4 (d_e . d_f) * shared_ef.
         jjt = 4.0 * np.einsum("fek,fgk->feg", d, d) * shared + ridge
-        lam = np.linalg.solve(jjt, c[:, :, None])[:, :, 0]  # (F, B)
-        step = np.tensordot(lam[:, :, None] * d, incidence, axes=([1], [0]))  # (F, 3, P)
-        x -= 2.0 * step.transpose(0, 2, 1)
+        mu = np.linalg.solve(jjt, c[:, :, None])[:, :, 0]  # (F, B)
+        step = np.tensordot(mu[:, :, None] * d, incidence, axes=([1], [0]))  # (F, 3, P)
+        x = y - 2.0 * step.transpose(0, 2, 1)
+    # A frame the steps did not bring onto the lengths (degenerate bones: an end on top of the
+    # other) keeps its estimate rather than a half-way point.
+    d = x[:, a] - x[:, b]
+    miss = np.abs(np.sqrt(np.einsum("fbk,fbk->fb", d, d)) - np.sqrt(target)).max(axis=1)
+    bad = ~(miss <= CONVERGED * float(np.max(np.sqrt(target))))
+    x[bad] = _positions(matrix)[bad]
     return np.ascontiguousarray(x.transpose(1, 2, 0).reshape(n_rows, n_frames))
 
 
-__all__ = ["PROJECTION_STEPS", "RIGID_SPREAD", "project_lengths", "rigid_edges"]
+__all__ = ["CONVERGED", "PROJECTION_STEPS", "RIGID_SPREAD", "project_lengths", "rigid_edges"]

@@ -46,6 +46,7 @@ from . import register
 from ._bandsvd import DEFAULT_LAYOUTS as BAND_LAYOUTS
 from ._bandsvd import band_shrink
 from ._lengths import project_lengths, rigid_edges
+from ._sure import sure_mix
 from .linalg import numerical_rank, relative_residual, thin_svd
 from .result import CompletionResult
 
@@ -783,9 +784,10 @@ def lowrank_smooth(
     row by its noise level, rotate onto the principal components of the row-centred matrix,
     smooth each component over time with the Whittaker smoother (each its own ``lam`` and, unless
     ``order`` is given, its own difference order, both minimising Mallows' C_p), rotate back;
-    average that with the band-wise singular-value shrinkage of the whitened matrix
-    (:func:`rankfill.solvers._bandsvd.band_shrink`, two band layouts; ``bands=False`` skips
-    it); un-whiten; where ``edges`` (bones) are given, project every frame onto the bones'
+    mix that with the band-wise singular-value shrinkage of the whitened matrix
+    (:func:`rankfill.solvers._bandsvd.band_shrink`, two band layouts), the weights minimising
+    Stein's unbiased risk (:func:`rankfill.solvers._sure.sure_mix`; ``bands=False`` skips
+    this); un-whiten; where ``edges`` (bones) are given, project every frame onto the bones'
     constant lengths (those bones that are rigid in the estimate,
     :mod:`rankfill.solvers._lengths`); and pull every point whose RMS change exceeds ``guard``
     times its noise level back towards its observed values (:func:`guard_change`).
@@ -802,7 +804,7 @@ def lowrank_smooth(
         per component among :data:`AUTO_ORDERS` by C_p (the unbiased risk, comparable across
         orders because the noise level is known).
     bands
-        Average the component smoother with the band-wise singular-value shrinkage (default).
+        Mix the component smoother with the band-wise singular-value shrinkage (default).
     edges
         ``(i, j)`` point pairs joined by a bone (rows ``3i..3i+2`` and ``3j..3j+2``):
         ``rankfill.denoise`` passes a motion's skeleton. Default: none.
@@ -833,22 +835,31 @@ def lowrank_smooth(
     x = _prefill(sub, sub_mask)
     mean = x.mean(axis=1, keepdims=True)
     z = (x - mean) / sig[:, None]
+    orders_tried = AUTO_ORDERS if order is None else (int(order),)
     u, s, vt = thin_svd(z)
     comps = s[:, None] * vt
     # Whitened, every component carries noise of level 1: C_p (unbiased risk) with sigma = 1.
     # (GCV, which needs no level, over-smooths the leading components of fast takes: measured on
     # the tennis serve with 0.5 mm noise it ends above the noisy input, C_p well below.)
-    smooth, lams, edf, orders = _whittaker_cp(
-        comps, AUTO_ORDERS if order is None else (int(order),)
-    )
+    smooth, lams, edf, orders = _whittaker_cp(comps, orders_tried)
     kept = np.sum(smooth**2, axis=1) / np.maximum(np.sum(comps**2, axis=1), 1e-300)
     zhat = u @ smooth
+    weights: list[float] = [1.0]
     if bands:
-        # Two estimates with different errors: one rotation for all time scales, smoothed per
-        # component, and one rotation per band of frequencies; their mean beat both on every
-        # case of the denoising bench (docs/denoise.md).
-        shrunk = [band_shrink(z, min_width=w, growth=g) for w, g in BAND_LAYOUTS]
-        zhat = (zhat + sum(shrunk)) / (1 + len(shrunk))
+        # Estimates with different errors: one rotation for all time scales, smoothed per
+        # component, and one rotation per band of frequencies (two band layouts); mixed with
+        # the weights of least estimated risk (SURE). On the denoising bench the mix beat each
+        # of them on every case (docs/denoise.md).
+        def estimators(y: Array) -> list[Array]:
+            if y is z:
+                first = zhat
+            else:
+                uy, sy, vty = thin_svd(y)
+                first = uy @ _whittaker_cp(sy[:, None] * vty, orders_tried)[0]
+            return [first, *(band_shrink(y, min_width=w, growth=g) for w, g in BAND_LAYOUTS)]
+
+        zhat, mix, _ = sure_mix(z, estimators)
+        weights = [float(w) for w in mix]
     est = mean + zhat * sig[:, None]
     full_sig = np.zeros(matrix.shape[0])
     full_sig[rows] = sig
@@ -874,6 +885,7 @@ def lowrank_smooth(
         "components_kept": int(np.count_nonzero(kept > 0.5)),
         "guarded_groups": pulled.tolist(),
         "bands": bool(bands),
+        "mix_weights": weights,
         "edges": None if edges is None else int(bone_edges.shape[0]),
         "lengths": lengths,
         "edges_projected": n_projected,

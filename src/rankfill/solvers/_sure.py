@@ -1,0 +1,75 @@
+"""Mixing estimators by Stein's unbiased risk (SURE), for data with white noise of unit variance.
+
+For ``y = x + z`` with ``z`` i.i.d. of unit variance and an estimate ``f(y)``, Stein's lemma
+gives ``E||f(y) - x||^2 = E[||y - f(y)||^2 + 2 div f(y)] - N``: the risk of an estimate from the
+data alone, with ``div f = sum_i d f_i / d y_i``. For a mix ``sum_k w_k f_k`` the risk is a
+quadratic in ``w`` (the divergence is linear in ``w``), minimised here with ``w >= 0``.
+
+The divergence of an estimator that is not linear (a rotation found from the data, a
+singular-value shrinker, a smoothing weight chosen per row) is estimated by a random probe
+(Ramani, Blu & Unser 2008, "Monte-Carlo SURE"): ``b . (f(y + eps b) - f(y)) / eps`` with ``b``
+of independent +-1 entries, exact for linear ``f`` in expectation and with a relative
+spread of about ``sqrt(2 / div)``, a few per cent on a motion. The same probe serves every
+estimator, so their differences, which decide the weights, are better than that.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import nnls
+
+Array = NDArray[np.float64]
+Estimators = Callable[[Array], Sequence[Array]]
+
+#: Step of the probe, in units of the noise's standard deviation.
+PROBE_STEP = 1e-3
+
+
+def sure_mix(
+    y: Array, estimators: Estimators, *, seed: int = 0, step: float = PROBE_STEP
+) -> tuple[Array, Array, Array]:
+    """The mix of ``estimators(y)`` with the least estimated risk.
+
+    Parameters
+    ----------
+    y
+        Data with white noise of unit variance in every entry.
+    estimators
+        ``y -> [f_1(y), ..., f_K(y)]``, each of ``y``'s shape; called twice (on ``y`` and on
+        the probed ``y``).
+    seed
+        Seed of the probe (the result is deterministic for a given seed).
+
+    Returns
+    -------
+    mix, weights, divergence
+        The mixed estimate, the ``K`` weights (``>= 0``) and each estimator's estimated
+        divergence.
+    """
+    fits = [np.asarray(f, dtype=np.float64) for f in estimators(y)]
+    probe = np.random.default_rng(seed).choice([-1.0, 1.0], size=y.shape)
+    moved = estimators(y + step * probe)
+    div = np.array(
+        [
+            float(np.sum(probe * (np.asarray(m) - f))) / step
+            for m, f in zip(moved, fits, strict=True)
+        ]
+    )
+    basis = np.stack([f.ravel() for f in fits], axis=1)
+    gram = basis.T @ basis
+    # ||y - F w||^2 + 2 div . w  =  ||y' - F w||^2 + const  with  F^T y' = F^T y - div.
+    try:
+        target = y.ravel() - basis @ np.linalg.solve(gram, div)
+    except np.linalg.LinAlgError:
+        target = y.ravel() - basis @ (np.linalg.pinv(gram) @ div)
+    weights, _ = nnls(basis, target)
+    if not weights.any():  # pure noise: every estimate is near zero; no preference among them
+        weights = np.full(len(fits), 1.0 / len(fits))
+    mix = (basis @ weights).reshape(y.shape)
+    return mix, weights, div
+
+
+__all__ = ["PROBE_STEP", "sure_mix"]

@@ -1,0 +1,218 @@
+"""The structure the default denoiser uses beyond smoothing: low rank per frequency band
+(solvers/_bandsvd.py) and constant bone lengths (solvers/_lengths.py)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.fft import dct, idct
+from scipy.optimize import minimize
+from scipy.signal import butter, sosfiltfilt
+
+import rankfill
+from rankfill import data
+from rankfill.errors import InputError
+from rankfill.solvers import complete
+from rankfill.solvers._bandsvd import band_shrink, frequency_bands, optimal_shrink
+from rankfill.solvers._lengths import project_lengths, rigid_edges
+
+
+def _low_rank(m: int, n: int, rank: int, strength: float, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    u = np.linalg.qr(rng.standard_normal((m, rank)))[0]
+    v = np.linalg.qr(rng.standard_normal((n, rank)))[0]
+    return strength * np.sqrt(n) * (u * np.linspace(2.0, 1.0, rank)) @ v.T
+
+
+def test_optimal_shrinker_beats_truncation_and_kills_pure_noise() -> None:
+    rng = np.random.default_rng(0)
+    m, n = 200, 400
+    signal = _low_rank(m, n, 4, 1.6, seed=1)
+    y = signal + rng.standard_normal((m, n))
+    u, s, vt = np.linalg.svd(y, full_matrices=False)
+    shrunk = (u * optimal_shrink(s, (m, n))) @ vt
+    truncated = (u[:, :4] * s[:4]) @ vt[:4]  # the best hard threshold could do: the true rank
+    err = np.linalg.norm(shrunk - signal)
+    assert err < np.linalg.norm(truncated - signal) < np.linalg.norm(y - signal)
+    # Gavish & Donoho's limit for a spike x above the edge: eta(y) -> x * c * c_tilde, with
+    # c^2 = (1 - b/x^4) / (1 + b/x^2), c_tilde^2 = (1 - b/x^4) / (1 + 1/x^2); b = m/n.
+    b = m / n
+    x = np.linalg.svd(signal, compute_uv=False)[:4] / np.sqrt(n)
+    c = np.sqrt((1 - b / x**4) / (1 + b / x**2))
+    ct = np.sqrt((1 - b / x**4) / (1 + 1 / x**2))
+    got = optimal_shrink(s, (m, n))[:4] / np.sqrt(n)
+    assert got[:3] == pytest.approx((x * c * ct)[:3], rel=0.05)  # the weakest is near the edge
+    # Pure noise: everything at or below the bulk edge goes.
+    _, s0, _ = np.linalg.svd(rng.standard_normal((m, n)), full_matrices=False)
+    assert np.count_nonzero(optimal_shrink(s0, (m, n))) <= 2
+    assert optimal_shrink(s0, (n, m)).sum() < 0.05 * s0.sum()
+
+
+def test_frequency_bands_partition_the_coefficients() -> None:
+    for n, w, g in [(1200, 8, 0.15), (1200, 32, 0.4), (50, 8, 0.15), (7, 8, 0.15)]:
+        bands = frequency_bands(n, w, g)
+        assert bands[0][0] == 0 and bands[-1][1] == n
+        assert all(a < b for a, b in bands)
+        assert all(bands[i][1] == bands[i + 1][0] for i in range(len(bands) - 1))
+        widths = [b - a for a, b in bands[:-1]]
+        assert min(widths, default=w) >= w and widths == sorted(widths)
+
+
+def test_band_shrink_finds_different_directions_at_different_frequencies() -> None:
+    # Rows = 30 channels over 1000 frames: a slow movement along one direction and a fast one
+    # along another. One rotation for all frequencies sees both as rank 2 everywhere; per band
+    # each is rank 1 where it lives, and the noise elsewhere is removed.
+    rng = np.random.default_rng(3)
+    n, rows = 1000, 30
+    coef = np.zeros((rows, n))
+    a, b = np.linalg.qr(rng.standard_normal((rows, 2)))[0].T
+    slow = np.zeros(n)
+    slow[2:40] = rng.normal(0, 40, 38)
+    fast = np.zeros(n)
+    fast[300:360] = rng.normal(0, 15, 60)
+    coef += np.outer(a, slow) + np.outer(b, fast)
+    truth = idct(coef, norm="ortho", axis=1)
+    noisy = truth + rng.standard_normal(truth.shape)
+    est = band_shrink(noisy, min_width=8, growth=0.15)
+    err = np.sqrt(np.mean((est - truth) ** 2))
+    assert err < 0.2  # the noise is 1
+    # Against the best rank-2 truncation of the whole matrix (what one rotation gives).
+    u, s, vt = np.linalg.svd(noisy, full_matrices=False)
+    assert err < 0.5 * np.sqrt(np.mean(((u[:, :2] * s[:2]) @ vt[:2] - truth) ** 2))
+    # The transform is the orthonormal DCT: a band-limited estimate has no power elsewhere.
+    power = (dct(est, norm="ortho", axis=1) ** 2).sum(axis=0)
+    assert power[600:].sum() < 1e-3 * power.sum()
+
+
+def _chain(n_frames: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A 5-bone chain of 6 points moving rigidly bone by bone; (F, P, 3), edges, lengths."""
+    rng = np.random.default_rng(seed)
+    lengths = rng.uniform(100, 400, 5)
+    edges = np.array([(i, i + 1) for i in range(5)])
+    t = np.linspace(0, 2 * np.pi, n_frames)
+    pos = np.zeros((n_frames, 6, 3))
+    pos[:, 0] = np.stack([50 * np.sin(t), 30 * np.cos(t), 1000 + 0 * t], axis=1)
+    for k in range(5):
+        th = 0.5 * k + np.sin(t * (k + 1))
+        ph = 0.3 * k + 0.5 * np.cos(t * (k + 2))
+        d = np.stack([np.cos(th) * np.cos(ph), np.sin(th) * np.cos(ph), np.sin(ph)], axis=1)
+        pos[:, k + 1] = pos[:, k] + lengths[k] * d
+    return pos, edges, lengths
+
+
+def _matrix(pos: np.ndarray) -> np.ndarray:
+    return pos.transpose(1, 2, 0).reshape(-1, pos.shape[0])
+
+
+def test_project_lengths_is_the_nearest_frame_with_those_lengths() -> None:
+    pos, edges, lengths = _chain(40, seed=4)
+    rng = np.random.default_rng(5)
+    noisy = pos + rng.normal(0, 5.0, pos.shape)
+    proj = project_lengths(_matrix(noisy), edges, lengths)
+    p = proj.reshape(6, 3, -1).transpose(2, 0, 1)
+    got = np.linalg.norm(p[:, edges[:, 0]] - p[:, edges[:, 1]], axis=2)
+    assert np.abs(got - lengths).max() < 1e-6 * lengths.max()
+    # Closer to the truth than the data (the error along the bones is gone).
+    assert np.sqrt(np.mean((p - pos) ** 2)) < np.sqrt(np.mean((noisy - pos) ** 2))
+    # Each frame: no point with those lengths is nearer to the data (scipy's SLSQP, started
+    # at the true positions, which have those lengths, as the independent reference).
+    scale = 100.0  # SLSQP converges on numbers of order 1
+    for f in (0, 17, 39):
+        y = noisy[f].ravel() / scale
+
+        def cons(x: np.ndarray, e: tuple[int, int], length: float) -> float:
+            q = x.reshape(6, 3)
+            return float(np.linalg.norm(q[e[0]] - q[e[1]]) - length / scale)
+
+        ref = minimize(
+            lambda x, y=y: float(np.sum((x - y) ** 2)),
+            pos[f].ravel() / scale,
+            method="SLSQP",
+            constraints=[
+                {"type": "eq", "fun": cons, "args": (tuple(e), ln)}
+                for e, ln in zip(edges, lengths, strict=True)
+            ],
+            options={"ftol": 1e-14, "maxiter": 1000},
+        )
+        assert ref.success
+        ours = float(np.sum((p[f].ravel() / scale - y) ** 2))
+        assert ours == pytest.approx(ref.fun, rel=1e-6)
+        assert np.abs(p[f].ravel() / scale - ref.x).max() < 1e-4
+
+
+def test_rigid_edges_keeps_bones_and_drops_what_stretches() -> None:
+    pos, edges, lengths = _chain(200, seed=6)
+    stretched = pos.copy()
+    stretched[:, 5] += (
+        (stretched[:, 5] - stretched[:, 4]) * 0.1 * np.sin(np.arange(200) / 9)[:, None]
+    )
+    kept, med = rigid_edges(_matrix(stretched), edges, np.full(6, 2.0))
+    assert [tuple(e) for e in kept] == [tuple(e) for e in edges[:4]]
+    assert med == pytest.approx(lengths[:4])
+
+
+def _noisy_walk(sigma_mm: float, seed: int = 0) -> tuple[rankfill.Motion, rankfill.Motion]:
+    walk = rankfill.read(data.CMU_07_01_AMC).to_units("mm")
+    rng = np.random.default_rng(seed)
+    return walk, walk.replace(
+        positions=walk.positions + rng.normal(0, sigma_mm, walk.positions.shape)
+    )
+
+
+def _rmse(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.sqrt(np.mean((a - b) ** 2)))
+
+
+@pytest.mark.parametrize("sigma_mm", [0.5, 2.0])
+def test_default_denoiser_on_a_skeleton_beats_the_best_butterworth(sigma_mm: float) -> None:
+    truth, noisy = _noisy_walk(sigma_mm)
+    out = rankfill.denoise(noisy)
+    assert out.report.solver["info"]["edges_projected"] == len(truth.skeleton.edges)
+    # The bones keep their length (the AMC's are exactly constant).
+    lengths = truth.skeleton.edge_lengths(out.positions)
+    assert lengths.std(axis=0).max() < 1e-6 * lengths.max()
+    err = _rmse(out.positions, truth.positions)
+    # scipy's zero-lag Butterworth with the cutoff chosen in hindsight against the truth.
+    best = min(
+        _rmse(
+            sosfiltfilt(butter(2, fc / 60.0, output="sos"), noisy.positions, axis=0),
+            truth.positions,
+        )
+        for fc in np.arange(1.0, 30.0, 0.5)
+    )
+    assert err < 0.85 * best < sigma_mm
+    # Each part pulls its weight on this take: without the bands, without the bones.
+    no_bands = rankfill.denoise(noisy, bands=False)
+    no_bones = rankfill.denoise(noisy, edges=[])
+    assert err < _rmse(no_bands.positions, truth.positions)
+    assert err < _rmse(no_bones.positions, truth.positions)
+    assert no_bones.report.solver["info"]["edges_projected"] == 0
+
+
+def test_bones_and_gaps() -> None:
+    truth, noisy = _noisy_walk(1.0, seed=1)
+    pos = noisy.positions.copy()
+    pos[100:140, 4] = np.nan  # a gap at one end of a bone
+    gappy = noisy.replace(positions=pos)
+    out = rankfill.denoise(gappy)
+    assert np.array_equal(out.missing, gappy.missing)
+    assert _rmse(out.positions[~out.missing], truth.positions[~out.missing]) < 0.8
+
+
+def test_bad_edges_refused() -> None:
+    _, noisy = _noisy_walk(1.0)
+    m = noisy.to_matrix()
+    for bad in ([(0, 0)], [(0, 99)], [(0.5, 1.0)], [[0, 1, 2]]):
+        with pytest.raises(InputError, match="edges"):
+            complete(m, method="lowrank-smooth", edges=bad)
+    with pytest.raises(InputError, match="lengths"):
+        complete(m, method="lowrank-smooth", edges=[(0, 1)], lengths=[-1.0])
+    with pytest.raises(InputError, match="edges"):
+        complete(m, method="lowrank-smooth", lengths=[1.0])
+    # Given lengths are used (those of the skeleton here: the result matches them).
+    sk = noisy.skeleton
+    lens = np.median(sk.edge_lengths(noisy.positions), axis=0)
+    res = complete(m, method="lowrank-smooth", edges=sk.edges, lengths=lens)
+    p = res.matrix.reshape(-1, 3, m.shape[1]).transpose(2, 0, 1)
+    assert sk.edge_lengths(p).std(axis=0).max() < 1e-6 * lens.max()
+    assert np.median(sk.edge_lengths(p), axis=0) == pytest.approx(lens)
