@@ -13,8 +13,14 @@ import rankfill
 from rankfill import data
 from rankfill.errors import InputError
 from rankfill.solvers import complete
-from rankfill.solvers._bandsvd import band_shrink, frequency_bands, optimal_shrink
+from rankfill.solvers._bandsvd import (
+    band_shrink,
+    frequency_bands,
+    optimal_shrink,
+    windowed_band_shrink,
+)
 from rankfill.solvers._lengths import project_lengths, rigid_edges
+from rankfill.solvers._sure import sure_mix
 
 
 def _low_rank(m: int, n: int, rank: int, strength: float, seed: int) -> np.ndarray:
@@ -82,6 +88,50 @@ def test_band_shrink_finds_different_directions_at_different_frequencies() -> No
     # The transform is the orthonormal DCT: a band-limited estimate has no power elsewhere.
     power = (dct(est, norm="ortho", axis=1) ** 2).sum(axis=0)
     assert power[600:].sum() < 1e-3 * power.sum()
+
+
+def test_windowed_band_shrink_follows_directions_that_change_over_time() -> None:
+    # A fast movement along direction a in the first half of a take, along b in the second:
+    # each window sees one direction, the whole take two.
+    rng = np.random.default_rng(7)
+    rows, n = 30, 1024
+    a, b = np.linalg.qr(rng.standard_normal((rows, 2)))[0].T
+    t = np.arange(n)
+    burst = np.sin(2 * np.pi * t / 9.0) * 6.0
+    truth = np.outer(a, burst * (t < n // 2)) + np.outer(b, burst * (t >= n // 2))
+    noisy = truth + rng.standard_normal(truth.shape)
+    local = windowed_band_shrink(noisy, window=256)
+    whole = band_shrink(noisy, min_width=8, growth=0.25)
+    err = np.sqrt(np.mean((local - truth) ** 2))
+    assert err < np.sqrt(np.mean((whole - truth) ** 2)) and err < 0.5
+    short = noisy[:, :200]
+    assert np.allclose(windowed_band_shrink(short, window=256), band_shrink(short, growth=0.25))
+
+
+def test_sure_mix_matches_the_exact_risk_of_linear_estimators() -> None:
+    # Linear estimators have a known divergence (the trace of their matrix); the probe must
+    # find it, and the weights must be the minimiser of the exact unbiased risk.
+    rng = np.random.default_rng(8)
+    truth = np.outer(rng.standard_normal(20), np.sin(np.arange(500) / 30.0)) * 3.0
+    y = truth + rng.standard_normal(truth.shape)
+    kernel = np.ones(9) / 9.0
+
+    def box(v: np.ndarray) -> np.ndarray:
+        return np.stack([np.convolve(r, kernel, mode="same") for r in v])
+
+    def estimators(v: np.ndarray) -> list[np.ndarray]:
+        return [0.5 * v, box(v)]
+
+    mix, w, div = sure_mix(y, estimators)
+    exact = np.array([0.5 * y.size, y.size / 9.0])  # tr(0.5 I); the box's centre weight 1/9
+    assert div == pytest.approx(exact, rel=0.03)
+    fits = estimators(y)
+    basis = np.stack([f.ravel() for f in fits], axis=1)
+    grid = [(p, q) for p in np.linspace(0, 1.2, 121) for q in np.linspace(0, 1.2, 121)]
+    risk = [np.sum((y.ravel() - basis @ np.array(g)) ** 2) + 2 * np.dot(g, exact) for g in grid]
+    best = np.array(grid[int(np.argmin(risk))])
+    assert np.abs(w - best).max() < 0.03
+    assert np.mean((mix - truth) ** 2) < min(np.mean((f - truth) ** 2) for f in fits)
 
 
 def _chain(n_frames: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

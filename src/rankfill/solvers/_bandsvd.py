@@ -9,9 +9,10 @@ each band's ``(n_rows, band width)`` block with Gavish & Donoho's optimal shrink
 Frobenius loss (:func:`optimal_shrink`): each band keeps the directions in which it carries
 signal above the noise, each by its own amount.
 
-``lowrank-smooth`` averages this estimate (with two band layouts) with its per-component
-Whittaker smoother: the errors of the two kinds of estimate are far from equal, and on the
-denoising bench's takes the mean was better than either alone on every case.
+``lowrank-smooth`` mixes these estimates (two band layouts, and one in overlapping windows of
+time, :func:`windowed_band_shrink`) with its Whittaker smoothers, by Stein's unbiased risk: the
+errors of the kinds of estimate are far from equal, and on the denoising bench's takes the mix
+was better than each alone.
 """
 
 from __future__ import annotations
@@ -28,6 +29,8 @@ Array = NDArray[np.float64]
 #: :func:`frequency_bands`): narrow bands follow the spectrum closely, wide ones estimate each
 #: band's directions from more coefficients.
 DEFAULT_LAYOUTS: tuple[tuple[int, float], ...] = ((8, 0.15), (32, 0.4))
+#: Frames per window of :func:`windowed_band_shrink` (about 2 s at 120 Hz).
+WINDOW = 256
 
 
 def optimal_shrink(s: Array, shape: tuple[int, int]) -> Array:
@@ -89,4 +92,38 @@ def band_shrink(z: Array, *, min_width: int = 8, growth: float = 0.15) -> Array:
     return np.asarray(idct(out, norm="ortho", axis=1), dtype=np.float64)
 
 
-__all__ = ["DEFAULT_LAYOUTS", "band_shrink", "frequency_bands", "optimal_shrink"]
+def windowed_band_shrink(
+    z: Array, *, window: int = WINDOW, min_width: int = 8, growth: float = 0.25
+) -> Array:
+    """:func:`band_shrink` of overlapping windows of ``window`` frames, blended.
+
+    A motion's fast directions change over a take (the arm in a serve, the legs in a jump): in
+    a window of about two seconds each band's directions are those of that stretch. Windows
+    overlap by half and are blended with ``sin^2`` weights, which sum to 1 wherever two
+    windows overlap; a matrix no longer than ``window`` is one window.
+    """
+    n = z.shape[1]
+    if n <= window:
+        return band_shrink(z, min_width=min_width, growth=growth)
+    hop = window // 2
+    weight = np.sin(np.pi * (np.arange(window) + 0.5) / window) ** 2
+    starts = list(range(0, n - window + 1, hop))
+    if starts[-1] != n - window:
+        starts.append(n - window)
+    acc = np.zeros_like(z)
+    total = np.zeros(n)
+    for a in starts:
+        part = band_shrink(z[:, a : a + window], min_width=min_width, growth=growth)
+        acc[:, a : a + window] += part * weight
+        total[a : a + window] += weight
+    return np.asarray(acc / total, dtype=np.float64)
+
+
+__all__ = [
+    "DEFAULT_LAYOUTS",
+    "WINDOW",
+    "band_shrink",
+    "frequency_bands",
+    "optimal_shrink",
+    "windowed_band_shrink",
+]

@@ -44,7 +44,7 @@ from ..errors import InputError
 from ..layout import find_gaps
 from . import register
 from ._bandsvd import DEFAULT_LAYOUTS as BAND_LAYOUTS
-from ._bandsvd import band_shrink
+from ._bandsvd import band_shrink, windowed_band_shrink
 from ._lengths import project_lengths, rigid_edges
 from ._sure import sure_mix
 from .linalg import numerical_rank, relative_residual, thin_svd
@@ -692,6 +692,20 @@ def _whittaker_cp(comps: Array, orders: tuple[int, ...]) -> tuple[Array, Array, 
     return best[1], best[2], best[3], best[4]
 
 
+def _whittaker_fixed(rows: Array, lams: Array, orders: Array) -> Array:
+    """Each row smoothed with its own given ``lam`` and difference order."""
+    out = rows.copy()
+    n = rows.shape[1]
+    for o in np.unique(orders):
+        if n <= int(o) + 1:
+            continue
+        band, _ = _penalty(n, int(o))
+        for lam in np.unique(lams[orders == o]):
+            sel = (orders == o) & (lams == lam)
+            out[sel] = _smooth(band, float(lam), rows[sel].T).T
+    return out
+
+
 def guard_change(
     estimate: Array, matrix: Array, mask: Mask, sigma_rows: Array, guard: float
 ) -> tuple[Array, NDArray[np.intp]]:
@@ -785,7 +799,8 @@ def lowrank_smooth(
     smooth each component over time with the Whittaker smoother (each its own ``lam`` and, unless
     ``order`` is given, its own difference order, both minimising Mallows' C_p), rotate back;
     mix that with the band-wise singular-value shrinkage of the whitened matrix
-    (:func:`rankfill.solvers._bandsvd.band_shrink`, two band layouts), the weights minimising
+    (:func:`rankfill.solvers._bandsvd.band_shrink`, two band layouts, and in windows of time)
+    and with each row smoothed alone (C_p, no rotation), the weights minimising
     Stein's unbiased risk (:func:`rankfill.solvers._sure.sure_mix`; ``bands=False`` skips
     this); un-whiten; where ``edges`` (bones) are given, project every frame onto the bones'
     constant lengths (those bones that are rigid in the estimate,
@@ -804,7 +819,8 @@ def lowrank_smooth(
         per component among :data:`AUTO_ORDERS` by C_p (the unbiased risk, comparable across
         orders because the noise level is known).
     bands
-        Mix the component smoother with the band-wise singular-value shrinkage (default).
+        Mix the component smoother with the band-wise shrinkers and the per-row smoother
+        (default); ``False``: the component smoother alone.
     edges
         ``(i, j)`` point pairs joined by a bone (rows ``3i..3i+2`` and ``3j..3j+2``):
         ``rankfill.denoise`` passes a motion's skeleton. Default: none.
@@ -847,16 +863,26 @@ def lowrank_smooth(
     weights: list[float] = [1.0]
     if bands:
         # Estimates with different errors: one rotation for all time scales, smoothed per
-        # component, and one rotation per band of frequencies (two band layouts); mixed with
-        # the weights of least estimated risk (SURE). On the denoising bench the mix beat each
-        # of them on every case (docs/denoise.md).
+        # component; one rotation per band of frequencies (two band layouts, and per window
+        # of time); each row smoothed alone. Mixed with the weights of least estimated risk
+        # (SURE); on the denoising bench the mix beat each of them (docs/denoise.md).
+        row_fit, row_lam, _, row_order = _whittaker_cp(z, orders_tried)  # each row alone
+
         def estimators(y: Array) -> list[Array]:
             if y is z:
-                first = zhat
+                first, rows_alone = zhat, row_fit
             else:
+                # The probe of SURE's divergence: smoothing weights and orders as chosen on
+                # the data (the divergence of C_p's choice itself is neglected, as C_p does).
                 uy, sy, vty = thin_svd(y)
-                first = uy @ _whittaker_cp(sy[:, None] * vty, orders_tried)[0]
-            return [first, *(band_shrink(y, min_width=w, growth=g) for w, g in BAND_LAYOUTS)]
+                first = np.asarray(uy @ _whittaker_fixed(sy[:, None] * vty, lams, orders))
+                rows_alone = _whittaker_fixed(y, row_lam, row_order)
+            return [
+                first,
+                *(band_shrink(y, min_width=w, growth=g) for w, g in BAND_LAYOUTS),
+                windowed_band_shrink(y),
+                rows_alone,
+            ]
 
         zhat, mix, _ = sure_mix(z, estimators)
         weights = [float(w) for w in mix]
