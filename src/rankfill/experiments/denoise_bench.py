@@ -40,6 +40,13 @@ from .bench import Take, find_takes, load_take
 NOISE_MM = (0.5, 1.0, 3.0)
 #: Denoisers compared (names for :func:`rankfill.denoise`).
 DENOISERS = ("auto", "butterworth", "gcvspl", "savgol", "tsvd-denoise")
+#: The default with one of its parts switched off: label -> options for :func:`rankfill.denoise`
+#: (``bands=False``: the per-component smoother alone, no SURE mix; ``edges=[]``: no
+#: bone-length projection, which only takes with a skeleton have).
+ABLATIONS: dict[str, dict[str, Any]] = {
+    "auto without the mix": {"bands": False},
+    "auto without bones": {"edges": []},
+}
 HINDSIGHT = "butterworth (best cutoff in hindsight)"
 #: Spike sizes (mm) and lengths (frames), swap distance (mm) and durations (s).
 SPIKE_MM = (10.0, 100.0)
@@ -208,9 +215,11 @@ def noise_cases(take: Take, seed: int, levels: Sequence[float] = NOISE_MM) -> li
         rows.append({**base, "method": "noisy input", "rmse_mm": noisy_rmse, "seconds": 0.0})
         bw, fc = best_butterworth(noisy, truth)
         rows.append({**base, "method": HINDSIGHT, "rmse_mm": bw, "cutoff_hz": fc, "seconds": 0.0})
-        for method in DENOISERS:
+        runs: list[tuple[str, str, dict[str, Any]]] = [(m, m, {}) for m in DENOISERS]
+        runs += [(label, "auto", opts) for label, opts in ABLATIONS.items()]
+        for method, name, opts in runs:
             t0 = time.perf_counter()
-            out = denoise(noisy, method=method)
+            out = denoise(noisy, method=name, **opts)
             sec = time.perf_counter() - t0
             err = _rmse(out.positions, truth.positions)
             rows.append(
@@ -335,7 +344,7 @@ def summarize(noise_rows: list[dict[str, Any]], event_rows: list[dict[str, Any]]
     """Medians per regime and method; the issue's targets checked."""
     out: dict[str, Any] = {"noise": [], "events": []}
     for regime in sorted({r["regime"] for r in noise_rows}):
-        for method in ["noisy input", HINDSIGHT, *DENOISERS]:
+        for method in ["noisy input", HINDSIGHT, *DENOISERS, *ABLATIONS]:
             rows = [r for r in noise_rows if r["regime"] == regime and r["method"] == method]
             if not rows:
                 continue
@@ -358,6 +367,16 @@ def summarize(noise_rows: list[dict[str, Any]], event_rows: list[dict[str, Any]]
                 np.median([r["ratio_to_hindsight"] for r in auto])
             ),
             "auto_below_noisy_every_case": all(r["ratio_to_noisy"] < 1 for r in auto),
+            "auto_per_case": [
+                {
+                    "take": r["take"],
+                    "regime": r["regime"],
+                    "ratio_to_hindsight": r["ratio_to_hindsight"],
+                    "ratio_to_noisy": r["ratio_to_noisy"],
+                    "seconds": r["seconds"],
+                }
+                for r in auto
+            ],
         }
     for regime in sorted({r["regime"] for r in event_rows}):
         rows = [r for r in event_rows if r["regime"] == regime]
@@ -421,10 +440,31 @@ def to_markdown(result: dict[str, Any]) -> str:
             f"{t['auto_median_ratio_to_hindsight']:.3f}; below the noisy input in every case: "
             f"{t['auto_below_noisy_every_case']}",
         ]
+        cases = t.get("auto_per_case", [])
+        regimes = sorted({c["regime"] for c in cases}, key=lambda r: float(r.split()[1]))
+        if cases:
+            lines += [
+                "",
+                "| take | "
+                + " | ".join(f"{r}: ratio to best BW / to noisy" for r in regimes)
+                + " |",
+                "|---|" + "---|" * len(regimes),
+            ]
+            for take in dict.fromkeys(c["take"] for c in cases):
+                cells = []
+                for r in regimes:
+                    c = next((c for c in cases if c["take"] == take and c["regime"] == r), None)
+                    cells.append(
+                        ""
+                        if c is None
+                        else f"{c['ratio_to_hindsight']:.3f} / {c['ratio_to_noisy']:.3f}"
+                    )
+                lines.append(f"| {take} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 
 __all__ = [
+    "ABLATIONS",
     "Injected",
     "add_noise",
     "best_butterworth",
