@@ -418,20 +418,21 @@ def to_markdown(result: dict[str, Any]) -> str:
             f"| {r['regime']} | {r['method']} | {r['median_rmse_mm']:.3f} | "
             f"{_f(r.get('median_ratio_to_hindsight'))} | {_f(r.get('worst_ratio_to_noisy'))} |"
         )
-    lines += [
-        "",
-        "| regime | precision | recall | precision (target sizes) | recall (target sizes) | "
-        "min precision / recall (target) | repaired / known-gap RMSE (target) | take's own "
-        "events | seconds |",
-        "|---|---|---|---|---|---|---|---|---|",
-    ]
-    for r in s["events"]:
-        lines.append(
-            f"| {r['regime']} | {_f(r['precision'])} | {_f(r['recall'])} | "
-            f"{_f(r['precision_target'])} | {_f(r['recall_target'])} | "
-            f"{_f(r['min_precision_target'])} / {_f(r['min_recall_target'])} | "
-            f"{_f(r['ratio_to_known_gaps'])} | {r['own_events']:.0f} | {r['seconds']:.2f} |"
-        )
+    if s["events"]:
+        lines += [
+            "",
+            "| regime | precision | recall | precision (target sizes) | recall (target sizes) | "
+            "min precision / recall (target) | repaired / known-gap RMSE (target) | take's own "
+            "events | seconds |",
+            "|---|---|---|---|---|---|---|---|---|",
+        ]
+        for r in s["events"]:
+            lines.append(
+                f"| {r['regime']} | {_f(r['precision'])} | {_f(r['recall'])} | "
+                f"{_f(r['precision_target'])} | {_f(r['recall_target'])} | "
+                f"{_f(r['min_precision_target'])} / {_f(r['min_recall_target'])} | "
+                f"{_f(r['ratio_to_known_gaps'])} | {r['own_events']:.0f} | {r['seconds']:.2f} |"
+            )
     if "targets" in s:
         t = s["targets"]
         lines += [

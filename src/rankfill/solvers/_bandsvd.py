@@ -9,10 +9,10 @@ each band's ``(n_rows, band width)`` block with Gavish & Donoho's optimal shrink
 Frobenius loss (:func:`optimal_shrink`): each band keeps the directions in which it carries
 signal above the noise, each by its own amount.
 
-``lowrank-smooth`` mixes these estimates (two band layouts, and one in overlapping windows of
-time, :func:`windowed_band_shrink`) with its Whittaker smoothers, by Stein's unbiased risk: the
-errors of the kinds of estimate are far from equal, and on the denoising bench's takes the mix
-was better than each alone.
+``lowrank-smooth`` mixes these estimates (the whole take, and overlapping windows of time of
+two lengths, :func:`windowed_band_shrink`) with its Whittaker smoothers, by Stein's unbiased
+risk: the errors of the kinds of estimate are far from equal, and on the denoising bench's
+takes the mix was better than each alone.
 """
 
 from __future__ import annotations
@@ -25,12 +25,16 @@ from scipy.fft import dct, idct
 
 Array = NDArray[np.float64]
 
-#: Band layouts ``(smallest width, growth)`` averaged by ``lowrank-smooth`` (see
-#: :func:`frequency_bands`): narrow bands follow the spectrum closely, wide ones estimate each
-#: band's directions from more coefficients.
-DEFAULT_LAYOUTS: tuple[tuple[int, float], ...] = ((8, 0.15), (32, 0.4))
+#: Band layouts ``(smallest width, growth)`` of the whole take mixed by ``lowrank-smooth``
+#: (see :func:`frequency_bands`). Wide bands estimate each band's directions from many
+#: coefficients; a narrower layout (8, 0.15) got weights near 0 in the mix once the windowed
+#: estimates were in it.
+DEFAULT_LAYOUTS: tuple[tuple[int, float], ...] = ((32, 0.4),)
 #: Frames per window of :func:`windowed_band_shrink` (about 2 s at 120 Hz).
 WINDOW = 256
+#: Windows of the windowed estimates ``lowrank-smooth`` mixes (about 2 s and 1 s at 120 Hz);
+#: 512 frames added nothing on the bench.
+MIX_WINDOWS = (256, 128)
 
 
 def optimal_shrink(s: Array, shape: tuple[int, int]) -> Array:
@@ -121,6 +125,7 @@ def windowed_band_shrink(
 
 __all__ = [
     "DEFAULT_LAYOUTS",
+    "MIX_WINDOWS",
     "WINDOW",
     "band_shrink",
     "frequency_bands",

@@ -44,7 +44,7 @@ from ..errors import InputError
 from ..layout import find_gaps
 from . import register
 from ._bandsvd import DEFAULT_LAYOUTS as BAND_LAYOUTS
-from ._bandsvd import band_shrink, windowed_band_shrink
+from ._bandsvd import MIX_WINDOWS, band_shrink, windowed_band_shrink
 from ._lengths import project_lengths, rigid_edges
 from ._sure import sure_mix
 from .linalg import numerical_rank, relative_residual, thin_svd
@@ -799,7 +799,8 @@ def lowrank_smooth(
     smooth each component over time with the Whittaker smoother (each its own ``lam`` and, unless
     ``order`` is given, its own difference order, both minimising Mallows' C_p), rotate back;
     mix that with the band-wise singular-value shrinkage of the whitened matrix
-    (:func:`rankfill.solvers._bandsvd.band_shrink`, two band layouts, and in windows of time)
+    (:func:`rankfill.solvers._bandsvd.band_shrink`, over the whole take and in windows of
+    time)
     and with each row smoothed alone (C_p, no rotation), the weights minimising
     Stein's unbiased risk (:func:`rankfill.solvers._sure.sure_mix`; ``bands=False`` skips
     this); un-whiten; where ``edges`` (bones) are given, project every frame onto the bones'
@@ -863,9 +864,10 @@ def lowrank_smooth(
     weights: list[float] = [1.0]
     if bands:
         # Estimates with different errors: one rotation for all time scales, smoothed per
-        # component; one rotation per band of frequencies (two band layouts, and per window
-        # of time); each row smoothed alone. Mixed with the weights of least estimated risk
-        # (SURE); on the denoising bench the mix beat each of them (docs/denoise.md).
+        # component; one rotation per band of frequencies (over the whole take, and per
+        # window of time, two window lengths); each row smoothed alone. Mixed with the weights
+        # of least estimated risk (SURE); on the denoising bench the mix beat each of them
+        # (docs/denoise.md).
         row_fit, row_lam, _, row_order = _whittaker_cp(z, orders_tried)  # each row alone
 
         def estimators(y: Array) -> list[Array]:
@@ -880,7 +882,7 @@ def lowrank_smooth(
             return [
                 first,
                 *(band_shrink(y, min_width=w, growth=g) for w, g in BAND_LAYOUTS),
-                windowed_band_shrink(y),
+                *(windowed_band_shrink(y, window=w) for w in MIX_WINDOWS),
                 rows_alone,
             ]
 
