@@ -12,7 +12,7 @@ signal above the noise, each by its own amount.
 ``lowrank-smooth`` mixes these estimates (the whole take, and overlapping windows of time of
 two lengths, :func:`windowed_band_shrink`) with its Whittaker smoothers, by Stein's unbiased
 risk: the errors of the kinds of estimate are far from equal, and on the denoising bench's
-takes the mix was better than each alone.
+takes the mix was better than the component smoother alone on every case.
 """
 
 from __future__ import annotations

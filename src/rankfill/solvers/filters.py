@@ -866,8 +866,8 @@ def lowrank_smooth(
         # Estimates with different errors: one rotation for all time scales, smoothed per
         # component; one rotation per band of frequencies (over the whole take, and per
         # window of time, two window lengths); each row smoothed alone. Mixed with the weights
-        # of least estimated risk (SURE); on the denoising bench the mix beat each of them
-        # (docs/denoise.md).
+        # of least estimated risk (SURE); on the denoising bench the mix beat the component
+        # smoother alone on every case (docs/denoise.md).
         row_fit, row_lam, _, row_order = _whittaker_cp(z, orders_tried)  # each row alone
 
         def estimators(y: Array) -> list[Array]:
