@@ -132,6 +132,10 @@ def test_sure_mix_matches_the_exact_risk_of_linear_estimators() -> None:
     best = np.array(grid[int(np.argmin(risk))])
     assert np.abs(w - best).max() < 0.03
     assert np.mean((mix - truth) ** 2) < min(np.mean((f - truth) ** 2) for f in fits)
+    # Two equal estimates (a singular Gram matrix): still a mix no riskier than either.
+    mix2, w2, _ = sure_mix(y, lambda v: [box(v), box(v), 0.5 * v])
+    assert np.isfinite(w2).all() and w2.sum() == pytest.approx(w.sum(), rel=0.05)
+    assert np.allclose(mix2, mix, atol=1e-6 * np.abs(mix).max())
 
 
 def _chain(n_frames: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

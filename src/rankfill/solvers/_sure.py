@@ -59,15 +59,20 @@ def sure_mix(
         ]
     )
     basis = np.stack([f.ravel() for f in fits], axis=1)
+    flat = y.ravel()
+
+    def risk(w: Array) -> float:  # SURE up to the constant -N
+        return float(np.sum((flat - basis @ w) ** 2) + 2.0 * float(div @ w))
+
     gram = basis.T @ basis
     # ||y - F w||^2 + 2 div . w  =  ||y' - F w||^2 + const  with  F^T y' = F^T y - div.
-    try:
-        target = y.ravel() - basis @ np.linalg.solve(gram, div)
-    except np.linalg.LinAlgError:
-        target = y.ravel() - basis @ (np.linalg.pinv(gram) @ div)
-    weights, _ = nnls(basis, target)
-    if not weights.any():  # pure noise: every estimate is near zero; no preference among them
-        weights = np.full(len(fits), 1.0 / len(fits))
+    shift = np.linalg.lstsq(gram, div, rcond=1e-12)[0]
+    weights, _ = nnls(basis, flat - basis @ shift)
+    # Nearly equal estimates make the Gram matrix ill-conditioned and the closed form
+    # unreliable: it competes, on the risk itself, with each estimate alone and their mean.
+    k = len(fits)
+    candidates = [weights, *np.eye(k), np.full(k, 1.0 / k)]
+    weights = min(candidates, key=risk)
     mix = (basis @ weights).reshape(y.shape)
     return mix, weights, div
 
