@@ -1,0 +1,134 @@
+"""Low rank at each time scale: singular-value shrinkage of the frequency bands of a matrix.
+
+One rotation for the whole spectrum (the principal components of the take) is dominated by the
+large slow movements; the fast part of a motion is carried by other, fewer directions (a hand
+in a tennis serve). :func:`band_shrink` takes the orthonormal DCT of every row of a matrix
+with white noise of unit variance (still white and of unit variance after an orthonormal
+transform), cuts the coefficients into bands of frequencies and shrinks the singular values of
+each band's ``(n_rows, band width)`` block with Gavish & Donoho's optimal shrinker for the
+Frobenius loss (:func:`optimal_shrink`): each band keeps the directions in which it carries
+signal above the noise, each by its own amount.
+
+``lowrank-smooth`` mixes these estimates (the whole take, and overlapping windows of time of
+two lengths, :func:`windowed_band_shrink`) with its Whittaker smoothers, by Stein's unbiased
+risk: the errors of the kinds of estimate are far from equal, and on the denoising bench's
+takes the mix was better than the component smoother alone on every case.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.fft import dct, idct
+
+Array = NDArray[np.float64]
+
+#: Band layouts ``(smallest width, growth)`` of the whole take mixed by ``lowrank-smooth``
+#: (see :func:`frequency_bands`). Wide bands estimate each band's directions from many
+#: coefficients; a narrower layout (8, 0.15) got weights near 0 in the mix once the windowed
+#: estimates were in it.
+DEFAULT_LAYOUTS: tuple[tuple[int, float], ...] = ((32, 0.4),)
+#: Frames per window of :func:`windowed_band_shrink` (about 2 s at 120 Hz).
+WINDOW = 256
+#: Windows of the windowed estimates ``lowrank-smooth`` mixes (about 2 s and 1 s at 120 Hz);
+#: 512 frames added nothing on the bench.
+MIX_WINDOWS = (256, 128)
+
+
+def optimal_shrink(s: Array, shape: tuple[int, int]) -> Array:
+    """Gavish & Donoho's optimal shrinker (Frobenius loss) for white noise of unit variance.
+
+    ``s`` are the singular values of an ``m x n`` matrix ``X + Z`` with ``Z`` i.i.d. of unit
+    variance. With ``beta = min/max`` of the shape and ``y = s / sqrt(max(m, n))``, the shrunk
+    value is ``sqrt((y^2 - beta - 1)^2 - 4 beta) / y`` (times ``sqrt(max(m, n))``) above the
+    bulk edge ``1 + sqrt(beta)`` and 0 below it ("Optimal shrinkage of singular values", IEEE
+    Trans. Inf. Theory 2017, eq. (7)).
+    """
+    m, n = sorted(shape)
+    beta = m / n
+    scale = math.sqrt(n)
+    y = np.asarray(s, dtype=np.float64) / scale
+    out = np.zeros_like(y)
+    ok = y > 1.0 + math.sqrt(beta)
+    out[ok] = np.sqrt((y[ok] ** 2 - beta - 1.0) ** 2 - 4.0 * beta) / y[ok]
+    return out * scale
+
+
+def frequency_bands(n: int, min_width: int, growth: float) -> list[tuple[int, int]]:
+    """Consecutive ``(start, stop)`` bands of ``n`` DCT coefficients.
+
+    A band starting at coefficient ``k`` is ``max(min_width, growth * k)`` wide: constant
+    relative resolution at high frequencies, at least ``min_width`` coefficients everywhere.
+    """
+    out: list[tuple[int, int]] = []
+    k = 0
+    while k < n:
+        w = max(int(min_width), int(growth * k), 1)
+        out.append((k, min(n, k + w)))
+        k += w
+    return out
+
+
+def band_shrink(z: Array, *, min_width: int = 8, growth: float = 0.15) -> Array:
+    """Shrink the singular values of each frequency band of ``z`` (rows over time).
+
+    Parameters
+    ----------
+    z
+        ``(n_rows, n_frames)``, complete, with white noise of unit variance in every entry
+        (whitened) and the row means removed.
+    min_width, growth
+        The band layout (:func:`frequency_bands`).
+
+    Returns
+    -------
+    ndarray
+        The estimate of the signal, ``z``'s shape.
+    """
+    c = dct(z, norm="ortho", axis=1)
+    out = np.zeros_like(c)
+    for a, b in frequency_bands(z.shape[1], min_width, growth):
+        block = c[:, a:b]
+        u, s, vt = np.linalg.svd(block, full_matrices=False)
+        out[:, a:b] = (u * optimal_shrink(s, block.shape)) @ vt
+    return np.asarray(idct(out, norm="ortho", axis=1), dtype=np.float64)
+
+
+def windowed_band_shrink(
+    z: Array, *, window: int = WINDOW, min_width: int = 8, growth: float = 0.25
+) -> Array:
+    """:func:`band_shrink` of overlapping windows of ``window`` frames, blended.
+
+    A motion's fast directions change over a take (the arm in a serve, the legs in a jump): in
+    a window of about two seconds each band's directions are those of that stretch. Windows
+    overlap by half and are blended with ``sin^2`` weights, which sum to 1 wherever two
+    windows overlap; a matrix no longer than ``window`` is one window.
+    """
+    n = z.shape[1]
+    if n <= window:
+        return band_shrink(z, min_width=min_width, growth=growth)
+    hop = window // 2
+    weight = np.sin(np.pi * (np.arange(window) + 0.5) / window) ** 2
+    starts = list(range(0, n - window + 1, hop))
+    if starts[-1] != n - window:
+        starts.append(n - window)
+    acc = np.zeros_like(z)
+    total = np.zeros(n)
+    for a in starts:
+        part = band_shrink(z[:, a : a + window], min_width=min_width, growth=growth)
+        acc[:, a : a + window] += part * weight
+        total[a : a + window] += weight
+    return np.asarray(acc / total, dtype=np.float64)
+
+
+__all__ = [
+    "DEFAULT_LAYOUTS",
+    "MIX_WINDOWS",
+    "WINDOW",
+    "band_shrink",
+    "frequency_bands",
+    "optimal_shrink",
+    "windowed_band_shrink",
+]
