@@ -38,9 +38,8 @@ def test_prediction_is_the_scaled_geometric_mean_of_the_hidden_runs() -> None:
     truth = np.zeros((400, 4, 3))
 
     def fill_hidden(hidden: np.ndarray) -> dict[str, np.ndarray]:
-        est = truth.copy()
-        est[hidden] += np.array([3.0, 4.0, 0.0])  # 5 units off on every hidden sample
-        return {"constrained": est}
+        # 5 units off on every hidden sample (the variants hold the hidden samples only).
+        return {"constrained": truth[hidden] + np.array([3.0, 4.0, 0.0])}
 
     out = predict(missing, [GapShape(1, 200, 220)], fill_hidden, truth, 1000.0, rounds=2)
     preds, checks = out["constrained"]

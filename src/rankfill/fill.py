@@ -312,6 +312,7 @@ def fill(
             given = motion.positions.copy()
             given[hidden] = np.nan
             want = target | hidden
+            frames, points = np.nonzero(hidden)
             out: dict[str, NDArray[np.float64]] = {}
             # Only the frames around the hidden runs: the real gaps elsewhere tell nothing.
             for a, b in _local_spans(hidden, context):
@@ -319,8 +320,10 @@ def fill(
                 parts = {"constrained": est} if free is None else {"constrained": est, "free": free}
                 if method != "rigid":
                     parts["rigid"] = _rigid_positions(given[a:b], want[a:b], keep, (win, ovl))
+                inside = (frames >= a) & (frames < b)
                 for name, part in parts.items():
-                    out.setdefault(name, np.full_like(given, np.nan))[a:b] = part
+                    block = out.setdefault(name, np.full((frames.size, 3), np.nan))
+                    block[inside] = part[frames[inside] - a, points[inside]]
             return out
 
         # Hidden runs are taken from measured samples only (not from an earlier fill's).

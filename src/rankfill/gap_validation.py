@@ -219,7 +219,9 @@ def predict(
     runs, for each variant of the fill.
 
     ``fill_hidden(hidden)`` must return, by variant name (e.g. with and without constraints),
-    the positions ``(F, P, 3)`` filled with ``hidden`` also missing; ``truth`` holds the observed
+    the positions filled with ``hidden`` also missing *at the hidden samples only*, shape
+    ``(n_hidden, 3)`` in the order of ``np.nonzero(hidden)`` (so that a long take's variants
+    cost what its hidden runs hold, not copies of the take); ``truth`` holds the observed
     positions. The prediction is :data:`PREDICTION_SCALE` times the geometric mean of the
     Euclidean RMSE over the gap's own hidden runs; a gap that got none borrows the runs of gaps of
     the same kind and a length within :data:`POOL_LENGTH_RATIO` of it (``None`` when there are
@@ -232,10 +234,13 @@ def predict(
         hidden, runs = place_hidden(missing, shapes, r, rng, active)
         if not runs:
             continue
+        # Row of each hidden sample in the variants' (n_hidden, 3) arrays.
+        where = np.full(hidden.shape, -1, dtype=np.int64)
+        where[hidden] = np.arange(int(hidden.sum()))
         for name, est in fill_hidden(hidden).items():
             errors = by_variant.setdefault(name, [[] for _ in shapes])
             for h in runs:
-                d = est[h.start : h.stop, h.point] - truth[h.start : h.stop, h.point]
+                d = est[where[h.start : h.stop, h.point]] - truth[h.start : h.stop, h.point]
                 sq = np.sum(d**2, axis=1)
                 e = float(np.sqrt(np.mean(sq))) * to_mm if np.isfinite(sq).all() else np.inf
                 errors[h.gap].append(e)
