@@ -3,17 +3,18 @@
 Real marker data has, besides jitter, two kinds of gross error:
 
 - **spikes**: a marker is tens of mm off for a few frames (a ghost reflection, a wrong
-  reconstruction). Found by a *leave-out* predictor: each frame is predicted by a local
-  polynomial through the frames 6 to 16 away on both sides (never the frames next to it, which
-  a spike of up to 5 frames may share); a sample far from its prediction, compared with that
-  point's own robust residual scale, is a spike. Spikes become gaps, filled by
-  :func:`rankfill.fill`.
-- **label swaps**: two nearby markers exchange identities for a stretch of frames. At each end
-  of the stretch both trajectories jump, and the jump vanishes when the labels are crossed: the
-  position each marker will have, predicted from its last two frames, matches the *other*
-  marker's next sample. Such boundaries are found for every pair of markers that come within
-  ``max_distance_mm`` of each other, paired (on, off) within ``max_swap_seconds``, and the
-  stretch between them is swapped back.
+  reconstruction). Found as a jump away and a jump back in the marker's steps, measured against
+  their running median (plain, and detrended by the steps' local slope for fast turning
+  movement), in the marker's own trajectory and in its offsets to its rigid neighbours
+  (whichever shows the least: movement shared with the segment is no spike). Spikes become
+  gaps, filled by :func:`rankfill.fill`.
+- **label swaps**: two nearby markers exchange identities for a stretch of frames. Crossing
+  two labels leaves the pair's mean in place and turns their difference ``d = a - b`` into
+  ``-d``: at each end of the stretch ``d`` jumps to minus its extrapolation from the frames
+  before (and after). Such boundaries are found for every pair of markers that come within
+  ``max_distance_mm`` of each other, paired (on, off) within ``max_swap_seconds``, checked
+  against the markers' distances to their rigid neighbours, and the stretch between them is
+  swapped back.
 
 :func:`clean` runs detect -> repair -> fill (-> optional :func:`rankfill.denoise`) and returns a
 new Motion whose ``report`` is a :class:`CleanReport` listing each event with its points and its
@@ -46,6 +47,8 @@ SPIKE_RETURN = 0.5
 SPIKE_INNER = 0.7
 #: ... and at least this many mm (jitter and fast movement stay below it).
 DEFAULT_SPIKE_MM = 10.0
+#: Spikes found only against the detrended median must exceed this many times ``spike_mm``.
+TREND_FLOOR = 2.0
 #: Longest spike in frames; a longer excursion is not a spike (and is left alone).
 MAX_SPIKE_FRAMES = 5
 #: Rigid neighbours whose offsets a spike's offset is compared with.
@@ -57,6 +60,9 @@ SWAP_NEIGHBOUR_TOLERANCE = 0.25
 DEFAULT_SWAP_DISTANCE_MM = 150.0
 #: Smallest jump at a swap boundary that is acted on (mm).
 DEFAULT_SWAP_JUMP_MM = 8.0
+#: Passes of the neighbour check over the candidate swaps (each on the swaps found so far
+#: undone).
+MAX_SWAP_PASSES = 4
 #: Longest swap repaired (seconds).
 DEFAULT_MAX_SWAP_SECONDS = 2.5
 
@@ -141,6 +147,39 @@ def _interp_gaps(positions: Array) -> Array:
     return out
 
 
+def _shifted(v: Array, offset: int) -> Array:
+    """``v[t + offset]`` for every ``t`` (edges held)."""
+    n = v.shape[0]
+    idx = np.clip(np.arange(n) + offset, 0, n - 1)
+    return v[idx]
+
+
+def _jumps(x: Array, miss: Mask, trend: bool = False) -> Array:
+    """:func:`velocity_jumps` of trajectories ``x`` (frames first, coordinates last); with
+    ``trend``, against the running median of the steps detrended by their local slope."""
+    out = np.zeros(x.shape)
+    if x.shape[0] < 3:
+        return out
+    v = np.diff(x, axis=0)
+    half = JUMP_MEDIAN_FRAMES // 2
+    if trend:
+        # The steps' local slope from steps 2k frames apart around t (k = 1 .. half): a
+        # spike's two steps corrupt at most one of them. A coordinate whose velocity turns by
+        # more than a spike's share of it each frame (a golf club, 200 mm a frame) keeps its
+        # steps monotone through the spike, and the plain median takes the spike in.
+        slope = np.median(
+            [(_shifted(v, k) - _shifted(v, -k)) / (2 * k) for k in range(1, half + 1)], axis=0
+        )
+        med = np.median([_shifted(v, o) - o * slope for o in range(-half, half + 1)], axis=0)
+    else:
+        from scipy.ndimage import median_filter
+
+        med = median_filter(v, size=(JUMP_MEDIAN_FRAMES,) + (1,) * (x.ndim - 1), mode="nearest")
+    out[1:] = v - med
+    out[1:][miss[1:] | miss[:-1]] = np.nan
+    return out
+
+
 def velocity_jumps(motion: Motion) -> Array:
     """``(n_frames, n_points, 3)``: at frame ``t``, the step ``x_t - x_{t-1}`` minus the running
     median of the steps over :data:`JUMP_MEDIAN_FRAMES` frames (NaN where either sample is
@@ -149,19 +188,37 @@ def velocity_jumps(motion: Motion) -> Array:
     The running median follows any smooth change of velocity (it is exact on a monotone run of
     steps), and ignores the two opposite steps a spike makes, which stand out here.
     """
-    from scipy.ndimage import median_filter
+    return _jumps(_interp_gaps(motion.positions), motion.missing)
 
-    pos = motion.positions
-    out = np.zeros(pos.shape)
-    if pos.shape[0] < 3:
-        return out
-    v = np.diff(_interp_gaps(pos), axis=0)
-    med = median_filter(v, size=(JUMP_MEDIAN_FRAMES, 1, 1), mode="nearest")
-    out[1:] = v - med
+
+def relative_jumps(
+    motion: Motion, neighbours: list[list[int]] | None = None, *, trend: bool = False
+) -> Array:
+    """:func:`velocity_jumps` of each point, taken at each frame from whichever is smallest of
+    its own trajectory's and of its offsets to its rigid neighbours (``x_p - x_q``).
+
+    A spike moves a point away from everything, so it is as large in all of them. Movement the
+    point shares with its segment (a golf club at 200 mm a frame, whose per-coordinate
+    velocity turns faster than a running median follows) vanishes in the offsets to the
+    segment's other markers; a spike on a neighbour shows in one offset only, and the point's
+    own trajectory does not have it.
+    """
+    if neighbours is None:
+        neighbours = rigid_neighbours(motion)
+    pos = _interp_gaps(motion.positions)
     miss = motion.missing
-    both = miss[1:] | miss[:-1]
-    out[1:][both] = np.nan
-    return out
+    best = _jumps(pos, miss, trend)
+    best_size = np.nan_to_num(np.linalg.norm(best, axis=2), nan=np.inf)
+    k = max((len(nb) for nb in neighbours), default=0)
+    for j in range(k):
+        has = np.array([len(nb) > j for nb in neighbours])
+        q = np.array([nb[j] if len(nb) > j else p for p, nb in enumerate(neighbours)])
+        rel = _jumps(pos - pos[:, q], miss | miss[:, q], trend)
+        size = np.nan_to_num(np.linalg.norm(rel, axis=2), nan=np.inf)
+        better = (size < best_size) & has[None, :]
+        best[better] = rel[better]
+        best_size = np.where(better, size, best_size)
+    return best
 
 
 def detect_spikes(
@@ -170,26 +227,37 @@ def detect_spikes(
     """``(n_frames, n_points)`` True on samples that belong to a spike.
 
     A spike is a jump away and a jump back: a pair of frames ``a < b``, ``b - a <= max_frames``,
-    whose velocity jumps (:func:`velocity_jumps`) are nearly opposite vectors larger than both
-    ``threshold_mm`` and :data:`SPIKE_SCALE_FACTOR` times the point's robust jump scale, with the
-    frames between them moving smoothly (small jumps). Samples ``a .. b-1`` are flagged. A pair
-    whose jumps one of the point's rigid neighbours shares is movement of the whole segment and
-    is left alone.
+    whose velocity jumps are nearly opposite vectors larger than both ``threshold_mm`` and
+    :data:`SPIKE_SCALE_FACTOR` times the point's robust jump scale, with the frames between
+    them moving smoothly (small jumps). Samples ``a .. b-1`` are flagged. The jumps are
+    :func:`relative_jumps` (movement shared with the point's rigid neighbours does not count),
+    against the plain running median of the steps and against the detrended one (fast turning
+    movement); a spike found with either is a spike.
     """
     if threshold_mm <= 0:
         raise InputError(f"the spike threshold must be > 0 mm, got {threshold_mm!r}")
     if max_frames < 1:
         raise InputError(f"max_frames must be >= 1, got {max_frames!r}")
-    jumps = velocity_jumps(motion)
+    neighbours = rigid_neighbours(motion)
+    floor = threshold_mm * conversion_factor("mm", motion.units)
+    out = np.zeros(motion.missing.shape, dtype=bool)
+    for trend in (False, True):
+        jumps = relative_jumps(motion, neighbours, trend=trend)
+        # The detrended median extrapolates the steps' slope, which noise and irregular
+        # movement make rougher: it only adds spikes clearly above the floor.
+        out |= _spike_runs(jumps, floor * (TREND_FLOOR if trend else 1.0), max_frames)
+    return out
+
+
+def _spike_runs(jumps: Array, floor: float, max_frames: int) -> Mask:
+    """The samples of :func:`detect_spikes`'s spikes, found on ``jumps``."""
     size = np.linalg.norm(jumps, axis=2)
     n, n_points = size.shape
-    floor = threshold_mm * conversion_factor("mm", motion.units)
     with np.errstate(all="ignore"):
         scale = np.nanmedian(size, axis=0)
     scale = np.where(np.isfinite(scale), scale, 0.0)
     level = np.maximum(floor, SPIKE_SCALE_FACTOR * scale)
     big = np.nan_to_num(size, nan=0.0) > level[None, :]
-    neighbours = rigid_neighbours(motion)
     out = np.zeros((n, n_points), dtype=bool)
     for p in np.flatnonzero(big.any(axis=0)):
         frames = np.flatnonzero(big[:, p])
@@ -214,14 +282,6 @@ def detect_spikes(
             inner = size[a + 1 : b, p]
             if inner.size and np.nanmax(inner) > SPIKE_INNER * min(size[a, p], size[b, p]):
                 continue
-            shared = False
-            for q in neighbours[p]:
-                jq = jumps[a, q]
-                if np.isfinite(jq).all() and np.linalg.norm(jq - ja) < 0.5 * size[a, p]:
-                    shared = True
-                    break
-            if shared:
-                continue
             out[a:b, p] = True
             used.update((int(a), b))
     return out
@@ -229,15 +289,20 @@ def detect_spikes(
 
 def spike_sizes(motion: Motion, spikes: Mask) -> list[tuple[int, int, int, float]]:
     """Each run of ``spikes`` as ``(point, start, stop, size)``: ``size`` is the mean of the two
-    jumps that bound it, in the motion's units."""
-    jumps = velocity_jumps(motion)
+    jumps that bound it (the larger of the two kinds of :func:`detect_spikes`), in the
+    motion's units."""
+    neighbours = rigid_neighbours(motion)
+    variants = [relative_jumps(motion, neighbours, trend=t) for t in (False, True)]
     n = spikes.shape[0]
     out = []
     for p in np.flatnonzero(spikes.any(axis=0)):
         for a, b in find_gaps(spikes[:, p]):
-            ja = jumps[a, p]
-            jb = jumps[b, p] if b < n else -ja
-            out.append((int(p), a, b, float(np.linalg.norm(ja - jb) / 2)))
+            sizes = []
+            for jumps in variants:
+                ja = jumps[a, p]
+                jb = jumps[b, p] if b < n else -ja
+                sizes.append(float(np.linalg.norm(ja - jb) / 2))
+            out.append((int(p), a, b, float(np.nanmax(sizes))))
     return out
 
 
@@ -278,27 +343,24 @@ def _candidate_pairs(pos: Array, limit: float) -> list[tuple[int, int]]:
 
 
 def _boundary_scores(a: Array, b: Array) -> tuple[Array, Array]:
-    """Per boundary between frames ``t-1`` and ``t``: the continuity cost as labelled and with
-    the labels crossed from ``t`` on (both from each side's linear extrapolation)."""
-    pa = 2 * a[1:-2] - a[:-3]  # A at t predicted from t-1, t-2   (t = 2 .. n-2)
-    pb = 2 * b[1:-2] - b[:-3]
-    qa = 2 * a[2:-1] - a[3:]  # A at t-1 predicted from t, t+1
-    qb = 2 * b[2:-1] - b[3:]
-    at, bt = a[2:-1], b[2:-1]
-    a1, b1 = a[1:-2], b[1:-2]
+    """Per boundary between frames ``t-1`` and ``t`` (``t = 2 .. n-2``): the continuity cost
+    as labelled and with the labels crossed from ``t`` on.
+
+    Only the pair's difference ``d = a - b`` is scored: crossing the labels leaves the pair's
+    mean where it is and turns ``d`` into ``-d``. The mean carries the movement the two
+    markers share (a racket, a hand: 200 mm a frame at 50 Hz), which no extrapolation from two
+    frames follows; the difference changes far more slowly when the markers are on one segment.
+    The cost is ``d`` at ``t`` against its linear extrapolation from ``t-1, t-2``, plus ``d`` at
+    ``t-1`` against the extrapolation back from ``t, t+1``; crossed, the future side is
+    negated.
+    """
+    d = a - b
+    fwd = 2 * d[1:-2] - d[:-3]  # d at t from t-1, t-2
+    back = 2 * d[2:-1] - d[3:]  # d at t-1 from t, t+1
+    now, before = d[2:-1], d[1:-2]
     norm = np.linalg.norm
-    same = (
-        norm(at - pa, axis=1)
-        + norm(bt - pb, axis=1)
-        + norm(a1 - qa, axis=1)
-        + norm(b1 - qb, axis=1)
-    )
-    cross = (
-        norm(bt - pa, axis=1)
-        + norm(at - pb, axis=1)
-        + norm(a1 - qb, axis=1)
-        + norm(b1 - qa, axis=1)
-    )
+    same = norm(now - fwd, axis=1) + norm(before - back, axis=1)
+    cross = norm(now + fwd, axis=1) + norm(before + back, axis=1)
     return np.nan_to_num(same, nan=0.0), np.nan_to_num(cross, nan=np.inf)
 
 
@@ -351,7 +413,13 @@ def detect_swaps(
     max_seconds: float = DEFAULT_MAX_SWAP_SECONDS,
 ) -> list[tuple[int, int, int, int, float]]:
     """Label swaps as ``(point_a, point_b, start, stop, jump)``: frames ``start:stop`` of the two
-    points carry each other's trajectory; ``jump`` (motion units) is the larger boundary jump."""
+    points carry each other's trajectory; ``jump`` (motion units) is the larger boundary jump.
+
+    Candidate stretches (two consecutive boundaries of one pair) are checked against the rigid
+    neighbours in passes: each pass checks them on the positions with the swaps found so far
+    undone, so a swap whose neighbours were themselves swapped over its frames (and gave it
+    wrong distances) is accepted once they are repaired.
+    """
     pos = motion.positions
     n = pos.shape[0]
     if n < 8:
@@ -359,9 +427,7 @@ def detect_swaps(
     to_units = conversion_factor("mm", motion.units)
     pairs = _candidate_pairs(pos, max_distance_mm * to_units)
     max_len = max(1, round(max_seconds * motion.frame_rate))
-    found: list[tuple[int, int, int, int, float]] = []
-    taken = np.zeros(pos.shape[:2], dtype=bool)
-    neighbours = rigid_neighbours(motion, k=RIGID_NEIGHBOURS + 2)
+    bounds: dict[tuple[int, int], list[tuple[int, float]]] = {}
     for pa, pb in pairs:
         same, cross = _boundary_scores(pos[:, pa], pos[:, pb])
         gain = same - cross
@@ -371,24 +437,42 @@ def detect_swaps(
         if not flag.any():
             continue
         # One boundary per run of flagged frames: the one where crossing helps most.
-        bounds: list[tuple[int, float]] = []
-        for a, b in find_gaps(flag):
-            i = a + int(np.argmax(gain[a:b]))
-            bounds.append((i + 2, float(gain[i] / 2)))
-        k = 0
-        while k + 1 < len(bounds):
-            t1, g1 = bounds[k]
-            t2, g2 = bounds[k + 1]
-            if (
-                t2 - t1 <= max_len
-                and not taken[t1:t2, [pa, pb]].any()
-                and _swap_fits_neighbours(pos, pa, pb, t1, t2, neighbours)
-            ):
-                found.append((pa, pb, t1, t2, max(g1, g2) / 2))
-                taken[t1:t2, [pa, pb]] = True
-                k += 2
-            else:
-                k += 1
+        bounds[(pa, pb)] = [
+            (a + int(np.argmax(gain[a:b])) + 2, float(gain[a + int(np.argmax(gain[a:b]))] / 2))
+            for a, b in find_gaps(flag)
+        ]
+    found: list[tuple[int, int, int, int, float]] = []
+    if not bounds:
+        return found
+    taken = np.zeros(pos.shape[:2], dtype=bool)
+    used: set[tuple[int, int, int]] = set()
+    neighbours = rigid_neighbours(motion, k=RIGID_NEIGHBOURS + 2)
+    fixed = pos.copy()
+    for _ in range(MAX_SWAP_PASSES):
+        new = 0
+        for (pa, pb), bs in bounds.items():
+            k = 0
+            while k + 1 < len(bs):
+                t1, g1 = bs[k]
+                t2, g2 = bs[k + 1]
+                if (
+                    (pa, pb, t1) not in used
+                    and (pa, pb, t2) not in used
+                    and t2 - t1 <= max_len
+                    and not taken[t1:t2, [pa, pb]].any()
+                    and _swap_fits_neighbours(fixed, pa, pb, t1, t2, neighbours)
+                ):
+                    found.append((pa, pb, t1, t2, max(g1, g2) / 2))
+                    taken[t1:t2, [pa, pb]] = True
+                    used.update(((pa, pb, t1), (pa, pb, t2)))
+                    fixed[t1:t2, [pa, pb]] = fixed[t1:t2, [pb, pa]]
+                    new += 1
+                    k += 2
+                else:
+                    k += 1
+        if not new:
+            break
+    found.sort(key=lambda f: (f[2], f[0], f[1]))
     return found
 
 
