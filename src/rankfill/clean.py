@@ -23,6 +23,7 @@ first and last frame in the file's own numbering (``motion.first_frame``).
 
 from __future__ import annotations
 
+import itertools
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -444,34 +445,38 @@ def detect_swaps(
     found: list[tuple[int, int, int, int, float]] = []
     if not bounds:
         return found
+    # Every two consecutive boundaries of a pair are a candidate stretch; the clearest
+    # (smaller boundary gain) are decided first, so that of two pairs sharing a marker and a
+    # boundary (three markers close together) the one the jump fits best takes it.
+    cands = sorted(
+        (
+            (min(g1, g2), pa, pb, t1, t2, max(g1, g2))
+            for (pa, pb), bs in bounds.items()
+            for (t1, g1), (t2, g2) in itertools.pairwise(bs)
+            if t2 - t1 <= max_len
+        ),
+        reverse=True,
+    )
     taken = np.zeros(pos.shape[:2], dtype=bool)
-    used: set[tuple[int, int, int]] = set()
+    used: set[tuple[int, int]] = set()
     neighbours = rigid_neighbours(motion, k=RIGID_NEIGHBOURS + 2)
     fixed = pos.copy()
     for _ in range(MAX_SWAP_PASSES):
-        new = 0
-        for (pa, pb), bs in bounds.items():
-            k = 0
-            while k + 1 < len(bs):
-                t1, g1 = bs[k]
-                t2, g2 = bs[k + 1]
-                if (
-                    (pa, pb, t1) not in used
-                    and (pa, pb, t2) not in used
-                    and t2 - t1 <= max_len
-                    and not taken[t1:t2, [pa, pb]].any()
-                    and _swap_fits_neighbours(fixed, pa, pb, t1, t2, neighbours)
-                ):
-                    found.append((pa, pb, t1, t2, max(g1, g2) / 2))
-                    taken[t1:t2, [pa, pb]] = True
-                    used.update(((pa, pb, t1), (pa, pb, t2)))
-                    fixed[t1:t2, [pa, pb]] = fixed[t1:t2, [pb, pa]]
-                    new += 1
-                    k += 2
-                else:
-                    k += 1
-        if not new:
+        left = []
+        for cand in cands:
+            _, pa, pb, t1, t2, g = cand
+            if {(pa, t1), (pb, t1), (pa, t2), (pb, t2)} & used or taken[t1:t2, [pa, pb]].any():
+                continue
+            if not _swap_fits_neighbours(fixed, pa, pb, t1, t2, neighbours):
+                left.append(cand)
+                continue
+            found.append((pa, pb, t1, t2, g / 2))
+            taken[t1:t2, [pa, pb]] = True
+            used.update(((pa, t1), (pb, t1), (pa, t2), (pb, t2)))
+            fixed[t1:t2, [pa, pb]] = fixed[t1:t2, [pb, pa]]
+        if len(left) == len(cands):
             break
+        cands = left
     found.sort(key=lambda f: (f[2], f[0], f[1]))
     return found
 
