@@ -50,6 +50,8 @@ SPIKE_INNER = 0.7
 DEFAULT_SPIKE_MM = 10.0
 #: Spikes found only against the detrended median must exceed this many times ``spike_mm``.
 TREND_FLOOR = 2.0
+#: Frames around a large jump over which the offsets to rigid neighbours are looked at.
+RELATIVE_MARGIN = 16
 #: Longest spike in frames; a longer excursion is not a spike (and is left alone).
 MAX_SPIKE_FRAMES = 5
 #: Rigid neighbours whose offsets a spike's offset is compared with.
@@ -148,13 +150,6 @@ def _interp_gaps(positions: Array) -> Array:
     return out
 
 
-def _shifted(v: Array, offset: int) -> Array:
-    """``v[t + offset]`` for every ``t`` (edges held)."""
-    n = v.shape[0]
-    idx = np.clip(np.arange(n) + offset, 0, n - 1)
-    return v[idx]
-
-
 def _jumps(x: Array, miss: Mask, trend: bool = False) -> Array:
     """:func:`velocity_jumps` of trajectories ``x`` (frames first, coordinates last); with
     ``trend``, against the running median of the steps detrended by their local slope."""
@@ -164,14 +159,18 @@ def _jumps(x: Array, miss: Mask, trend: bool = False) -> Array:
     v = np.diff(x, axis=0)
     half = JUMP_MEDIAN_FRAMES // 2
     if trend:
-        # The steps' local slope from steps 2k frames apart around t (k = 1 .. half): a
-        # spike's two steps corrupt at most one of them. A coordinate whose velocity turns by
-        # more than a spike's share of it each frame (a golf club, 200 mm a frame) keeps its
-        # steps monotone through the spike, and the plain median takes the spike in.
-        slope = np.median(
-            [(_shifted(v, k) - _shifted(v, -k)) / (2 * k) for k in range(1, half + 1)], axis=0
-        )
-        med = np.median([_shifted(v, o) - o * slope for o in range(-half, half + 1)], axis=0)
+        # The steps' local slope from steps 2k frames apart around t (k = 1, 2, 3): a spike's
+        # two steps corrupt at most one of them, and the median of three drops it. A
+        # coordinate whose velocity turns by more than a spike's share of it each frame (a
+        # golf club, 200 mm a frame) keeps its steps monotone through the spike, and the
+        # plain median takes the spike in.
+        n = v.shape[0]
+        offsets = np.arange(-half, half + 1)
+        idx = np.clip(np.arange(n)[:, None] + offsets[None, :], 0, n - 1)
+        win = np.moveaxis(v[idx], 1, -1)  # (steps, ..., window)
+        s1, s2, s3 = ((win[..., half + k] - win[..., half - k]) / (2 * k) for k in (1, 2, 3))
+        slope = np.maximum(np.minimum(s1, s2), np.minimum(np.maximum(s1, s2), s3))
+        med = np.partition(win - offsets * slope[..., None], half, axis=-1)[..., half]
     else:
         from scipy.ndimage import median_filter
 
@@ -193,7 +192,12 @@ def velocity_jumps(motion: Motion) -> Array:
 
 
 def relative_jumps(
-    motion: Motion, neighbours: list[list[int]] | None = None, *, trend: bool = False
+    motion: Motion,
+    neighbours: list[list[int]] | None = None,
+    *,
+    trend: bool = False,
+    above: float | None = None,
+    frames: Mask | None = None,
 ) -> Array:
     """:func:`velocity_jumps` of each point, taken at each frame from whichever is smallest of
     its own trajectory's and of its offsets to its rigid neighbours (``x_p - x_q``).
@@ -202,7 +206,11 @@ def relative_jumps(
     point shares with its segment (a golf club at 200 mm a frame, whose per-coordinate
     velocity turns faster than a running median follows) vanishes in the offsets to the
     segment's other markers; a spike on a neighbour shows in one offset only, and the point's
-    own trajectory does not have it.
+    own trajectory does not have it. ``trend`` detrends the running median (see
+    :func:`detect_spikes`). With ``above`` (motion units), the offsets are only looked at
+    within :data:`RELATIVE_MARGIN` frames of a frame where some point's own jump exceeds it
+    (elsewhere the smallest is below it anyway): on a long take a small share of the frames;
+    with ``frames`` (a mask over frames), only near those.
     """
     if neighbours is None:
         neighbours = rigid_neighbours(motion)
@@ -211,19 +219,40 @@ def relative_jumps(
     best = _jumps(pos, miss, trend)
     best_size = np.nan_to_num(np.linalg.norm(best, axis=2), nan=np.inf)
     k = max((len(nb) for nb in neighbours), default=0)
+    if k == 0:
+        return best
+    n = pos.shape[0]
+    if above is None and frames is None:
+        spans = [(0, n)]
+    else:
+        want = np.zeros(n, dtype=bool) if frames is None else np.asarray(frames, dtype=bool)
+        if above is not None:
+            want = want | (np.isfinite(best_size) & (best_size > above)).any(axis=1)
+        need = np.zeros(n, dtype=bool)
+        for t in np.flatnonzero(want):
+            need[max(0, t - RELATIVE_MARGIN) : t + RELATIVE_MARGIN + 1] = True
+        spans = find_gaps(need)
     for j in range(k):
         has = np.array([len(nb) > j for nb in neighbours])
         q = np.array([nb[j] if len(nb) > j else p for p, nb in enumerate(neighbours)])
-        rel = _jumps(pos - pos[:, q], miss | miss[:, q], trend)
-        size = np.nan_to_num(np.linalg.norm(rel, axis=2), nan=np.inf)
-        better = (size < best_size) & has[None, :]
-        best[better] = rel[better]
-        best_size = np.where(better, size, best_size)
+        for a, b in spans:
+            seg, gone = pos[a:b], miss[a:b]
+            rel = _jumps(seg - seg[:, q], gone | gone[:, q], trend)
+            if a > 0:
+                rel[0] = np.inf  # its step from frame a-1 is not in the span
+            size = np.nan_to_num(np.linalg.norm(rel, axis=2), nan=np.inf)
+            better = (size < best_size[a:b]) & has[None, :]
+            best[a:b][better] = rel[better]
+            best_size[a:b] = np.where(better, size, best_size[a:b])
     return best
 
 
 def detect_spikes(
-    motion: Motion, *, threshold_mm: float = DEFAULT_SPIKE_MM, max_frames: int = MAX_SPIKE_FRAMES
+    motion: Motion,
+    *,
+    threshold_mm: float = DEFAULT_SPIKE_MM,
+    max_frames: int = MAX_SPIKE_FRAMES,
+    neighbours: list[list[int]] | None = None,
 ) -> Mask:
     """``(n_frames, n_points)`` True on samples that belong to a spike.
 
@@ -233,20 +262,23 @@ def detect_spikes(
     them moving smoothly (small jumps). Samples ``a .. b-1`` are flagged. The jumps are
     :func:`relative_jumps` (movement shared with the point's rigid neighbours does not count),
     against the plain running median of the steps and against the detrended one (fast turning
-    movement); a spike found with either is a spike.
+    movement); a spike found with either is a spike. ``neighbours``:
+    :func:`rigid_neighbours` if already known.
     """
     if threshold_mm <= 0:
         raise InputError(f"the spike threshold must be > 0 mm, got {threshold_mm!r}")
     if max_frames < 1:
         raise InputError(f"max_frames must be >= 1, got {max_frames!r}")
-    neighbours = rigid_neighbours(motion)
+    if neighbours is None:
+        neighbours = rigid_neighbours(motion)
     floor = threshold_mm * conversion_factor("mm", motion.units)
     out = np.zeros(motion.missing.shape, dtype=bool)
     for trend in (False, True):
-        jumps = relative_jumps(motion, neighbours, trend=trend)
         # The detrended median extrapolates the steps' slope, which noise and irregular
         # movement make rougher: it only adds spikes clearly above the floor.
-        out |= _spike_runs(jumps, floor * (TREND_FLOOR if trend else 1.0), max_frames)
+        low = floor * (TREND_FLOOR if trend else 1.0)
+        jumps = relative_jumps(motion, neighbours, trend=trend, above=low)
+        out |= _spike_runs(jumps, low, max_frames)
     return out
 
 
@@ -288,13 +320,18 @@ def _spike_runs(jumps: Array, floor: float, max_frames: int) -> Mask:
     return out
 
 
-def spike_sizes(motion: Motion, spikes: Mask) -> list[tuple[int, int, int, float]]:
+def spike_sizes(
+    motion: Motion, spikes: Mask, *, neighbours: list[list[int]] | None = None
+) -> list[tuple[int, int, int, float]]:
     """Each run of ``spikes`` as ``(point, start, stop, size)``: ``size`` is the mean of the two
     jumps that bound it (the larger of the two kinds of :func:`detect_spikes`), in the
-    motion's units."""
-    neighbours = rigid_neighbours(motion)
-    variants = [relative_jumps(motion, neighbours, trend=t) for t in (False, True)]
+    motion's units. ``neighbours``: :func:`rigid_neighbours` if already known."""
+    if neighbours is None:
+        neighbours = rigid_neighbours(motion)
     n = spikes.shape[0]
+    # The jumps bounding a spike are at its frames and the one after (within the margin).
+    ends = np.asarray(spikes.any(axis=1), dtype=bool)
+    variants = [relative_jumps(motion, neighbours, trend=t, frames=ends) for t in (False, True)]
     out = []
     for p in np.flatnonzero(spikes.any(axis=0)):
         for a, b in find_gaps(spikes[:, p]):
@@ -313,12 +350,14 @@ def rigid_neighbours(motion: Motion, k: int = RIGID_NEIGHBOURS) -> list[list[int
     half of the frames."""
     pos = motion.positions
     n_frames, n_points = pos.shape[:2]
-    step = max(1, n_frames // 1000)
+    step = max(1, n_frames // 500)
     sub = pos[::step]
     d = np.linalg.norm(sub[:, :, None, :] - sub[:, None, :, :], axis=3)  # (f, P, P)
     seen = np.isfinite(d).mean(axis=0)
     with np.errstate(all="ignore"):
-        q75, q25 = np.nanpercentile(d, [75, 25], axis=0)
+        # nanpercentile is several times slower; most takes have no gap in the sample
+        pct = np.percentile if seen.min() == 1.0 else np.nanpercentile
+        q75, q25 = pct(d, [75, 25], axis=0)
     spread = np.where(seen >= 0.5, q75 - q25, np.inf)
     np.fill_diagonal(spread, np.inf)
     out = []
@@ -577,8 +616,9 @@ def clean(
     work = motion.replace(positions=pos)
     spike_mask = np.zeros(motion.missing.shape, dtype=bool)
     if spikes:
-        spike_mask = detect_spikes(work, threshold_mm=spike_mm)
-        for p, a, b, size in spike_sizes(work, spike_mask):
+        neighbours = rigid_neighbours(work)
+        spike_mask = detect_spikes(work, threshold_mm=spike_mm, neighbours=neighbours)
+        for p, a, b, size in spike_sizes(work, spike_mask, neighbours=neighbours):
             report.events.append(
                 CleanEvent(
                     "spike",

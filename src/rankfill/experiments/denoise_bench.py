@@ -270,10 +270,15 @@ def event_case(take: Take, kind: str, seed: int, n_events: int) -> dict[str, Any
         if b:
             sel[ev.start : ev.stop, list(ev.points)] = True
     rep = _rmse(out.positions[sel], truth.positions[sel])
-    known = bad.replace(positions=np.where(sel[:, :, None], np.nan, bad.positions))
+    # The reference knows every injected event (of any size) as a gap, as a perfect detector
+    # would, and fills them all (no max_error; unlabelled trajectories too, as clean does).
+    every = np.zeros(truth.missing.shape, dtype=bool)
+    for ev in injected:
+        every[ev.start : ev.stop, list(ev.points)] = True
+    known = bad.replace(positions=np.where(every[:, :, None], np.nan, bad.positions))
     from ..fill import fill
 
-    ref = fill(known)
+    ref = fill(known, max_error=None, include_unlabelled=True)
     ref_rmse = _rmse(ref.positions[sel], truth.positions[sel])
     big_hits = [h for h, b in zip(hit_inj, big, strict=True) if b]
     nan = float("nan")
