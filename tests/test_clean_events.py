@@ -1,0 +1,112 @@
+"""rankfill.clean on the hard cases: fast movement at low frame rates, swaps whose rigid
+neighbours are swapped too, three markers close together, and the known-gap reference."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import rankfill
+from rankfill import data
+from rankfill.clean import detect_spikes, detect_swaps
+from rankfill.experiments.bench import Take, find_takes, load_take
+from rankfill.experiments.denoise_bench import add_noise, event_case, inject_spikes, inject_swaps
+
+#: The right hand's markers of the bundled tennis serve (50 Hz), and array frames where the
+#: hand moves fastest (150-270 mm a frame: the serve itself).
+HAND = ("Derrick:RFIN", "Derrick:RWRA", "Derrick:RWRB")
+FAST_FRAMES = (381, 382, 383, 384, 556, 557, 558)
+
+
+@pytest.fixture(scope="module")
+def serve() -> rankfill.Motion:
+    return add_noise(rankfill.read(data.TENNIS_C3D).to_units("mm"), 0.5, 1)
+
+
+def _shared_take(shared_data: Path, name: str) -> Take:
+    amcs, c3ds = find_takes(shared_data, n_cmu=3)
+    paths = [p for p in [*amcs, *c3ds] if name in p.name]
+    if not paths:
+        pytest.skip(f"{name} not in the shared data")
+    return load_take(paths[0], 10.0)
+
+
+def test_swaps_found_while_the_hand_moves_fastest(serve: rankfill.Motion) -> None:
+    names = serve.point_names
+    assert np.nanmax(np.linalg.norm(np.diff(serve.positions, axis=0), axis=2)) > 250
+    assert detect_swaps(serve) == []  # the take itself has no swap
+    exact = tried = 0
+    for i, first in enumerate(HAND):
+        for second in HAND[i + 1 :]:
+            a, b = sorted((names.index(first), names.index(second)))
+            for start in FAST_FRAMES:
+                pos = serve.positions.copy()
+                pos[start : start + 40, [a, b]] = pos[start : start + 40, [b, a]]
+                found = detect_swaps(serve.replace(positions=pos))
+                tried += 1
+                # Whatever is found is this swap: nothing else, and never a wrong stretch.
+                assert all(f[:4] == (a, b, start, start + 40) for f in found), found
+                exact += len(found) == 1
+    # Scored on each marker's own continuity, 2 of these 21 were found (the markers move
+    # 30 times farther in a frame than their offset changes).
+    assert exact >= tried - 1, (exact, tried)
+
+
+def test_swap_repaired_exactly_while_moving_fast(serve: rankfill.Motion) -> None:
+    a, b = (serve.point_names.index(n) for n in HAND[:2])
+    pos = serve.positions.copy()
+    pos[383:423, [a, b]] = pos[383:423, [b, a]]
+    out = rankfill.clean(serve.replace(positions=pos), spikes=False)
+    assert out.report.n_swaps == 1
+    ev = out.report.events[0]
+    assert (ev.first_frame, ev.last_frame) == (serve.first_frame + 383, serve.first_frame + 422)
+    assert np.array_equal(out.positions, serve.positions)
+
+
+def test_swaps_whose_neighbours_are_swapped_too(shared_data: Path) -> None:
+    # Golf swing, the bench's seed: markers 17 and 23 swap over frames 123-281 while three of
+    # their rigid neighbours are in swaps of their own; their distances only fit once those
+    # are undone.
+    take = _shared_take(shared_data, "golfswing")
+    bad, injected = inject_swaps(add_noise(take.motion, 0.5, 8), 6, 8)
+    found = {f[:4] for f in detect_swaps(bad)}
+    assert {(*e.points, e.start, e.stop) for e in injected} == found
+
+
+def test_swap_between_three_close_markers_goes_to_the_right_pair(shared_data: Path) -> None:
+    # CMU 03_01: joints 27 and 29 swap while 28 is close to 29; the boundary fits (27, 29).
+    take = _shared_take(shared_data, "03_01")
+    bad, injected = inject_swaps(add_noise(take.motion, 0.5, 102), 6, 102)
+    assert ((27, 29), 288, 379) in {(e.points, e.start, e.stop) for e in injected}
+    found = {f[:4] for f in detect_swaps(bad)}
+    assert {(*e.points, e.start, e.stop) for e in injected} == found
+
+
+def test_spike_on_a_golf_club_at_200_mm_a_frame(shared_data: Path) -> None:
+    # Marker 19 moves 220 mm a frame at 107 Hz when a 50 mm, 3-frame spike hits it: its
+    # per-coordinate velocity turns faster than the spike's share of it, and the plain running
+    # median of the steps takes the spike in.
+    take = _shared_take(shared_data, "golfswing")
+    noisy = add_noise(take.motion, 0.5, 108)
+    bad, injected = inject_spikes(noisy, 20, 108)
+    assert any((e.points, e.start, e.stop) == ((19,), 321, 324) for e in injected)
+    mask = detect_spikes(bad)
+    truth = np.zeros_like(mask)
+    for e in injected:
+        truth[e.start : e.stop, e.points[0]] = True
+    for e in injected:
+        if e.size >= 20:
+            assert mask[e.start : e.stop, e.points[0]].all(), e
+    assert not (mask & ~truth).any()  # the take has no spike of its own
+
+
+def test_swap_reference_defined_on_c3d_takes() -> None:
+    # The known-gap reference fills every injected sample: with the fill's default max_error
+    # it left long swapped stretches of this take missing, and the ratio undefined (the
+    # bench's take and seed).
+    take = load_take(Path(data.TENNIS_C3D), 10.0)
+    r = event_case(take, "swap", 6, 6)
+    assert np.isfinite(r["known_gap_rmse_mm"]) and r["ratio_to_known_gaps"] < 0.2, r
+    assert r["recall_target"] == 1.0 and r["precision_target"] == 1.0, r
