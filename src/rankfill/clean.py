@@ -50,10 +50,16 @@ SPIKE_INNER = 0.7
 DEFAULT_SPIKE_MM = 10.0
 #: Spikes found only against the detrended median must exceed this many times ``spike_mm``.
 TREND_FLOOR = 2.0
+#: Frames of the running median of the detrended jumps' sizes a spike must stand out from.
+LOCAL_SCALE_FRAMES = 31
 #: Frames around a large jump over which the offsets to rigid neighbours are looked at.
 RELATIVE_MARGIN = 16
 #: Longest spike in frames; a longer excursion is not a spike (and is left alone).
 MAX_SPIKE_FRAMES = 5
+#: Validation rounds of the fill of the spikes' samples (:func:`rankfill.fill`): one round
+#: brought the repaired spikes' RMSE from 1.15 to 0.99 of the known-gap reference's on CMU
+#: 02_05 but cost 60 % more time on a 40 x 10 000-frame take (docs/denoise.md).
+SPIKE_FILL_ROUNDS = 0
 #: Rigid neighbours whose offsets a spike's offset is compared with.
 RIGID_NEIGHBOURS = 3
 #: A swap contradicted by its neighbours' distances by less than this share of the two
@@ -63,6 +69,8 @@ SWAP_NEIGHBOUR_TOLERANCE = 0.25
 DEFAULT_SWAP_DISTANCE_MM = 150.0
 #: Smallest jump at a swap boundary that is acted on (mm).
 DEFAULT_SWAP_JUMP_MM = 8.0
+#: At a swap's boundary each marker jumps by at least this share of the pair's distance.
+SWAP_BOTH_JUMP = 0.25
 #: Passes of the neighbour check over the candidate swaps (each on the swaps found so far
 #: undone).
 MAX_SWAP_PASSES = 4
@@ -274,23 +282,30 @@ def detect_spikes(
     floor = threshold_mm * conversion_factor("mm", motion.units)
     out = np.zeros(motion.missing.shape, dtype=bool)
     for trend in (False, True):
-        # The detrended median extrapolates the steps' slope, which noise and irregular
-        # movement make rougher: it only adds spikes clearly above the floor.
+        # The detrended median extrapolates the steps' slope, which noise and jerky movement
+        # (a serve at 50 Hz) make rough: it only adds spikes clearly above the floor and
+        # above the jumps around them.
         low = floor * (TREND_FLOOR if trend else 1.0)
         jumps = relative_jumps(motion, neighbours, trend=trend, above=low)
-        out |= _spike_runs(jumps, low, max_frames)
+        out |= _spike_runs(jumps, low, max_frames, local=trend)
     return out
 
 
-def _spike_runs(jumps: Array, floor: float, max_frames: int) -> Mask:
-    """The samples of :func:`detect_spikes`'s spikes, found on ``jumps``."""
+def _spike_runs(jumps: Array, floor: float, max_frames: int, local: bool = False) -> Mask:
+    """The samples of :func:`detect_spikes`'s spikes, found on ``jumps``; with ``local``, the
+    jumps must also stand out from their running median over :data:`LOCAL_SCALE_FRAMES`."""
     size = np.linalg.norm(jumps, axis=2)
     n, n_points = size.shape
     with np.errstate(all="ignore"):
         scale = np.nanmedian(size, axis=0)
     scale = np.where(np.isfinite(scale), scale, 0.0)
-    level = np.maximum(floor, SPIKE_SCALE_FACTOR * scale)
-    big = np.nan_to_num(size, nan=0.0) > level[None, :]
+    level = np.broadcast_to(np.maximum(floor, SPIKE_SCALE_FACTOR * scale), (n, n_points))
+    if local:
+        from scipy.ndimage import median_filter
+
+        near = median_filter(np.nan_to_num(size), size=(LOCAL_SCALE_FRAMES, 1), mode="nearest")
+        level = np.maximum(level, SPIKE_SCALE_FACTOR * near)
+    big = np.nan_to_num(size, nan=0.0) > level
     out = np.zeros((n, n_points), dtype=bool)
     for p in np.flatnonzero(big.any(axis=0)):
         frames = np.flatnonzero(big[:, p])
@@ -484,6 +499,31 @@ def detect_swaps(
     found: list[tuple[int, int, int, int, float]] = []
     if not bounds:
         return found
+    # The difference flips as well when one marker alone jumps to the other's mirror image (a
+    # spike of twice their distance): at a swap *both* markers jump by about their distance,
+    # against their rigid neighbours (movement they share with their segment cancels there).
+    at = np.zeros(n, dtype=bool)
+    for bs in bounds.values():
+        at[[t for t, _ in bs]] = True
+    nbrs = rigid_neighbours(motion)
+    # Plain or detrended median, whichever shows the jump: in fast turning movement the plain
+    # one takes part of it in (see detect_spikes).
+    own = np.fmax(
+        *(
+            np.linalg.norm(relative_jumps(motion, nbrs, trend=trend, frames=at), axis=2)
+            for trend in (False, True)
+        )
+    )
+    for (pa, pb), bs in list(bounds.items()):
+        apart = np.linalg.norm(
+            pos[[t - 1 for t, _ in bs], pa] - pos[[t - 1 for t, _ in bs], pb], axis=1
+        )
+        both = np.minimum(own[[t for t, _ in bs], pa], own[[t for t, _ in bs], pb])
+        keep = [b for b, ok in zip(bs, both > SWAP_BOTH_JUMP * apart, strict=True) if ok]
+        if keep:
+            bounds[(pa, pb)] = keep
+        else:
+            del bounds[(pa, pb)]
     # Every two consecutive boundaries of a pair are a candidate stretch; the clearest
     # (smaller boundary gain) are decided first, so that of two pairs sharing a marker and a
     # boundary (three markers close together) the one the jump fits best takes it.
@@ -531,7 +571,13 @@ def _fill_spikes(work: Motion, spikes: Mask, method: str) -> tuple[Array, Mask]:
     """
     from .fill import fill as fill_motion
 
-    filled = fill_motion(work, method=method, validation_rounds=0, include_unlabelled=True)
+    filled = fill_motion(
+        work,
+        method=method,
+        validation_rounds=SPIKE_FILL_ROUNDS,
+        max_error=None,
+        include_unlabelled=True,
+    )
     done = spikes & ~filled.missing
     pos = work.positions.copy()
     pos[done] = filled.positions[done]
