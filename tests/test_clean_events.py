@@ -110,3 +110,23 @@ def test_swap_reference_defined_on_c3d_takes() -> None:
     r = event_case(take, "swap", 6, 6)
     assert np.isfinite(r["known_gap_rmse_mm"]) and r["ratio_to_known_gaps"] < 0.2, r
     assert r["recall_target"] == 1.0 and r["precision_target"] == 1.0, r
+
+
+def test_spike_to_the_other_markers_mirror_image_is_no_swap() -> None:
+    # A joint that jumps for 3 frames to its reflection through a nearby joint flips the
+    # pair's difference exactly as a swap would; only one of them moved, so it is a spike.
+    walk = add_noise(rankfill.read(data.CMU_07_01_AMC).to_units("mm"), 0.5, 5)
+    pos = walk.positions
+    d = np.linalg.norm(pos[200][:, None] - pos[200][None], axis=2)
+    a, b = (int(i) for i in np.argwhere((d > 40) & (d < 80))[0])
+    bad = pos.copy()
+    bad[200:203, b] = 2 * pos[200:203, a] - pos[200:203, b]
+    out = rankfill.clean(walk.replace(positions=bad), fill=False)
+    assert out.report.n_swaps == 0, out.report.events
+    names, f0 = walk.point_names, walk.first_frame
+    assert any(
+        e.kind == "spike"
+        and e.points == [names[b]]
+        and (e.first_frame - f0, e.last_frame - f0) == (200, 202)
+        for e in out.report.events
+    ), out.report.events
