@@ -702,6 +702,7 @@ __all__ = [
     "clean",
     "detect_spikes",
     "detect_swaps",
+    "relative_jumps",
     "rigid_neighbours",
     "spike_sizes",
     "velocity_jumps",
