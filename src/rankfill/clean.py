@@ -199,6 +199,26 @@ def velocity_jumps(motion: Motion) -> Array:
     return _jumps(_interp_gaps(motion.positions), motion.missing)
 
 
+def _span_jumps(x: Array, miss: Mask, spans: list[tuple[int, int]], trend: bool) -> Array:
+    """:func:`_jumps` of ``x`` over the frames of ``spans`` only, in one call on the spans put
+    end to end: ``(n_frames, ...)``, NaN outside the spans and within reach of the joins."""
+    n = x.shape[0]
+    idx = np.concatenate([np.arange(a, b) for a, b in spans])
+    got = _jumps(x[idx], miss[idx], trend)
+    # A step's running median reaches 2 * half steps either side: near a join it mixes spans.
+    reach = 2 * (JUMP_MEDIAN_FRAMES // 2) + 2
+    start = 0
+    for a, b in spans:
+        if a > 0:
+            got[start : start + reach] = np.nan
+        if b < n:
+            got[start + b - a - reach : start + b - a] = np.nan
+        start += b - a
+    out = np.full(x.shape, np.nan)
+    out[idx] = got
+    return out
+
+
 def relative_jumps(
     motion: Motion,
     neighbours: list[list[int]] | None = None,
@@ -217,42 +237,68 @@ def relative_jumps(
     own trajectory does not have it. ``trend`` detrends the running median (see
     :func:`detect_spikes`). With ``above`` (motion units), the offsets are only looked at
     within :data:`RELATIVE_MARGIN` frames of a frame where some point's own jump exceeds it
-    (elsewhere the smallest is below it anyway): on a long take a small share of the frames;
-    with ``frames`` (a mask over frames), only near those.
+    (elsewhere the smallest is below it anyway, and the own jump is returned): on a long take
+    a small share of the frames. With ``frames`` (a mask over frames) and no ``above``, only
+    the frames within :data:`RELATIVE_MARGIN` of those are computed, the others are NaN.
     """
+    return _relative_jumps(motion, neighbours, trend, above, frames)[0]
+
+
+def _relative_jumps(
+    motion: Motion,
+    neighbours: list[list[int]] | None,
+    trend: bool,
+    above: float | None,
+    frames: Mask | None,
+) -> tuple[Array, Array]:
+    """:func:`relative_jumps`, and each point's median own jump size (NaN where not computed
+    on the whole take): the scale spikes are measured against, the same whichever frames the
+    offsets were looked at."""
     if neighbours is None:
         neighbours = rigid_neighbours(motion)
     pos = _interp_gaps(motion.positions)
     miss = motion.missing
-    best = _jumps(pos, miss, trend)
-    best_size = np.nan_to_num(np.linalg.norm(best, axis=2), nan=np.inf)
-    k = max((len(nb) for nb in neighbours), default=0)
-    if k == 0:
-        return best
     n = pos.shape[0]
-    if above is None and frames is None:
-        spans = [(0, n)]
+    whole = [(0, n)]
+    scale = np.full(pos.shape[1], np.nan)
+    if above is None and frames is not None:
+        want = np.asarray(frames, dtype=bool)
+        best = None
     else:
+        best = _jumps(pos, miss, trend)
+        own = np.linalg.norm(best, axis=2)
+        with np.errstate(all="ignore"):
+            scale = np.nanmedian(own, axis=0)
+        best_size = np.nan_to_num(own, nan=np.inf)
         want = np.zeros(n, dtype=bool) if frames is None else np.asarray(frames, dtype=bool)
         if above is not None:
             want = want | (np.isfinite(best_size) & (best_size > above)).any(axis=1)
+    if above is None and frames is None:
+        spans = whole
+    else:
         need = np.zeros(n, dtype=bool)
         for t in np.flatnonzero(want):
             need[max(0, t - RELATIVE_MARGIN) : t + RELATIVE_MARGIN + 1] = True
         spans = find_gaps(need)
+    if best is None:
+        best = _span_jumps(pos, miss, spans, trend) if spans else np.full(pos.shape, np.nan)
+        best_size = np.nan_to_num(np.linalg.norm(best, axis=2), nan=np.inf)
+    k = max((len(nb) for nb in neighbours), default=0)
+    if not spans:
+        return best, scale
     for j in range(k):
         has = np.array([len(nb) > j for nb in neighbours])
         q = np.array([nb[j] if len(nb) > j else p for p, nb in enumerate(neighbours)])
-        for a, b in spans:
-            seg, gone = pos[a:b], miss[a:b]
-            rel = _jumps(seg - seg[:, q], gone | gone[:, q], trend)
-            if a > 0:
-                rel[0] = np.inf  # its step from frame a-1 is not in the span
-            size = np.nan_to_num(np.linalg.norm(rel, axis=2), nan=np.inf)
-            better = (size < best_size[a:b]) & has[None, :]
-            best[a:b][better] = rel[better]
-            best_size[a:b] = np.where(better, size, best_size[a:b])
-    return best
+        rel = (
+            _jumps(pos - pos[:, q], miss | miss[:, q], trend)
+            if spans == whole
+            else _span_jumps(pos - pos[:, q], miss | miss[:, q], spans, trend)
+        )
+        size = np.nan_to_num(np.linalg.norm(rel, axis=2), nan=np.inf)
+        better = (size < best_size) & has[None, :]
+        best[better] = rel[better]
+        best_size = np.where(better, size, best_size)
+    return best, scale
 
 
 def detect_spikes(
@@ -286,18 +332,19 @@ def detect_spikes(
         # (a serve at 50 Hz) make rough: it only adds spikes clearly above the floor and
         # above the jumps around them.
         low = floor * (TREND_FLOOR if trend else 1.0)
-        jumps = relative_jumps(motion, neighbours, trend=trend, above=low)
-        out |= _spike_runs(jumps, low, max_frames, local=trend)
+        jumps, scale = _relative_jumps(motion, neighbours, trend, low, None)
+        out |= _spike_runs(jumps, scale, low, max_frames, local=trend)
     return out
 
 
-def _spike_runs(jumps: Array, floor: float, max_frames: int, local: bool = False) -> Mask:
-    """The samples of :func:`detect_spikes`'s spikes, found on ``jumps``; with ``local``, the
-    jumps must also stand out from their running median over :data:`LOCAL_SCALE_FRAMES`."""
+def _spike_runs(
+    jumps: Array, scale: Array, floor: float, max_frames: int, local: bool = False
+) -> Mask:
+    """The samples of :func:`detect_spikes`'s spikes, found on ``jumps`` against each point's
+    jump ``scale``; with ``local``, the jumps must also stand out from their running median
+    over :data:`LOCAL_SCALE_FRAMES`."""
     size = np.linalg.norm(jumps, axis=2)
     n, n_points = size.shape
-    with np.errstate(all="ignore"):
-        scale = np.nanmedian(size, axis=0)
     scale = np.where(np.isfinite(scale), scale, 0.0)
     level = np.broadcast_to(np.maximum(floor, SPIKE_SCALE_FACTOR * scale), (n, n_points))
     if local:
