@@ -12,7 +12,8 @@ The table gives, per take and regime, the worst over seeds.
 ``--long`` times :func:`rankfill.clean` on a 40-marker, 10 000-frame take: numediart 85_02
 (its first 40 of 41 markers) played forwards and backwards until 10 000 frames, 0.5 mm of
 noise, 100 spikes and 20 swaps injected; the time of each stage and of the whole call, and
-what was found.
+what was found. ``_cpu_s`` is the process's CPU time (all threads), steadier than the wall
+time on a shared machine.
 """
 
 from __future__ import annotations
@@ -73,15 +74,18 @@ def long_take(data: Path, n_frames: int = 10_000, n_points: int = 40) -> dict[st
         "n_frames": bad.n_frames,
         "missing_samples": int(bad.missing.sum()),
     }
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     found = detect_swaps(bad)
     out["detect_swaps_s"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
+    out["detect_swaps_cpu_s"] = time.process_time() - c0
+    t0, c0 = time.perf_counter(), time.process_time()
     mask = detect_spikes(bad)
     out["detect_spikes_s"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
+    out["detect_spikes_cpu_s"] = time.process_time() - c0
+    t0, c0 = time.perf_counter(), time.process_time()
     res = clean(bad)
     out["clean_s"] = time.perf_counter() - t0
+    out["clean_cpu_s"] = time.process_time() - c0
     rep = res.report
     got_sw = {(a, b, s, t) for a, b, s, t, _ in found}
     out["swaps_injected"] = len(swaps)

@@ -258,46 +258,48 @@ def _relative_jumps(
         neighbours = rigid_neighbours(motion)
     pos = _interp_gaps(motion.positions)
     miss = motion.missing
-    n = pos.shape[0]
-    whole = [(0, n)]
-    scale = np.full(pos.shape[1], np.nan)
-    if above is None and frames is not None:
-        want = np.asarray(frames, dtype=bool)
-        best = None
+    n, n_points = pos.shape[:2]
+    scale = np.full(n_points, np.nan)
+    if above is None and frames is None:
+        best = _jumps(pos, miss, trend)
+        best_size = np.nan_to_num(np.linalg.norm(best, axis=2), nan=np.inf)
+        for j in range(max((len(nb) for nb in neighbours), default=0)):
+            has = np.array([len(nb) > j for nb in neighbours])
+            q = np.array([nb[j] if len(nb) > j else p for p, nb in enumerate(neighbours)])
+            rel = _jumps(pos - pos[:, q], miss | miss[:, q], trend)
+            size = np.nan_to_num(np.linalg.norm(rel, axis=2), nan=np.inf)
+            better = (size < best_size) & has[None, :]
+            best[better] = rel[better]
+            best_size = np.where(better, size, best_size)
+        return best, scale
+    # Point by point, over the frames near the ones wanted for that point (a spike concerns
+    # one point: on a long take with many spikes the others need nothing there).
+    if above is None:
+        best = np.full(pos.shape, np.nan)
+        want = np.repeat(np.asarray(frames, dtype=bool)[:, None], n_points, axis=1)
     else:
         best = _jumps(pos, miss, trend)
         own = np.linalg.norm(best, axis=2)
         with np.errstate(all="ignore"):
             scale = np.nanmedian(own, axis=0)
-        best_size = np.nan_to_num(own, nan=np.inf)
-        want = np.zeros(n, dtype=bool) if frames is None else np.asarray(frames, dtype=bool)
-        if above is not None:
-            want = want | (np.isfinite(best_size) & (best_size > above)).any(axis=1)
-    if above is None and frames is None:
-        spans = whole
-    else:
+        want = np.isfinite(own) & (own > above)
+        if frames is not None:
+            want |= np.asarray(frames, dtype=bool)[:, None]
+    for p in np.flatnonzero(want.any(axis=0)):
         need = np.zeros(n, dtype=bool)
-        for t in np.flatnonzero(want):
+        for t in np.flatnonzero(want[:, p]):
             need[max(0, t - RELATIVE_MARGIN) : t + RELATIVE_MARGIN + 1] = True
         spans = find_gaps(need)
-    if best is None:
-        best = _span_jumps(pos, miss, spans, trend) if spans else np.full(pos.shape, np.nan)
-        best_size = np.nan_to_num(np.linalg.norm(best, axis=2), nan=np.inf)
-    k = max((len(nb) for nb in neighbours), default=0)
-    if not spans:
-        return best, scale
-    for j in range(k):
-        has = np.array([len(nb) > j for nb in neighbours])
-        q = np.array([nb[j] if len(nb) > j else p for p, nb in enumerate(neighbours)])
-        rel = (
-            _jumps(pos - pos[:, q], miss | miss[:, q], trend)
-            if spans == whole
-            else _span_jumps(pos - pos[:, q], miss | miss[:, q], spans, trend)
-        )
-        size = np.nan_to_num(np.linalg.norm(rel, axis=2), nan=np.inf)
-        better = (size < best_size) & has[None, :]
-        best[better] = rel[better]
-        best_size = np.where(better, size, best_size)
+        if above is None:
+            best[:, p] = _span_jumps(pos[:, p], miss[:, p], spans, trend)
+        mine = best[:, p]
+        mine_size = np.nan_to_num(np.linalg.norm(mine, axis=1), nan=np.inf)
+        for other in neighbours[p]:
+            rel = _span_jumps(pos[:, p] - pos[:, other], miss[:, p] | miss[:, other], spans, trend)
+            size = np.nan_to_num(np.linalg.norm(rel, axis=1), nan=np.inf)
+            better = size < mine_size
+            mine[better] = rel[better]
+            mine_size = np.where(better, size, mine_size)
     return best, scale
 
 
@@ -326,14 +328,21 @@ def detect_spikes(
     if neighbours is None:
         neighbours = rigid_neighbours(motion)
     floor = threshold_mm * conversion_factor("mm", motion.units)
-    out = np.zeros(motion.missing.shape, dtype=bool)
-    for trend in (False, True):
-        # The detrended median extrapolates the steps' slope, which noise and jerky movement
-        # (a serve at 50 Hz) make rough: it only adds spikes clearly above the floor and
-        # above the jumps around them.
-        low = floor * (TREND_FLOOR if trend else 1.0)
-        jumps, scale = _relative_jumps(motion, neighbours, trend, low, None)
-        out |= _spike_runs(jumps, scale, low, max_frames, local=trend)
+    jumps, scale = _relative_jumps(motion, neighbours, False, floor, None)
+    out = _spike_runs(jumps, scale, floor, max_frames)
+    # The detrended median matters only where a coordinate's steps change by more than a
+    # spike's share of them, and a spike's own ends change them by its size: it is only looked
+    # at near frames whose second difference exceeds the floor (fast turning movement, or a
+    # jump). It extrapolates the steps' slope, which noise and jerky movement (a serve at
+    # 50 Hz) make rough, so it only adds spikes clearly above the floor and above the jumps
+    # around them.
+    pos = _interp_gaps(motion.positions)
+    turn = np.zeros(pos.shape[0], dtype=bool)
+    with np.errstate(invalid="ignore"):
+        turn[1:-1] = (np.linalg.norm(np.diff(pos, n=2, axis=0), axis=2) > floor).any(axis=1)
+    if turn.any():
+        detrended = relative_jumps(motion, neighbours, trend=True, frames=turn)
+        out |= _spike_runs(detrended, scale, floor * TREND_FLOOR, max_frames, local=True)
     return out
 
 
