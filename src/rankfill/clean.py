@@ -3,17 +3,18 @@
 Real marker data has, besides jitter, two kinds of gross error:
 
 - **spikes**: a marker is tens of mm off for a few frames (a ghost reflection, a wrong
-  reconstruction). Found by a *leave-out* predictor: each frame is predicted by a local
-  polynomial through the frames 6 to 16 away on both sides (never the frames next to it, which
-  a spike of up to 5 frames may share); a sample far from its prediction, compared with that
-  point's own robust residual scale, is a spike. Spikes become gaps, filled by
-  :func:`rankfill.fill`.
-- **label swaps**: two nearby markers exchange identities for a stretch of frames. At each end
-  of the stretch both trajectories jump, and the jump vanishes when the labels are crossed: the
-  position each marker will have, predicted from its last two frames, matches the *other*
-  marker's next sample. Such boundaries are found for every pair of markers that come within
-  ``max_distance_mm`` of each other, paired (on, off) within ``max_swap_seconds``, and the
-  stretch between them is swapped back.
+  reconstruction). Found as a jump away and a jump back in the marker's steps, measured against
+  their running median (plain, and detrended by the steps' local slope for fast turning
+  movement), in the marker's own trajectory and in its offsets to its rigid neighbours
+  (whichever shows the least: movement shared with the segment is no spike). Spikes become
+  gaps, filled by :func:`rankfill.fill`.
+- **label swaps**: two nearby markers exchange identities for a stretch of frames. Crossing
+  two labels leaves the pair's mean in place and turns their difference ``d = a - b`` into
+  ``-d``: at each end of the stretch ``d`` jumps to minus its extrapolation from the frames
+  before (and after). Such boundaries are found for every pair of markers that come within
+  ``max_distance_mm`` of each other, paired (on, off) within ``max_swap_seconds``, checked
+  against the markers' distances to their rigid neighbours, and the stretch between them is
+  swapped back.
 
 :func:`clean` runs detect -> repair -> fill (-> optional :func:`rankfill.denoise`) and returns a
 new Motion whose ``report`` is a :class:`CleanReport` listing each event with its points and its
@@ -22,6 +23,7 @@ first and last frame in the file's own numbering (``motion.first_frame``).
 
 from __future__ import annotations
 
+import itertools
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -46,8 +48,18 @@ SPIKE_RETURN = 0.5
 SPIKE_INNER = 0.7
 #: ... and at least this many mm (jitter and fast movement stay below it).
 DEFAULT_SPIKE_MM = 10.0
+#: Spikes found only against the detrended median must exceed this many times ``spike_mm``.
+TREND_FLOOR = 2.0
+#: Frames of the running median of the detrended jumps' sizes a spike must stand out from.
+LOCAL_SCALE_FRAMES = 31
+#: Frames around a large jump over which the offsets to rigid neighbours are looked at.
+RELATIVE_MARGIN = 16
 #: Longest spike in frames; a longer excursion is not a spike (and is left alone).
 MAX_SPIKE_FRAMES = 5
+#: Validation rounds of the fill of the spikes' samples (:func:`rankfill.fill`): one round
+#: brought the repaired spikes' RMSE from 1.15 to 0.99 of the known-gap reference's on CMU
+#: 02_05 but cost 60 % more time on a 40 x 10 000-frame take (docs/denoise.md).
+SPIKE_FILL_ROUNDS = 0
 #: Rigid neighbours whose offsets a spike's offset is compared with.
 RIGID_NEIGHBOURS = 3
 #: A swap contradicted by its neighbours' distances by less than this share of the two
@@ -57,6 +69,11 @@ SWAP_NEIGHBOUR_TOLERANCE = 0.25
 DEFAULT_SWAP_DISTANCE_MM = 150.0
 #: Smallest jump at a swap boundary that is acted on (mm).
 DEFAULT_SWAP_JUMP_MM = 8.0
+#: At a swap's boundary each marker jumps by at least this share of the pair's distance.
+SWAP_BOTH_JUMP = 0.25
+#: Passes of the neighbour check over the candidate swaps (each on the swaps found so far
+#: undone).
+MAX_SWAP_PASSES = 4
 #: Longest swap repaired (seconds).
 DEFAULT_MAX_SWAP_SECONDS = 2.5
 
@@ -141,6 +158,36 @@ def _interp_gaps(positions: Array) -> Array:
     return out
 
 
+def _jumps(x: Array, miss: Mask, trend: bool = False) -> Array:
+    """:func:`velocity_jumps` of trajectories ``x`` (frames first, coordinates last); with
+    ``trend``, against the running median of the steps detrended by their local slope."""
+    out = np.zeros(x.shape)
+    if x.shape[0] < 3:
+        return out
+    v = np.diff(x, axis=0)
+    half = JUMP_MEDIAN_FRAMES // 2
+    if trend:
+        # The steps' local slope from steps 2k frames apart around t (k = 1, 2, 3): a spike's
+        # two steps corrupt at most one of them, and the median of three drops it. A
+        # coordinate whose velocity turns by more than a spike's share of it each frame (a
+        # golf club, 200 mm a frame) keeps its steps monotone through the spike, and the
+        # plain median takes the spike in.
+        n = v.shape[0]
+        offsets = np.arange(-half, half + 1)
+        idx = np.clip(np.arange(n)[:, None] + offsets[None, :], 0, n - 1)
+        win = np.moveaxis(v[idx], 1, -1)  # (steps, ..., window)
+        s1, s2, s3 = ((win[..., half + k] - win[..., half - k]) / (2 * k) for k in (1, 2, 3))
+        slope = np.maximum(np.minimum(s1, s2), np.minimum(np.maximum(s1, s2), s3))
+        med = np.partition(win - offsets * slope[..., None], half, axis=-1)[..., half]
+    else:
+        from scipy.ndimage import median_filter
+
+        med = median_filter(v, size=(JUMP_MEDIAN_FRAMES,) + (1,) * (x.ndim - 1), mode="nearest")
+    out[1:] = v - med
+    out[1:][miss[1:] | miss[:-1]] = np.nan
+    return out
+
+
 def velocity_jumps(motion: Motion) -> Array:
     """``(n_frames, n_points, 3)``: at frame ``t``, the step ``x_t - x_{t-1}`` minus the running
     median of the steps over :data:`JUMP_MEDIAN_FRAMES` frames (NaN where either sample is
@@ -149,47 +196,172 @@ def velocity_jumps(motion: Motion) -> Array:
     The running median follows any smooth change of velocity (it is exact on a monotone run of
     steps), and ignores the two opposite steps a spike makes, which stand out here.
     """
-    from scipy.ndimage import median_filter
+    return _jumps(_interp_gaps(motion.positions), motion.missing)
 
-    pos = motion.positions
-    out = np.zeros(pos.shape)
-    if pos.shape[0] < 3:
-        return out
-    v = np.diff(_interp_gaps(pos), axis=0)
-    med = median_filter(v, size=(JUMP_MEDIAN_FRAMES, 1, 1), mode="nearest")
-    out[1:] = v - med
-    miss = motion.missing
-    both = miss[1:] | miss[:-1]
-    out[1:][both] = np.nan
+
+def _span_jumps(x: Array, miss: Mask, spans: list[tuple[int, int]], trend: bool) -> Array:
+    """:func:`_jumps` of ``x`` over the frames of ``spans`` only, in one call on the spans put
+    end to end: ``(n_frames, ...)``, NaN outside the spans and within reach of the joins."""
+    n = x.shape[0]
+    idx = np.concatenate([np.arange(a, b) for a, b in spans])
+    got = _jumps(x[idx], miss[idx], trend)
+    # A step's running median reaches 2 * half steps either side: near a join it mixes spans.
+    reach = 2 * (JUMP_MEDIAN_FRAMES // 2) + 2
+    start = 0
+    for a, b in spans:
+        if a > 0:
+            got[start : start + reach] = np.nan
+        if b < n:
+            got[start + b - a - reach : start + b - a] = np.nan
+        start += b - a
+    out = np.full(x.shape, np.nan)
+    out[idx] = got
     return out
 
 
+def relative_jumps(
+    motion: Motion,
+    neighbours: list[list[int]] | None = None,
+    *,
+    trend: bool = False,
+    above: float | None = None,
+    frames: Mask | None = None,
+) -> Array:
+    """:func:`velocity_jumps` of each point, taken at each frame from whichever is smallest of
+    its own trajectory's and of its offsets to its rigid neighbours (``x_p - x_q``).
+
+    A spike moves a point away from everything, so it is as large in all of them. Movement the
+    point shares with its segment (a golf club at 200 mm a frame, whose per-coordinate
+    velocity turns faster than a running median follows) vanishes in the offsets to the
+    segment's other markers; a spike on a neighbour shows in one offset only, and the point's
+    own trajectory does not have it. ``trend`` detrends the running median (see
+    :func:`detect_spikes`). With ``above`` (motion units), the offsets are only looked at
+    within :data:`RELATIVE_MARGIN` frames of a frame where some point's own jump exceeds it
+    (elsewhere the smallest is below it anyway, and the own jump is returned): on a long take
+    a small share of the frames. With ``frames`` (a mask over frames) and no ``above``, only
+    the frames within :data:`RELATIVE_MARGIN` of those are computed, the others are NaN.
+    """
+    return _relative_jumps(motion, neighbours, trend, above, frames)[0]
+
+
+def _relative_jumps(
+    motion: Motion,
+    neighbours: list[list[int]] | None,
+    trend: bool,
+    above: float | None,
+    frames: Mask | None,
+) -> tuple[Array, Array]:
+    """:func:`relative_jumps`, and each point's median own jump size (NaN where not computed
+    on the whole take): the scale spikes are measured against, the same whichever frames the
+    offsets were looked at."""
+    if neighbours is None:
+        neighbours = rigid_neighbours(motion)
+    pos = _interp_gaps(motion.positions)
+    miss = motion.missing
+    n, n_points = pos.shape[:2]
+    scale = np.full(n_points, np.nan)
+    if above is None and frames is None:
+        best = _jumps(pos, miss, trend)
+        best_size = np.nan_to_num(np.linalg.norm(best, axis=2), nan=np.inf)
+        for j in range(max((len(nb) for nb in neighbours), default=0)):
+            has = np.array([len(nb) > j for nb in neighbours])
+            q = np.array([nb[j] if len(nb) > j else p for p, nb in enumerate(neighbours)])
+            rel = _jumps(pos - pos[:, q], miss | miss[:, q], trend)
+            size = np.nan_to_num(np.linalg.norm(rel, axis=2), nan=np.inf)
+            better = (size < best_size) & has[None, :]
+            best[better] = rel[better]
+            best_size = np.where(better, size, best_size)
+        return best, scale
+    # Point by point, over the frames near the ones wanted for that point (a spike concerns
+    # one point: on a long take with many spikes the others need nothing there).
+    if above is None:
+        best = np.full(pos.shape, np.nan)
+        want = np.repeat(np.asarray(frames, dtype=bool)[:, None], n_points, axis=1)
+    else:
+        best = _jumps(pos, miss, trend)
+        own = np.linalg.norm(best, axis=2)
+        with np.errstate(all="ignore"):
+            scale = np.nanmedian(own, axis=0)
+        want = np.isfinite(own) & (own > above)
+        if frames is not None:
+            want |= np.asarray(frames, dtype=bool)[:, None]
+    for p in np.flatnonzero(want.any(axis=0)):
+        need = np.zeros(n, dtype=bool)
+        for t in np.flatnonzero(want[:, p]):
+            need[max(0, t - RELATIVE_MARGIN) : t + RELATIVE_MARGIN + 1] = True
+        spans = find_gaps(need)
+        if above is None:
+            best[:, p] = _span_jumps(pos[:, p], miss[:, p], spans, trend)
+        mine = best[:, p]
+        mine_size = np.nan_to_num(np.linalg.norm(mine, axis=1), nan=np.inf)
+        for other in neighbours[p]:
+            rel = _span_jumps(pos[:, p] - pos[:, other], miss[:, p] | miss[:, other], spans, trend)
+            size = np.nan_to_num(np.linalg.norm(rel, axis=1), nan=np.inf)
+            better = size < mine_size
+            mine[better] = rel[better]
+            mine_size = np.where(better, size, mine_size)
+    return best, scale
+
+
 def detect_spikes(
-    motion: Motion, *, threshold_mm: float = DEFAULT_SPIKE_MM, max_frames: int = MAX_SPIKE_FRAMES
+    motion: Motion,
+    *,
+    threshold_mm: float = DEFAULT_SPIKE_MM,
+    max_frames: int = MAX_SPIKE_FRAMES,
+    neighbours: list[list[int]] | None = None,
 ) -> Mask:
     """``(n_frames, n_points)`` True on samples that belong to a spike.
 
     A spike is a jump away and a jump back: a pair of frames ``a < b``, ``b - a <= max_frames``,
-    whose velocity jumps (:func:`velocity_jumps`) are nearly opposite vectors larger than both
-    ``threshold_mm`` and :data:`SPIKE_SCALE_FACTOR` times the point's robust jump scale, with the
-    frames between them moving smoothly (small jumps). Samples ``a .. b-1`` are flagged. A pair
-    whose jumps one of the point's rigid neighbours shares is movement of the whole segment and
-    is left alone.
+    whose velocity jumps are nearly opposite vectors larger than both ``threshold_mm`` and
+    :data:`SPIKE_SCALE_FACTOR` times the point's robust jump scale, with the frames between
+    them moving smoothly (small jumps). Samples ``a .. b-1`` are flagged. The jumps are
+    :func:`relative_jumps` (movement shared with the point's rigid neighbours does not count),
+    against the plain running median of the steps and against the detrended one (fast turning
+    movement); a spike found with either is a spike. ``neighbours``:
+    :func:`rigid_neighbours` if already known.
     """
     if threshold_mm <= 0:
         raise InputError(f"the spike threshold must be > 0 mm, got {threshold_mm!r}")
     if max_frames < 1:
         raise InputError(f"max_frames must be >= 1, got {max_frames!r}")
-    jumps = velocity_jumps(motion)
+    if neighbours is None:
+        neighbours = rigid_neighbours(motion)
+    floor = threshold_mm * conversion_factor("mm", motion.units)
+    jumps, scale = _relative_jumps(motion, neighbours, False, floor, None)
+    out = _spike_runs(jumps, scale, floor, max_frames)
+    # The detrended median matters only where a coordinate's steps change by more than a
+    # spike's share of them, and a spike's own ends change them by its size: it is only looked
+    # at near frames whose second difference exceeds the floor (fast turning movement, or a
+    # jump). It extrapolates the steps' slope, which noise and jerky movement (a serve at
+    # 50 Hz) make rough, so it only adds spikes clearly above the floor and above the jumps
+    # around them.
+    pos = _interp_gaps(motion.positions)
+    turn = np.zeros(pos.shape[0], dtype=bool)
+    with np.errstate(invalid="ignore"):
+        turn[1:-1] = (np.linalg.norm(np.diff(pos, n=2, axis=0), axis=2) > floor).any(axis=1)
+    if turn.any():
+        detrended = relative_jumps(motion, neighbours, trend=True, frames=turn)
+        out |= _spike_runs(detrended, scale, floor * TREND_FLOOR, max_frames, local=True)
+    return out
+
+
+def _spike_runs(
+    jumps: Array, scale: Array, floor: float, max_frames: int, local: bool = False
+) -> Mask:
+    """The samples of :func:`detect_spikes`'s spikes, found on ``jumps`` against each point's
+    jump ``scale``; with ``local``, the jumps must also stand out from their running median
+    over :data:`LOCAL_SCALE_FRAMES`."""
     size = np.linalg.norm(jumps, axis=2)
     n, n_points = size.shape
-    floor = threshold_mm * conversion_factor("mm", motion.units)
-    with np.errstate(all="ignore"):
-        scale = np.nanmedian(size, axis=0)
     scale = np.where(np.isfinite(scale), scale, 0.0)
-    level = np.maximum(floor, SPIKE_SCALE_FACTOR * scale)
-    big = np.nan_to_num(size, nan=0.0) > level[None, :]
-    neighbours = rigid_neighbours(motion)
+    level = np.broadcast_to(np.maximum(floor, SPIKE_SCALE_FACTOR * scale), (n, n_points))
+    if local:
+        from scipy.ndimage import median_filter
+
+        near = median_filter(np.nan_to_num(size), size=(LOCAL_SCALE_FRAMES, 1), mode="nearest")
+        level = np.maximum(level, SPIKE_SCALE_FACTOR * near)
+    big = np.nan_to_num(size, nan=0.0) > level
     out = np.zeros((n, n_points), dtype=bool)
     for p in np.flatnonzero(big.any(axis=0)):
         frames = np.flatnonzero(big[:, p])
@@ -214,30 +386,32 @@ def detect_spikes(
             inner = size[a + 1 : b, p]
             if inner.size and np.nanmax(inner) > SPIKE_INNER * min(size[a, p], size[b, p]):
                 continue
-            shared = False
-            for q in neighbours[p]:
-                jq = jumps[a, q]
-                if np.isfinite(jq).all() and np.linalg.norm(jq - ja) < 0.5 * size[a, p]:
-                    shared = True
-                    break
-            if shared:
-                continue
             out[a:b, p] = True
             used.update((int(a), b))
     return out
 
 
-def spike_sizes(motion: Motion, spikes: Mask) -> list[tuple[int, int, int, float]]:
+def spike_sizes(
+    motion: Motion, spikes: Mask, *, neighbours: list[list[int]] | None = None
+) -> list[tuple[int, int, int, float]]:
     """Each run of ``spikes`` as ``(point, start, stop, size)``: ``size`` is the mean of the two
-    jumps that bound it, in the motion's units."""
-    jumps = velocity_jumps(motion)
+    jumps that bound it (the larger of the two kinds of :func:`detect_spikes`), in the
+    motion's units. ``neighbours``: :func:`rigid_neighbours` if already known."""
+    if neighbours is None:
+        neighbours = rigid_neighbours(motion)
     n = spikes.shape[0]
+    # The jumps bounding a spike are at its frames and the one after (within the margin).
+    ends = np.asarray(spikes.any(axis=1), dtype=bool)
+    variants = [relative_jumps(motion, neighbours, trend=t, frames=ends) for t in (False, True)]
     out = []
     for p in np.flatnonzero(spikes.any(axis=0)):
         for a, b in find_gaps(spikes[:, p]):
-            ja = jumps[a, p]
-            jb = jumps[b, p] if b < n else -ja
-            out.append((int(p), a, b, float(np.linalg.norm(ja - jb) / 2)))
+            sizes = []
+            for jumps in variants:
+                ja = jumps[a, p]
+                jb = jumps[b, p] if b < n else -ja
+                sizes.append(float(np.linalg.norm(ja - jb) / 2))
+            out.append((int(p), a, b, float(np.nanmax(sizes))))
     return out
 
 
@@ -247,12 +421,14 @@ def rigid_neighbours(motion: Motion, k: int = RIGID_NEIGHBOURS) -> list[list[int
     half of the frames."""
     pos = motion.positions
     n_frames, n_points = pos.shape[:2]
-    step = max(1, n_frames // 1000)
+    step = max(1, n_frames // 500)
     sub = pos[::step]
     d = np.linalg.norm(sub[:, :, None, :] - sub[:, None, :, :], axis=3)  # (f, P, P)
     seen = np.isfinite(d).mean(axis=0)
     with np.errstate(all="ignore"):
-        q75, q25 = np.nanpercentile(d, [75, 25], axis=0)
+        # nanpercentile is several times slower; most takes have no gap in the sample
+        pct = np.percentile if seen.min() == 1.0 else np.nanpercentile
+        q75, q25 = pct(d, [75, 25], axis=0)
     spread = np.where(seen >= 0.5, q75 - q25, np.inf)
     np.fill_diagonal(spread, np.inf)
     out = []
@@ -278,27 +454,24 @@ def _candidate_pairs(pos: Array, limit: float) -> list[tuple[int, int]]:
 
 
 def _boundary_scores(a: Array, b: Array) -> tuple[Array, Array]:
-    """Per boundary between frames ``t-1`` and ``t``: the continuity cost as labelled and with
-    the labels crossed from ``t`` on (both from each side's linear extrapolation)."""
-    pa = 2 * a[1:-2] - a[:-3]  # A at t predicted from t-1, t-2   (t = 2 .. n-2)
-    pb = 2 * b[1:-2] - b[:-3]
-    qa = 2 * a[2:-1] - a[3:]  # A at t-1 predicted from t, t+1
-    qb = 2 * b[2:-1] - b[3:]
-    at, bt = a[2:-1], b[2:-1]
-    a1, b1 = a[1:-2], b[1:-2]
+    """Per boundary between frames ``t-1`` and ``t`` (``t = 2 .. n-2``): the continuity cost
+    as labelled and with the labels crossed from ``t`` on.
+
+    Only the pair's difference ``d = a - b`` is scored: crossing the labels leaves the pair's
+    mean where it is and turns ``d`` into ``-d``. The mean carries the movement the two
+    markers share (a racket, a hand: 200 mm a frame at 50 Hz), which no extrapolation from two
+    frames follows; the difference changes far more slowly when the markers are on one segment.
+    The cost is ``d`` at ``t`` against its linear extrapolation from ``t-1, t-2``, plus ``d`` at
+    ``t-1`` against the extrapolation back from ``t, t+1``; crossed, the future side is
+    negated.
+    """
+    d = a - b
+    fwd = 2 * d[1:-2] - d[:-3]  # d at t from t-1, t-2
+    back = 2 * d[2:-1] - d[3:]  # d at t-1 from t, t+1
+    now, before = d[2:-1], d[1:-2]
     norm = np.linalg.norm
-    same = (
-        norm(at - pa, axis=1)
-        + norm(bt - pb, axis=1)
-        + norm(a1 - qa, axis=1)
-        + norm(b1 - qb, axis=1)
-    )
-    cross = (
-        norm(bt - pa, axis=1)
-        + norm(at - pb, axis=1)
-        + norm(a1 - qb, axis=1)
-        + norm(b1 - qa, axis=1)
-    )
+    same = norm(now - fwd, axis=1) + norm(before - back, axis=1)
+    cross = norm(now + fwd, axis=1) + norm(before + back, axis=1)
     return np.nan_to_num(same, nan=0.0), np.nan_to_num(cross, nan=np.inf)
 
 
@@ -351,7 +524,13 @@ def detect_swaps(
     max_seconds: float = DEFAULT_MAX_SWAP_SECONDS,
 ) -> list[tuple[int, int, int, int, float]]:
     """Label swaps as ``(point_a, point_b, start, stop, jump)``: frames ``start:stop`` of the two
-    points carry each other's trajectory; ``jump`` (motion units) is the larger boundary jump."""
+    points carry each other's trajectory; ``jump`` (motion units) is the larger boundary jump.
+
+    Candidate stretches (two consecutive boundaries of one pair) are checked against the rigid
+    neighbours in passes: each pass checks them on the positions with the swaps found so far
+    undone, so a swap whose neighbours were themselves swapped over its frames (and gave it
+    wrong distances) is accepted once they are repaired.
+    """
     pos = motion.positions
     n = pos.shape[0]
     if n < 8:
@@ -359,9 +538,7 @@ def detect_swaps(
     to_units = conversion_factor("mm", motion.units)
     pairs = _candidate_pairs(pos, max_distance_mm * to_units)
     max_len = max(1, round(max_seconds * motion.frame_rate))
-    found: list[tuple[int, int, int, int, float]] = []
-    taken = np.zeros(pos.shape[:2], dtype=bool)
-    neighbours = rigid_neighbours(motion, k=RIGID_NEIGHBOURS + 2)
+    bounds: dict[tuple[int, int], list[tuple[int, float]]] = {}
     for pa, pb in pairs:
         same, cross = _boundary_scores(pos[:, pa], pos[:, pb])
         gain = same - cross
@@ -371,24 +548,71 @@ def detect_swaps(
         if not flag.any():
             continue
         # One boundary per run of flagged frames: the one where crossing helps most.
-        bounds: list[tuple[int, float]] = []
-        for a, b in find_gaps(flag):
-            i = a + int(np.argmax(gain[a:b]))
-            bounds.append((i + 2, float(gain[i] / 2)))
-        k = 0
-        while k + 1 < len(bounds):
-            t1, g1 = bounds[k]
-            t2, g2 = bounds[k + 1]
-            if (
-                t2 - t1 <= max_len
-                and not taken[t1:t2, [pa, pb]].any()
-                and _swap_fits_neighbours(pos, pa, pb, t1, t2, neighbours)
-            ):
-                found.append((pa, pb, t1, t2, max(g1, g2) / 2))
-                taken[t1:t2, [pa, pb]] = True
-                k += 2
-            else:
-                k += 1
+        bounds[(pa, pb)] = [
+            (a + int(np.argmax(gain[a:b])) + 2, float(gain[a + int(np.argmax(gain[a:b]))] / 2))
+            for a, b in find_gaps(flag)
+        ]
+    found: list[tuple[int, int, int, int, float]] = []
+    if not bounds:
+        return found
+    # The difference flips as well when one marker alone jumps to the other's mirror image (a
+    # spike of twice their distance): at a swap *both* markers jump by about their distance,
+    # against their rigid neighbours (movement they share with their segment cancels there).
+    at = np.zeros(n, dtype=bool)
+    for bs in bounds.values():
+        at[[t for t, _ in bs]] = True
+    nbrs = rigid_neighbours(motion)
+    # Plain or detrended median, whichever shows the jump: in fast turning movement the plain
+    # one takes part of it in (see detect_spikes).
+    own = np.fmax(
+        *(
+            np.linalg.norm(relative_jumps(motion, nbrs, trend=trend, frames=at), axis=2)
+            for trend in (False, True)
+        )
+    )
+    for (pa, pb), bs in list(bounds.items()):
+        apart = np.linalg.norm(
+            pos[[t - 1 for t, _ in bs], pa] - pos[[t - 1 for t, _ in bs], pb], axis=1
+        )
+        both = np.minimum(own[[t for t, _ in bs], pa], own[[t for t, _ in bs], pb])
+        keep = [b for b, ok in zip(bs, both > SWAP_BOTH_JUMP * apart, strict=True) if ok]
+        if keep:
+            bounds[(pa, pb)] = keep
+        else:
+            del bounds[(pa, pb)]
+    # Every two consecutive boundaries of a pair are a candidate stretch; the clearest
+    # (smaller boundary gain) are decided first, so that of two pairs sharing a marker and a
+    # boundary (three markers close together) the one the jump fits best takes it.
+    cands = sorted(
+        (
+            (min(g1, g2), pa, pb, t1, t2, max(g1, g2))
+            for (pa, pb), bs in bounds.items()
+            for (t1, g1), (t2, g2) in itertools.pairwise(bs)
+            if t2 - t1 <= max_len
+        ),
+        reverse=True,
+    )
+    taken = np.zeros(pos.shape[:2], dtype=bool)
+    used: set[tuple[int, int]] = set()
+    neighbours = rigid_neighbours(motion, k=RIGID_NEIGHBOURS + 2)
+    fixed = pos.copy()
+    for _ in range(MAX_SWAP_PASSES):
+        left = []
+        for cand in cands:
+            _, pa, pb, t1, t2, g = cand
+            if {(pa, t1), (pb, t1), (pa, t2), (pb, t2)} & used or taken[t1:t2, [pa, pb]].any():
+                continue
+            if not _swap_fits_neighbours(fixed, pa, pb, t1, t2, neighbours):
+                left.append(cand)
+                continue
+            found.append((pa, pb, t1, t2, g / 2))
+            taken[t1:t2, [pa, pb]] = True
+            used.update(((pa, t1), (pb, t1), (pa, t2), (pb, t2)))
+            fixed[t1:t2, [pa, pb]] = fixed[t1:t2, [pb, pa]]
+        if len(left) == len(cands):
+            break
+        cands = left
+    found.sort(key=lambda f: (f[2], f[0], f[1]))
     return found
 
 
@@ -403,7 +627,13 @@ def _fill_spikes(work: Motion, spikes: Mask, method: str) -> tuple[Array, Mask]:
     """
     from .fill import fill as fill_motion
 
-    filled = fill_motion(work, method=method, validation_rounds=0, include_unlabelled=True)
+    filled = fill_motion(
+        work,
+        method=method,
+        validation_rounds=SPIKE_FILL_ROUNDS,
+        max_error=None,
+        include_unlabelled=True,
+    )
     done = spikes & ~filled.missing
     pos = work.positions.copy()
     pos[done] = filled.positions[done]
@@ -488,8 +718,9 @@ def clean(
     work = motion.replace(positions=pos)
     spike_mask = np.zeros(motion.missing.shape, dtype=bool)
     if spikes:
-        spike_mask = detect_spikes(work, threshold_mm=spike_mm)
-        for p, a, b, size in spike_sizes(work, spike_mask):
+        neighbours = rigid_neighbours(work)
+        spike_mask = detect_spikes(work, threshold_mm=spike_mm, neighbours=neighbours)
+        for p, a, b, size in spike_sizes(work, spike_mask, neighbours=neighbours):
             report.events.append(
                 CleanEvent(
                     "spike",
@@ -527,6 +758,7 @@ __all__ = [
     "clean",
     "detect_spikes",
     "detect_swaps",
+    "relative_jumps",
     "rigid_neighbours",
     "spike_sizes",
     "velocity_jumps",
