@@ -314,16 +314,25 @@ def fill(
             want = target | hidden
             frames, points = np.nonzero(hidden)
             out: dict[str, NDArray[np.float64]] = {}
+
+            def keep_hidden(name: str, part: NDArray[np.float64], a: int, b: int) -> None:
+                inside = (frames >= a) & (frames < b)
+                block = out.setdefault(name, np.full((frames.size, 3), np.nan))
+                block[inside] = part[frames[inside] - a, points[inside]]
+
             # Only the frames around the hidden runs: the real gaps elsewhere tell nothing.
             for a, b in _local_spans(hidden, context):
+                # One variant alive at a time: each is as large as the span (a long take's).
                 est, _, _, _, free = _fill_positions(given[a:b], want[a:b], *fill_args, None)
-                parts = {"constrained": est} if free is None else {"constrained": est, "free": free}
+                keep_hidden("constrained", est, a, b)
+                del est
+                if free is not None:
+                    keep_hidden("free", free, a, b)
+                    del free
                 if method != "rigid":
-                    parts["rigid"] = _rigid_positions(given[a:b], want[a:b], keep, (win, ovl))
-                inside = (frames >= a) & (frames < b)
-                for name, part in parts.items():
-                    block = out.setdefault(name, np.full((frames.size, 3), np.nan))
-                    block[inside] = part[frames[inside] - a, points[inside]]
+                    rig = _rigid_positions(given[a:b], want[a:b], keep, (win, ovl))
+                    keep_hidden("rigid", rig, a, b)
+                    del rig
             return out
 
         # Hidden runs are taken from measured samples only (not from an earlier fill's).
