@@ -79,3 +79,22 @@ def test_auto_is_never_far_worse_than_its_best_model(seed: int) -> None:
         for w in (0.35, 0.5, 0.7, 1.0)
     )
     assert _rmse(auto.matrix, truth, gap) < 2.0 * best + 0.5
+
+
+def test_separate_bodies_are_found_and_one_body_is_not_split() -> None:
+    """The PCA widths are in units of a body's own size: two bodies 3 m apart must not set it
+    to the distance between them, and one body (even with nearly coincident points) stays one."""
+    from rankfill.data import load_cmu_07_01
+    from rankfill.solvers.auto import _bodies, _median_distance
+
+    walk = load_cmu_07_01().to_units("mm")
+    centre = walk.positions.mean(axis=0)
+    d = np.linalg.norm(centre[:, None] - centre[None], axis=2)
+    assert _bodies(d) is None
+    two = np.concatenate([walk.positions, walk.positions + np.array([3000.0, 0.0, 0.0])], axis=1)
+    c2 = two.mean(axis=0)
+    labels = _bodies(np.linalg.norm(c2[:, None] - c2[None], axis=2))
+    assert labels is not None and np.bincount(labels).tolist() == [31, 31]
+    one = walk.to_matrix()
+    both = walk.replace(positions=two, point_names=[f"p{i}" for i in range(62)]).to_matrix()
+    assert _median_distance(both) == pytest.approx(_median_distance(one), rel=1e-9)

@@ -48,6 +48,10 @@ PCA_TRAIN = 1500
 PCA_MARKERS = 60
 #: Points the body's length scale is measured on, at most (evenly spaced).
 SCALE_POINTS = 400
+#: Separate bodies: spanning-tree edges longer than this many times its 90th-percentile edge
+#: part them, and a body has at least this many points (see :func:`_bodies`).
+BODY_GAP = 4.0
+BODY_MIN_POINTS = 4
 #: Iterations of the bridged low-rank model; it settles in 2-4 (measured on CMU walks).
 HYBRID_ITERATIONS = 4
 #: Power steps refining the bridged model's directions after its first iteration.
@@ -166,20 +170,67 @@ def hybrid(
 
 
 def _median_distance(start: Array) -> float:
-    """Median over point pairs of their mean distance: the body's own length scale."""
+    """Median over point pairs of their mean distance: the body's own length scale.
+
+    A take with several bodies (two actors, or the scale test's stacked takes) would give the
+    distance between the bodies; when :func:`_bodies` finds several, only the pairs within a
+    body count.
+    """
     pts = start.reshape(-1, 3, start.shape[1])
     if pts.shape[0] > SCALE_POINTS:
         pts = pts[np.linspace(0, pts.shape[0] - 1, SCALE_POINTS).astype(np.intp)]
     centre = pts.mean(axis=2)
     d = np.linalg.norm(centre[:, None, :] - centre[None, :, :], axis=2)
-    upper = d[np.triu_indices(d.shape[0], 1)]
+    iu = np.triu_indices(d.shape[0], 1)
+    upper = d[iu]
     # Coincident markers (most pairs at distance 0) give a median of 0, which is no length
     # scale: the distances that are not 0 give one; none at all, any positive number does.
     apart = upper[upper > 0]
     if not apart.size:
         return 1.0
+    groups = _bodies(d)
+    if groups is not None:
+        same = groups[iu[0]] == groups[iu[1]]
+        upper = upper[same]
+        apart = upper[upper > 0]
+        if not apart.size:
+            return 1.0
     med = float(np.median(upper))
     return med if med > 0 else float(np.median(apart))
+
+
+def _bodies(d: Array) -> NDArray[np.intp] | None:
+    """Group labels of points that form separate bodies, or None when there is one body.
+
+    The minimum spanning tree of the distances ``d`` links each body's points by short edges
+    (a segment at most); bodies apart are joined by edges far longer. Edges longer than
+    :data:`BODY_GAP` times the tree's 90th-percentile edge are cut; the result counts as several
+    bodies when at least two groups hold :data:`BODY_MIN_POINTS` points or more.
+    """
+    n = d.shape[0]
+    if n < 2 * BODY_MIN_POINTS:
+        return None
+    from scipy.sparse.csgraph import connected_components, minimum_spanning_tree
+
+    # A zero distance is no edge to the sparse routines: coincident points get a tiny one.
+    scale = float(d.max())
+    if not scale > 0:
+        return None
+    tree = minimum_spanning_tree(d + 1e-9 * scale * (1.0 - np.eye(n))).tocoo()
+    edges = tree.data
+    if not edges.size:
+        return None
+    keep = edges <= BODY_GAP * float(np.percentile(edges, 90))
+    if keep.all():
+        return None
+    from scipy.sparse import coo_matrix
+
+    linked = coo_matrix((edges[keep], (tree.row[keep], tree.col[keep])), shape=(n, n))
+    _, labels = connected_components(linked, directed=False)
+    sizes = np.bincount(labels)
+    if int((sizes >= BODY_MIN_POINTS).sum()) < 2:
+        return None
+    return np.asarray(labels, dtype=np.intp)
 
 
 def _linear_model(m: Array, k: Mask, start: Array, interp: LinearRows) -> Array:
