@@ -1,6 +1,7 @@
 """Paper E1 on its own matrix (CMU 07_01, 93 x 316, ASF units, 50 % of entries missing):
 seconds and MSE of auto, the faithful SVT with CCS's literal defaults (LAPACK and Gram routes)
-and PCHIP, side by side in one run."""
+and PCHIP, side by side in one run. Each method runs ``REPEATS`` times per seed (the SVTs,
+seconds each, once); the table gives the median over all runs."""
 
 from __future__ import annotations
 
@@ -9,6 +10,9 @@ import numpy as np
 import rankfill
 from rankfill import gaps
 from rankfill.data import load_cmu_07_01
+
+#: Runs per seed of the methods that take milliseconds (timings on a shared machine are noisy).
+REPEATS = 5
 
 RUNS = {
     "auto": ("auto", {}),
@@ -26,8 +30,9 @@ def main(seeds: int = 5) -> None:
         miss = gaps.random_entries(truth.shape, 0.5, seed=seed)
         given = np.where(miss, np.nan, truth)
         for name, (method, params) in RUNS.items():
-            res = rankfill.complete(given, ~miss, method=method, **params)
-            seconds[name].append(res.seconds)
+            for _ in range(1 if method == "svt" else REPEATS):
+                res = rankfill.complete(given, ~miss, method=method, **params)
+                seconds[name].append(res.seconds)
             mse[name].append(float(np.mean((res.matrix - truth)[miss] ** 2)))
     auto = float(np.median(seconds["auto"]))
     print(f"{'method':32s} {'median s':>9s} {'x auto':>7s} {'median MSE':>11s}")
