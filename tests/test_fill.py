@@ -419,7 +419,10 @@ def test_validation_of_a_long_take_is_local_to_its_gaps() -> None:
 def test_rigid_model_must_win_every_hidden_run_of_the_gap() -> None:
     """A lower geometric mean is not enough: one hidden run where the rigid model is worse
     keeps the method (the looser rule made 14 of 51 peer cases worse)."""
-    from rankfill.fill import RIGID_MARGIN, _rigid_wins
+    from rankfill.fill import RIGID_MARGIN, _clearly_better
+
+    def _rigid_wins(v: dict, pick: str, k: int) -> bool:
+        return _clearly_better(v, "rigid", pick, k, RIGID_MARGIN)
 
     method = [10.0, 10.0, 10.0, 10.0]
     clear = [1.0, 2.0, 3.0, 4.0]
@@ -432,3 +435,41 @@ def test_rigid_model_must_win_every_hidden_run_of_the_gap() -> None:
     variants["rigid"] = ([None], [[1.0]])  # a single run is not enough
     variants["constrained"] = ([None], [[10.0]])
     assert not _rigid_wins(variants, "constrained", 0)
+
+
+def _lone_marker_take() -> tuple[Motion, np.ndarray]:
+    """Eight markers moving together with long gaps (the other markers explain them), and one
+    marker moving on its own with a short gap (only its own past and future do)."""
+    rng = np.random.default_rng(0)
+    t = np.arange(800) / 100.0
+    path = np.stack([200 * np.sin(1.7 * t), 150 * np.cos(1.5 * t), 50 * np.sin(1.3 * t)], axis=1)
+    pos = rng.normal(scale=300, size=(8, 3))[None] + path[:, None, :]
+    pos += rng.normal(scale=20, size=(1, 8, 3)) * np.sin(1.3 * t)[:, None, None]
+    lone = np.stack(
+        [400 + 80 * np.sin(0.9 * t + 1), 100 * np.cos(0.7 * t), 60 * np.sin(1.1 * t)], axis=1
+    )
+    pos = np.concatenate([pos, lone[:, None, :]], axis=1)
+    truth = pos.copy()
+    pos[300:312, 8] = np.nan
+    for p, a in [(1, 100), (3, 250), (5, 420), (6, 600), (2, 500)]:
+        pos[a : a + 120, p] = np.nan
+    return Motion(pos, [f"m{i}" for i in range(9)], 100.0, units="mm"), truth
+
+
+def test_a_gap_its_hidden_runs_say_interpolation_fills_gets_pchip(monkeypatch) -> None:
+    """auto picks local PCA for the take (its long gaps need the other markers); the lone
+    marker's short gap is better interpolated over time on every one of its hidden runs, and is
+    filled so, with the report saying it."""
+    import importlib
+
+    fill_module = importlib.import_module("rankfill.fill")  # the module, not the function
+    motion, truth = _lone_marker_take()
+    out = rankfill.fill(motion, max_error=None)
+    lone = next(g for g in out.fill_report.gaps if g.point == "m8")
+    others = [g for g in out.fill_report.gaps if g.point != "m8"]
+    assert lone.method == "pchip" and all("pca" in g.method for g in others)
+    err = np.linalg.norm(out.positions[300:312, 8] - truth[300:312, 8], axis=1)
+    monkeypatch.setattr(fill_module, "PCHIP_MARGIN", 0.0)  # the alternative switched off
+    without = rankfill.fill(motion, max_error=None)
+    err_without = np.linalg.norm(without.positions[300:312, 8] - truth[300:312, 8], axis=1)
+    assert np.sqrt(np.mean(err**2)) < 0.5 * np.sqrt(np.mean(err_without**2))

@@ -54,6 +54,9 @@ RIGID_MARGIN = 0.5
 #: gap) of a hidden run: a hidden run needs local context, not the whole take.
 VALIDATION_CONTEXT_SECONDS = 5.0
 RIGID_MIN_CHECKS = 2
+#: Interpolation over time (PCHIP) replaces the method on a gap under the same rule as the
+#: rigid-body model, with this margin: short gaps of a marker the others cannot explain.
+PCHIP_MARGIN = 0.5
 
 #: Unlabelled trajectories: Vicon/Nexus ``*12``, ``Subject:*12``, QTM/Motive ``Unlabeled 12``.
 UNLABELLED = re.compile(r"^(.*:)?\*\d*$|^\s*unlab(el{1,2}ed)?[\s_\-:]*\d*\s*$|^\s*$", re.I)
@@ -300,7 +303,7 @@ def fill(
     for g in todo:
         g.constrained = bool(learned)
 
-    rigid_gaps: list[GapReport] = []
+    alt_gaps: dict[str, list[GapReport]] = {}
     if todo and validation_rounds > 0:
         unique = sorted(set(shapes.values()))
         shape_list = [GapShape(p, a, b) for p, a, b in unique]
@@ -329,10 +332,10 @@ def fill(
                 if free is not None:
                     keep_hidden("free", free, a, b)
                     del free
-                if method != "rigid":
-                    rig = _rigid_positions(given[a:b], want[a:b], keep, (win, ovl))
-                    keep_hidden("rigid", rig, a, b)
-                    del rig
+                for alt in _alternatives(method):
+                    alt_est = _model_positions(given[a:b], want[a:b], keep, (win, ovl), alt)
+                    keep_hidden(alt, alt_est, a, b)
+                    del alt_est
             return out
 
         # Hidden runs are taken from measured samples only (not from an earlier fill's).
@@ -354,10 +357,12 @@ def fill(
             if pf is not None and (pc is None or pf < pc):
                 pick = "free"
             g.constrained = bool(learned) and pick == "constrained"
-            if pick in variants and _rigid_wins(variants, pick, k):
-                pick = "rigid"
-                g.constrained = False
-                rigid_gaps.append(g)
+            for alt, margin in _alternatives(method).items():
+                if pick in variants and _clearly_better(variants, alt, pick, k, margin):
+                    pick = alt
+                    g.constrained = False
+                    alt_gaps.setdefault(alt, []).append(g)
+                    break
             if pick in variants:
                 g.predicted_rmse_mm = variants[pick][0][k]
                 g.checks_mm = variants[pick][1][k]
@@ -381,18 +386,21 @@ def fill(
             motion.positions, target, *fill_args, progress, movable=movable & target
         )
         out.positions[target] = est[target]
-        rigid_used = [g for g in rigid_gaps if g.reason is None]
-        if rigid_used:
-            rig = _rigid_positions(motion.positions, target, keep, (win, ovl))
-            for g in rigid_used:
+        for alt in list(alt_gaps):
+            used = [g for g in alt_gaps[alt] if g.reason is None]
+            if not used:
+                continue
+            alt_est = _model_positions(motion.positions, target, keep, (win, ovl), alt)
+            for g in used:
                 p = motion.point_names.index(g.point)
-                block = rig[g.start : g.stop, p]
-                # A gap the rigid model could not fill (no cluster seen) keeps the method's.
+                block = alt_est[g.start : g.stop, p]
+                # A gap the model could not fill (the rigid one: no cluster seen) keeps the
+                # method's.
                 if np.isfinite(block).all():
                     out.positions[g.start : g.stop, p] = block
                     est[g.start : g.stop, p] = block
                 else:
-                    rigid_gaps = [h for h in rigid_gaps if h is not g]
+                    alt_gaps[alt] = [h for h in alt_gaps[alt] if h is not g]
         report.solver = summaries
         report.constraints = crep
         bad = target & ~np.isfinite(out.positions).all(axis=2)
@@ -411,11 +419,11 @@ def fill(
     elif learned:
         report.constraints = {"mode": constraints, "n_learned": len(learned), "n_used": 0}
 
-    by_rigid = {id(g) for g in rigid_gaps}
+    by_alt = {id(g): alt for alt, those in alt_gaps.items() for g in those}
     for g in gaps:
         g.filled = g.reason is None
         if g.filled:
-            g.method = "rigid" if id(g) in by_rigid else _method_label(method, report.solver, g)
+            g.method = by_alt.get(id(g)) or _method_label(method, report.solver, g)
     report.gaps = gaps
     report.unfilled = sorted(
         (UnfilledGap(g.point, g.start, g.stop, g.reason) for g in gaps if g.reason is not None),
@@ -637,34 +645,45 @@ def _local_spans(want: NDArray[np.bool_], context: int) -> list[tuple[int, int]]
     return [(int(a), int(b)) for a, b in find_gaps(near)]
 
 
-def _rigid_wins(
-    variants: dict[str, tuple[list[float | None], list[list[float]]]], pick: str, k: int
+def _alternatives(method: str) -> dict[str, float]:
+    """The models that may replace ``method`` on a gap, with their margins."""
+    margins = {"rigid": RIGID_MARGIN, "pchip": PCHIP_MARGIN}
+    return {m: margin for m, margin in margins.items() if m != method}
+
+
+def _clearly_better(
+    variants: dict[str, tuple[list[float | None], list[list[float]]]],
+    challenger: str,
+    pick: str,
+    k: int,
+    margin: float,
 ) -> bool:
-    """Whether the rigid-body variant is clearly better than ``pick`` on gap ``k``'s own runs:
-    on every run, and by :data:`RIGID_MARGIN` in geometric mean."""
-    if "rigid" not in variants:
+    """Whether ``challenger`` is clearly better than ``pick`` on gap ``k``'s own runs: on every
+    run (at least :data:`RIGID_MIN_CHECKS`), and by ``margin`` in geometric mean."""
+    if challenger not in variants:
         return False
     mine = variants[pick][1][k]
-    rigid = variants["rigid"][1][k]
-    if len(rigid) < RIGID_MIN_CHECKS or len(rigid) != len(mine):
+    other = variants[challenger][1][k]
+    if len(other) < RIGID_MIN_CHECKS or len(other) != len(mine):
         return False
-    r, m = np.asarray(rigid), np.asarray(mine)
+    r, m = np.asarray(other), np.asarray(mine)
     if not (np.isfinite(r).all() and np.isfinite(m).all()):
         return False
     ratio = np.exp(np.mean(np.log(np.maximum(r, 1e-6)) - np.log(np.maximum(m, 1e-6))))
-    return bool(ratio < RIGID_MARGIN and (r < m).all())
+    return bool(ratio < margin and (r < m).all())
 
 
-def _rigid_positions(
+def _model_positions(
     positions: NDArray[np.float64],
     target: NDArray[np.bool_],
     keep: NDArray[np.intp],
     sizes: tuple[int, int],
+    model: str,
 ) -> NDArray[np.float64]:
-    """``target`` of ``positions`` filled by the rigid-body model (NaN where it has no cluster),
-    window by window like the method (:func:`solvers.rigid.rigid`)."""
+    """``target`` of ``positions`` filled by another registered method (NaN where it gives
+    nothing: the rigid-body model without a cluster), window by window like the method."""
     est = positions.copy()
-    _solve_into(est, positions, keep, target, "rigid", {}, [], sizes, None)
+    _solve_into(est, positions, keep, target, model, {}, [], sizes, None)
     return est
 
 
