@@ -646,9 +646,13 @@ def _local_spans(want: NDArray[np.bool_], context: int) -> list[tuple[int, int]]
 
 
 def _alternatives(method: str) -> dict[str, float]:
-    """The models that may replace ``method`` on a gap, with their margins."""
-    margins = {"rigid": RIGID_MARGIN, "pchip": PCHIP_MARGIN}
-    return {m: margin for m, margin in margins.items() if m != method}
+    """The models that may replace ``method`` on a gap, with their margins: the rigid-body model
+    for any other method; interpolation over time only for ``auto`` (a user who names a method
+    gets it, unless a rigid cluster refills the gap far better)."""
+    out = {} if method == "rigid" else {"rigid": RIGID_MARGIN}
+    if method == "auto":
+        out["pchip"] = PCHIP_MARGIN
+    return out
 
 
 def _clearly_better(
