@@ -364,3 +364,21 @@ def test_python_m_rankfill(tmp_path: Path, garbage_c3d: Path) -> None:
     assert res.returncode == 2, res.stderr
     assert "Traceback" not in res.stderr and garbage_c3d.name in res.stderr
     assert sha(src) == before
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["view", "{take}", "-o", "{out}/viewer.c3d"],
+        ["fill", "{take}", "-o", "{out}/filled.c3d", "--report", "{out}/report.trc"],
+        ["clean", "{take}", "-o", "{out}/clean.c3d", "--report", "{out}/report.c3d"],
+    ],
+)
+def test_html_outputs_must_be_named_html(tmp_path: Path, args: list[str]) -> None:
+    """A viewer written under a motion file's name would pass for data: refused, in one line,
+    before any work, and nothing is written."""
+    take = data.DATA_DIR / "sample02_pc_real.c3d"
+    argv = [a.format(take=take, out=tmp_path) for a in args]
+    code, _, err = invoke(*argv)
+    assert code == 2 and "cannot write" in err and ".html" in err
+    assert list(tmp_path.iterdir()) == []

@@ -69,6 +69,11 @@ def read_motion(path: Path, skeleton: Path | None = None, units: str | None = No
         raise FormatError(path, f"cannot read this file: {detail}") from exc
 
 
+#: What an HTML viewer or report may be named: a viewer written as ``take.c3d`` would pass for
+#: motion data.
+HTML_EXTENSIONS = (".html", ".htm")
+
+
 def check_output(out: Path, inputs: list[Path], writable: tuple[str, ...] | None) -> None:
     """Refuse a bad output before any work: the input itself, an unknown format, no folder."""
     from ..errors import OutputError, UnsupportedFormatError

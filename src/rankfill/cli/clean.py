@@ -11,6 +11,7 @@ from rich.table import Table
 
 from . import app
 from ._shared import (
+    HTML_EXTENSIONS,
     JSON_OPT,
     QUIET_OPT,
     READ_HELP,
@@ -84,7 +85,7 @@ def clean(
     check_method(fill_method, "completion")
     check_output(output, [file], io.WRITABLE_EXTENSIONS)
     if report_html is not None:
-        check_output(report_html, [file, output], (".html",))
+        check_output(report_html, [file, output], HTML_EXTENSIONS)
     t0 = time.perf_counter()
     with progress_bar(quiet=quiet or as_json) as prog:
         with step(prog, f"reading {file.name}"):

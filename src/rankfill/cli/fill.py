@@ -12,6 +12,7 @@ from rich.table import Table
 from ..errors import InputError
 from . import app
 from ._shared import (
+    HTML_EXTENSIONS,
     JSON_OPT,
     QUIET_OPT,
     READ_HELP,
@@ -221,7 +222,7 @@ def fill(
             )
         plan_rows = read_plan(plan)
     if report is not None:
-        check_output(report, [file, output], None)
+        check_output(report, [file, output], HTML_EXTENSIONS)
     method_used = check_method(method, "completion")
     t0 = time.perf_counter()
     with progress_bar(quiet=quiet or as_json) as prog:

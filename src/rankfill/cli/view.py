@@ -9,6 +9,7 @@ import typer
 
 from . import app
 from ._shared import (
+    HTML_EXTENSIONS,
     JSON_OPT,
     QUIET_OPT,
     READ_HELP,
@@ -69,7 +70,7 @@ def view(
         raise InputError("--overlay needs --compare (the second version to draw over)")
     out = output if output is not None else Path(f"{file.stem}.html")
     inputs = [file] + ([compare] if compare else [])
-    check_output(out, inputs, None)
+    check_output(out, inputs, HTML_EXTENSIONS)
     with progress_bar(quiet=quiet or as_json) as prog:
         with step(prog, f"reading {file.name}"):
             motion = read_motion(file, skeleton, units)
