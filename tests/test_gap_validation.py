@@ -4,7 +4,16 @@ from __future__ import annotations
 
 import numpy as np
 
-from rankfill.gap_validation import PREDICTION_SCALE, GapShape, place_hidden, predict
+from rankfill.gap_validation import (
+    ACTIVITY_EXPONENT,
+    ACTIVITY_FLOOR_MM,
+    ACTIVITY_SCALE,
+    PREDICTION_SCALE,
+    GapShape,
+    activity,
+    place_hidden,
+    predict,
+)
 
 
 def test_hidden_runs_imitate_their_gap() -> None:
@@ -33,6 +42,7 @@ def test_hidden_runs_imitate_their_gap() -> None:
 
 
 def test_prediction_is_the_scaled_geometric_mean_of_the_hidden_runs() -> None:
+    """A still body: every run as active as the gap, so the runs' errors carry over as they are."""
     missing = np.zeros((400, 4), dtype=bool)
     missing[200:220, 1] = True
     truth = np.zeros((400, 4, 3))
@@ -44,7 +54,7 @@ def test_prediction_is_the_scaled_geometric_mean_of_the_hidden_runs() -> None:
     out = predict(missing, [GapShape(1, 200, 220)], fill_hidden, truth, 1000.0, rounds=2)
     preds, checks = out["constrained"]
     assert len(checks[0]) >= 2 and np.allclose(checks[0], 5000.0)
-    assert preds[0] is not None and abs(preds[0] - PREDICTION_SCALE * 5000.0) < 1e-6
+    assert preds[0] is not None and abs(preds[0] - ACTIVITY_SCALE * 5000.0) < 1e-6
 
 
 def test_validated_sample_spreads_over_points_and_lengths() -> None:
@@ -73,3 +83,69 @@ def test_gaps_without_runs_borrow_from_their_own_point_first() -> None:
     errors = [[2.0, 2.0], [50.0, 50.0], []]
     got = _predictions(shapes, errors, 1000)
     assert got[2] == PREDICTION_SCALE * 2.0
+
+
+def test_activity_is_the_neighbours_distance_from_their_chord() -> None:
+    """Against a direct computation, and blind to any uniform motion of the whole body."""
+    n = 300
+    t = np.arange(n, dtype=np.float64)
+    pos = np.zeros((n, 4, 3))
+    pos[:, 1, 0] = 100.0 + 20.0 * np.sin(t / 7.0)  # the only neighbour that bends
+    pos[:, 2, 1] = 200.0
+    pos[:, 3, 2] = 5000.0  # far away: not among the nearest two
+    observed = np.ones((n, 4), dtype=bool)
+    import rankfill.gap_validation as gv
+
+    old = gv.ACTIVITY_NEIGHBOURS
+    gv.ACTIVITY_NEIGHBOURS = 2
+    try:
+        got = activity(pos, observed, 0, 50, 90, 1.0)
+        drift = pos + (3.0 * t)[:, None, None]
+        assert abs(activity(drift, observed, 0, 50, 90, 1.0) - got) < 1e-9
+    finally:
+        gv.ACTIVITY_NEIGHBOURS = old
+    sq = []
+    for q in (1, 2):
+        for f in range(49, 91):
+            chord = pos[49, q] + (f - 49) / 41.0 * (pos[90, q] - pos[49, q])
+            sq.append(np.sum((pos[f, q] - chord) ** 2))
+    assert abs(got - np.sqrt(np.mean(sq))) < 1e-9
+    # Units: the same motion in metres gives the same mm.
+    assert (
+        abs(
+            activity(pos / 1000.0, observed, 0, 50, 90, 1000.0)
+            - activity(pos, observed, 0, 50, 90, 1.0)
+        )
+        < 1e-9
+    )
+    # At the ends of the take, or with no neighbour measured throughout, there is none.
+    assert np.isnan(activity(pos, observed, 0, 0, 20, 1.0))
+    observed[60, 1:] = False
+    assert np.isnan(activity(pos, observed, 0, 50, 90, 1.0))
+
+
+def test_a_gap_while_the_body_moves_is_predicted_harder_than_its_still_runs() -> None:
+    """Runs hidden where the body is still, errors 5 units everywhere: the gap's prediction
+    grows as its activity over theirs to the power ACTIVITY_EXPONENT."""
+    n = 400
+    missing = np.zeros((n, 4), dtype=bool)
+    missing[200:220, 1] = True
+    truth = np.zeros((n, 4, 3))
+    truth[:, 0, 0] = 10.0
+    truth[:, 2, 1] = 10.0
+    truth[:, 3, 2] = 10.0
+    bump = np.sin(np.linspace(0.0, np.pi, 22))
+    truth[199:221, [0, 2, 3], 0] += 30.0 * bump[:, None]  # the neighbours move during the gap
+
+    def fill_hidden(hidden: np.ndarray) -> dict[str, np.ndarray]:
+        return {"constrained": truth[hidden] + np.array([3.0, 4.0, 0.0])}
+
+    shape = GapShape(1, 200, 220)
+    out = predict(missing, [shape], fill_hidden, truth, 1.0, rounds=2)
+    preds, checks = out["constrained"]
+    act = activity(truth, ~missing, 1, 200, 220, 1.0)
+    assert act > 100 * ACTIVITY_FLOOR_MM
+    expected = ACTIVITY_SCALE * 5.0 * (act / ACTIVITY_FLOOR_MM) ** ACTIVITY_EXPONENT
+    assert len(checks[0]) >= 2 and np.allclose(checks[0], 5.0)
+    assert preds[0] is not None and abs(preds[0] / expected - 1.0) < 1e-9
+    assert preds[0] > 10 * ACTIVITY_SCALE * 5.0  # harder than the still runs it imitates

@@ -6,7 +6,9 @@ the places where about as many other points are missing as during the real gap, 
 in time first; for gaps at the start or end of the take (which a fill can only extrapolate), the
 same edge extended and the other edge mirrored.
 The motion is then filled with everything else as it is, and the error on each hidden run, in mm,
-predicts the error on the gap it imitates. :func:`rankfill.fill` uses it to report a
+predicts the error on the gap it imitates, corrected for how much the body moves during the gap
+against during each run (:func:`activity`: what the neighbouring markers, which are measured
+then, do beyond a straight line). :func:`rankfill.fill` uses it to report a
 ``predicted_rmse_mm`` per gap and to leave missing what is predicted to be worse than
 ``max_error``.
 """
@@ -35,6 +37,19 @@ CONTEXT_QUANTILE = 0.5
 #: (benchmarks/fill_calibration.py and the 51 peer cases) the median actual / geometric mean of
 #: the runs was 0.56-0.76; predictions are scaled by this factor.
 PREDICTION_SCALE = 0.7
+#: Interior gaps: the prediction is ``ACTIVITY_SCALE * exp(a + ACTIVITY_EXPONENT * log(act))``
+#: with ``act`` the gap's :func:`activity` and ``a`` the mean over its runs of ``log(error) -
+#: ACTIVITY_EXPONENT * log(run activity)``, shrunk toward the take's median of the same over
+#: every run by the weight of ``TAKE_PRIOR_RUNS`` runs. Fitted on the 416 gaps of the 51 peer
+#: cases (docs/method.md): Spearman 0.80 -> 0.89; the exponent 0.5 beat 0, 0.25, 0.75 and 1.
+ACTIVITY_EXPONENT = 0.5
+ACTIVITY_SCALE = 0.85
+TAKE_PRIOR_RUNS = 1.0
+#: Points whose motion measures the activity around a gap: the nearest ones, at the frame
+#: before it, among those measured throughout it.
+ACTIVITY_NEIGHBOURS = 6
+#: Activities below this (mm) count as this: a still body is not infinitely easier.
+ACTIVITY_FLOOR_MM = 0.01
 #: Gaps pooled as "alike" when one has no hidden run of its own: same kind, length within x2
 #: (the same point's first, when it has any).
 POOL_LENGTH_RATIO = 2.0
@@ -229,11 +244,16 @@ def predict(
     """
     rng = np.random.default_rng(seed)
     active = validated_sample(shapes, rng)
+    observed = ~missing
     by_variant: dict[str, list[list[float]]] = {}
+    run_activity: list[list[float]] = [[] for _ in shapes]
     for r in range(max(1, rounds)):
         hidden, runs = place_hidden(missing, shapes, r, rng, active)
         if not runs:
             continue
+        # Same order as every variant's errors below.
+        for h in runs:
+            run_activity[h.gap].append(activity(truth, observed, h.point, h.start, h.stop, to_mm))
         # Row of each hidden sample in the variants' (n_hidden, 3) arrays.
         where = np.full(hidden.shape, -1, dtype=np.int64)
         where[hidden] = np.arange(int(hidden.sum()))
@@ -244,20 +264,72 @@ def predict(
                 sq = np.sum(d**2, axis=1)
                 e = float(np.sqrt(np.mean(sq))) * to_mm if np.isfinite(sq).all() else np.inf
                 errors[h.gap].append(e)
+    gap_activity = [
+        activity(truth, observed, sh.point, sh.start, sh.stop, to_mm)
+        if sh.kind(missing.shape[0]) == "interior"
+        else float("nan")
+        for sh in shapes
+    ]
     out = {
-        name: (_predictions(shapes, errors, missing.shape[0]), errors)
+        name: (
+            _predictions(shapes, errors, missing.shape[0], gap_activity, run_activity),
+            errors,
+        )
         for name, errors in by_variant.items()
     }
     return out
 
 
+def activity(
+    positions: Array, observed: Mask, point: int, start: int, stop: int, to_mm: float
+) -> float:
+    """How much the body moves around ``point`` during frames ``start:stop``, in mm.
+
+    The RMS distance of the :data:`ACTIVITY_NEIGHBOURS` points nearest to ``point`` at frame
+    ``start - 1``, among those measured from ``start - 1`` to ``stop``, from the straight line
+    between their positions at those two frames: what a fill must follow that the measured
+    ends do not tell. ``nan`` when the run touches an end of the take or no other point is
+    measured throughout it (or ``point`` is not measured at ``start - 1``).
+    """
+    a, b = start - 1, stop
+    if a < 0 or b >= positions.shape[0] or not observed[a, point]:
+        return float("nan")
+    seen = observed[a : b + 1].all(axis=0)
+    seen[point] = False
+    cand = np.flatnonzero(seen)
+    if cand.size == 0:
+        return float("nan")
+    if cand.size > ACTIVITY_NEIGHBOURS:
+        d = np.sum((positions[a, cand] - positions[a, point]) ** 2, axis=1)
+        cand = cand[np.argpartition(d, ACTIVITY_NEIGHBOURS - 1)[:ACTIVITY_NEIGHBOURS]]
+    x = positions[a : b + 1, cand]
+    t = np.linspace(0.0, 1.0, b - a + 1)[:, None, None]
+    dev = x - (x[0] + t * (x[-1] - x[0]))
+    rms = float(np.sqrt(np.mean(np.sum(dev**2, axis=-1)))) * to_mm
+    return max(rms, ACTIVITY_FLOOR_MM)
+
+
 def _predictions(
-    shapes: list[GapShape], errors: list[list[float]], n_frames: int
+    shapes: list[GapShape],
+    errors: list[list[float]],
+    n_frames: int,
+    gap_activity: list[float] | None = None,
+    run_activity: list[list[float]] | None = None,
 ) -> list[float | None]:
+    """Each gap's prediction from its runs' errors (see :data:`ACTIVITY_EXPONENT`; without
+    activities, :data:`PREDICTION_SCALE` times their geometric mean)."""
+    beta = ACTIVITY_EXPONENT
+    acts = run_activity if run_activity is not None else [[np.nan] * len(e) for e in errors]
+    residual = [
+        [float(np.log(max(e, 1e-6)) - beta * np.log(a)) for e, a in zip(es, xs, strict=True)]
+        for es, xs in zip(errors, acts, strict=True)
+    ]
+    pooled = [r for rs in residual for r in rs if np.isfinite(r)]
+    take = float(np.median(pooled)) if pooled else float("nan")
     out: list[float | None] = []
     for i, shape in enumerate(shapes):
-        mine = errors[i]
-        if not mine:
+        source = [i]
+        if not errors[i]:
             kind, ell = shape.kind(n_frames), shape.stop - shape.start
             alike = [
                 j
@@ -267,8 +339,18 @@ def _predictions(
                 <= POOL_LENGTH_RATIO * min(ell, other.stop - other.start)
             ]
             own = [j for j in alike if shapes[j].point == shape.point and errors[j]]
-            mine = [e for j in (own or alike) for e in errors[j]]
-        out.append(PREDICTION_SCALE * _geomean(mine) if mine else None)
+            source = own or alike
+        mine = [e for j in source for e in errors[j]]
+        if not mine:
+            out.append(None)
+            continue
+        res = [r for j in source for r in residual[j]]
+        act = gap_activity[i] if gap_activity is not None else float("nan")
+        if np.isfinite(mine).all() and np.isfinite(act) and np.isfinite(res).all():
+            a = (sum(res) + TAKE_PRIOR_RUNS * take) / (len(res) + TAKE_PRIOR_RUNS)
+            out.append(ACTIVITY_SCALE * float(np.exp(a + beta * np.log(act))))
+        else:
+            out.append(PREDICTION_SCALE * _geomean(mine))
     return out
 
 
