@@ -435,3 +435,37 @@ def project_bone_lengths(
     return BoneReport(
         rep.n_used, rep.n_samples_moved, rep.violation_before_mm, rep.violation_after_mm
     )
+
+
+def hold_learned(
+    matrix: Array, observed: NDArray[np.bool_], *, units: str = "mm"
+) -> dict[str, float]:
+    """Hold the unobserved points of a ``(3P, F)`` motion matrix to the distances learned from
+    its observed ones (in place): what :func:`rankfill.fill` does at the Motion level, for a
+    caller of the matrix API (``complete(method="auto")``) who has no Motion.
+
+    ``observed`` is the matrix's mask; a point counts as measured in a frame when its three
+    rows are. Returns ``n_learned``, ``n_used`` and the RMS violations before and after, in mm.
+    """
+    n_rows, n_frames = matrix.shape
+    n_points = n_rows // 3
+    pos = np.ascontiguousarray(matrix.reshape(n_points, 3, n_frames).transpose(2, 0, 1))
+    measured = np.asarray(observed.reshape(n_points, 3, n_frames).all(axis=1)).T
+    seen = np.where(measured[..., None], pos, np.nan)
+    gapped = ~measured
+    found = merge(
+        learn_distances(seen, measured, units=units),
+        band_distances(seen, measured, gapped, units=units),
+    )
+    out: dict[str, float] = {"n_learned": float(len(found)), "n_used": 0.0}
+    if not found:
+        return out
+    rep = project_distances(pos, gapped & np.isfinite(pos).all(axis=2), found, units=units)
+    matrix[...] = pos.transpose(1, 2, 0).reshape(n_rows, n_frames)
+    out.update(
+        n_used=float(rep.n_used),
+        n_samples_moved=float(rep.n_samples_moved),
+        violation_before_mm=float(rep.violation_before_mm),
+        violation_after_mm=float(rep.violation_after_mm),
+    )
+    return out

@@ -299,6 +299,10 @@ def fill(
         target[g.start : g.stop, motion.point_names.index(g.point)] = True
     keep = np.flatnonzero(~never)
     learned = _constraints_for(motion, miss, target, constraints)
+    if method == "auto":
+        # The distances are held here, at the Motion level (with the skeleton's and per gap,
+        # checked on the hidden runs), not once more inside the solver.
+        options = {**options, "constraints": False}
     fill_args = (keep, method, options, (win, ovl), learned, motion.units)
     for g in todo:
         g.constrained = bool(learned)

@@ -374,6 +374,8 @@ def solve(
     holdout_fraction: float = 0.1,
     n_folds: int | None = None,
     seed: int = 0,
+    constraints: bool = True,
+    units: str = "mm",
 ) -> CompletionResult:
     """rankfill's default gap filler: validated low rank + temporal smoothness.
 
@@ -395,6 +397,12 @@ def solve(
         Validation splits: 2 for per-point gaps, 1 for per-entry gaps by default.
     seed
         Seed of the validation splits (the result is deterministic for a given seed).
+    constraints
+        When rows are point triplets missing together: hold the filled points to the distances
+        their observed frames keep (:func:`rankfill.constraints.hold_learned`, as
+        :func:`rankfill.fill` does; ``fill`` turns this off and applies its own).
+    units
+        Length unit of the matrix, for the constraints' tolerances (given in mm).
 
     Returns
     -------
@@ -423,6 +431,7 @@ def solve(
         "holdout_fraction": holdout_fraction,
         "n_folds": folds,
         "seed": seed,
+        "units": units,
         "gaps": "per point" if triplets else "per entry",
     }
     if mask.all():
@@ -490,6 +499,12 @@ def solve(
     if not np.isfinite(out).all():
         # Rows no model could reach (never observed): PCHIP's documented finite guess.
         out = np.where(np.isfinite(out), out, pchip_start(matrix, mask))
+    params["constraints"] = constraints
+    if constraints and triplets:
+        # Imported here: rankfill.constraints reaches the Motion module, which imports solvers.
+        from ..constraints import hold_learned
+
+        params["constraints_held"] = hold_learned(out, mask, units=units)
     ranks_used = [int(n.split("-")[1]) for n in used if n.startswith("smooth-")]
     rank = max(ranks_used) if ranks_used else None
     settings, found = settings_and_findings("auto", params)

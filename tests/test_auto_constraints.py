@@ -1,0 +1,83 @@
+"""``complete(method="auto")`` holds filled points to the distances their take keeps."""
+
+from __future__ import annotations
+
+import numpy as np
+
+import rankfill
+from rankfill.solvers.auto import solve
+
+
+def _take(seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """A rigid 4-marker cluster that turns and travels, and 6 loosely related markers (mm)."""
+    rng = np.random.default_rng(seed)
+    n = 600
+    t = np.arange(n) / 120.0
+    body = np.array([[0, 0, 0], [120, 0, 0], [0, 90, 0], [40, 30, 110]], dtype=float)
+    pos = np.zeros((n, 10, 3))
+    for f in range(n):
+        a, b = 1.3 * np.sin(1.7 * t[f]), 0.8 * np.cos(1.1 * t[f])
+        rz = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
+        rx = np.array([[1, 0, 0], [0, np.cos(b), -np.sin(b)], [0, np.sin(b), np.cos(b)]])
+        pos[f, :4] = body @ (rz @ rx).T + [300 * t[f], 50 * np.sin(t[f]), 900]
+    for j in range(4, 10):
+        phase = rng.uniform(0, 2 * np.pi, 3)
+        pos[:, j] = pos[:, j % 4] + 250 * np.sin(2.3 * t[:, None] + phase) + 400
+    gapped = pos.copy()
+    gapped[200:330, 3] = np.nan  # a cluster marker, about a second
+    gapped[50:90, 6] = np.nan
+    return pos, gapped
+
+
+def _matrix(p: np.ndarray) -> np.ndarray:
+    return p.transpose(1, 2, 0).reshape(-1, p.shape[0])
+
+
+def _positions(x: np.ndarray, n_points: int) -> np.ndarray:
+    return x.reshape(n_points, 3, -1).transpose(2, 0, 1)
+
+
+def test_auto_holds_the_distances_of_a_rigid_cluster() -> None:
+    truth, gapped = _take()
+    x = _matrix(gapped)
+    held = solve(x, np.isfinite(x))
+    free = solve(x, np.isfinite(x), constraints=False)
+    assert held.params["constraints"] is True and free.params["constraints"] is False
+    assert held.info["constraints_held"]["n_used"] >= 1
+    ph, pf = _positions(held.matrix, 10), _positions(free.matrix, 10)
+    gap = slice(200, 330)
+    for q in range(3):  # the filled marker's distances to its partners, against the truth's
+        true_d = np.linalg.norm(truth[gap, 3] - truth[gap, q], axis=1)
+        err_h = np.abs(np.linalg.norm(ph[gap, 3] - ph[gap, q], axis=1) - true_d).max()
+        err_f = np.abs(np.linalg.norm(pf[gap, 3] - pf[gap, q], axis=1) - true_d).max()
+        assert err_h < 1.0 < err_f
+
+    def rmse(p: np.ndarray) -> float:
+        return float(np.sqrt(np.mean(np.sum((p[gap, 3] - truth[gap, 3]) ** 2, axis=1))))
+
+    assert rmse(ph) < rmse(pf)
+    # Measured samples never move.
+    obs = np.isfinite(x)
+    assert np.array_equal(held.matrix[obs], x[obs])
+
+
+def test_fill_applies_its_own_constraints_not_the_solvers() -> None:
+    """``fill(constraints="none")`` is auto without constraints, not auto's own projection."""
+    _, gapped = _take(1)
+    m = rankfill.Motion(gapped, [f"m{i}" for i in range(10)], 120.0, units="mm")
+    out = rankfill.fill(m, constraints="none", validation_rounds=0, max_edge_gap=None)
+    x = m.to_matrix()
+    free = rankfill.complete(x, method="auto", constraints=False)
+    held = rankfill.complete(x, method="auto")
+    gaps = np.isnan(gapped)
+    assert np.allclose(out.positions[gaps], _positions(free.matrix, 10)[gaps], atol=1e-9)
+    assert not np.allclose(out.positions[gaps], _positions(held.matrix, 10)[gaps], atol=1e-3)
+
+
+def test_units_scale_the_tolerances() -> None:
+    """The same take in metres, told so, is held the same way."""
+    _, gapped = _take(2)
+    x = _matrix(gapped)
+    mm = solve(x, np.isfinite(x))
+    m = solve(x / 1000.0, np.isfinite(x), units="m")
+    assert np.allclose(m.matrix * 1000.0, mm.matrix, atol=1e-6)
