@@ -35,11 +35,14 @@ from .constraints import (
 from .errors import InputError
 from .motion import Motion, Skeleton
 from .prior import (
+    SKETCH_MIRROR,
+    SKETCH_TILT,
     SKETCH_WINDOW,
     Prior,
     from_z_up,
     prior_skeleton,
     single_blas_thread,
+    skeleton_size,
     to_z_up,
     up_axis,
 )
@@ -48,8 +51,9 @@ from .solvers.linalg import truncate
 Array = NDArray[np.float64]
 
 #: A frame whose segments end further than this (fraction of the median segment) off their
-#: lengths after the projection is redone from the per-frame regression.
+#: lengths after the projection gets SETTLE_ITERATIONS more Jacobi rounds.
 SETTLE_TOL = 2e-3
+SETTLE_ITERATIONS = 8 * ITERATIONS
 #: Temporal smoothing of produced joints (Gaussian sigma, seconds): removes the frame-to-frame
 #: jitter of a per-frame regression without lagging the motion.
 SMOOTH_SECONDS = 0.02
@@ -99,6 +103,8 @@ def complete_from(
     bones: bool = True,
     window: Sequence[float] = SKETCH_WINDOW,
     local: bool = False,
+    tilt: float = SKETCH_TILT,
+    mirror: bool = SKETCH_MIRROR,
 ) -> Motion:
     """Produce every point of ``prior`` from the trajectories of the ``keep`` points.
 
@@ -124,6 +130,16 @@ def complete_from(
         (see :data:`rankfill.prior.LOCAL_K`): about 1 mm better on the leave-subject-out
         bench, and 0.2 s more for a 1000-frame take, which takes it past 1 s (see
         ``docs/animation.md``), hence off by default.
+    tilt
+        How far the regression's canonical up axis leans toward the kept body's own axis
+        (root to head): see :data:`rankfill.prior.SKETCH_TILT`; 0 for the vertical.
+    mirror
+        Train the regression on the library's mirror image too (left and right swapped by
+        name): see :data:`rankfill.prior.SKETCH_MIRROR`.
+
+    When the motion has a skeleton with the lengths of the prior's segments, the body is
+    normalised by the sum of its bone lengths (:func:`rankfill.prior.skeleton_size`), which
+    does not depend on the pose, instead of by the spread of the kept joints.
 
     Returns
     -------
@@ -140,11 +156,19 @@ def complete_from(
     if not np.isfinite(given).all():
         bad = [keep[j] for j in range(len(keep)) if not np.isfinite(given[:, j]).all()]
         raise InputError(f"kept joints must be present in every frame; missing in: {bad}")
-    model = prior.conditional(pk, window=window, local=local)
+    size = skeleton_size(motion, prior)
+    model = prior.conditional(
+        pk,
+        window=window,
+        local=local,
+        tilt=tilt,
+        mirror=mirror,
+        skeleton_size=size is not None,
+    )
     order = np.argsort(pk)
     up = up_axis(motion)
     z = to_z_up(given, up)[:, order]  # sorted prior order, as the model expects
-    produced, frame = model.predict(z, motion.frame_rate)
+    produced, frame = model.predict(z, motion.frame_rate, size)
     if smooth_seconds > 0 and motion.n_frames > 3:
         produced = gaussian_filter1d(produced, smooth_seconds * motion.frame_rate, axis=0)
     out_z = np.empty((motion.n_frames, prior.n_points, 3))
@@ -156,11 +180,10 @@ def complete_from(
     filled[:, pk] = False
     skeleton = _skeleton_for(motion, prior, frame.size / model.scale)
     if bones and skeleton is not None:
-        unprojected = positions.copy()
         project_bone_lengths(positions, filled, skeleton)
+        if skeleton.lengths is not None:
+            _settle(positions, filled, skeleton)
         positions[:, pk] = given
-        if model.window:
-            _refit_unsettled(positions, unprojected, z, given, pk, filled, skeleton, prior, up)
     return Motion(
         positions,
         prior.point_names,
@@ -172,23 +195,14 @@ def complete_from(
     )
 
 
-def _refit_unsettled(
-    positions: Array,
-    unprojected: Array,
-    z: Array,
-    given: Array,
-    pk: list[int],
-    filled: NDArray[np.bool_],
-    skeleton: Skeleton,
-    prior: Prior,
-    up: int,
-) -> None:
-    """Frames whose segments the projection did not settle get the per-frame regression.
+def _settle(positions: Array, filled: NDArray[np.bool_], skeleton: Skeleton) -> None:
+    """Frames whose segments the projection left off get more rounds of it (in place).
 
-    A windowed guess far off a nearly straight chain between two kept joints (a stretched
-    spine, seen at a take's first frames with a small library) converges slowly in the
-    segment projection; the per-frame model's guess is closer to valid and settles. Each such
-    frame keeps whichever of the two ends closer to the segment lengths.
+    A nearly straight chain between two kept joints (a spine between root and head) converges
+    slowly under the Jacobi projection. Measured on 4 held-out CMU subjects (07, 16, 64, 02):
+    36 % of frames were off by more than SETTLE_TOL; redoing them from the per-frame
+    regression (the former rule) cost 1.9 mm of mean error (30.8 -> 32.7 mm), more rounds
+    cost nothing and lower the largest segment error (1.06 -> 0.99 mm, median 0.45 -> 0.24).
     """
     assert skeleton.lengths is not None
     rest = np.asarray(skeleton.lengths)
@@ -196,18 +210,9 @@ def _refit_unsettled(
     bad = np.flatnonzero(off > SETTLE_TOL * float(np.median(rest)))
     if bad.size == 0:
         return
-    plain = prior.conditional(pk)
-    got, _ = plain.predict(z[bad])
-    redo = unprojected[bad].copy()
-    redo_z = to_z_up(redo, up)
-    redo_z[:, plain.predicted] = got
-    redo = from_z_up(redo_z, up)
-    redo[:, pk] = given[bad]
-    project_bone_lengths(redo, filled[bad], skeleton)
-    redo[:, pk] = given[bad]
-    # keep whichever settled better, frame by frame
-    better = np.abs(skeleton.edge_lengths(redo) - rest[None]).max(axis=1) < off[bad]
-    positions[bad[better]] = redo[better]
+    sub = positions[bad]
+    project_bone_lengths(sub, filled[bad], skeleton, iterations=SETTLE_ITERATIONS)
+    positions[bad] = sub
 
 
 def _skeleton_for(motion: Motion, prior: Prior, size: float) -> Skeleton | None:

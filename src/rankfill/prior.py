@@ -80,6 +80,31 @@ LOCAL_WEIGHT = 0.5
 LOCAL_EPS = 0.5
 #: Library frames the principal directions of the local correction are computed from, at most.
 LOCAL_SVD_FRAMES = 2000
+#: Torso tilt of a sketch query's canonical frame (:func:`normalise`): the up axis leans this
+#: fraction of the way from the vertical toward the kept root-to-head axis. Measured on 4
+#: held-out CMU subjects (07, 16, 64, 02; mirror and skeleton size on; complete_from's
+#: pipeline, bone projection included): 31.8 mm at 0, 31.4 at 0.3, 30.8 at 0.5, 31.3 at 1
+#: (the spine and neck gain most from 1, the legs and toes lose from it).
+SKETCH_TILT = 0.5
+#: A sketch query is trained on the library and its mirror image (left and right swapped):
+#: the same 4 subjects, 34.1 mm -> 32.1 mm (torso tilt 0.5: 33.2 -> 31.1 mm).
+SKETCH_MIRROR = True
+#: Name prefixes that tell left from right (each pair both ways; the left one first).
+_MIRROR_PREFIXES = (
+    ("l", "r"),
+    ("r", "l"),
+    ("L", "R"),
+    ("R", "L"),
+    ("left", "right"),
+    ("right", "left"),
+    ("Left", "Right"),
+    ("Right", "Left"),
+    ("LEFT", "RIGHT"),
+    ("RIGHT", "LEFT"),
+)
+#: A point without a mirror partner must lie this close to the mean pose's mid-plane (in
+#: body sizes) for the mirror image to be used.
+MIRROR_MIDPLANE = 0.15
 
 
 def single_blas_thread(func: F) -> F:
@@ -163,25 +188,64 @@ class Frame:
     centre: Array  # (F, 1, 3), z-up
     theta: Array  # (F,)
     size: float
+    #: ``(F, 3, 3)``: rows are the canonical axes in world coordinates (a tilted frame, see
+    #: :func:`normalise`); None: the rotation about z by ``theta``.
+    axes: Array | None = None
+
+    def to_canonical(self, x: Array) -> Array:
+        """World z-up ``(F, n, 3)`` points in this frame's canonical coordinates."""
+        if self.axes is None:
+            return rotate_z(x - self.centre, -self.theta) / self.size
+        return np.asarray(np.einsum("fij,fnj->fni", self.axes, x - self.centre) / self.size)
 
     def to_world(self, canonical: Array) -> Array:
-        return rotate_z(canonical * self.size, self.theta) + self.centre
+        if self.axes is None:
+            return rotate_z(canonical * self.size, self.theta) + self.centre
+        return np.asarray(np.einsum("fji,fnj->fni", self.axes, canonical * self.size) + self.centre)
 
 
-def normalise(x: Array, ref_obs: Array) -> tuple[Array, Frame]:
+def normalise(
+    x: Array,
+    ref_obs: Array,
+    *,
+    size: float | None = None,
+    tilt: float = 0.0,
+    axis: tuple[int, int] | None = None,
+) -> tuple[Array, Frame]:
     """Canonical ``(F, n, 3)`` coordinates of z-up points ``x`` observed as a whole.
 
     Position: their centroid; heading: Procrustes onto ``ref_obs`` (same points of the mean
-    pose); size: :func:`body_size`. ``x`` must be finite.
+    pose); size: :func:`body_size`, or ``size`` when given (a body size known otherwise, e.g.
+    from the skeleton's bone lengths). With ``tilt`` > 0 and ``axis = (low, high)`` (two of the
+    observed points, e.g. root and head), the canonical up axis leans from the vertical toward
+    ``high - low`` by that fraction (1: the torso's own axis) and the heading axis is made
+    orthogonal to it: a body bent forward keeps its upper body's coordinates. ``x`` must be
+    finite.
     """
     centre = x.mean(axis=1, keepdims=True)
     a = x - centre
-    size = body_size(a)
+    if size is None:
+        size = body_size(a)
     if not np.isfinite(size) or size <= 0:
         raise InputError("the observed points do not span a body (all at one place)")
     ref = ref_obs - ref_obs.mean(axis=0)
     theta = heading(a, ref)
-    return rotate_z(a, -theta) / size, Frame(centre, theta, size)
+    if tilt <= 0 or axis is None:
+        return rotate_z(a, -theta) / size, Frame(centre, theta, size)
+    n = len(a)
+    up = x[:, axis[1]] - x[:, axis[0]]
+    up = up / np.maximum(np.linalg.norm(up, axis=1, keepdims=True), 1e-12)
+    e3 = (1.0 - tilt) * np.array([0.0, 0.0, 1.0]) + tilt * up
+    e3 /= np.maximum(np.linalg.norm(e3, axis=1, keepdims=True), 1e-12)
+    h = np.stack([np.cos(theta), np.sin(theta), np.zeros(n)], axis=1)
+    e1 = h - np.sum(h * e3, axis=1, keepdims=True) * e3
+    # a torso leaning exactly along the heading would leave no heading axis: keep the level one
+    degenerate = np.linalg.norm(e1, axis=1) < 1e-6
+    e1[degenerate] = h[degenerate]
+    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
+    e2 = np.cross(e3, e1)
+    frame = Frame(centre, theta, float(size), np.stack([e1, e2, e3], axis=1))
+    return frame.to_canonical(x), frame
 
 
 def pair_distances(c: Array) -> Array:
@@ -197,8 +261,7 @@ def window_features(x_obs: Array, frame: Frame, offsets: Sequence[int]) -> Array
     parts = [np.zeros((n, 0))]
     for d in offsets:
         idx = np.clip(np.arange(n) + int(d), 0, n - 1)
-        near = rotate_z(x_obs[idx] - frame.centre, -frame.theta) / frame.size
-        parts.append(near.reshape(n, -1))
+        parts.append(frame.to_canonical(x_obs[idx]).reshape(n, -1))
     return np.concatenate(parts, axis=1)
 
 
@@ -254,16 +317,31 @@ class Conditional:
     weights: Array
     window: tuple[float, ...] = ()  # seconds; see SKETCH_WINDOW
     local: _LocalCorrection | None = None  # see LOCAL_K
+    tilt: float = 0.0  # see SKETCH_TILT
+    axis: tuple[int, int] | None = None  # (low, high) positions in ``observed`` the tilt uses
+    skeleton_size: bool = False  # body size = sum of bone lengths (see skeleton_size)
+    mirrored: bool = False  # trained on the library and its mirror image too (see SKETCH_MIRROR)
 
     def features(self, canonical_obs: Array) -> Array:
         return np.asarray((_features(canonical_obs) - self.mu) / self.sd)
 
-    def predict(self, x_obs: Array, frame_rate: float | None = None) -> tuple[Array, Frame]:
+    def predict(
+        self, x_obs: Array, frame_rate: float | None = None, size: float | None = None
+    ) -> tuple[Array, Frame]:
         """Predicted z-up world positions ``(F, len(predicted), 3)`` from observed ``x_obs``.
 
         With a temporal ``window``, ``x_obs`` must be consecutive frames at ``frame_rate``.
+        A model with ``skeleton_size`` needs the body's ``size`` (:func:`skeleton_size`).
         """
-        c, frame = normalise(x_obs, self.ref_obs)
+        if self.skeleton_size and size is None:
+            raise InputError("this conditional needs the body's size from its bone lengths")
+        c, frame = normalise(
+            x_obs,
+            self.ref_obs,
+            size=size if self.skeleton_size else None,
+            tilt=self.tilt,
+            axis=self.axis,
+        )
         f = _features(c)
         if self.window:
             if frame_rate is None:
@@ -434,7 +512,14 @@ class Prior:
 
     @single_blas_thread
     def conditional(
-        self, observed: Sequence[int], window: Sequence[float] = (), local: bool = False
+        self,
+        observed: Sequence[int],
+        window: Sequence[float] = (),
+        local: bool = False,
+        *,
+        tilt: float = 0.0,
+        mirror: bool = False,
+        skeleton_size: bool = False,
     ) -> Conditional:
         """Ridge regression from the points ``observed`` (indices) to all the others.
 
@@ -445,30 +530,48 @@ class Prior:
         the prior does not know its frame rate or has fewer than
         :data:`MIN_FRAMES_PER_FEATURE` frames per input (the returned model's ``window`` says
         what was used). With ``local``, the ridge's mean residual on the nearest library
-        frames is added to each prediction (see :data:`LOCAL_K`). Cached per subset, requested
-        window and ``local``.
+        frames is added to each prediction (see :data:`LOCAL_K`).
+
+        ``tilt`` leans the canonical up axis toward the observed body's own axis (see
+        :func:`normalise` and :data:`SKETCH_TILT`; used when :func:`tilt_axis` finds one),
+        ``mirror`` trains on the library's mirror image too (left and right swapped, when
+        :meth:`mirror_permutation` finds the pairs), ``skeleton_size`` divides every take by
+        the sum of its bone lengths instead of the spread of the observed points (the query
+        must then pass its own, :func:`skeleton_size`; needs the prior's segments). Cached per
+        subset and options; the returned model says what was used.
         """
         obs = sorted({int(i) for i in observed})
         if len(obs) < 2:
             raise InputError("a prior needs at least 2 observed points to place a body")
         win = tuple(float(t) for t in window if t > 0) if self.frame_rate else ()
         offs = window_offsets(win, self.frame_rate) if self.frame_rate and win else []
-        key = (*obs, "window", *win, "local", local)
+        axis = tilt_axis(self.reference, obs) if tilt > 0 else None
+        tilt = float(tilt) if axis is not None else 0.0
+        perm = self.mirror_permutation() if mirror else None
+        by_skeleton = bool(skeleton_size and self.edges)
+        key = (*obs, "window", *win, "local", local, tilt, perm is not None, by_skeleton)
         if key in self._cache:
             return self._cache[key]
         pred = [i for i in range(self.n_points) if i not in set(obs)]
         x = self.frames.astype(np.float64)
+        takes = [x[s:e] for s, e in zip(self.take_start[:-1], self.take_start[1:], strict=True)]
+        if perm is not None:
+            takes += [mirror_frames(t, perm) for t in takes]
         ref_obs = self.reference[obs]
         canon_obs: list[Array] = []
         canon_pred: list[Array] = []
         windows: list[Array] = []
         sizes: list[float] = []
-        for s, e in zip(self.take_start[:-1], self.take_start[1:], strict=True):
-            c, frame = normalise(x[s:e, obs], ref_obs)
+        ends = np.asarray(self.edges, dtype=np.intp).reshape(-1, 2)
+        for t in takes:
+            size = None
+            if by_skeleton:
+                seg = np.linalg.norm(t[:, ends[:, 0]] - t[:, ends[:, 1]], axis=2)
+                size = float(np.median(seg, axis=0).sum())
+            c, frame = normalise(t[:, obs], ref_obs, size=size, tilt=tilt, axis=axis)
             canon_obs.append(c)
-            windows.append(window_features(x[s:e, obs], frame, offs))
-            rest = rotate_z(x[s:e, pred] - frame.centre, -frame.theta) / frame.size
-            canon_pred.append(rest)
+            windows.append(window_features(t[:, obs], frame, offs))
+            canon_pred.append(frame.to_canonical(t[:, pred]))
             sizes.append(frame.size)
         co = np.concatenate(canon_obs)
         cp = np.concatenate(canon_pred)
@@ -497,10 +600,55 @@ class Prior:
             tree = cKDTree(fz @ directions)
             correction = _LocalCorrection(directions, tree, residual, LOCAL_K, LOCAL_WEIGHT)
         model = Conditional(
-            obs, pred, ref_obs, float(np.median(sizes)), mu, sd, my, w, win, correction
+            obs,
+            pred,
+            ref_obs,
+            float(np.median(sizes)),
+            mu,
+            sd,
+            my,
+            w,
+            win,
+            correction,
+            tilt,
+            axis,
+            by_skeleton,
+            perm is not None,
         )
         self._cache[key] = model
         return model
+
+    def mirror_permutation(self) -> list[int] | None:
+        """The point each point becomes in the body's mirror image, or None when unknown.
+
+        Left and right are told by name (``l``/``r``, ``L``/``R``, ``left``/``right`` prefixes
+        of otherwise equal names: CMU ``lfemur``/``rfemur``, marker sets' ``LASI``/``RASI``).
+        None when no pair is found, or when a point without a partner is off the body's
+        mid-plane in the mean pose (a lone lateral marker: mirrored, it would sit on the
+        wrong side).
+        """
+        names = self.point_names
+        perm = list(range(len(names)))
+        left: list[int] = []
+        for i, name in enumerate(names):
+            for a, b in _MIRROR_PREFIXES:
+                if name.startswith(a) and b + name[len(a) :] in names:
+                    perm[i] = names.index(b + name[len(a) :])
+                    if (a, b) in _MIRROR_PREFIXES[::2]:
+                        left.append(i)
+                    break
+        if not left or any(perm[perm[i]] != i for i in range(len(names))):
+            return None
+        ref = self.reference - self.reference.mean(axis=0)
+        lateral = np.mean([ref[i, :2] - ref[perm[i], :2] for i in left], axis=0)
+        norm = float(np.linalg.norm(lateral))
+        if norm <= 0:
+            return None
+        side = ref[:, :2] @ (lateral / norm)
+        lone = [i for i in range(len(names)) if perm[i] == i]
+        if any(abs(side[i]) > MIRROR_MIDPLANE for i in lone):
+            return None
+        return perm
 
     def pose_basis(self) -> tuple[Array, Array]:
         """The mean pose ``(3P,)`` and the principal directions ``(k, 3P)``."""
@@ -651,6 +799,58 @@ def _shared_skeleton(motions: Sequence[Motion], names: list[str]) -> list[tuple[
         if (first.point_names[a], first.point_names[b]) in common
     ]
     return [(names.index(a), names.index(b)) for a, b in order]
+
+
+def mirror_frames(x: Array, perm: Sequence[int]) -> Array:
+    """The mirror image of z-up frames ``(F, P, 3)``: reflected in a vertical plane (y -> -y),
+    each point taking its partner's place (``perm``, :meth:`Prior.mirror_permutation`)."""
+    out = np.array(x[:, list(perm)], dtype=np.float64)
+    out[..., 1] *= -1
+    return out
+
+
+def tilt_axis(reference: Array, observed: Sequence[int]) -> tuple[int, int] | None:
+    """The observed points that give a body's own up axis, as positions in ``observed``.
+
+    Low: the observed point nearest the mean pose's centroid (a CMU root, a pelvis marker);
+    high: the highest observed point (the head). None when that pair is not mostly vertical in
+    the mean pose (more than 35 degrees off), where leaning toward it would tilt the frame
+    for no body reason.
+    """
+    obs = list(observed)
+    ref = reference - reference.mean(axis=0)
+    low = int(np.argmin(np.linalg.norm(ref[obs], axis=1)))
+    high = int(np.argmax(ref[obs, 2]))
+    d = ref[obs[high]] - ref[obs[low]]
+    length = float(np.linalg.norm(d))
+    if low == high or length <= 0 or d[2] < np.cos(np.radians(35.0)) * length:
+        return None
+    return low, high
+
+
+def skeleton_size(motion: Motion, prior: Prior) -> float | None:
+    """Sum of the motion's bone lengths over the prior's segments (matched by point names).
+
+    The body size of :meth:`Prior.conditional` with ``skeleton_size``: it does not change with
+    the pose or the take, unlike the spread of a few kept joints. None when the motion has no
+    skeleton lengths for every one of the prior's segments.
+    """
+    skel = motion.skeleton
+    if not prior.edges or skel is None or skel.lengths is None:
+        return None
+    names = motion.point_names
+    by_name = {
+        (names[a], names[b]): length
+        for (a, b), length in zip(skel.edges, skel.lengths, strict=True)
+    }
+    total = 0.0
+    for a, b in prior.edges:
+        na, nb = prior.point_names[a], prior.point_names[b]
+        length = by_name.get((na, nb), by_name.get((nb, na)))
+        if length is None or not np.isfinite(length) or length <= 0:
+            return None
+        total += float(length)
+    return total
 
 
 def prior_skeleton(prior: Prior, size: float) -> Skeleton | None:
