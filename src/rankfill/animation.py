@@ -158,12 +158,7 @@ def complete_from(
         raise InputError(f"kept joints must be present in every frame; missing in: {bad}")
     size = skeleton_size(motion, prior)
     model = prior.conditional(
-        pk,
-        window=window,
-        local=local,
-        tilt=tilt,
-        mirror=mirror,
-        skeleton_size=size is not None,
+        pk, window=window, local=local, tilt=tilt, mirror=mirror, skeleton_size=size is not None
     )
     order = np.argsort(pk)
     up = up_axis(motion)
