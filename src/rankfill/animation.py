@@ -33,16 +33,18 @@ from .constraints import (
     rest_lengths,
 )
 from .errors import InputError
+from .ik import solve_skeleton
 from .motion import Motion, Skeleton
 from .prior import (
     SKETCH_MIRROR,
+    SKETCH_RETARGET,
     SKETCH_TILT,
     SKETCH_WINDOW,
     Prior,
     from_z_up,
     prior_skeleton,
     single_blas_thread,
-    skeleton_size,
+    skeleton_lengths,
     to_z_up,
     up_axis,
 )
@@ -54,6 +56,16 @@ Array = NDArray[np.float64]
 #: lengths after the projection gets SETTLE_ITERATIONS more Jacobi rounds.
 SETTLE_TOL = 2e-3
 SETTLE_ITERATIONS = 8 * ITERATIONS
+#: Jacobi rounds of complete_from's bone projection of every frame before the exact solve
+#: (rankfill.ik.solve_skeleton). Measured on 4 held-out CMU subjects (07, 16, 64, 02), mean
+#: error / largest segment error / CPU seconds of the 32 takes: the projection alone (160
+#: rounds, then SETTLE_ITERATIONS where unsettled) 29.38 mm / 1.03 mm / 8.1 s; the exact
+#: solve alone 29.29 / 12 / 0.5 (where a hand is out of the reach of the arm from the
+#: produced thorax); the exact solve then the settling rounds 29.28 / 0.70 / 1.0; 160
+#: rounds before the exact solve 29.38 / 4.8 / 4.5.
+BONE_ITERATIONS = 0
+#: Solve the skeleton exactly (two-bone IK, FABRIK) after the regression.
+EXACT = True
 #: Temporal smoothing of produced joints (Gaussian sigma, seconds): removes the frame-to-frame
 #: jitter of a per-frame regression without lagging the motion.
 SMOOTH_SECONDS = 0.02
@@ -105,6 +117,7 @@ def complete_from(
     local: bool = False,
     tilt: float = SKETCH_TILT,
     mirror: bool = SKETCH_MIRROR,
+    retarget: bool = SKETCH_RETARGET,
 ) -> Motion:
     """Produce every point of ``prior`` from the trajectories of the ``keep`` points.
 
@@ -137,6 +150,12 @@ def complete_from(
         Train the regression on the library's mirror image too (left and right swapped by
         name): see :data:`rankfill.prior.SKETCH_MIRROR`.
 
+    retarget
+        When the motion has a skeleton with the lengths of the prior's segments: fit the
+        regression on the library rebuilt with this body's proportions
+        (:func:`rankfill.prior.retarget`; a fit per body, cached on the prior, instead of the
+        model stored with it). See :data:`rankfill.prior.SKETCH_RETARGET`.
+
     When the motion has a skeleton with the lengths of the prior's segments, the body is
     normalised by the sum of its bone lengths (:func:`rankfill.prior.skeleton_size`), which
     does not depend on the pose, instead of by the spread of the kept joints.
@@ -156,9 +175,16 @@ def complete_from(
     if not np.isfinite(given).all():
         bad = [keep[j] for j in range(len(keep)) if not np.isfinite(given[:, j]).all()]
         raise InputError(f"kept joints must be present in every frame; missing in: {bad}")
-    size = skeleton_size(motion, prior)
+    lengths = skeleton_lengths(motion, prior)
+    size = None if lengths is None else float(lengths.sum())
     model = prior.conditional(
-        pk, window=window, local=local, tilt=tilt, mirror=mirror, skeleton_size=size is not None
+        pk,
+        window=window,
+        local=local,
+        tilt=tilt,
+        mirror=mirror,
+        skeleton_size=size is not None,
+        lengths=lengths if retarget else None,
     )
     order = np.argsort(pk)
     up = up_axis(motion)
@@ -175,7 +201,13 @@ def complete_from(
     filled[:, pk] = False
     skeleton = _skeleton_for(motion, prior, frame.size / model.scale)
     if bones and skeleton is not None:
-        project_bone_lengths(positions, filled, skeleton)
+        if BONE_ITERATIONS:
+            project_bone_lengths(positions, filled, skeleton, iterations=BONE_ITERATIONS)
+        exact = None
+        if skeleton.lengths is not None and EXACT:
+            exact = solve_skeleton(positions, pk, skeleton.edges, skeleton.lengths)
+        if exact is not None:
+            positions = exact
         if skeleton.lengths is not None:
             _settle(positions, filled, skeleton)
         positions[:, pk] = given

@@ -34,7 +34,7 @@ from pathlib import Path
 from typing import Any, TypeVar, cast
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from .errors import FormatError, InputError
 from .motion import Motion, Skeleton
@@ -86,6 +86,8 @@ LOCAL_WEIGHT = 0.5
 LOCAL_EPS = 0.5
 #: Library frames the principal directions of the local correction are computed from, at most.
 LOCAL_SVD_FRAMES = 2000
+#: Library frames a per-body (retargeted) sketch model is fitted on, at most.
+RETARGET_FRAMES = 12000
 #: Torso tilt of a sketch query's canonical frame (:func:`normalise`): the up axis leans this
 #: fraction of the way from the vertical toward the kept root-to-head axis. Measured on 4
 #: held-out CMU subjects (07, 16, 64, 02; mirror and skeleton size on; complete_from's
@@ -95,6 +97,9 @@ SKETCH_TILT = 0.5
 #: A sketch query is trained on the library and its mirror image (left and right swapped):
 #: the same 4 subjects, 34.1 mm -> 32.1 mm (torso tilt 0.5: 33.2 -> 31.1 mm).
 SKETCH_MIRROR = True
+#: A sketch query with bone lengths is fitted on the library rebuilt with its body's
+#: proportions (:func:`retarget`): 4 held-out CMU subjects, 30.8 -> 29.4 mm.
+SKETCH_RETARGET = True
 #: Name prefixes that tell left from right (each pair both ways; the left one first).
 _MIRROR_PREFIXES = (
     ("l", "r"),
@@ -260,13 +265,18 @@ def pair_distances(c: Array) -> Array:
     return np.asarray(np.linalg.norm(c[:, i] - c[:, j], axis=2))
 
 
-def window_features(x_obs: Array, frame: Frame, offsets: Sequence[int]) -> Array:
+def window_features(
+    x_obs: Array, frame: Frame, offsets: Sequence[int], at: NDArray[np.intp] | None = None
+) -> Array:
     """The observed points ``offsets`` frames away (clipped at the ends), ``(F, len * n * 3)``,
-    in each frame's own canonical coordinates (its centre, heading and size)."""
-    n = len(x_obs)
+    in each frame's own canonical coordinates (its centre, heading and size).
+
+    ``frame`` is of the frames ``at`` of ``x_obs`` (default: all of them, in order)."""
+    at = np.arange(len(x_obs)) if at is None else at
+    n = len(at)
     parts = [np.zeros((n, 0))]
     for d in offsets:
-        idx = np.clip(np.arange(n) + int(d), 0, n - 1)
+        idx = np.clip(at + int(d), 0, len(x_obs) - 1)
         parts.append(frame.to_canonical(x_obs[idx]).reshape(n, -1))
     return np.concatenate(parts, axis=1)
 
@@ -552,6 +562,7 @@ class Prior:
         tilt: float = 0.0,
         mirror: bool = False,
         skeleton_size: bool = False,
+        lengths: ArrayLike | None = None,
     ) -> Conditional:
         """Ridge regression from the points ``observed`` (indices) to all the others.
 
@@ -569,8 +580,12 @@ class Prior:
         ``mirror`` trains on the library's mirror image too (left and right swapped, when
         :meth:`mirror_permutation` finds the pairs), ``skeleton_size`` divides every take by
         the sum of its bone lengths instead of the spread of the observed points (the query
-        must then pass its own, :func:`skeleton_size`; needs the prior's segments). Cached per
-        subset and options; the returned model says what was used.
+        must then pass its own, :func:`skeleton_size`; needs the prior's segments). With
+        ``lengths`` too (the query body's bone lengths, in the order of the prior's segments,
+        any unit: :func:`skeleton_lengths`), the library is first rebuilt with that body's
+        proportions (:func:`retarget`, each take keeping its own overall size) and fitted on
+        at most :data:`RETARGET_FRAMES` frames: a fit per body, which the cache keeps. Cached
+        per subset and options; the returned model says what was used.
         """
         obs = sorted({int(i) for i in observed})
         if len(obs) < 2:
@@ -581,7 +596,24 @@ class Prior:
         tilt = float(tilt) if axis is not None else 0.0
         perm = self.mirror_permutation() if mirror else None
         by_skeleton = bool(skeleton_size and self.edges)
-        key = (*obs, "window", *win, "local", local, tilt, perm is not None, by_skeleton)
+        shape = None
+        if lengths is not None and by_skeleton and _tree_order(self.edges) is not None:
+            given = np.asarray(lengths, dtype=np.float64)
+            if given.shape != (len(self.edges),) or not (np.isfinite(given) & (given > 0)).all():
+                raise InputError(f"lengths must be {len(self.edges)} positive bone lengths")
+            shape = given / given.sum()
+        shape_key = () if shape is None else tuple(np.round(shape, 9).tolist())
+        key = (
+            *obs,
+            "window",
+            *win,
+            "local",
+            local,
+            tilt,
+            perm is not None,
+            by_skeleton,
+            *shape_key,
+        )
         if key in self._cache:
             return self._cache[key]
         pred = [i for i in range(self.n_points) if i not in set(obs)]
@@ -589,6 +621,12 @@ class Prior:
         takes = [x[s:e] for s, e in zip(self.take_start[:-1], self.take_start[1:], strict=True)]
         if perm is not None:
             takes += [mirror_frames(t, perm) for t in takes]
+        stride = 1
+        if shape is not None:
+            takes = [retarget(t, self.edges, shape) for t in takes]
+            # a fit per body: on a subsample (leave-subjects-out, 4 CMU subjects: 80 000,
+            # 20 000 and 10 000 frames within 0.02 mm of each other)
+            stride = max(1, int(np.ceil(sum(len(t) for t in takes) / RETARGET_FRAMES)))
         ref_obs = self.reference[obs]
         canon_obs: list[Array] = []
         canon_pred: list[Array] = []
@@ -600,10 +638,11 @@ class Prior:
             if by_skeleton:
                 seg = np.linalg.norm(t[:, ends[:, 0]] - t[:, ends[:, 1]], axis=2)
                 size = float(np.median(seg, axis=0).sum())
-            c, frame = normalise(t[:, obs], ref_obs, size=size, tilt=tilt, axis=axis)
+            at = np.arange(0, len(t), stride)
+            c, frame = normalise(t[at][:, obs], ref_obs, size=size, tilt=tilt, axis=axis)
             canon_obs.append(c)
-            windows.append(window_features(t[:, obs], frame, offs))
-            canon_pred.append(frame.to_canonical(t[:, pred]))
+            windows.append(window_features(t[:, obs], frame, offs, at))
+            canon_pred.append(frame.to_canonical(t[at][:, pred]))
             sizes.append(frame.size)
         co = np.concatenate(canon_obs)
         cp = np.concatenate(canon_pred)
@@ -961,13 +1000,9 @@ def tilt_axis(reference: Array, observed: Sequence[int]) -> tuple[int, int] | No
     return low, high
 
 
-def skeleton_size(motion: Motion, prior: Prior) -> float | None:
-    """Sum of the motion's bone lengths over the prior's segments (matched by point names).
-
-    The body size of :meth:`Prior.conditional` with ``skeleton_size``: it does not change with
-    the pose or the take, unlike the spread of a few kept joints. None when the motion has no
-    skeleton lengths for every one of the prior's segments.
-    """
+def skeleton_lengths(motion: Motion, prior: Prior) -> Array | None:
+    """The motion's bone lengths of the prior's segments (matched by point names), in the
+    prior's segment order; None when the motion lacks the length of any of them."""
     skel = motion.skeleton
     if not prior.edges or skel is None or skel.lengths is None:
         return None
@@ -976,14 +1011,74 @@ def skeleton_size(motion: Motion, prior: Prior) -> float | None:
         (names[a], names[b]): length
         for (a, b), length in zip(skel.edges, skel.lengths, strict=True)
     }
-    total = 0.0
+    out = []
     for a, b in prior.edges:
         na, nb = prior.point_names[a], prior.point_names[b]
         length = by_name.get((na, nb), by_name.get((nb, na)))
         if length is None or not np.isfinite(length) or length <= 0:
             return None
-        total += float(length)
-    return total
+        out.append(float(length))
+    return np.asarray(out)
+
+
+def skeleton_size(motion: Motion, prior: Prior) -> float | None:
+    """Sum of the motion's bone lengths over the prior's segments (matched by point names).
+
+    The body size of :meth:`Prior.conditional` with ``skeleton_size``: it does not change with
+    the pose or the take, unlike the spread of a few kept joints. None when the motion has no
+    skeleton lengths for every one of the prior's segments.
+    """
+    lengths = skeleton_lengths(motion, prior)
+    return None if lengths is None else float(lengths.sum())
+
+
+def _tree_order(edges: Sequence[tuple[int, int]]) -> list[int] | None:
+    """Indices of ``edges`` (parent, child) with every parent placed before its children;
+    None when they are not a forest (a point with two parents, or a cycle)."""
+    children = [b for _, b in edges]
+    if len(set(children)) != len(children):
+        return None
+    by_child = {b: k for k, (_, b) in enumerate(edges)}
+    order: list[int] = []
+    placed: set[int] = set()
+
+    def place(k: int, depth: int) -> bool:
+        if k in placed:
+            return True
+        if depth > len(edges):
+            return False  # a cycle
+        parent = edges[k][0]
+        if parent in by_child and not place(by_child[parent], depth + 1):
+            return False
+        placed.add(k)
+        order.append(k)
+        return True
+
+    return order if all(place(k, 0) for k in range(len(edges))) else None
+
+
+def retarget(x: Array, edges: Sequence[tuple[int, int]], shape: Array) -> Array:
+    """Frames ``(F, P, 3)`` of one body rebuilt with another body's proportions.
+
+    Every segment keeps its direction in every frame and gets the length ``shape[k]`` (the
+    other body's bone lengths, any scale) scaled so that the sum of the segments is this
+    take's own (median over frames); each forest root stays where it is, and the points
+    below it are placed down the chain. ``edges`` must be a forest (parent, child).
+    """
+    order = _tree_order(edges)
+    if order is None:
+        raise InputError("retarget needs segments that form a tree")
+    ends = np.asarray(edges, dtype=np.intp).reshape(-1, 2)
+    seg = x[:, ends[:, 1]] - x[:, ends[:, 0]]
+    length = np.linalg.norm(seg, axis=2)
+    target = np.asarray(shape, dtype=np.float64)
+    target = target / target.sum() * float(np.median(length, axis=0).sum())
+    unit = seg / np.maximum(length, 1e-12)[..., None]
+    out = np.array(x, dtype=np.float64)
+    for k in order:
+        a, b = edges[k]
+        out[:, b] = out[:, a] + unit[:, k] * target[k]
+    return out
 
 
 def prior_skeleton(prior: Prior, size: float) -> Skeleton | None:

@@ -1,0 +1,168 @@
+"""Exact segment lengths for a skeleton with some points held: analytic two-bone IK and
+FABRIK chains, vectorised over frames.
+
+:func:`complete_from` produces the joints a sketch does not give by regression; the
+regression knows nothing of bone lengths. :func:`solve_skeleton` moves the produced points so
+that every segment has its length exactly (where the held points allow it), keeping each
+limb's bend where the regression put it:
+
+* a chain of produced points between two held ones (root ... foot, thorax ... hand) is
+  solved by FABRIK (forward and backward reaching, Aristidou & Lasenby 2011) and its last
+  joint by the analytic two-bone solution, so that every segment ends exact;
+* a produced point with nothing held below it (toes, fingers) keeps its direction from its
+  parent at the segment's length.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+Array = NDArray[np.float64]
+
+#: FABRIK rounds per chain; the chain's last joint is then placed exactly by two_bone.
+FABRIK_ROUNDS = 12
+
+
+def _unit(v: Array) -> Array:
+    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    return np.asarray(v / np.maximum(n, 1e-12))
+
+
+def two_bone(start: Array, end: Array, a: float, b: float, pole: Array) -> Array:
+    """The middle joint of a two-segment limb, ``(F, 3)``, analytically.
+
+    The joint is ``a`` from ``start`` (a shoulder, a hip) and ``b`` from ``end`` (a wrist, an
+    ankle): a circle about the start-end line; the point of the circle on the side of
+    ``pole`` (the joint's guessed position, which fixes the swivel angle) is returned. Where
+    the ends are too far apart (or too close) for the segments, the joint is put on the line
+    at the reachable limit (the segments then cannot both be exact).
+    """
+    d = end - start
+    dist = np.linalg.norm(d, axis=-1, keepdims=True)
+    u = d / np.maximum(dist, 1e-12)
+    reach = np.clip(dist, abs(a - b), a + b)
+    along = (a * a - b * b + reach * reach) / (2.0 * np.maximum(reach, 1e-12))
+    radius = np.sqrt(np.maximum(a * a - along * along, 0.0))
+    p = pole - start
+    side = p - np.sum(p * u, axis=-1, keepdims=True) * u
+    norm = np.linalg.norm(side, axis=-1, keepdims=True)
+    # a pole on the line leaves the swivel open: any perpendicular will do
+    fallback = np.cross(u, np.array([0.0, 0.0, 1.0]))
+    fallback = np.where(
+        np.linalg.norm(fallback, axis=-1, keepdims=True) < 1e-6,
+        np.cross(u, np.array([1.0, 0.0, 0.0])),
+        fallback,
+    )
+    side = np.where(norm > 1e-12, side / np.maximum(norm, 1e-12), _unit(fallback))
+    return np.asarray(start + along * u + radius * side)
+
+
+def swivel(start: Array, end: Array, middle: Array, reference: Array) -> Array:
+    """Swivel angle (radians) of ``middle`` about the start-end line, measured from the
+    direction of ``reference`` projected on the circle's plane (for tests and diagnostics)."""
+    u = _unit(end - start)
+
+    def perp(x: Array) -> Array:
+        p = x - start
+        return _unit(p - np.sum(p * u, axis=-1, keepdims=True) * u)
+
+    m, r = perp(middle), perp(reference)
+    return np.asarray(np.arctan2(np.sum(np.cross(r, m) * u, axis=-1), np.sum(r * m, axis=-1)))
+
+
+def fabrik(chain: Array, lengths: Sequence[float], rounds: int = FABRIK_ROUNDS) -> Array:
+    """A chain ``(F, n + 1, 3)`` with both ends held, its inner points moved (a copy).
+
+    FABRIK rounds from the current positions (which keeps the chain's bend), then the last
+    inner joint by :func:`two_bone` between its predecessor and the held end: every segment
+    ends at its length exactly when the ends are reachable. Where the ends are further apart
+    than the chain is long, the chain is laid straight toward the far end.
+    """
+    x = np.array(chain, dtype=np.float64)
+    n = x.shape[1] - 1
+    ell = np.asarray(lengths, dtype=np.float64)
+    if n < 2:
+        return x
+    base = x[:, 0].copy()
+    target = x[:, n].copy()
+    for _ in range(rounds if n > 2 else 0):
+        x[:, n] = target
+        for i in range(n - 1, -1, -1):
+            x[:, i] = x[:, i + 1] + ell[i] * _unit(x[:, i] - x[:, i + 1])
+        x[:, 0] = base
+        for i in range(1, n + 1):
+            x[:, i] = x[:, i - 1] + ell[i - 1] * _unit(x[:, i] - x[:, i - 1])
+    x[:, n] = target
+    x[:, n - 1] = two_bone(x[:, n - 2], target, ell[n - 2], ell[n - 1], x[:, n - 1])
+    return x
+
+
+def solve_skeleton(
+    positions: Array,
+    held: Sequence[int],
+    edges: Sequence[tuple[int, int]],
+    lengths: Sequence[float],
+) -> Array | None:
+    """Produced points of ``positions`` ``(F, P, 3)`` moved to exact segment lengths (a copy).
+
+    ``held`` points never move; ``edges`` (parent, child) must form a tree that contains a
+    held point. The tree is rooted at the first held point; for every other held point (nearest
+    first), the path up to the first point already fixed is solved by :func:`fabrik`; what
+    hangs below a fixed point with nothing held under it follows its parent at the segment's
+    length, in its regression direction. Points in no edge are left as they are. Returns None
+    when the edges are not a tree containing a held point (the caller keeps its own answer).
+    """
+    n_points = positions.shape[1]
+    held = list(dict.fromkeys(int(h) for h in held))
+    neighbours: dict[int, list[tuple[int, float]]] = {}
+    for (a, b), length in zip(edges, lengths, strict=True):
+        neighbours.setdefault(a, []).append((b, float(length)))
+        neighbours.setdefault(b, []).append((a, float(length)))
+    roots = [h for h in held if h in neighbours]
+    if not roots:
+        return None
+    root = roots[0]
+    parent: dict[int, tuple[int, float]] = {}
+    order = [root]
+    seen = {root}
+    for p in order:  # breadth-first over the tree
+        for q, length in neighbours.get(p, []):
+            if q in seen:
+                if parent.get(p, (None,))[0] != q:
+                    return None  # a cycle
+                continue
+            seen.add(q)
+            parent[q] = (p, length)
+            order.append(q)
+    if len(seen) != len(neighbours):
+        return None  # more than one tree: the held root does not reach every segment
+    out = np.array(positions, dtype=np.float64)
+    fixed = np.zeros(n_points, dtype=bool)
+    fixed[[h for h in held if h in seen]] = True
+    placed = {root}
+    depth = {q: i for i, q in enumerate(order)}
+    for h in sorted((h for h in held if h in seen and h != root), key=depth.__getitem__):
+        path = [h]
+        seg: list[float] = []
+        while path[-1] not in placed:
+            up, length = parent[path[-1]]
+            seg.append(length)
+            path.append(up)
+            if fixed[up] and up != h:
+                break
+        path.reverse()
+        seg.reverse()
+        if len(path) > 2:
+            out[:, path] = fabrik(out[:, path], seg)
+        placed.update(path)
+        fixed[path] = True
+    for q in order[1:]:
+        if q in placed:
+            continue
+        up, length = parent[q]
+        out[:, q] = out[:, up] + length * _unit(out[:, q] - out[:, up])
+        placed.add(q)
+    return out
