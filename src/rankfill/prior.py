@@ -43,13 +43,7 @@ Array = NDArray[np.float64]
 F = TypeVar("F", bound=Callable[..., Any])
 
 FORMAT = "rankfill-prior"
-#: 2: fitted sketch models stored beside the library (see :meth:`Prior.prepare_sketch`);
-#: version 1 files (no models) are still read.
-VERSION = 2
-READ_VERSIONS = (1, 2)
-#: Kept joints whose sketch model :meth:`Prior.build` fits and stores by default, when the
-#: prior has them (CMU ASF names; the issue's sparse-control set).
-DEFAULT_SKETCH = ("root", "head", "lhand", "rhand", "lfoot", "rfoot")
+VERSION = 1
 #: Frames kept in a prior at most; longer libraries are subsampled evenly in time.
 MAX_FRAMES = 40000
 #: Pose-subspace dimensions stored.
@@ -422,7 +416,6 @@ class Prior:
         *,
         max_frames: int = MAX_FRAMES,
         n_components: int = N_COMPONENTS,
-        sketch: Sequence[Sequence[str]] | None = None,
     ) -> Prior:
         """Learn a prior from takes that share point names (their order may differ).
 
@@ -436,10 +429,6 @@ class Prior:
             Library frames kept at most (subsampled evenly in each take).
         n_components
             Dimensions of the stored pose subspace.
-        sketch
-            Sets of kept point names whose :func:`rankfill.complete_from` model is fitted now
-            (:meth:`prepare_sketch`) and saved with the prior, so that a query does not fit
-            it; default: :data:`DEFAULT_SKETCH` when the prior has those points.
 
         Raises
         ------
@@ -501,7 +490,7 @@ class Prior:
             ends = np.asarray(edges)
             lengths = np.linalg.norm(a[:, ends[:, 0]] - a[:, ends[:, 1]], axis=2)
             ratio = np.median(lengths, axis=0)
-        prior = cls(
+        return cls(
             point_names=list(names),
             frames=frames,
             take_start=take_start,
@@ -513,27 +502,6 @@ class Prior:
             sources=sources,
             frame_rate=rate,
         )
-        if sketch is None:
-            sketch = [DEFAULT_SKETCH] if all(n in names for n in DEFAULT_SKETCH) else []
-        for keep in sketch:
-            prior.prepare_sketch(keep)
-        return prior
-
-    def sketch_model(self, observed: Sequence[int], skeleton_size: bool = False) -> Conditional:
-        """The regression :func:`rankfill.complete_from` uses for the ``observed`` points
-        (indices): windowed, tilted and mirrored as the SKETCH_* settings say."""
-        return self.conditional(
-            observed,
-            window=SKETCH_WINDOW,
-            tilt=SKETCH_TILT,
-            mirror=SKETCH_MIRROR,
-            skeleton_size=skeleton_size,
-        )
-
-    def prepare_sketch(self, keep: Sequence[str]) -> None:
-        """Fit (and keep, for :meth:`save`) the sketch model of the ``keep`` points: with the
-        body size from bone lengths when the prior has segments, else from the kept points."""
-        self.sketch_model(self.indices(list(keep)), skeleton_size=bool(self.edges))
 
     # ------------------------------------------------------------------ the model
     @property
@@ -739,33 +707,10 @@ class Prior:
             "up": "z (canonical)",
             "frame_rate": self.frame_rate,
         }
-        models: dict[str, Any] = {}
-        described: list[dict[str, Any]] = []
-        # fitted regressions travel with the library (a local correction holds a search tree
-        # over the library: it is rebuilt on demand instead)
-        for key, model in self._cache.items():
-            if model.local is not None:
-                continue
-            k = len(described)
-            described.append(
-                {
-                    "key": list(key),
-                    "observed": model.observed,
-                    "predicted": model.predicted,
-                    "scale": model.scale,
-                    "window": list(model.window),
-                    "tilt": model.tilt,
-                    "axis": None if model.axis is None else list(model.axis),
-                    "skeleton_size": model.skeleton_size,
-                    "mirrored": model.mirrored,
-                }
-            )
-            for name in _MODEL_ARRAYS:
-                models[f"model{k}_{name}"] = np.asarray(getattr(model, name), dtype=np.float64)
-        meta["models"] = described
         out = Path(path)
         with atomic_path(out) as tmp, open(tmp, "wb") as fh:
-            models.update(
+            np.savez(
+                fh,
                 meta=np.array(json.dumps(meta)),
                 frames=self.frames,
                 take_start=self.take_start,
@@ -774,7 +719,6 @@ class Prior:
                 singular_values=self.singular_values,
                 bone_ratio=self.bone_ratio,
             )
-            np.savez(fh, **models)
         return out
 
     @classmethod
@@ -804,12 +748,8 @@ class Prior:
             raise FormatError(p, f"prior metadata is not JSON: {exc}") from None
         if not isinstance(meta, dict) or meta.get("format") != FORMAT:
             raise FormatError(p, "not a rankfill prior (no 'rankfill-prior' metadata)")
-        if meta.get("version") not in READ_VERSIONS:
-            raise FormatError(
-                p,
-                f"prior version {meta.get('version')!r}; this rankfill reads "
-                + ", ".join(map(str, READ_VERSIONS)),
-            )
+        if meta.get("version") != VERSION:
+            raise FormatError(p, f"prior version {meta.get('version')!r}; this rankfill reads 1")
         names = meta.get("point_names")
         if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
             raise FormatError(p, "prior point_names must be a list of strings")
@@ -851,7 +791,7 @@ class Prior:
             edges and ratio.shape != (len(edges),)
         ):
             raise FormatError(p, "bad prior: edges or bone_ratio do not match the points")
-        prior = cls(
+        return cls(
             point_names=names,
             frames=frames.astype(np.float32),
             take_start=ts.astype(np.int64),
@@ -863,13 +803,6 @@ class Prior:
             sources=[str(s) for s in meta.get("sources", [])],
             frame_rate=rate,
         )
-        described = meta.get("models", [])
-        if not isinstance(described, list):
-            raise FormatError(p, "bad prior: models must be a list")
-        for k, desc in enumerate(described):
-            key, model = _read_model(p, k, desc, arrays, n)
-            prior._cache[key] = model
-        return prior
 
     def summary(self) -> dict[str, Any]:
         """JSON-friendly description."""
@@ -905,72 +838,6 @@ def _shared_skeleton(motions: Sequence[Motion], names: list[str]) -> list[tuple[
         if (first.point_names[a], first.point_names[b]) in common
     ]
     return [(names.index(a), names.index(b)) for a, b in order]
-
-
-#: The arrays of a stored :class:`Conditional` (``model{k}_{name}`` in the file).
-_MODEL_ARRAYS = ("ref_obs", "mu", "sd", "my", "weights")
-
-
-def _read_model(
-    path: Path, k: int, desc: Any, arrays: dict[str, Any], n_points: int
-) -> tuple[tuple[Any, ...], Conditional]:
-    """One stored sketch model, checked against the prior's points (FormatError if not)."""
-
-    def bad(what: str) -> FormatError:
-        return FormatError(path, f"bad prior: model {k}: {what}")
-
-    if not isinstance(desc, dict):
-        raise bad("not a description")
-    try:
-        observed = [int(i) for i in desc["observed"]]
-        predicted = [int(i) for i in desc["predicted"]]
-        key = tuple(desc["key"])
-        scale = float(desc["scale"])
-        window = tuple(float(t) for t in desc["window"])
-        tilt = float(desc["tilt"])
-        axis_raw = desc["axis"]
-        axis = None if axis_raw is None else (int(axis_raw[0]), int(axis_raw[1]))
-        by_skeleton = bool(desc["skeleton_size"])
-        mirrored = bool(desc["mirrored"])
-        got = {
-            name: np.asarray(arrays[f"model{k}_{name}"], dtype=np.float64) for name in _MODEL_ARRAYS
-        }
-    except (KeyError, TypeError, ValueError, IndexError):
-        raise bad("missing or malformed fields") from None
-    if sorted(observed + predicted) != list(range(n_points)) or len(observed) < 2:
-        raise bad("observed and predicted points must split the prior's points")
-    if axis is not None and not all(0 <= i < len(observed) for i in axis):
-        raise bad("axis must index the observed points")
-    n_in = got["mu"].shape[0] if got["mu"].ndim == 1 else -1
-    shapes_ok = (
-        got["ref_obs"].shape == (len(observed), 3)
-        and got["sd"].shape == (n_in,)
-        and got["my"].shape == (3 * len(predicted),)
-        and got["weights"].shape == (n_in, 3 * len(predicted))
-    )
-    if not shapes_ok:
-        raise bad("array shapes do not match its points")
-    if not all(np.isfinite(a).all() for a in got.values()) or (got["sd"] <= 0).any():
-        raise bad("non-finite values or a non-positive spread")
-    if not (np.isfinite(scale) and scale > 0 and np.isfinite(tilt)):
-        raise bad("scale must be positive")
-    model = Conditional(
-        observed,
-        predicted,
-        got["ref_obs"],
-        scale,
-        got["mu"],
-        got["sd"],
-        got["my"],
-        got["weights"],
-        window,
-        None,
-        tilt,
-        axis,
-        by_skeleton,
-        mirrored,
-    )
-    return key, model
 
 
 def mirror_frames(x: Array, perm: Sequence[int]) -> Array:
