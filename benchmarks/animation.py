@@ -117,7 +117,7 @@ def main(argv: list[str]) -> None:
         table(
             "sketch: 6 kept joints, mean per-joint error of the 25 produced (mm)",
             A.sketch(lib),
-            ["rankfill_mm", "local_mm", "ridge_mm", "5-NN_mm", "max_bone_error_mm", "seconds"],
+            ["rankfill_mm", "no_local_mm", "ridge_mm", "5-NN_mm", "max_bone_error_mm", "seconds"],
         )
     if "whole" in which:
         table(

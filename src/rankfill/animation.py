@@ -114,7 +114,7 @@ def complete_from(
     smooth_seconds: float = SMOOTH_SECONDS,
     bones: bool = True,
     window: Sequence[float] = SKETCH_WINDOW,
-    local: bool = False,
+    local: bool = True,
     tilt: float = SKETCH_TILT,
     mirror: bool = SKETCH_MIRROR,
     retarget: bool = SKETCH_RETARGET,
@@ -140,9 +140,9 @@ def complete_from(
         too (their motion tells what their pose alone does not); ``()`` for per-frame inputs.
     local
         Add to the regression its mean error on the library frames nearest to each frame
-        (see :data:`rankfill.prior.LOCAL_K`): about 1 mm better on the leave-subject-out
-        bench, and 0.2 s more for a 1000-frame take, which takes it past 1 s (see
-        ``docs/animation.md``), hence off by default.
+        (see :data:`rankfill.prior.LOCAL_K`): 1.8 mm better on 4 held-out CMU subjects
+        (29.3 -> 27.5 mm at weight 0.5, 27.2 at 0.75) for 0.05 s of CPU on a 1000-frame take
+        (see ``docs/animation.md``).
     tilt
         How far the regression's canonical up axis leans toward the kept body's own axis
         (root to head): see :data:`rankfill.prior.SKETCH_TILT`; 0 for the vertical.

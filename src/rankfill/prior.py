@@ -73,14 +73,18 @@ MIN_FRAMES_PER_FEATURE = 20
 #: 30.7 mm at weight 1, 30.2 mm at 0.5); the neighbours' own targets (k-NN) 80 mm.
 LOCAL_K = 32
 LOCAL_DIMS = 16
-LOCAL_WEIGHT = 0.5
+LOCAL_WEIGHT = 0.75
+#: (With mirror, tilt, skeleton size and retargeting, complete_from's whole pipeline, 4 held-out
+#: subjects 07, 16, 64, 02 / 5 others 01, 05, 09, 49, 135: no correction 29.28 / 37.63 mm,
+#: weight 0.5 27.52 / 34.96, 0.75 27.23 / 34.26, 1.0 - / 34.04 (09 and 135 gain, 01 and 49
+#: lose); k 16 or 64, 32 directions within 0.05 mm.)
 #: Neighbours are looked up approximately (within 1 + LOCAL_EPS of the true k-th distance): on
 #: CMU 01_01 (1000 frames, 30 000 library frames) the exact lookup took 0.21 s, this 0.08 s,
 #: with the same median nearest distance to 3 digits.
 LOCAL_EPS = 0.5
 #: Library frames the principal directions of the local correction are computed from, at most.
 LOCAL_SVD_FRAMES = 2000
-#: Library frames a per-body (retargeted) sketch model is fitted on, at most.
+#: Library frames a per-body (retargeted) or local sketch model is fitted on, at most.
 RETARGET_FRAMES = 12000
 #: Torso tilt of a sketch query's canonical frame (:func:`normalise`): the up axis leans this
 #: fraction of the way from the vertical toward the kept root-to-head axis. Measured on 4
@@ -592,8 +596,9 @@ class Prior:
         stride = 1
         if shape is not None:
             takes = [retarget(t, self.edges, shape) for t in takes]
-            # a fit per body: on a subsample (leave-subjects-out, 4 CMU subjects: 80 000,
-            # 20 000 and 10 000 frames within 0.02 mm of each other)
+        if shape is not None or local:
+            # a fit per body or with a neighbour search: on a subsample (leave-subjects-out,
+            # 4 CMU subjects, retargeted: 80 000, 20 000 and 10 000 frames within 0.02 mm)
             stride = max(1, int(np.ceil(sum(len(t) for t in takes) / RETARGET_FRAMES)))
         ref_obs = self.reference[obs]
         canon_obs: list[Array] = []

@@ -121,9 +121,9 @@ def sketch(library: dict[str, list[Motion]], keep: Sequence[str] = SKETCH_KEEP) 
                 ),
                 "seconds": secs,
             }
-            near = complete_from(m, keep, prior, local=True)
-            vals["local_mm"] = float(
-                np.linalg.norm(near.positions[:, pred] - truth, axis=2).mean() * mm
+            plain = complete_from(m, keep, prior, local=False)
+            vals["no_local_mm"] = float(
+                np.linalg.norm(plain.positions[:, pred] - truth, axis=2).mean() * mm
             )
             if got.skeleton is not None and got.skeleton.lengths is not None:
                 dev = got.skeleton.edge_lengths(got.positions) - np.asarray(got.skeleton.lengths)
