@@ -3,8 +3,10 @@ repaired back into a valid motion.
 
 * :func:`complete_from` - "the animator sketches the positions of some joints, the computer then
   automatically completes the rest": the kept joints condition a regression learned by a
-  :class:`~rankfill.prior.Prior` from a motion library; the produced joints are smoothed in time
-  and projected onto the skeleton's bone lengths, the kept joints never move.
+  :class:`~rankfill.prior.Prior` from a motion library (retargeted onto the take's own
+  proportions, with its mirror image); the produced joints are smoothed in time and placed on
+  the skeleton's exact bone lengths (:func:`rankfill.ik.solve_skeleton`), the kept joints
+  never move.
 * :func:`repair_edit` - "a novice animator modifies (nearly randomly) an originally smooth
   motion ... the computer discovers that the low-rank structure is destroyed": the paper's
   formulation (2)-(3) with zero-width boxes at the pins. Entries the animator pinned are
@@ -133,8 +135,9 @@ def complete_from(
     smooth_seconds
         Gaussian smoothing (sigma, seconds) of the produced joints; 0 turns it off.
     bones
-        Project the produced joints onto bone lengths: the motion's skeleton lengths when it
-        has the prior's points and a skeleton, else the prior's segments scaled to this body.
+        Place the produced joints on bone lengths (exactly where the kept joints allow it:
+        :func:`rankfill.ik.solve_skeleton`): the motion's skeleton lengths when it has the
+        prior's points and a skeleton, else the prior's segments scaled to this body.
     window
         Seconds before and after each frame at which the kept joints are regression inputs
         too (their motion tells what their pose alone does not); ``()`` for per-frame inputs.

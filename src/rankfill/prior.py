@@ -89,8 +89,9 @@ RETARGET_FRAMES = 12000
 #: Torso tilt of a sketch query's canonical frame (:func:`normalise`): the up axis leans this
 #: fraction of the way from the vertical toward the kept root-to-head axis. Measured on 4
 #: held-out CMU subjects (07, 16, 64, 02; mirror and skeleton size on; complete_from's
-#: pipeline, bone projection included): 31.8 mm at 0, 31.4 at 0.3, 30.8 at 0.5, 31.3 at 1
-#: (the spine and neck gain most from 1, the legs and toes lose from it).
+#: pipeline, bone projection included): 31.8 mm at 0, 30.8 at 0.5, 31.3 at 1 (without the
+#: bone size: 31.4 at 0.3, 31.1 at 0.5, 31.0 at 0.7); the spine and neck gain most from 1,
+#: the legs and toes lose from it.
 SKETCH_TILT = 0.5
 #: A sketch query is trained on the library and its mirror image (left and right swapped):
 #: the same 4 subjects, 34.1 mm -> 32.1 mm (torso tilt 0.5: 33.2 -> 31.1 mm).
