@@ -58,16 +58,13 @@ Array = NDArray[np.float64]
 #: lengths after the projection gets SETTLE_ITERATIONS more Jacobi rounds.
 SETTLE_TOL = 2e-3
 SETTLE_ITERATIONS = 8 * ITERATIONS
-#: Jacobi rounds of complete_from's bone projection of every frame before the exact solve
-#: (rankfill.ik.solve_skeleton). Measured on 4 held-out CMU subjects (07, 16, 64, 02), mean
-#: error / largest segment error / CPU seconds of the 32 takes: the projection alone (160
-#: rounds, then SETTLE_ITERATIONS where unsettled) 29.38 mm / 1.03 mm / 8.1 s; the exact
-#: solve alone 29.29 / 12 / 0.5 (where a hand is out of the reach of the arm from the
-#: produced thorax); the exact solve then the settling rounds 29.28 / 0.70 / 1.0; 160
-#: rounds before the exact solve 29.38 / 4.8 / 4.5.
-BONE_ITERATIONS = 0
-#: Solve the skeleton exactly (two-bone IK, FABRIK) after the regression.
-EXACT = True
+#: complete_from places the produced joints by the exact solve (rankfill.ik.solve_skeleton),
+#: then gives SETTLE_ITERATIONS Jacobi rounds to the frames still off (a hand out of the
+#: arm's reach from the produced thorax). Measured on 4 held-out CMU subjects (07, 16, 64,
+#: 02), mean error / largest segment error / CPU seconds of their 26 takes: the Jacobi
+#: projection of every frame (160 rounds, then the settling rounds) 29.38 mm / 1.03 mm / 8.1 s;
+#: the exact solve alone 29.29 / 12 / 0.5; the exact solve then the settling rounds (this)
+#: 29.28 / 0.70 / 1.0; 160 Jacobi rounds before both 29.38 / 4.8 / 4.5.
 #: Temporal smoothing of produced joints (Gaussian sigma, seconds): removes the frame-to-frame
 #: jitter of a per-frame regression without lagging the motion.
 SMOOTH_SECONDS = 0.02
@@ -143,21 +140,19 @@ def complete_from(
         too (their motion tells what their pose alone does not); ``()`` for per-frame inputs.
     local
         Add to the regression its mean error on the library frames nearest to each frame
-        (see :data:`rankfill.prior.LOCAL_K`): 1.8 mm better on 4 held-out CMU subjects
-        (29.3 -> 27.5 mm at weight 0.5, 27.2 at 0.75) for 0.05 s of CPU on a 1000-frame take
-        (see ``docs/animation.md``).
+        (see :data:`rankfill.prior.LOCAL_K`): on the leave-subject-out bench 33.3 -> 30.9 mm
+        for about 0.05 s of CPU on a 1000-frame take (see ``docs/animation.md``).
     tilt
         How far the regression's canonical up axis leans toward the kept body's own axis
         (root to head): see :data:`rankfill.prior.SKETCH_TILT`; 0 for the vertical.
     mirror
         Train the regression on the library's mirror image too (left and right swapped by
         name): see :data:`rankfill.prior.SKETCH_MIRROR`.
-
     retarget
         When the motion has a skeleton with the lengths of the prior's segments: fit the
         regression on the library rebuilt with this body's proportions
-        (:func:`rankfill.prior.retarget`; a fit per body, cached on the prior, instead of the
-        model stored with it). See :data:`rankfill.prior.SKETCH_RETARGET`.
+        (:func:`rankfill.prior.retarget`; a fit per body, cached on the prior). See
+        :data:`rankfill.prior.SKETCH_RETARGET`.
 
     When the motion has a skeleton with the lengths of the prior's segments, the body is
     normalised by the sum of its bone lengths (:func:`rankfill.prior.skeleton_size`), which
@@ -204,14 +199,14 @@ def complete_from(
     filled[:, pk] = False
     skeleton = _skeleton_for(motion, prior, frame.size / model.scale)
     if bones and skeleton is not None:
-        if BONE_ITERATIONS:
-            project_bone_lengths(positions, filled, skeleton, iterations=BONE_ITERATIONS)
-        exact = None
-        if skeleton.lengths is not None and EXACT:
+        if skeleton.lengths is None:
+            project_bone_lengths(positions, filled, skeleton)
+        else:
             exact = solve_skeleton(positions, pk, skeleton.edges, skeleton.lengths)
-        if exact is not None:
-            positions = exact
-        if skeleton.lengths is not None:
+            if exact is not None:
+                positions = exact
+            else:  # not a tree through a kept joint: the Jacobi projection alone
+                project_bone_lengths(positions, filled, skeleton)
             _settle(positions, filled, skeleton)
         positions[:, pk] = given
     return Motion(
