@@ -3,8 +3,10 @@ repaired back into a valid motion.
 
 * :func:`complete_from` - "the animator sketches the positions of some joints, the computer then
   automatically completes the rest": the kept joints condition a regression learned by a
-  :class:`~rankfill.prior.Prior` from a motion library; the produced joints are smoothed in time
-  and projected onto the skeleton's bone lengths, the kept joints never move.
+  :class:`~rankfill.prior.Prior` from a motion library (retargeted onto the take's own
+  proportions, with its mirror image); the produced joints are smoothed in time and placed on
+  the skeleton's exact bone lengths (:func:`rankfill.ik.solve_skeleton`), the kept joints
+  never move.
 * :func:`repair_edit` - "a novice animator modifies (nearly randomly) an originally smooth
   motion ... the computer discovers that the low-rank structure is destroyed": the paper's
   formulation (2)-(3) with zero-width boxes at the pins. Entries the animator pinned are
@@ -33,13 +35,18 @@ from .constraints import (
     rest_lengths,
 )
 from .errors import InputError
+from .ik import solve_skeleton
 from .motion import Motion, Skeleton
 from .prior import (
+    SKETCH_MIRROR,
+    SKETCH_RETARGET,
+    SKETCH_TILT,
     SKETCH_WINDOW,
     Prior,
     from_z_up,
     prior_skeleton,
     single_blas_thread,
+    skeleton_lengths,
     to_z_up,
     up_axis,
 )
@@ -48,8 +55,16 @@ from .solvers.linalg import truncate
 Array = NDArray[np.float64]
 
 #: A frame whose segments end further than this (fraction of the median segment) off their
-#: lengths after the projection is redone from the per-frame regression.
+#: lengths after the projection gets SETTLE_ITERATIONS more Jacobi rounds.
 SETTLE_TOL = 2e-3
+SETTLE_ITERATIONS = 8 * ITERATIONS
+#: complete_from places the produced joints by the exact solve (rankfill.ik.solve_skeleton),
+#: then gives SETTLE_ITERATIONS Jacobi rounds to the frames still off (a hand out of the
+#: arm's reach from the produced thorax). Measured on 4 held-out CMU subjects (07, 16, 64,
+#: 02), mean error / largest segment error / CPU seconds of their 26 takes: the Jacobi
+#: projection of every frame (160 rounds, then the settling rounds) 29.38 mm / 1.03 mm / 8.1 s;
+#: the exact solve alone 29.29 / 12 / 0.5; the exact solve then the settling rounds (this)
+#: 29.28 / 0.70 / 1.0; 160 Jacobi rounds before both 29.38 / 4.8 / 4.5.
 #: Temporal smoothing of produced joints (Gaussian sigma, seconds): removes the frame-to-frame
 #: jitter of a per-frame regression without lagging the motion.
 SMOOTH_SECONDS = 0.02
@@ -98,7 +113,10 @@ def complete_from(
     smooth_seconds: float = SMOOTH_SECONDS,
     bones: bool = True,
     window: Sequence[float] = SKETCH_WINDOW,
-    local: bool = False,
+    local: bool = True,
+    tilt: float = SKETCH_TILT,
+    mirror: bool = SKETCH_MIRROR,
+    retarget: bool = SKETCH_RETARGET,
 ) -> Motion:
     """Produce every point of ``prior`` from the trajectories of the ``keep`` points.
 
@@ -114,16 +132,31 @@ def complete_from(
     smooth_seconds
         Gaussian smoothing (sigma, seconds) of the produced joints; 0 turns it off.
     bones
-        Project the produced joints onto bone lengths: the motion's skeleton lengths when it
-        has the prior's points and a skeleton, else the prior's segments scaled to this body.
+        Place the produced joints on bone lengths (exactly where the kept joints allow it:
+        :func:`rankfill.ik.solve_skeleton`): the motion's skeleton lengths when it has the
+        prior's points and a skeleton, else the prior's segments scaled to this body.
     window
         Seconds before and after each frame at which the kept joints are regression inputs
         too (their motion tells what their pose alone does not); ``()`` for per-frame inputs.
     local
         Add to the regression its mean error on the library frames nearest to each frame
-        (see :data:`rankfill.prior.LOCAL_K`): about 1 mm better on the leave-subject-out
-        bench, and 0.2 s more for a 1000-frame take, which takes it past 1 s (see
-        ``docs/animation.md``), hence off by default.
+        (see :data:`rankfill.prior.LOCAL_K`): on the leave-subject-out bench 33.3 -> 30.9 mm
+        for about 0.05 s of CPU on a 1000-frame take (see ``docs/animation.md``).
+    tilt
+        How far the regression's canonical up axis leans toward the kept body's own axis
+        (root to head): see :data:`rankfill.prior.SKETCH_TILT`; 0 for the vertical.
+    mirror
+        Train the regression on the library's mirror image too (left and right swapped by
+        name): see :data:`rankfill.prior.SKETCH_MIRROR`.
+    retarget
+        When the motion has a skeleton with the lengths of the prior's segments: fit the
+        regression on the library rebuilt with this body's proportions
+        (:func:`rankfill.prior.retarget`; a fit per body, cached on the prior). See
+        :data:`rankfill.prior.SKETCH_RETARGET`.
+
+    When the motion has a skeleton with the lengths of the prior's segments, the body is
+    normalised by the sum of its bone lengths (:func:`rankfill.prior.skeleton_size`), which
+    does not depend on the pose, instead of by the spread of the kept joints.
 
     Returns
     -------
@@ -140,11 +173,21 @@ def complete_from(
     if not np.isfinite(given).all():
         bad = [keep[j] for j in range(len(keep)) if not np.isfinite(given[:, j]).all()]
         raise InputError(f"kept joints must be present in every frame; missing in: {bad}")
-    model = prior.conditional(pk, window=window, local=local)
+    lengths = skeleton_lengths(motion, prior)
+    size = None if lengths is None else float(lengths.sum())
+    model = prior.conditional(
+        pk,
+        window=window,
+        local=local,
+        tilt=tilt,
+        mirror=mirror,
+        skeleton_size=size is not None,
+        lengths=lengths if retarget else None,
+    )
     order = np.argsort(pk)
     up = up_axis(motion)
     z = to_z_up(given, up)[:, order]  # sorted prior order, as the model expects
-    produced, frame = model.predict(z, motion.frame_rate)
+    produced, frame = model.predict(z, motion.frame_rate, size)
     if smooth_seconds > 0 and motion.n_frames > 3:
         produced = gaussian_filter1d(produced, smooth_seconds * motion.frame_rate, axis=0)
     out_z = np.empty((motion.n_frames, prior.n_points, 3))
@@ -156,11 +199,16 @@ def complete_from(
     filled[:, pk] = False
     skeleton = _skeleton_for(motion, prior, frame.size / model.scale)
     if bones and skeleton is not None:
-        unprojected = positions.copy()
-        project_bone_lengths(positions, filled, skeleton)
+        if skeleton.lengths is None:
+            project_bone_lengths(positions, filled, skeleton)
+        else:
+            exact = solve_skeleton(positions, pk, skeleton.edges, skeleton.lengths)
+            if exact is not None:
+                positions = exact
+            else:  # not a tree through a kept joint: the Jacobi projection alone
+                project_bone_lengths(positions, filled, skeleton)
+            _settle(positions, filled, skeleton)
         positions[:, pk] = given
-        if model.window:
-            _refit_unsettled(positions, unprojected, z, given, pk, filled, skeleton, prior, up)
     return Motion(
         positions,
         prior.point_names,
@@ -172,23 +220,14 @@ def complete_from(
     )
 
 
-def _refit_unsettled(
-    positions: Array,
-    unprojected: Array,
-    z: Array,
-    given: Array,
-    pk: list[int],
-    filled: NDArray[np.bool_],
-    skeleton: Skeleton,
-    prior: Prior,
-    up: int,
-) -> None:
-    """Frames whose segments the projection did not settle get the per-frame regression.
+def _settle(positions: Array, filled: NDArray[np.bool_], skeleton: Skeleton) -> None:
+    """Frames whose segments the projection left off get more rounds of it (in place).
 
-    A windowed guess far off a nearly straight chain between two kept joints (a stretched
-    spine, seen at a take's first frames with a small library) converges slowly in the
-    segment projection; the per-frame model's guess is closer to valid and settles. Each such
-    frame keeps whichever of the two ends closer to the segment lengths.
+    A nearly straight chain between two kept joints (a spine between root and head) converges
+    slowly under the Jacobi projection. Measured on 4 held-out CMU subjects (07, 16, 64, 02):
+    36 % of frames were off by more than SETTLE_TOL; redoing them from the per-frame
+    regression (the former rule) cost 1.9 mm of mean error (30.8 -> 32.7 mm), more rounds
+    cost nothing and lower the largest segment error (1.06 -> 0.99 mm, median 0.45 -> 0.24).
     """
     assert skeleton.lengths is not None
     rest = np.asarray(skeleton.lengths)
@@ -196,18 +235,9 @@ def _refit_unsettled(
     bad = np.flatnonzero(off > SETTLE_TOL * float(np.median(rest)))
     if bad.size == 0:
         return
-    plain = prior.conditional(pk)
-    got, _ = plain.predict(z[bad])
-    redo = unprojected[bad].copy()
-    redo_z = to_z_up(redo, up)
-    redo_z[:, plain.predicted] = got
-    redo = from_z_up(redo_z, up)
-    redo[:, pk] = given[bad]
-    project_bone_lengths(redo, filled[bad], skeleton)
-    redo[:, pk] = given[bad]
-    # keep whichever settled better, frame by frame
-    better = np.abs(skeleton.edge_lengths(redo) - rest[None]).max(axis=1) < off[bad]
-    positions[bad[better]] = redo[better]
+    sub = positions[bad]
+    project_bone_lengths(sub, filled[bad], skeleton, iterations=SETTLE_ITERATIONS)
+    positions[bad] = sub
 
 
 def _skeleton_for(motion: Motion, prior: Prior, size: float) -> Skeleton | None:

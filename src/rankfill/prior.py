@@ -34,7 +34,7 @@ from pathlib import Path
 from typing import Any, TypeVar, cast
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from .errors import FormatError, InputError
 from .motion import Motion, Skeleton
@@ -73,13 +73,48 @@ MIN_FRAMES_PER_FEATURE = 20
 #: 30.7 mm at weight 1, 30.2 mm at 0.5); the neighbours' own targets (k-NN) 80 mm.
 LOCAL_K = 32
 LOCAL_DIMS = 16
-LOCAL_WEIGHT = 0.5
+LOCAL_WEIGHT = 0.75
+#: (With mirror, tilt, skeleton size and retargeting, complete_from's whole pipeline, 4 held-out
+#: subjects 07, 16, 64, 02 / 5 others 01, 05, 09, 49, 135: no correction 29.28 / 37.63 mm,
+#: weight 0.5 27.52 / 34.96, 0.75 27.23 / 34.26, 1.0 - / 34.04 (09 and 135 gain, 01 and 49
+#: lose); k 16 or 64, 32 directions within 0.05 mm.)
 #: Neighbours are looked up approximately (within 1 + LOCAL_EPS of the true k-th distance): on
 #: CMU 01_01 (1000 frames, 30 000 library frames) the exact lookup took 0.21 s, this 0.08 s,
 #: with the same median nearest distance to 3 digits.
 LOCAL_EPS = 0.5
 #: Library frames the principal directions of the local correction are computed from, at most.
 LOCAL_SVD_FRAMES = 2000
+#: Library frames a per-body (retargeted) or local sketch model is fitted on, at most.
+RETARGET_FRAMES = 12000
+#: Torso tilt of a sketch query's canonical frame (:func:`normalise`): the up axis leans this
+#: fraction of the way from the vertical toward the kept root-to-head axis. Measured on 4
+#: held-out CMU subjects (07, 16, 64, 02; mirror and skeleton size on; complete_from's
+#: pipeline, bone projection included): 31.8 mm at 0, 30.8 at 0.5, 31.3 at 1 (without the
+#: bone size: 31.4 at 0.3, 31.1 at 0.5, 31.0 at 0.7); the spine and neck gain most from 1,
+#: the legs and toes lose from it.
+SKETCH_TILT = 0.5
+#: A sketch query is trained on the library and its mirror image (left and right swapped):
+#: the same 4 subjects, 34.1 mm -> 32.1 mm (torso tilt 0.5: 33.2 -> 31.1 mm).
+SKETCH_MIRROR = True
+#: A sketch query with bone lengths is fitted on the library rebuilt with its body's
+#: proportions (:func:`retarget`): 4 held-out CMU subjects, 30.8 -> 29.4 mm.
+SKETCH_RETARGET = True
+#: Name prefixes that tell left from right (each pair both ways; the left one first).
+_MIRROR_PREFIXES = (
+    ("l", "r"),
+    ("r", "l"),
+    ("L", "R"),
+    ("R", "L"),
+    ("left", "right"),
+    ("right", "left"),
+    ("Left", "Right"),
+    ("Right", "Left"),
+    ("LEFT", "RIGHT"),
+    ("RIGHT", "LEFT"),
+)
+#: A point without a mirror partner must lie this close to the mean pose's mid-plane (in
+#: body sizes) for the mirror image to be used.
+MIRROR_MIDPLANE = 0.15
 
 
 def single_blas_thread(func: F) -> F:
@@ -163,25 +198,64 @@ class Frame:
     centre: Array  # (F, 1, 3), z-up
     theta: Array  # (F,)
     size: float
+    #: ``(F, 3, 3)``: rows are the canonical axes in world coordinates (a tilted frame, see
+    #: :func:`normalise`); None: the rotation about z by ``theta``.
+    axes: Array | None = None
+
+    def to_canonical(self, x: Array) -> Array:
+        """World z-up ``(F, n, 3)`` points in this frame's canonical coordinates."""
+        if self.axes is None:
+            return rotate_z(x - self.centre, -self.theta) / self.size
+        return np.asarray(np.einsum("fij,fnj->fni", self.axes, x - self.centre) / self.size)
 
     def to_world(self, canonical: Array) -> Array:
-        return rotate_z(canonical * self.size, self.theta) + self.centre
+        if self.axes is None:
+            return rotate_z(canonical * self.size, self.theta) + self.centre
+        return np.asarray(np.einsum("fji,fnj->fni", self.axes, canonical * self.size) + self.centre)
 
 
-def normalise(x: Array, ref_obs: Array) -> tuple[Array, Frame]:
+def normalise(
+    x: Array,
+    ref_obs: Array,
+    *,
+    size: float | None = None,
+    tilt: float = 0.0,
+    axis: tuple[int, int] | None = None,
+) -> tuple[Array, Frame]:
     """Canonical ``(F, n, 3)`` coordinates of z-up points ``x`` observed as a whole.
 
     Position: their centroid; heading: Procrustes onto ``ref_obs`` (same points of the mean
-    pose); size: :func:`body_size`. ``x`` must be finite.
+    pose); size: :func:`body_size`, or ``size`` when given (a body size known otherwise, e.g.
+    from the skeleton's bone lengths). With ``tilt`` > 0 and ``axis = (low, high)`` (two of the
+    observed points, e.g. root and head), the canonical up axis leans from the vertical toward
+    ``high - low`` by that fraction (1: the torso's own axis) and the heading axis is made
+    orthogonal to it: a body bent forward keeps its upper body's coordinates. ``x`` must be
+    finite.
     """
     centre = x.mean(axis=1, keepdims=True)
     a = x - centre
-    size = body_size(a)
+    if size is None:
+        size = body_size(a)
     if not np.isfinite(size) or size <= 0:
         raise InputError("the observed points do not span a body (all at one place)")
     ref = ref_obs - ref_obs.mean(axis=0)
     theta = heading(a, ref)
-    return rotate_z(a, -theta) / size, Frame(centre, theta, size)
+    if tilt <= 0 or axis is None:
+        return rotate_z(a, -theta) / size, Frame(centre, theta, size)
+    n = len(a)
+    up = x[:, axis[1]] - x[:, axis[0]]
+    up = up / np.maximum(np.linalg.norm(up, axis=1, keepdims=True), 1e-12)
+    e3 = (1.0 - tilt) * np.array([0.0, 0.0, 1.0]) + tilt * up
+    e3 /= np.maximum(np.linalg.norm(e3, axis=1, keepdims=True), 1e-12)
+    h = np.stack([np.cos(theta), np.sin(theta), np.zeros(n)], axis=1)
+    e1 = h - np.sum(h * e3, axis=1, keepdims=True) * e3
+    # a torso leaning exactly along the heading would leave no heading axis: keep the level one
+    degenerate = np.linalg.norm(e1, axis=1) < 1e-6
+    e1[degenerate] = h[degenerate]
+    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
+    e2 = np.cross(e3, e1)
+    frame = Frame(centre, theta, float(size), np.stack([e1, e2, e3], axis=1))
+    return frame.to_canonical(x), frame
 
 
 def pair_distances(c: Array) -> Array:
@@ -190,15 +264,19 @@ def pair_distances(c: Array) -> Array:
     return np.asarray(np.linalg.norm(c[:, i] - c[:, j], axis=2))
 
 
-def window_features(x_obs: Array, frame: Frame, offsets: Sequence[int]) -> Array:
+def window_features(
+    x_obs: Array, frame: Frame, offsets: Sequence[int], at: NDArray[np.intp] | None = None
+) -> Array:
     """The observed points ``offsets`` frames away (clipped at the ends), ``(F, len * n * 3)``,
-    in each frame's own canonical coordinates (its centre, heading and size)."""
-    n = len(x_obs)
+    in each frame's own canonical coordinates (its centre, heading and size).
+
+    ``frame`` is of the frames ``at`` of ``x_obs`` (default: all of them, in order)."""
+    at = np.arange(len(x_obs)) if at is None else at
+    n = len(at)
     parts = [np.zeros((n, 0))]
     for d in offsets:
-        idx = np.clip(np.arange(n) + int(d), 0, n - 1)
-        near = rotate_z(x_obs[idx] - frame.centre, -frame.theta) / frame.size
-        parts.append(near.reshape(n, -1))
+        idx = np.clip(at + int(d), 0, len(x_obs) - 1)
+        parts.append(frame.to_canonical(x_obs[idx]).reshape(n, -1))
     return np.concatenate(parts, axis=1)
 
 
@@ -254,16 +332,31 @@ class Conditional:
     weights: Array
     window: tuple[float, ...] = ()  # seconds; see SKETCH_WINDOW
     local: _LocalCorrection | None = None  # see LOCAL_K
+    tilt: float = 0.0  # see SKETCH_TILT
+    axis: tuple[int, int] | None = None  # (low, high) positions in ``observed`` the tilt uses
+    skeleton_size: bool = False  # body size = sum of bone lengths (see skeleton_size)
+    mirrored: bool = False  # trained on the library and its mirror image too (see SKETCH_MIRROR)
 
     def features(self, canonical_obs: Array) -> Array:
         return np.asarray((_features(canonical_obs) - self.mu) / self.sd)
 
-    def predict(self, x_obs: Array, frame_rate: float | None = None) -> tuple[Array, Frame]:
+    def predict(
+        self, x_obs: Array, frame_rate: float | None = None, size: float | None = None
+    ) -> tuple[Array, Frame]:
         """Predicted z-up world positions ``(F, len(predicted), 3)`` from observed ``x_obs``.
 
         With a temporal ``window``, ``x_obs`` must be consecutive frames at ``frame_rate``.
+        A model with ``skeleton_size`` needs the body's ``size`` (:func:`skeleton_size`).
         """
-        c, frame = normalise(x_obs, self.ref_obs)
+        if self.skeleton_size and size is None:
+            raise InputError("this conditional needs the body's size from its bone lengths")
+        c, frame = normalise(
+            x_obs,
+            self.ref_obs,
+            size=size if self.skeleton_size else None,
+            tilt=self.tilt,
+            axis=self.axis,
+        )
         f = _features(c)
         if self.window:
             if frame_rate is None:
@@ -434,7 +527,15 @@ class Prior:
 
     @single_blas_thread
     def conditional(
-        self, observed: Sequence[int], window: Sequence[float] = (), local: bool = False
+        self,
+        observed: Sequence[int],
+        window: Sequence[float] = (),
+        local: bool = False,
+        *,
+        tilt: float = 0.0,
+        mirror: bool = False,
+        skeleton_size: bool = False,
+        lengths: ArrayLike | None = None,
     ) -> Conditional:
         """Ridge regression from the points ``observed`` (indices) to all the others.
 
@@ -445,30 +546,77 @@ class Prior:
         the prior does not know its frame rate or has fewer than
         :data:`MIN_FRAMES_PER_FEATURE` frames per input (the returned model's ``window`` says
         what was used). With ``local``, the ridge's mean residual on the nearest library
-        frames is added to each prediction (see :data:`LOCAL_K`). Cached per subset, requested
-        window and ``local``.
+        frames is added to each prediction (see :data:`LOCAL_K`).
+
+        ``tilt`` leans the canonical up axis toward the observed body's own axis (see
+        :func:`normalise` and :data:`SKETCH_TILT`; used when :func:`tilt_axis` finds one),
+        ``mirror`` trains on the library's mirror image too (left and right swapped, when
+        :meth:`mirror_permutation` finds the pairs), ``skeleton_size`` divides every take by
+        the sum of its bone lengths instead of the spread of the observed points (the query
+        must then pass its own, :func:`skeleton_size`; needs the prior's segments). With
+        ``lengths`` too (the query body's bone lengths, in the order of the prior's segments,
+        any unit: :func:`skeleton_lengths`), the library is first rebuilt with that body's
+        proportions (:func:`retarget`, each take keeping its own overall size) and fitted on
+        at most :data:`RETARGET_FRAMES` frames: a fit per body, which the cache keeps. Cached
+        per subset and options; the returned model says what was used.
         """
         obs = sorted({int(i) for i in observed})
         if len(obs) < 2:
             raise InputError("a prior needs at least 2 observed points to place a body")
         win = tuple(float(t) for t in window if t > 0) if self.frame_rate else ()
         offs = window_offsets(win, self.frame_rate) if self.frame_rate and win else []
-        key = (*obs, "window", *win, "local", local)
+        axis = tilt_axis(self.reference, obs) if tilt > 0 else None
+        tilt = float(tilt) if axis is not None else 0.0
+        perm = self.mirror_permutation() if mirror else None
+        by_skeleton = bool(skeleton_size and self.edges)
+        shape = None
+        if lengths is not None and by_skeleton and _tree_order(self.edges) is not None:
+            given = np.asarray(lengths, dtype=np.float64)
+            if given.shape != (len(self.edges),) or not (np.isfinite(given) & (given > 0)).all():
+                raise InputError(f"lengths must be {len(self.edges)} positive bone lengths")
+            shape = given / given.sum()
+        shape_key = () if shape is None else tuple(np.round(shape, 9).tolist())
+        key = (
+            *obs,
+            "window",
+            *win,
+            "local",
+            local,
+            tilt,
+            perm is not None,
+            by_skeleton,
+            *shape_key,
+        )
         if key in self._cache:
             return self._cache[key]
         pred = [i for i in range(self.n_points) if i not in set(obs)]
         x = self.frames.astype(np.float64)
+        takes = [x[s:e] for s, e in zip(self.take_start[:-1], self.take_start[1:], strict=True)]
+        if perm is not None:
+            takes += [mirror_frames(t, perm) for t in takes]
+        stride = 1
+        if shape is not None:
+            takes = [retarget(t, self.edges, shape) for t in takes]
+        if shape is not None or local:
+            # a fit per body or with a neighbour search: on a subsample (leave-subjects-out,
+            # 4 CMU subjects, retargeted: 80 000, 20 000 and 10 000 frames within 0.02 mm)
+            stride = max(1, int(np.ceil(sum(len(t) for t in takes) / RETARGET_FRAMES)))
         ref_obs = self.reference[obs]
         canon_obs: list[Array] = []
         canon_pred: list[Array] = []
         windows: list[Array] = []
         sizes: list[float] = []
-        for s, e in zip(self.take_start[:-1], self.take_start[1:], strict=True):
-            c, frame = normalise(x[s:e, obs], ref_obs)
+        ends = np.asarray(self.edges, dtype=np.intp).reshape(-1, 2)
+        for t in takes:
+            size = None
+            if by_skeleton:
+                seg = np.linalg.norm(t[:, ends[:, 0]] - t[:, ends[:, 1]], axis=2)
+                size = float(np.median(seg, axis=0).sum())
+            at = np.arange(0, len(t), stride)
+            c, frame = normalise(t[at][:, obs], ref_obs, size=size, tilt=tilt, axis=axis)
             canon_obs.append(c)
-            windows.append(window_features(x[s:e, obs], frame, offs))
-            rest = rotate_z(x[s:e, pred] - frame.centre, -frame.theta) / frame.size
-            canon_pred.append(rest)
+            windows.append(window_features(t[:, obs], frame, offs, at))
+            canon_pred.append(frame.to_canonical(t[at][:, pred]))
             sizes.append(frame.size)
         co = np.concatenate(canon_obs)
         cp = np.concatenate(canon_pred)
@@ -497,10 +645,55 @@ class Prior:
             tree = cKDTree(fz @ directions)
             correction = _LocalCorrection(directions, tree, residual, LOCAL_K, LOCAL_WEIGHT)
         model = Conditional(
-            obs, pred, ref_obs, float(np.median(sizes)), mu, sd, my, w, win, correction
+            obs,
+            pred,
+            ref_obs,
+            float(np.median(sizes)),
+            mu,
+            sd,
+            my,
+            w,
+            win,
+            correction,
+            tilt,
+            axis,
+            by_skeleton,
+            perm is not None,
         )
         self._cache[key] = model
         return model
+
+    def mirror_permutation(self) -> list[int] | None:
+        """The point each point becomes in the body's mirror image, or None when unknown.
+
+        Left and right are told by name (``l``/``r``, ``L``/``R``, ``left``/``right`` prefixes
+        of otherwise equal names: CMU ``lfemur``/``rfemur``, marker sets' ``LASI``/``RASI``).
+        None when no pair is found, or when a point without a partner is off the body's
+        mid-plane in the mean pose (a lone lateral marker: mirrored, it would sit on the
+        wrong side).
+        """
+        names = self.point_names
+        perm = list(range(len(names)))
+        left: list[int] = []
+        for i, name in enumerate(names):
+            for a, b in _MIRROR_PREFIXES:
+                if name.startswith(a) and b + name[len(a) :] in names:
+                    perm[i] = names.index(b + name[len(a) :])
+                    if (a, b) in _MIRROR_PREFIXES[::2]:
+                        left.append(i)
+                    break
+        if not left or any(perm[perm[i]] != i for i in range(len(names))):
+            return None
+        ref = self.reference - self.reference.mean(axis=0)
+        lateral = np.mean([ref[i, :2] - ref[perm[i], :2] for i in left], axis=0)
+        norm = float(np.linalg.norm(lateral))
+        if norm <= 0:
+            return None
+        side = ref[:, :2] @ (lateral / norm)
+        lone = [i for i in range(len(names)) if perm[i] == i]
+        if any(abs(side[i]) > MIRROR_MIDPLANE for i in lone):
+            return None
+        return perm
 
     def pose_basis(self) -> tuple[Array, Array]:
         """The mean pose ``(3P,)`` and the principal directions ``(k, 3P)``."""
@@ -651,6 +844,114 @@ def _shared_skeleton(motions: Sequence[Motion], names: list[str]) -> list[tuple[
         if (first.point_names[a], first.point_names[b]) in common
     ]
     return [(names.index(a), names.index(b)) for a, b in order]
+
+
+def mirror_frames(x: Array, perm: Sequence[int]) -> Array:
+    """The mirror image of z-up frames ``(F, P, 3)``: reflected in a vertical plane (y -> -y),
+    each point taking its partner's place (``perm``, :meth:`Prior.mirror_permutation`)."""
+    out = np.array(x[:, list(perm)], dtype=np.float64)
+    out[..., 1] *= -1
+    return out
+
+
+def tilt_axis(reference: Array, observed: Sequence[int]) -> tuple[int, int] | None:
+    """The observed points that give a body's own up axis, as positions in ``observed``.
+
+    Low: the observed point nearest the mean pose's centroid (a CMU root, a pelvis marker);
+    high: the highest observed point (the head). None when that pair is not mostly vertical in
+    the mean pose (more than 35 degrees off), where leaning toward it would tilt the frame
+    for no body reason.
+    """
+    obs = list(observed)
+    ref = reference - reference.mean(axis=0)
+    low = int(np.argmin(np.linalg.norm(ref[obs], axis=1)))
+    high = int(np.argmax(ref[obs, 2]))
+    d = ref[obs[high]] - ref[obs[low]]
+    length = float(np.linalg.norm(d))
+    if low == high or length <= 0 or d[2] < np.cos(np.radians(35.0)) * length:
+        return None
+    return low, high
+
+
+def skeleton_lengths(motion: Motion, prior: Prior) -> Array | None:
+    """The motion's bone lengths of the prior's segments (matched by point names), in the
+    prior's segment order; None when the motion lacks the length of any of them."""
+    skel = motion.skeleton
+    if not prior.edges or skel is None or skel.lengths is None:
+        return None
+    names = motion.point_names
+    by_name = {
+        (names[a], names[b]): length
+        for (a, b), length in zip(skel.edges, skel.lengths, strict=True)
+    }
+    out = []
+    for a, b in prior.edges:
+        na, nb = prior.point_names[a], prior.point_names[b]
+        length = by_name.get((na, nb), by_name.get((nb, na)))
+        if length is None or not np.isfinite(length) or length <= 0:
+            return None
+        out.append(float(length))
+    return np.asarray(out)
+
+
+def skeleton_size(motion: Motion, prior: Prior) -> float | None:
+    """Sum of the motion's bone lengths over the prior's segments (matched by point names).
+
+    The body size of :meth:`Prior.conditional` with ``skeleton_size``: it does not change with
+    the pose or the take, unlike the spread of a few kept joints. None when the motion has no
+    skeleton lengths for every one of the prior's segments.
+    """
+    lengths = skeleton_lengths(motion, prior)
+    return None if lengths is None else float(lengths.sum())
+
+
+def _tree_order(edges: Sequence[tuple[int, int]]) -> list[int] | None:
+    """Indices of ``edges`` (parent, child) with every parent placed before its children;
+    None when they are not a forest (a point with two parents, or a cycle)."""
+    children = [b for _, b in edges]
+    if len(set(children)) != len(children):
+        return None
+    by_child = {b: k for k, (_, b) in enumerate(edges)}
+    order: list[int] = []
+    placed: set[int] = set()
+
+    def place(k: int, depth: int) -> bool:
+        if k in placed:
+            return True
+        if depth > len(edges):
+            return False  # a cycle
+        parent = edges[k][0]
+        if parent in by_child and not place(by_child[parent], depth + 1):
+            return False
+        placed.add(k)
+        order.append(k)
+        return True
+
+    return order if all(place(k, 0) for k in range(len(edges))) else None
+
+
+def retarget(x: Array, edges: Sequence[tuple[int, int]], shape: Array) -> Array:
+    """Frames ``(F, P, 3)`` of one body rebuilt with another body's proportions.
+
+    Every segment keeps its direction in every frame and gets the length ``shape[k]`` (the
+    other body's bone lengths, any scale) scaled so that the sum of the segments is this
+    take's own (median over frames); each forest root stays where it is, and the points
+    below it are placed down the chain. ``edges`` must be a forest (parent, child).
+    """
+    order = _tree_order(edges)
+    if order is None:
+        raise InputError("retarget needs segments that form a tree")
+    ends = np.asarray(edges, dtype=np.intp).reshape(-1, 2)
+    seg = x[:, ends[:, 1]] - x[:, ends[:, 0]]
+    length = np.linalg.norm(seg, axis=2)
+    target = np.asarray(shape, dtype=np.float64)
+    target = target / target.sum() * float(np.median(length, axis=0).sum())
+    unit = seg / np.maximum(length, 1e-12)[..., None]
+    out = np.array(x, dtype=np.float64)
+    for k in order:
+        a, b = edges[k]
+        out[:, b] = out[:, a] + unit[:, k] * target[k]
+    return out
 
 
 def prior_skeleton(prior: Prior, size: float) -> Skeleton | None:
