@@ -118,3 +118,22 @@ def test_max_gap_is_exact_to_the_frame(rate: float, max_gap: float, frames: int)
     assert np.isfinite(out.positions[50 : 50 + frames, 2]).all()
     assert np.isnan(out.positions[200 : 200 + frames + 1, 6]).all()
     assert [u.point for u in out.fill_report.unfilled] == ["m6"]
+
+
+def test_one_hidden_run_replaces_the_method_only_when_reproduced_exactly() -> None:
+    """A model wins a gap on all of at least two distinct runs, or on one it reproduced to
+    within EXACT_MM; one run ten times better is not enough (CMU 09_01: a "rigid" elbow)."""
+    import sys
+
+    import rankfill.fill  # noqa: F401
+
+    fill_module = sys.modules["rankfill.fill"]
+    better = fill_module._clearly_better
+
+    def variants(mine: list[float], other: list[float]) -> dict:
+        return {"constrained": ([None], [mine]), "rigid": ([None], [other])}
+
+    assert better(variants([9.0], [0.0]), "rigid", "constrained", 0, 0.5)
+    assert not better(variants([9.0], [0.9]), "rigid", "constrained", 0, 0.5)
+    assert better(variants([9.0, 8.0], [0.9, 0.8]), "rigid", "constrained", 0, 0.5)
+    assert not better(variants([9.0, 0.5], [0.9, 0.8]), "rigid", "constrained", 0, 0.5)

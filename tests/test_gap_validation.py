@@ -149,3 +149,23 @@ def test_a_gap_while_the_body_moves_is_predicted_harder_than_its_still_runs() ->
     assert len(checks[0]) >= 2 and np.allclose(checks[0], 5.0)
     assert preds[0] is not None and abs(preds[0] / expected - 1.0) < 1e-9
     assert preds[0] > 10 * ACTIVITY_SCALE * 5.0  # harder than the still runs it imitates
+
+
+def test_a_run_hidden_in_two_rounds_is_one_check() -> None:
+    """A take with room for one run only: both rounds place it, it counts once, and the round
+    with nothing new is not filled again."""
+    missing = np.zeros((62, 3), dtype=bool)
+    missing[20:40, 1] = True
+    truth = np.zeros((62, 3, 3))
+    truth[:, 0, 0] = 100.0
+    truth[:, 2, 1] = 100.0
+    placed = []
+
+    def fill_hidden(hidden: np.ndarray) -> dict[str, np.ndarray]:
+        placed.append(np.flatnonzero(hidden[:, 1]).tolist())
+        return {"constrained": truth[hidden] + np.array([3.0, 4.0, 0.0])}
+
+    out = predict(missing, [GapShape(1, 20, 40)], fill_hidden, truth, 1.0, rounds=2)
+    assert placed == [list(range(41, 61))]
+    _, checks = out["constrained"]
+    assert checks[0] == [5.0]

@@ -53,7 +53,11 @@ RIGID_MARGIN = 0.5
 #: Validation fills only the frames within this many seconds (and at least twice the longest
 #: gap) of a hidden run: a hidden run needs local context, not the whole take.
 VALIDATION_CONTEXT_SECONDS = 5.0
+#: Hidden runs (distinct) a model must win on all of to replace the method on a gap ...
 RIGID_MIN_CHECKS = 2
+#: ... unless it reproduced every run to within this (mm): a cluster that is rigid to within
+#: any system's noise (CMU fingers on the hand) needs no second run to be believed.
+EXACT_MM = 0.05
 #: Interpolation over time (PCHIP) replaces the method on a gap under the same rule as the
 #: rigid-body model, with this margin: short gaps of a marker the others cannot explain.
 PCHIP_MARGIN = 0.5
@@ -667,15 +671,18 @@ def _clearly_better(
     margin: float,
 ) -> bool:
     """Whether ``challenger`` is clearly better than ``pick`` on gap ``k``'s own runs: on every
-    run (at least :data:`RIGID_MIN_CHECKS`), and by ``margin`` in geometric mean."""
+    run (at least :data:`RIGID_MIN_CHECKS`, or one reproduced to :data:`EXACT_MM`), and by
+    ``margin`` in geometric mean."""
     if challenger not in variants:
         return False
     mine = variants[pick][1][k]
     other = variants[challenger][1][k]
-    if len(other) < RIGID_MIN_CHECKS or len(other) != len(mine):
+    if not other or len(other) != len(mine):
         return False
     r, m = np.asarray(other), np.asarray(mine)
     if not (np.isfinite(r).all() and np.isfinite(m).all()):
+        return False
+    if len(other) < RIGID_MIN_CHECKS and not (r <= EXACT_MM).all():
         return False
     ratio = np.exp(np.mean(np.log(np.maximum(r, 1e-6)) - np.log(np.maximum(m, 1e-6))))
     return bool(ratio < margin and (r < m).all())

@@ -247,8 +247,13 @@ def predict(
     observed = ~missing
     by_variant: dict[str, list[list[float]]] = {}
     run_activity: list[list[float]] = [[] for _ in shapes]
+    measured: set[tuple[int, int, int]] = set()
     for r in range(max(1, rounds)):
         hidden, runs = place_hidden(missing, shapes, r, rng, active)
+        # A run hidden again in a later round is the same check: counted once (it was 19 % of
+        # the runs of the 51 peer cases, and let two "checks" of one run decide a model).
+        runs = [h for h in runs if (h.gap, h.start, h.stop) not in measured]
+        measured.update((h.gap, h.start, h.stop) for h in runs)
         if not runs:
             continue
         # Same order as every variant's errors below.
@@ -294,7 +299,7 @@ def activity(
     a, b = start - 1, stop
     if a < 0 or b >= positions.shape[0] or not observed[a, point]:
         return float("nan")
-    seen = observed[a : b + 1].all(axis=0)
+    seen = np.asarray(observed[a : b + 1].all(axis=0))
     seen[point] = False
     cand = np.flatnonzero(seen)
     if cand.size == 0:
