@@ -46,6 +46,7 @@ from . import register
 from ._bandsvd import DEFAULT_LAYOUTS as BAND_LAYOUTS
 from ._bandsvd import MIX_WINDOWS, band_shrink, windowed_band_shrink
 from ._lengths import project_lengths, rigid_edges
+from ._localpca import local_pca_smooth, rigid_partners
 from ._sure import sure_mix
 from .linalg import numerical_rank, relative_residual, thin_svd
 from .result import CompletionResult
@@ -769,6 +770,18 @@ def _bones(
     return e[keep], None if lens is None else lens[keep]
 
 
+def _point_groups(x: Array, rows: Mask) -> NDArray[np.intp] | None:
+    """Each point of the observed rows ``x`` with its rigid partners, or None where the rows
+    are not whole points (three rows each) or there are fewer than two points."""
+    n_rows = rows.size
+    if n_rows % 3:
+        return None
+    per_point = rows.reshape(-1, 3)
+    if (per_point.any(axis=1) != per_point.all(axis=1)).any() or x.shape[0] < 6:
+        return None
+    return rigid_partners(x)
+
+
 def _edge_index(edges: NDArray[np.intp], chosen: NDArray[np.intp]) -> NDArray[np.intp]:
     """Positions in ``edges`` of the rows of ``chosen`` (a subset of them)."""
     pos = {(int(a), int(b)): i for i, (a, b) in enumerate(edges)}
@@ -778,7 +791,7 @@ def _edge_index(edges: NDArray[np.intp], chosen: NDArray[np.intp]) -> NDArray[np
 @register(
     "lowrank-smooth",
     kind="denoiser",
-    options=["sigma", "guard", "order", "bands", "edges", "lengths"],
+    options=["sigma", "guard", "order", "bands", "local", "edges", "lengths"],
     uses_constraints=True,
 )
 def lowrank_smooth(
@@ -789,6 +802,7 @@ def lowrank_smooth(
     guard: float = DEFAULT_GUARD,
     order: int | None = None,
     bands: bool = True,
+    local: bool = True,
     edges: ArrayLike | None = None,
     lengths: ArrayLike | None = None,
 ) -> CompletionResult:
@@ -869,6 +883,12 @@ def lowrank_smooth(
         # of least estimated risk (SURE); on the denoising bench the mix beat the component
         # smoother alone on every case (docs/denoise.md).
         row_fit, row_lam, _, row_order = _whittaker_cp(z, orders_tried)  # each row alone
+        # Low rank near each point (its rigid partners' components), where rows are points.
+        groups = _point_groups(x, np.asarray(rows)) if local else None
+        local_fit: Array | None = None
+        local_chosen: list[tuple[Array, Array]] = []
+        if groups is not None:
+            local_fit, local_chosen = local_pca_smooth(z, groups, orders_tried)
 
         def estimators(y: Array) -> list[Array]:
             if y is z:
@@ -879,11 +899,19 @@ def lowrank_smooth(
                 uy, sy, vty = thin_svd(y)
                 first = np.asarray(uy @ _whittaker_fixed(sy[:, None] * vty, lams, orders))
                 rows_alone = _whittaker_fixed(y, row_lam, row_order)
+            near: list[Array] = []
+            if groups is not None:
+                near = [
+                    local_fit
+                    if y is z and local_fit is not None
+                    else local_pca_smooth(y, groups, orders_tried, local_chosen)[0]
+                ]
             return [
                 first,
                 *(band_shrink(y, min_width=w, growth=g) for w, g in BAND_LAYOUTS),
                 *(windowed_band_shrink(y, window=w) for w in MIX_WINDOWS),
                 rows_alone,
+                *near,
             ]
 
         zhat, mix, _ = sure_mix(z, estimators)
@@ -913,6 +941,7 @@ def lowrank_smooth(
         "components_kept": int(np.count_nonzero(kept > 0.5)),
         "guarded_groups": pulled.tolist(),
         "bands": bool(bands),
+        "local": bool(local),
         "mix_weights": weights,
         "edges": None if edges is None else int(bone_edges.shape[0]),
         "lengths": lengths,

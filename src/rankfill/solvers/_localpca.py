@@ -1,0 +1,181 @@
+"""Low rank near each point: the principal components of a point and its most rigid partners.
+
+The principal components of the whole take mix every segment: a weak component carries a
+little of many markers' movement and much noise, and the component smoother keeps or drops it
+for all of them at once. Markers on one segment move together (a rigid body's few degrees of
+freedom, plus skin movement they share), so the components of a point and the few points
+whose distance to it varies least (its *rigid partners*) describe that point's movement in
+fewer, stronger directions. :func:`local_pca_smooth` takes, for every point, the principal
+components of its own and its partners' coordinates, smooths each over time with a Whittaker
+smoother whose weight and difference order minimise Mallows' C_p (unit noise, as after
+whitening), and keeps the point's own three rows of the result.
+
+The smoother here works on the orthonormal DCT of each component: the penalty
+``||D_o x||^2`` is (nearly) diagonal there with eigenvalues ``(2 sin(pi k / 2n))^(2 o)`` (the
+cosine approximation :mod:`rankfill.solvers.filters` also uses for long rows), so the gain of
+every coefficient, the fit's residual and its degrees of freedom for every weight on the grid
+cost one pass over the coefficients, no banded solve. Its ends behave as an even reflection of
+the signal, not as the banded smoother's free ends; ``lowrank-smooth`` mixes this estimate with
+its others by Stein's unbiased risk, which weighs that.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.fft import dct, idct
+
+from .linalg import thin_svd
+
+Array = NDArray[np.float64]
+
+#: Partners per point (besides itself): the points whose distance to it varies least.
+#: Measured on the denoising bench (9 takes x 3 noise levels, the median ratio to the best
+#: Butterworth): 3 partners 0.762, 5 partners 0.757, 8 partners 0.763 (0.779 without).
+LOCAL_PARTNERS = 5
+#: Frames used to rank the partners, at most (evenly spaced).
+PARTNER_FRAMES = 1000
+#: ``log10(lam)`` grid of the C_p search (that of the banded smoothers).
+LOG_LAM_GRID = np.arange(-3.0, 12.01, 0.25)
+#: Rows smoothed at once (bounds the memory of long takes).
+CHUNK_VALUES = 4_000_000
+
+#: ``(lam, order)`` of every row of every point's components, as chosen on the data.
+Chosen = list[tuple[Array, Array]]
+
+
+def rigid_partners(positions: Array, n_partners: int = LOCAL_PARTNERS) -> NDArray[np.intp]:
+    """Each point and the ``n_partners`` points whose distance to it varies least.
+
+    Parameters
+    ----------
+    positions
+        ``(3P, F)`` complete matrix, three rows per point.
+    n_partners
+        Partners per point (at most ``P - 1``).
+
+    Returns
+    -------
+    ndarray
+        ``(P, n_partners + 1)`` point indices, the point itself first.
+    """
+    n_rows, n_frames = positions.shape
+    n_points = n_rows // 3
+    k = min(int(n_partners), n_points - 1)
+    frames = np.unique(np.linspace(0, n_frames - 1, min(n_frames, PARTNER_FRAMES)).astype(int))
+    pos = positions[:, frames].reshape(n_points, 3, -1)
+    spread = np.empty((n_points, n_points))
+    for p in range(n_points):
+        spread[p] = np.linalg.norm(pos - pos[p], axis=1).std(axis=1)
+    np.fill_diagonal(spread, -1.0)  # the point itself sorts first
+    return np.argsort(spread, axis=1, kind="stable")[:, : k + 1]
+
+
+def _eigen(n: int, order: int) -> Array:
+    mu = (2.0 * np.sin(np.pi * np.arange(n) / (2.0 * n))) ** (2 * order)
+    mu[0] = 0.0
+    return mu
+
+
+def dct_cp(rows: Array, orders: tuple[int, ...]) -> tuple[Array, Array, Array]:
+    """DCT-domain Whittaker smoothing of unit-noise rows, weight and order per row by C_p.
+
+    Returns
+    -------
+    smoothed, lam, order
+        The fits (``rows``' shape) and each row's ``lam`` and difference order.
+    """
+    n_rows, n = rows.shape
+    c = dct(rows, norm="ortho", axis=1)
+    c2 = c**2
+    best_cp = np.full(n_rows, np.inf)
+    best_lam = np.zeros(n_rows)
+    best_order = np.full(n_rows, orders[0])
+    for o in orders:
+        mu = _eigen(n, o)
+        for g in LOG_LAM_GRID:
+            lam = 10.0**g
+            gain = 1.0 / (1.0 + lam * mu)
+            # C_p = RSS + 2 tr H with unit noise: the expected squared error up to a constant.
+            cp = c2 @ ((1.0 - gain) ** 2) + 2.0 * float(gain.sum())
+            win = cp < best_cp
+            best_cp[win], best_lam[win], best_order[win] = cp[win], lam, o
+    return _apply(c, best_lam, best_order), best_lam, best_order
+
+
+def dct_fixed(rows: Array, lams: Array, orders: Array) -> Array:
+    """Rows smoothed with given ``lam`` and order each (the DCT-domain smoother)."""
+    return _apply(dct(rows, norm="ortho", axis=1), lams, orders)
+
+
+def _apply(c: Array, lams: Array, orders: Array) -> Array:
+    n = c.shape[1]
+    out = np.empty_like(c)
+    for o in np.unique(orders):
+        sel = orders == o
+        out[sel] = c[sel] / (1.0 + lams[sel, None] * _eigen(n, int(o))[None, :])
+    return np.asarray(idct(out, norm="ortho", axis=1), dtype=np.float64)
+
+
+def local_pca_smooth(
+    z: Array,
+    groups: NDArray[np.intp],
+    orders: tuple[int, ...],
+    chosen: Chosen | None = None,
+) -> tuple[Array, Chosen]:
+    """Each point's rows from the C_p-smoothed principal components of its group.
+
+    Parameters
+    ----------
+    z
+        ``(3P, F)`` whitened (unit noise), row-centred, complete.
+    groups
+        ``(P, m)`` point indices (:func:`rigid_partners`), the point itself first.
+    orders
+        Difference orders the C_p choice ranges over.
+    chosen
+        The weights and orders to use instead of choosing them (Stein's divergence probe
+        holds them at the values chosen on the data).
+
+    Returns
+    -------
+    estimate, chosen
+        ``z``'s shape, and the weights and orders used (per point).
+    """
+    n_points, m = groups.shape
+    n_frames = z.shape[1]
+    out = np.empty_like(z)
+    used: Chosen = [] if chosen is None else chosen
+    per_chunk = max(1, CHUNK_VALUES // max(1, 3 * m * n_frames))
+    for start in range(0, n_points, per_chunk):
+        points = range(start, min(n_points, start + per_chunk))
+        bases, comps = [], []
+        for p in points:
+            rows = (3 * groups[p][:, None] + np.arange(3)).ravel()
+            u, s, vt = thin_svd(z[rows])
+            bases.append(u[:3])
+            comps.append(s[:, None] * vt)
+        sizes = [c.shape[0] for c in comps]
+        stacked = np.concatenate(comps)
+        if chosen is None:
+            smooth, lams, ords = dct_cp(stacked, orders)
+            bounds = np.cumsum([0, *sizes])
+            used.extend((lams[a:b], ords[a:b]) for a, b in zip(bounds[:-1], bounds[1:], strict=True))
+        else:
+            lams = np.concatenate([chosen[p][0] for p in points])
+            ords = np.concatenate([chosen[p][1] for p in points])
+            smooth = dct_fixed(stacked, lams, ords)
+        i = 0
+        for p, basis, k in zip(points, bases, sizes, strict=True):
+            out[3 * p : 3 * p + 3] = basis @ smooth[i : i + k]
+            i += k
+    return out, used
+
+
+__all__ = [
+    "LOCAL_PARTNERS",
+    "dct_cp",
+    "dct_fixed",
+    "local_pca_smooth",
+    "rigid_partners",
+]
