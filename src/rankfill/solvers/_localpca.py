@@ -21,10 +21,13 @@ its others by Stein's unbiased risk, which weighs that.
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 from numpy.typing import NDArray
 from scipy.fft import dct, idct
 
+from ._bandsvd import DEFAULT_LAYOUTS, frequency_bands, optimal_shrink
 from .linalg import thin_svd
 
 Array = NDArray[np.float64]
@@ -33,6 +36,11 @@ Array = NDArray[np.float64]
 #: Measured on the denoising bench (9 takes x 3 noise levels, the median ratio to the best
 #: Butterworth): 3 partners 0.762, 5 partners 0.757, 8 partners 0.763 (0.779 without).
 LOCAL_PARTNERS = 5
+#: Windows (frames) of the windowed local band shrinkage (:func:`local_band_shrink`) that
+#: ``lowrank-smooth`` mixes.
+LOCAL_WINDOWS: tuple[int, ...] = (64, 128)
+#: Band layout inside each window (that of :func:`rankfill.solvers._bandsvd.windowed_band_shrink`).
+WINDOW_LAYOUT = (32, 0.4)
 #: Frames used to rank the partners, at most (evenly spaced).
 PARTNER_FRAMES = 1000
 #: ``log10(lam)`` grid of the C_p search (that of the banded smoothers).
@@ -72,8 +80,8 @@ def rigid_partners(positions: Array, n_partners: int = LOCAL_PARTNERS) -> NDArra
 
 
 def _eigen(n: int, order: int) -> Array:
-    mu = (2.0 * np.sin(np.pi * np.arange(n) / (2.0 * n))) ** (2 * order)
-    mu[0] = 0.0
+    """The cosine approximation of the eigenvalues of ``D_order^T D_order`` (DCT order)."""
+    mu: Array = (2.0 * np.sin(np.pi * np.arange(n) / (2.0 * n))) ** (2 * order)
     return mu
 
 
@@ -160,7 +168,7 @@ def local_pca_smooth(
         if chosen is None:
             smooth, lams, ords = dct_cp(stacked, orders)
             bounds = np.cumsum([0, *sizes])
-            used.extend((lams[a:b], ords[a:b]) for a, b in zip(bounds[:-1], bounds[1:], strict=True))
+            used.extend((lams[a:b], ords[a:b]) for a, b in itertools.pairwise(bounds))
         else:
             lams = np.concatenate([chosen[p][0] for p in points])
             ords = np.concatenate([chosen[p][1] for p in points])
@@ -172,10 +180,66 @@ def local_pca_smooth(
     return out, used
 
 
+def _shrink_own_rows(g: Array, min_width: int, growth: float) -> Array:
+    """Band-wise shrinkage of a stack of groups ``(G, m, n)``; the first three rows of each.
+
+    :func:`rankfill.solvers._bandsvd.band_shrink` of every group at once (one batched SVD per
+    band), keeping only the rows of the group's own point.
+    """
+    c = dct(g, norm="ortho", axis=2)
+    out = np.zeros((g.shape[0], 3, g.shape[2]))
+    for a, b in frequency_bands(g.shape[2], min_width, growth):
+        u, sv, vt = np.linalg.svd(c[:, :, a:b], full_matrices=False)
+        shrunk = optimal_shrink(sv, (g.shape[1], b - a))
+        out[:, :, a:b] = (u[:, :3] * shrunk[:, None, :]) @ vt
+    return np.asarray(idct(out, norm="ortho", axis=2), dtype=np.float64)
+
+
+def local_band_shrink(z: Array, groups: NDArray[np.intp], *, window: int | None = None) -> Array:
+    """Each point's rows from the band-wise singular-value shrinkage of its group's rows.
+
+    :func:`rankfill.solvers._bandsvd.band_shrink` (the whole take, the layout
+    ``lowrank-smooth`` mixes) or, with ``window``, its windowed form
+    (:func:`rankfill.solvers._bandsvd.windowed_band_shrink`: windows overlapping by half,
+    blended by ``sin^2`` weights) of the point's and its partners' coordinates: each band of
+    frequencies keeps the directions of that small group in which it carries signal above the
+    noise.
+    """
+    n_points, m = groups.shape
+    n = z.shape[1]
+    if window is None or n <= window:
+        width, growth = DEFAULT_LAYOUTS[0] if window is None else WINDOW_LAYOUT
+        spans = [(0, n)]
+        weight = np.ones(n)
+    else:
+        width, growth = WINDOW_LAYOUT
+        hop = window // 2
+        starts = list(range(0, n - window + 1, hop))
+        if starts[-1] != n - window:
+            starts.append(n - window)
+        spans = [(a, a + window) for a in starts]
+        weight = np.sin(np.pi * (np.arange(window) + 0.5) / window) ** 2
+    out = np.empty_like(z)
+    per_chunk = max(1, CHUNK_VALUES // max(1, 3 * m * n))
+    for first in range(0, n_points, per_chunk):
+        chunk = groups[first : first + per_chunk]
+        rows = (3 * chunk[:, :, None] + np.arange(3)).reshape(len(chunk), -1)
+        stack = z[rows]  # (points, 3m, n)
+        acc = np.zeros((len(chunk), 3, n))
+        total = np.zeros(n)
+        for a, b in spans:
+            part = _shrink_own_rows(stack[:, :, a:b], width, growth)
+            acc[:, :, a:b] += part * weight[: b - a]
+            total[a:b] += weight[: b - a]
+        out[3 * first : 3 * (first + len(chunk))] = (acc / total).reshape(-1, n)
+    return out
+
+
 __all__ = [
     "LOCAL_PARTNERS",
     "dct_cp",
     "dct_fixed",
+    "local_band_shrink",
     "local_pca_smooth",
     "rigid_partners",
 ]

@@ -37,6 +37,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.fft import dct
 from scipy.linalg import eig_banded, solveh_banded
 from scipy.signal import butter, savgol_coeffs, savgol_filter, sosfiltfilt
 
@@ -46,7 +47,7 @@ from . import register
 from ._bandsvd import DEFAULT_LAYOUTS as BAND_LAYOUTS
 from ._bandsvd import MIX_WINDOWS, band_shrink, windowed_band_shrink
 from ._lengths import project_lengths, rigid_edges
-from ._localpca import local_pca_smooth, rigid_partners
+from ._localpca import LOCAL_WINDOWS, local_band_shrink, local_pca_smooth, rigid_partners
 from ._sure import sure_mix
 from .linalg import numerical_rank, relative_residual, thin_svd
 from .result import CompletionResult
@@ -389,11 +390,19 @@ def whittaker(
         return out, np.full(n_rows, lam_f), np.full(n_rows, float(np.sum(1.0 / (1.0 + lam_f * mu))))
     grid = LOG_LAM_GRID
     gcv = np.empty((n_rows, grid.size))
+    # Beyond EXACT_TRACE_FRAMES the trace already comes from the cosine approximation of the
+    # penalty's eigenvalues, whose eigenvectors are the DCT's: the residual is taken from the
+    # DCT coefficients too (one pass per weight, no banded solve; the ends, where the two
+    # differ, weigh little in a long row). The fit itself is the exact banded solve.
+    c2 = dct(yy, norm="ortho", axis=1) ** 2 if n > EXACT_TRACE_FRAMES else None
     for i, g in enumerate(grid):
         lam_i = 10.0**g
-        fit = _smooth(band, lam_i, yy.T).T
         tr = float(np.sum(1.0 / (1.0 + lam_i * mu)))
-        rss = np.sum((yy - fit) ** 2, axis=1)
+        if c2 is None:
+            fit = _smooth(band, lam_i, yy.T).T
+            rss = np.sum((yy - fit) ** 2, axis=1)
+        else:
+            rss = c2 @ (lam_i * mu / (1.0 + lam_i * mu)) ** 2
         if sigma is None:
             gcv[:, i] = n * rss / max(n - tr, 1e-9) ** 2
         else:
@@ -904,7 +913,9 @@ def lowrank_smooth(
                 near = [
                     local_fit
                     if y is z and local_fit is not None
-                    else local_pca_smooth(y, groups, orders_tried, local_chosen)[0]
+                    else local_pca_smooth(y, groups, orders_tried, local_chosen)[0],
+                    local_band_shrink(y, groups),
+                    *(local_band_shrink(y, groups, window=w) for w in LOCAL_WINDOWS),
                 ]
             return [
                 first,
@@ -914,7 +925,12 @@ def lowrank_smooth(
                 *near,
             ]
 
-        zhat, mix, _ = sure_mix(z, estimators)
+        # Where rows are points, each point gets its own weights (its rows' estimated risk):
+        # the estimates that suit a fast hand differ from those that suit the pelvis.
+        point_rows = (
+            None if groups is None else [slice(3 * p, 3 * p + 3) for p in range(len(groups))]
+        )
+        zhat, mix, _ = sure_mix(z, estimators, groups=point_rows)
         weights = [float(w) for w in mix]
     est = mean + zhat * sig[:, None]
     full_sig = np.zeros(matrix.shape[0])
