@@ -29,12 +29,7 @@ PROBE_STEP = 1e-3
 
 
 def sure_mix(
-    y: Array,
-    estimators: Estimators,
-    *,
-    seed: int = 0,
-    step: float = PROBE_STEP,
-    groups: Sequence[slice] | None = None,
+    y: Array, estimators: Estimators, *, seed: int = 0, step: float = PROBE_STEP
 ) -> tuple[Array, Array, Array]:
     """The mix of ``estimators(y)`` with the least estimated risk.
 
@@ -47,35 +42,22 @@ def sure_mix(
         the probed ``y``).
     seed
         Seed of the probe (the result is deterministic for a given seed).
-    groups
-        Row slices (covering ``y``'s rows) that get weights of their own, each set minimising
-        the estimated risk of its rows (the divergence split by rows, from the same probe).
-        Default: one set of weights for the whole matrix.
 
     Returns
     -------
     mix, weights, divergence
-        The mixed estimate, the ``K`` weights (``>= 0``; with ``groups``, their mean over the
-        groups) and each estimator's estimated divergence.
+        The mixed estimate, the ``K`` weights (``>= 0``) and each estimator's estimated
+        divergence.
     """
     fits = [np.asarray(f, dtype=np.float64) for f in estimators(y)]
     probe = np.random.default_rng(seed).choice([-1.0, 1.0], size=y.shape)
     moved = estimators(y + step * probe)
-    change = [np.asarray(m) - f for m, f in zip(moved, fits, strict=True)]
-    if groups is None:
-        groups = [slice(0, y.shape[0])]
-    mix = np.empty_like(y)
-    all_weights = []
-    for rows in groups:
-        div = np.array([float(np.sum(probe[rows] * c[rows])) / step for c in change])
-        mix[rows], w = _mix_rows(y[rows], [f[rows] for f in fits], div)
-        all_weights.append(w)
-    div_all = np.array([float(np.sum(probe * c)) / step for c in change])
-    return mix, np.mean(all_weights, axis=0), div_all
-
-
-def _mix_rows(y: Array, fits: Sequence[Array], div: Array) -> tuple[Array, Array]:
-    """The non-negative weights of least estimated risk ``||y - F w||^2 + 2 div . w``."""
+    div = np.array(
+        [
+            float(np.sum(probe * (np.asarray(m) - f))) / step
+            for m, f in zip(moved, fits, strict=True)
+        ]
+    )
     basis = np.stack([f.ravel() for f in fits], axis=1)
     flat = y.ravel()
 
@@ -91,7 +73,8 @@ def _mix_rows(y: Array, fits: Sequence[Array], div: Array) -> tuple[Array, Array
     k = len(fits)
     candidates = [weights, *np.eye(k), np.full(k, 1.0 / k)]
     weights = min(candidates, key=risk)
-    return (basis @ weights).reshape(y.shape), weights
+    mix = (basis @ weights).reshape(y.shape)
+    return mix, weights, div
 
 
 __all__ = ["PROBE_STEP", "sure_mix"]

@@ -824,7 +824,8 @@ def lowrank_smooth(
     mix that with the band-wise singular-value shrinkage of the whitened matrix
     (:func:`rankfill.solvers._bandsvd.band_shrink`, over the whole take and in windows of
     time)
-    and with each row smoothed alone (C_p, no rotation), the weights minimising
+    and with each row smoothed alone (C_p, no rotation), and (``local``) with the same kinds
+    of estimate made from each point and its rigid partners alone, the weights minimising
     Stein's unbiased risk (:func:`rankfill.solvers._sure.sure_mix`; ``bands=False`` skips
     this); un-whiten; where ``edges`` (bones) are given, project every frame onto the bones'
     constant lengths (those bones that are rigid in the estimate,
@@ -845,6 +846,12 @@ def lowrank_smooth(
     bands
         Mix the component smoother with the band-wise shrinkers and the per-row smoother
         (default); ``False``: the component smoother alone.
+    local
+        Where the rows are points (three each), add to the mix three estimates from each
+        point's group of rigid partners (:mod:`rankfill.solvers._localpca`): its principal
+        components smoothed by C_p, and its band-wise shrinkage over the whole take and in
+        windows of :data:`~rankfill.solvers._localpca.LOCAL_WINDOWS` frames (default);
+        ``False``: without them.
     edges
         ``(i, j)`` point pairs joined by a bone (rows ``3i..3i+2`` and ``3j..3j+2``):
         ``rankfill.denoise`` passes a motion's skeleton. Default: none.
@@ -925,12 +932,7 @@ def lowrank_smooth(
                 *near,
             ]
 
-        # Where rows are points, each point gets its own weights (its rows' estimated risk):
-        # the estimates that suit a fast hand differ from those that suit the pelvis.
-        point_rows = (
-            None if groups is None else [slice(3 * p, 3 * p + 3) for p in range(len(groups))]
-        )
-        zhat, mix, _ = sure_mix(z, estimators, groups=point_rows)
+        zhat, mix, _ = sure_mix(z, estimators)
         weights = [float(w) for w in mix]
     est = mean + zhat * sig[:, None]
     full_sig = np.zeros(matrix.shape[0])

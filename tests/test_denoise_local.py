@@ -1,0 +1,157 @@
+"""Low rank near each point (solvers/_localpca.py), per-point SURE weights, the DCT-domain
+weight search of long rows: against definitions, the existing per-matrix code and the truth."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.fft import dct
+from scipy.spatial.transform import Rotation
+
+from rankfill import data
+from rankfill.solvers import complete
+from rankfill.solvers._bandsvd import band_shrink, windowed_band_shrink
+from rankfill.solvers._localpca import (
+    dct_cp,
+    dct_fixed,
+    local_band_shrink,
+    local_pca_smooth,
+    rigid_partners,
+)
+from rankfill.solvers.filters import whittaker
+
+
+def _clusters(n_frames: int = 600, n_clusters: int = 4, per: int = 4, seed: int = 0):
+    """``(3P, F)`` markers of rigid clusters, each moving (translation and rotation) on its own
+    smooth path; returns the matrix and each point's cluster."""
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0, 1, n_frames)
+    rows, label = [], []
+    for c in range(n_clusters):
+        local = rng.normal(0, 60.0, (per, 3))
+        freq = rng.uniform(0.5, 3.0, 6)
+        phase = rng.uniform(0, 2 * np.pi, 6)
+        angles = 0.8 * np.sin(2 * np.pi * freq[:3, None] * t + phase[:3, None]).T  # (F, 3)
+        shift = 300 * np.sin(2 * np.pi * freq[3:, None] * t + phase[3:, None]).T + 500 * c
+        rot = Rotation.from_rotvec(angles).as_matrix()  # (F, 3, 3)
+        pos = np.einsum("fij,pj->fpi", rot, local) + shift[:, None, :]  # (F, per, 3)
+        rows.append(pos.transpose(1, 2, 0).reshape(3 * per, n_frames))
+        label += [c] * per
+    return np.concatenate(rows), np.array(label)
+
+
+def test_rigid_partners_stay_in_their_own_rigid_cluster() -> None:
+    truth, label = _clusters()
+    noisy = truth + np.random.default_rng(1).normal(0, 1.0, truth.shape)
+    groups = rigid_partners(noisy, 3)
+    assert groups.shape == (len(label), 4)
+    assert (groups[:, 0] == np.arange(len(label))).all()  # the point itself first
+    assert (label[groups] == label[:, None]).all()
+
+
+def test_dct_smoother_is_the_exact_first_difference_smoother() -> None:
+    # The DCT-II diagonalises D1^T D1 (the path Laplacian) exactly: order 1 is exact.
+    rng = np.random.default_rng(2)
+    y = rng.normal(size=(3, 200))
+    d1 = np.diff(np.eye(200), axis=0)
+    lam = 7.5
+    ref = np.linalg.solve(np.eye(200) + lam * d1.T @ d1, y.T).T
+    out = dct_fixed(y, np.full(3, lam), np.full(3, 1))
+    np.testing.assert_allclose(out, ref, atol=1e-10)
+
+
+def test_dct_cp_picks_the_weight_of_least_unbiased_risk() -> None:
+    rng = np.random.default_rng(3)
+    t = np.arange(800) / 100.0
+    clean = np.stack([20 * np.sin(2 * np.pi * 0.7 * t), 5 * np.cos(2 * np.pi * 2.1 * t)])
+    noisy = clean + rng.normal(0, 1.0, clean.shape)
+    fit, lam, order = dct_cp(noisy, (2, 3))
+    c = dct(noisy, norm="ortho", axis=1)
+    mu = {o: (2 * np.sin(np.pi * np.arange(800) / 1600)) ** (2 * o) for o in (2, 3)}
+
+    def cp(row: int, lam_: float, o: int) -> float:
+        g = 1 / (1 + lam_ * mu[o])
+        return float(np.sum((1 - g) ** 2 * c[row] ** 2) + 2 * g.sum())
+
+    for r in range(2):
+        chosen = cp(r, lam[r], int(order[r]))
+        for o in (2, 3):
+            for g in np.arange(-3, 12.01, 0.25):
+                assert chosen <= cp(r, 10.0**g, o) + 1e-9
+        # and it denoises: well below the noise
+        assert np.sqrt(np.mean((fit[r] - clean[r]) ** 2)) < 0.5
+
+
+def test_local_band_shrink_is_band_shrink_of_each_group() -> None:
+    truth, _ = _clusters(n_frames=300, n_clusters=3, per=3)
+    z = (truth - truth.mean(axis=1, keepdims=True)) / 50.0
+    z += np.random.default_rng(4).normal(size=z.shape)
+    groups = rigid_partners(z, 4)
+    for window in (None, 128):
+        out = local_band_shrink(z, groups, window=window)
+        for p, g in enumerate(groups):
+            rows = (3 * g[:, None] + np.arange(3)).ravel()
+            ref = (
+                band_shrink(z[rows], min_width=32, growth=0.4)
+                if window is None
+                else windowed_band_shrink(z[rows], window=window, min_width=32, growth=0.4)
+            )
+            np.testing.assert_allclose(out[3 * p : 3 * p + 3], ref[:3], atol=1e-9)
+
+
+def test_local_components_denoise_rigid_clusters_and_hold_their_choice() -> None:
+    truth, _ = _clusters()
+    sigma = 1.0
+    noisy = truth + np.random.default_rng(5).normal(0, sigma, truth.shape)
+    mean = noisy.mean(axis=1, keepdims=True)
+    z = (noisy - mean) / sigma
+    groups = rigid_partners(noisy)
+    est, chosen = local_pca_smooth(z, groups, (2, 3, 4))
+    err = np.sqrt(np.mean((mean + est * sigma - truth) ** 2))
+    assert err < 0.5 * sigma
+    # the weights chosen on the data, given back, give the same estimate (the SURE probe)
+    again, _ = local_pca_smooth(z, groups, (2, 3, 4), chosen)
+    np.testing.assert_allclose(again, est, atol=1e-9)
+
+
+@pytest.mark.parametrize("sigma_mm", [1.0, 3.0])
+def test_local_estimates_lower_the_default_denoisers_error_on_real_markers(
+    sigma_mm: float,
+) -> None:
+    # The bundled tennis serve (39 skin markers, 50 Hz): the estimates near each point lower
+    # the error against the truth (on the denoising bench 0.756 -> 0.73 and 0.818 -> 0.79 of
+    # the best Butterworth at 1 and 3 mm).
+    truth = data.load_tennis_serve()[1].to_units("mm")
+    keep = np.isfinite(truth.positions).all(axis=(0, 2))
+    clean = truth.positions[:, keep]
+    noisy = clean + np.random.default_rng(11).normal(0, sigma_mm, clean.shape)
+    matrix = noisy.transpose(1, 2, 0).reshape(-1, noisy.shape[0])
+    ref = clean.transpose(1, 2, 0).reshape(-1, clean.shape[0])
+    mask = np.ones(matrix.shape, dtype=bool)
+    errs = {}
+    for local in (True, False):
+        res = complete(matrix, mask, method="lowrank-smooth", local=local)
+        errs[local] = float(np.sqrt(np.mean((res.matrix - ref) ** 2)))
+    assert errs[True] < 0.98 * errs[False], errs
+
+
+def test_long_rows_choose_their_weight_in_the_dct_domain_near_the_exact_criterion() -> None:
+    rng = np.random.default_rng(10)
+    t = np.arange(2600) / 120.0
+    clean = 40 * np.sin(2 * np.pi * 0.4 * t) + 8 * np.sin(2 * np.pi * 1.7 * t + 1)
+    y = (clean + rng.normal(0, 1.0, t.size))[None, :]
+    _, lam, _ = whittaker(y, order=3, sigma=1.0)  # 2600 > EXACT_TRACE_FRAMES: the DCT search
+
+    def exact_cp(lam_: float) -> float:
+        fit, _, edf = whittaker(y, order=3, lam=lam_)
+        return float(np.sum((y - fit) ** 2) + 2 * edf[0])
+
+    def error(lam_: float) -> float:
+        fit, _, _ = whittaker(y, order=3, lam=lam_)
+        return float(np.sum((fit - clean) ** 2))
+
+    grid = 10.0 ** np.arange(-3, 12.01, 0.25)
+    best = grid[np.argmin([exact_cp(v) for v in grid])]
+    # the exact criterion's choice and the DCT one's give errors within 10 % of each other
+    assert error(float(lam[0])) <= 1.1 * error(float(best))
+    assert abs(np.log10(lam[0] / best)) <= 0.5
