@@ -21,7 +21,9 @@ row separately, so a gap is never bridged and its edges are filtered as the ends
   components across rows (the low rank across markers), smooths each component over time with
   the Whittaker smoother, its weight and difference order (2-4) per component minimising
   Mallows' C_p with the known unit noise level (strong components keep their detail,
-  noise-only ones are flattened: a per-component Wiener filter), rotates back, and is
+  noise-only ones are flattened: a per-component Wiener filter), rotates back, mixes that by
+  Stein's unbiased risk with band-wise shrinkers, each row smoothed alone and the same kinds of
+  estimate made from each point and its rigid partners (:mod:`._localpca`), and is
   guarded: a point whose RMS change exceeds ``guard`` times its noise level is pulled back
   towards its observed values.
 
