@@ -119,8 +119,8 @@ def test_local_estimates_lower_the_default_denoisers_error_on_real_markers(
     sigma_mm: float,
 ) -> None:
     # The bundled tennis serve (39 skin markers, 50 Hz): the estimates near each point lower
-    # the error against the truth (on the denoising bench 0.756 -> 0.73 and 0.818 -> 0.79 of
-    # the best Butterworth at 1 and 3 mm).
+    # the error against the truth (here to 0.93-0.94 of it; on the denoising bench's 10 s of
+    # the take 0.756 -> 0.715 and 0.818 -> 0.767 of the best Butterworth at 1 and 3 mm).
     truth = data.load_tennis_serve()[1].to_units("mm")
     keep = np.isfinite(truth.positions).all(axis=(0, 2))
     clean = truth.positions[:, keep]
