@@ -21,7 +21,9 @@ row separately, so a gap is never bridged and its edges are filtered as the ends
   components across rows (the low rank across markers), smooths each component over time with
   the Whittaker smoother, its weight and difference order (2-4) per component minimising
   Mallows' C_p with the known unit noise level (strong components keep their detail,
-  noise-only ones are flattened: a per-component Wiener filter), rotates back, and is
+  noise-only ones are flattened: a per-component Wiener filter), rotates back, mixes that by
+  Stein's unbiased risk with band-wise shrinkers, each row smoothed alone and the same kinds of
+  estimate made from each point and its rigid partners (:mod:`._localpca`), and is
   guarded: a point whose RMS change exceeds ``guard`` times its noise level is pulled back
   towards its observed values.
 
@@ -37,6 +39,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.fft import dct
 from scipy.linalg import eig_banded, solveh_banded
 from scipy.signal import butter, savgol_coeffs, savgol_filter, sosfiltfilt
 
@@ -46,6 +49,7 @@ from . import register
 from ._bandsvd import DEFAULT_LAYOUTS as BAND_LAYOUTS
 from ._bandsvd import MIX_WINDOWS, band_shrink, windowed_band_shrink
 from ._lengths import project_lengths, rigid_edges
+from ._localpca import LOCAL_WINDOWS, local_band_shrink, local_pca_smooth, rigid_partners
 from ._sure import sure_mix
 from .linalg import numerical_rank, relative_residual, thin_svd
 from .result import CompletionResult
@@ -388,11 +392,19 @@ def whittaker(
         return out, np.full(n_rows, lam_f), np.full(n_rows, float(np.sum(1.0 / (1.0 + lam_f * mu))))
     grid = LOG_LAM_GRID
     gcv = np.empty((n_rows, grid.size))
+    # Beyond EXACT_TRACE_FRAMES the trace already comes from the cosine approximation of the
+    # penalty's eigenvalues, whose eigenvectors are the DCT's: the residual is taken from the
+    # DCT coefficients too (one pass per weight, no banded solve; the ends, where the two
+    # differ, weigh little in a long row). The fit itself is the exact banded solve.
+    c2 = dct(yy, norm="ortho", axis=1) ** 2 if n > EXACT_TRACE_FRAMES else None
     for i, g in enumerate(grid):
         lam_i = 10.0**g
-        fit = _smooth(band, lam_i, yy.T).T
         tr = float(np.sum(1.0 / (1.0 + lam_i * mu)))
-        rss = np.sum((yy - fit) ** 2, axis=1)
+        if c2 is None:
+            fit = _smooth(band, lam_i, yy.T).T
+            rss = np.sum((yy - fit) ** 2, axis=1)
+        else:
+            rss = c2 @ (lam_i * mu / (1.0 + lam_i * mu)) ** 2
         if sigma is None:
             gcv[:, i] = n * rss / max(n - tr, 1e-9) ** 2
         else:
@@ -769,6 +781,18 @@ def _bones(
     return e[keep], None if lens is None else lens[keep]
 
 
+def _point_groups(x: Array, rows: Mask) -> NDArray[np.intp] | None:
+    """Each point of the observed rows ``x`` with its rigid partners, or None where the rows
+    are not whole points (three rows each) or there are fewer than two points."""
+    n_rows = rows.size
+    if n_rows % 3:
+        return None
+    per_point = rows.reshape(-1, 3)
+    if (per_point.any(axis=1) != per_point.all(axis=1)).any() or x.shape[0] < 6:
+        return None
+    return rigid_partners(x)
+
+
 def _edge_index(edges: NDArray[np.intp], chosen: NDArray[np.intp]) -> NDArray[np.intp]:
     """Positions in ``edges`` of the rows of ``chosen`` (a subset of them)."""
     pos = {(int(a), int(b)): i for i, (a, b) in enumerate(edges)}
@@ -778,7 +802,7 @@ def _edge_index(edges: NDArray[np.intp], chosen: NDArray[np.intp]) -> NDArray[np
 @register(
     "lowrank-smooth",
     kind="denoiser",
-    options=["sigma", "guard", "order", "bands", "edges", "lengths"],
+    options=["sigma", "guard", "order", "bands", "local", "edges", "lengths"],
     uses_constraints=True,
 )
 def lowrank_smooth(
@@ -789,6 +813,7 @@ def lowrank_smooth(
     guard: float = DEFAULT_GUARD,
     order: int | None = None,
     bands: bool = True,
+    local: bool = True,
     edges: ArrayLike | None = None,
     lengths: ArrayLike | None = None,
 ) -> CompletionResult:
@@ -801,7 +826,8 @@ def lowrank_smooth(
     mix that with the band-wise singular-value shrinkage of the whitened matrix
     (:func:`rankfill.solvers._bandsvd.band_shrink`, over the whole take and in windows of
     time)
-    and with each row smoothed alone (C_p, no rotation), the weights minimising
+    and with each row smoothed alone (C_p, no rotation), and (``local``) with the same kinds
+    of estimate made from each point and its rigid partners alone, the weights minimising
     Stein's unbiased risk (:func:`rankfill.solvers._sure.sure_mix`; ``bands=False`` skips
     this); un-whiten; where ``edges`` (bones) are given, project every frame onto the bones'
     constant lengths (those bones that are rigid in the estimate,
@@ -822,6 +848,12 @@ def lowrank_smooth(
     bands
         Mix the component smoother with the band-wise shrinkers and the per-row smoother
         (default); ``False``: the component smoother alone.
+    local
+        Where the rows are points (three each), add to the mix three estimates from each
+        point's group of rigid partners (:mod:`rankfill.solvers._localpca`): its principal
+        components smoothed by C_p, and its band-wise shrinkage over the whole take and in
+        windows of :data:`~rankfill.solvers._localpca.LOCAL_WINDOWS` frames (default);
+        ``False``: without them.
     edges
         ``(i, j)`` point pairs joined by a bone (rows ``3i..3i+2`` and ``3j..3j+2``):
         ``rankfill.denoise`` passes a motion's skeleton. Default: none.
@@ -869,6 +901,12 @@ def lowrank_smooth(
         # of least estimated risk (SURE); on the denoising bench the mix beat the component
         # smoother alone on every case (docs/denoise.md).
         row_fit, row_lam, _, row_order = _whittaker_cp(z, orders_tried)  # each row alone
+        # Low rank near each point (its rigid partners' components), where rows are points.
+        groups = _point_groups(x, np.asarray(rows)) if local else None
+        local_fit: Array | None = None
+        local_chosen: list[tuple[Array, Array]] = []
+        if groups is not None:
+            local_fit, local_chosen = local_pca_smooth(z, groups, orders_tried)
 
         def estimators(y: Array) -> list[Array]:
             if y is z:
@@ -879,11 +917,21 @@ def lowrank_smooth(
                 uy, sy, vty = thin_svd(y)
                 first = np.asarray(uy @ _whittaker_fixed(sy[:, None] * vty, lams, orders))
                 rows_alone = _whittaker_fixed(y, row_lam, row_order)
+            near: list[Array] = []
+            if groups is not None:
+                near = [
+                    local_fit
+                    if y is z and local_fit is not None
+                    else local_pca_smooth(y, groups, orders_tried, local_chosen)[0],
+                    local_band_shrink(y, groups),
+                    *(local_band_shrink(y, groups, window=w) for w in LOCAL_WINDOWS),
+                ]
             return [
                 first,
                 *(band_shrink(y, min_width=w, growth=g) for w, g in BAND_LAYOUTS),
                 *(windowed_band_shrink(y, window=w) for w in MIX_WINDOWS),
                 rows_alone,
+                *near,
             ]
 
         zhat, mix, _ = sure_mix(z, estimators)
@@ -913,6 +961,7 @@ def lowrank_smooth(
         "components_kept": int(np.count_nonzero(kept > 0.5)),
         "guarded_groups": pulled.tolist(),
         "bands": bool(bands),
+        "local": bool(local),
         "mix_weights": weights,
         "edges": None if edges is None else int(bone_edges.shape[0]),
         "lengths": lengths,
