@@ -81,3 +81,14 @@ def test_units_scale_the_tolerances() -> None:
     mm = solve(x, np.isfinite(x))
     m = solve(x / 1000.0, np.isfinite(x), units="m")
     assert np.allclose(m.matrix * 1000.0, mm.matrix, atol=1e-6)
+
+
+def test_fill_and_auto_hold_the_same_distances() -> None:
+    """One rule, two doors: the Motion-level fill and the matrix-level auto agree."""
+    _, gapped = _take(3)
+    m = rankfill.Motion(gapped, [f"m{i}" for i in range(10)], 120.0, units="mm")
+    out = rankfill.fill(m, constraints="learned", validation_rounds=0, max_edge_gap=None)
+    held = rankfill.complete(m.to_matrix(), method="auto")
+    gaps = np.isnan(gapped)
+    assert out.fill_report.constraints["n_used"] >= 1
+    assert np.allclose(out.positions[gaps], _positions(held.matrix, 10)[gaps], atol=1e-6)

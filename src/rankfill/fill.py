@@ -92,7 +92,7 @@ class GapReport:
     filled: bool
     reason: str | None = None
     kind: str = "interior"  # "interior", "start", "end" (of the take) or "whole"
-    constrained: bool = False  # held to the distance constraints (they did not hurt its checks)
+    constrained: bool = False  # held to the distance constraints (not when another model took it)
     n_checks: int = 0  # hidden runs of this very gap behind the prediction
     checks_mm: list[float] = field(default_factory=list)  # their errors
 
@@ -334,12 +334,9 @@ def fill(
             # Only the frames around the hidden runs: the real gaps elsewhere tell nothing.
             for a, b in _local_spans(hidden, context):
                 # One variant alive at a time: each is as large as the span (a long take's).
-                est, _, _, _, free = _fill_positions(given[a:b], want[a:b], *fill_args, None)
+                est, _, _, _ = _fill_positions(given[a:b], want[a:b], *fill_args, None)
                 keep_hidden("constrained", est, a, b)
                 del est
-                if free is not None:
-                    keep_hidden("free", free, a, b)
-                    del free
                 for alt in _alternatives(method):
                     alt_est = _model_positions(given[a:b], want[a:b], keep, (win, ovl), alt)
                     keep_hidden(alt, alt_est, a, b)
@@ -358,13 +355,9 @@ def fill(
         )
         for g in todo:
             k = unique.index(shapes[id(g)])
-            # The constraints are kept for a gap unless they made its hidden runs worse.
+            # The constraints are always kept: dropping them for a gap whose hidden runs did
+            # better without them made 16_01 (benchmarks/fill_calibration.py) twice worse.
             pick = "constrained"
-            pf = variants["free"][0][k] if "free" in variants else None
-            pc = variants["constrained"][0][k] if "constrained" in variants else None
-            if pf is not None and (pc is None or pf < pc):
-                pick = "free"
-            g.constrained = bool(learned) and pick == "constrained"
             for alt, margin in _alternatives(method).items():
                 if pick in variants and _clearly_better(variants, alt, pick, k, margin):
                     pick = alt
@@ -390,7 +383,7 @@ def fill(
         for g in gaps:
             if g.reason is None and g.constrained:
                 movable[g.start : g.stop, motion.point_names.index(g.point)] = True
-        est, blind, summaries, crep, _ = _fill_positions(
+        est, blind, summaries, crep = _fill_positions(
             motion.positions, target, *fill_args, progress, movable=movable & target
         )
         out.positions[target] = est[target]
@@ -608,19 +601,12 @@ def _fill_positions(
     units: str,
     progress: ProgressCallback | None,
     movable: NDArray[np.bool_] | None = None,
-) -> tuple[
-    NDArray[np.float64],
-    NDArray[np.bool_],
-    list[dict[str, Any]],
-    dict[str, Any],
-    NDArray[np.float64] | None,
-]:
+) -> tuple[NDArray[np.float64], NDArray[np.bool_], list[dict[str, Any]], dict[str, Any]]:
     """Fill ``target`` of ``positions`` (not modified): solver, then distance constraints.
 
     Only ``movable`` filled samples (default: all of ``target``) are projected. Returns the
     filled positions (NaN where the solver gave nothing), the samples no window could support,
-    the solver summaries, the constraints report and, when there are constraints and no
-    ``movable`` was given, the positions before the projection.
+    the solver summaries and the constraints report.
     """
     est = positions.copy()
     summaries: list[dict[str, Any]] = []
@@ -628,10 +614,7 @@ def _fill_positions(
     ok = target & np.isfinite(est).all(axis=2)
     est[target & ~ok] = np.nan
     report: dict[str, Any] = {}
-    free = None
     if distances:
-        if movable is None:
-            free = est.copy()
         rep = cons.project_distances(
             est, ok if movable is None else ok & movable, distances, units=units
         )
@@ -640,7 +623,7 @@ def _fill_positions(
         report["n_skeleton"] = sum(c.source == "skeleton" for c in distances)
         report["n_band"] = sum(c.source == "band" for c in distances)
         report.pop("mode")
-    return est, blind, summaries, report, free
+    return est, blind, summaries, report
 
 
 def _local_spans(want: NDArray[np.bool_], context: int) -> list[tuple[int, int]]:
