@@ -9,6 +9,7 @@ multiple of 3 the rows are taken as point triplets ``(x, y, z)`` in the layout o
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -52,12 +53,14 @@ def pchip_start(matrix: Array, mask: Mask) -> Array:
             out[np.ix_(members, miss)] = out[members, obs[0]][:, None]
             continue
         tq = np.clip(miss, obs[0], obs[-1]).astype(np.float64)
-        y = out[np.ix_(members, obs)]
         if obs.size == 2:
+            y = out[np.ix_(members, obs)]
             w = (tq - obs[0]) / (obs[1] - obs[0])
             out[np.ix_(members, miss)] = y[:, :1] * (1 - w) + y[:, 1:] * w
         else:
-            out[np.ix_(members, miss)] = PchipInterpolator(obs, y, axis=1)(tq)
+            knots = local_knots(obs, tq)
+            y = out[np.ix_(members, obs[knots])]
+            out[np.ix_(members, miss)] = PchipInterpolator(obs[knots], y, axis=1)(tq)
     if empty:
         full = np.setdiff1d(np.arange(n_rows), empty)
         if is_triplets(n_rows):
@@ -67,6 +70,33 @@ def pchip_start(matrix: Array, mask: Mask) -> Array:
         else:
             out[empty] = float(matrix[mask].mean())
     return out
+
+
+def local_knots(t: NDArray[Any], tq: NDArray[Any]) -> NDArray[np.intp]:
+    """The knots of ``t`` (sorted, at least 3) that PCHIP at the times ``tq`` (within
+    ``t[0] .. t[-1]``) reads: the two ends of each query's interval and one more on either side.
+
+    A PCHIP piece depends on its two knots and on their slopes, and the slope at a knot on its
+    two neighbours (at an end of ``t``, on the two next knots); every other formula is
+    elementwise. Interpolating through these knots only therefore gives the same numbers as
+    through all of them, at a cost that grows with the gaps rather than with the take.
+    """
+    n = t.size
+    k = np.clip(np.searchsorted(t, tq, side="right") - 1, 0, n - 2)
+    need = np.zeros(n, dtype=bool)
+    for offset in (-1, 0, 1, 2):
+        need[np.clip(k + offset, 0, n - 1)] = True
+    return np.flatnonzero(need)
+
+
+def local_pchip(t: Array, y: Array, tq: Array) -> Array:
+    """PCHIP through ``(t, y)`` (``y`` is ``(n_obs, n_rows)``) at ``tq`` strictly within ``t``:
+    :func:`rankfill.solvers.interp.interpolate_rows`'s ``"pchip"`` through
+    :func:`local_knots` only (the same numbers)."""
+    if t.size < 3:
+        return np.asarray(PchipInterpolator(t, y, axis=0, extrapolate=False)(tq))
+    knots = local_knots(t, tq)
+    return np.asarray(PchipInterpolator(t[knots], y[knots], axis=0, extrapolate=False)(tq))
 
 
 def frame_centroid(z: Array) -> Array:
@@ -212,18 +242,19 @@ def make_holdout(
     hide = np.zeros_like(units)
     if lengths.size == 0 or budget < 1 or n_frames < 3:
         return np.zeros_like(mask)
-    # Length of the observed run starting at each sample (0 where missing), right to left.
-    frame = np.arange(n_frames, dtype=np.int64)
-    next_missing = np.minimum.accumulate(
-        np.where(units, n_frames, frame[None, :])[:, ::-1], axis=1
-    )[:, ::-1]
-    run_from = np.where(units, next_missing - frame[None, :], 0)
+    # Observed runs of each unit, in row-major order (unit, then start): a start a is valid for
+    # a hidden run of ell frames when samples a-1 .. a+ell are observed (flanked like a real
+    # gap), i.e. a-1 lies in the first L - ell - 1 samples of a run of L.
+    step = np.diff(np.hstack([pad, units.astype(np.int8), pad]), axis=1)
+    run_unit, run_start = np.nonzero(step == 1)
+    run_len = np.nonzero(step == -1)[1] - run_start
     # Hide runs in the units that have gaps: those are the ones whose fill is judged, and
     # hiding runs in the others would leave every unit with a gap, which a real take does not
     # (local PCA, for one, then loses the complete markers it learns from).
-    gapped = (~units).any(axis=1)
+    gapped: Mask = np.asarray((~units).any(axis=1))
     if gapped.any() and not gapped.all():
-        run_from[~gapped] = 0
+        chosen = gapped[run_unit]
+        run_unit, run_start, run_len = run_unit[chosen], run_start[chosen], run_len[chosen]
     per_frame = units.sum(axis=0)
     cap_unit = units.sum(axis=1) // 2
     used = np.zeros(units.shape[0], dtype=np.int64)
@@ -233,15 +264,19 @@ def make_holdout(
     for ell in rng.permutation(np.unique(sampled)):
         ell = int(ell)
         want = int((sampled == ell).sum())
-        # A start a is valid when samples a-1 .. a+ell are observed (flanked like a real gap).
-        cu, ca = np.nonzero(run_from[:, : n_frames - ell - 1] >= ell + 2)
-        if cu.size == 0:
+        count = np.maximum(run_len - ell - 1, 0)
+        n_starts = int(count.sum())
+        if n_starts == 0:
             continue
-        # A sample of the starts, not a permutation of all of them (long takes have millions).
-        pick = rng.choice(cu.size, size=min(cu.size, 3 * want), replace=False)
+        # A sample of the starts, not a permutation of all of them (long takes have millions),
+        # numbered in row-major order and found by their run.
+        pick = rng.choice(n_starts, size=min(n_starts, 3 * want), replace=False)
+        ends = np.cumsum(count)
+        run = np.searchsorted(ends, pick, side="right")
+        pick_unit = run_unit[run]
+        pick_start = run_start[run] + pick - (ends[run] - count[run]) + 1
         got = 0
-        for k in pick:
-            u, a = int(cu[k]), int(ca[k]) + 1
+        for u, a in zip(pick_unit.tolist(), pick_start.tolist(), strict=True):
             b = a + ell
             if got >= want or total + ell > budget:
                 break

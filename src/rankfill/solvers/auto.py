@@ -65,6 +65,8 @@ AVERAGE_GAIN = 0.03
 #: chosen over pca's 5.6 mm on a noisy validation).
 INTERPOLATION_MARGIN = 0.7
 INTERPOLATION = frozenset({"pchip", "linear"})
+#: Single models that read only the matrix and the mask, not the linear start.
+INTERPOLATION_ONLY_MASK = frozenset({"pchip"})
 
 
 def _triplet_gaps(mask: Mask) -> bool:
@@ -277,6 +279,11 @@ class _Models:
     def names(self) -> list[str]:
         return [*self.ranks, *self.single, *self.sigmas]
 
+    @property
+    def needs_start(self) -> bool:
+        """Whether any model reads the linear start (local PCA and PCHIP do not)."""
+        return bool(self.ranks) or any(n not in INTERPOLATION_ONLY_MASK for n in self.single)
+
     def run(
         self, names: list[str], m: Array, k: Mask, start: Array, interp: LinearRows
     ) -> dict[str, Array]:
@@ -453,8 +460,10 @@ def solve(
         if not hide.any():
             continue
         fold_mask = mask & ~hide
-        fold_interp = LinearRows(fold_mask)
-        fold_start = fold_interp(matrix)
+        # The linear start of the fold, only for the models that read it (building the
+        # interpolation is a pass over every missing entry of the matrix).
+        fold_interp = LinearRows(fold_mask) if models.needs_start else interp
+        fold_start = fold_interp(matrix) if models.needs_start else start
         truth.append(matrix[hide])
         at_edge.append(hide_edge[hide])
         preds_fold = models.run(models.names, matrix, fold_mask, fold_start, fold_interp)

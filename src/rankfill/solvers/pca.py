@@ -59,6 +59,7 @@ from numpy.typing import NDArray
 from ..errors import InputError
 from ..units import conversion_factor
 from . import register, settings_and_findings
+from ._auto_core import local_pchip
 from .interp import interpolate_rows
 from .result import CompletionResult
 
@@ -98,17 +99,33 @@ def _mean_distances(pos: Array, obs_pt: BoolArray, markers: NDArray[np.intp]) ->
     """
     n_frames, n_pts = obs_pt.shape
     tot = np.zeros((markers.size, n_pts))
-    cnt = np.zeros((markers.size, n_pts))
-    clean = np.where(obs_pt[:, :, None], pos, 0.0)
+    # Frames both points are observed in: an exact count, as one product of 0/1 matrices.
+    o = obs_pt.astype(np.float64)
+    cnt = o[:, markers].T @ o
+    # One coordinate at a time, frames x points contiguous: the squared differences are summed
+    # in the order x, y, z, as a sum over a trailing axis of 3 would, without its strides.
+    coords = [np.where(obs_pt, pos[:, :, c], 0.0) for c in range(pos.shape[2])]
     # Frames in chunks: the (frames, markers, points) distances of one chunk stay near 16 MB.
     step = max(1, 2_000_000 // max(1, markers.size * n_pts))
+    d = np.empty((min(step, n_frames), markers.size, n_pts))
+    diff = np.empty_like(d)
     for a in range(0, n_frames, step):
-        p = clean[a : a + step]
-        o = obs_pt[a : a + step]
-        d = np.sqrt(np.sum((p[:, markers, None, :] - p[:, None, :, :]) ** 2, axis=3))
-        both = o[:, markers, None] & o[:, None, :]
-        tot += np.where(both, d, 0.0).sum(axis=0)
-        cnt += both.sum(axis=0)
+        n = min(step, n_frames - a)
+        dd, df = d[:n], diff[:n]
+        for c, x in enumerate(coords):
+            part = x[a : a + n]
+            np.subtract(part[:, markers, None], part[:, None, :], out=df)
+            if c == 0:
+                np.multiply(df, df, out=dd)
+            else:
+                df *= df
+                dd += df
+        np.sqrt(dd, out=dd)
+        # Both observed: the distances of the others are not counted.
+        oo = o[a : a + n]
+        dd *= oo[:, markers, None]
+        dd *= oo[:, None, :]
+        tot += dd.sum(axis=0)
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where(cnt > 0, tot / np.maximum(cnt, 1), np.inf)
 
@@ -324,11 +341,10 @@ def pca_fills(
     if clean.size:
         ref = pos[:, clean, :].mean(axis=1)  # (F, dims)
     else:
-        interp, _ = interpolate_rows(matrix, mask, "pchip")
+        interp, _ = interpolate_rows(matrix, mask, local_pchip)
         ref = np.nanmean(interp.reshape(n_pts, dims, n_frames), axis=0).T
         ref = np.where(np.isfinite(ref), ref, 0.0)
     centred = (pos - ref[:, None, :]).reshape(n_frames, n_rows)
-    filled = [centred.copy() for _ in sigmas]
     if max_train_frames is not None and n_frames > max_train_frames:
         # A mean distance over evenly spaced frames is as good and bounds the cost.
         step = int(np.ceil(n_frames / max_train_frames))
@@ -343,7 +359,9 @@ def pca_fills(
         # A zero weight would divide by zero when undoing the normalisation.
         return np.maximum(w, 1e-12)
 
+    results: list[Array] = []
     if algorithm == 1:
+        filled = [centred.copy() for _ in sigmas]
         gap_cols = np.repeat(~obs_pt.all(axis=0), dims)
         rec = _Reconstruction(centred, gap_cols, np.arange(n_frames))
         if rec.ok:
@@ -353,7 +371,13 @@ def pca_fills(
                 block = out[:, gap_cols]
                 block[nan] = values[nan]
                 out[:, gap_cols] = block
+        for f in filled:
+            out = (f.reshape(n_frames, n_pts, dims) + ref[:, None, :]).reshape(n_frames, n_rows).T
+            results.append(np.where(mask, matrix, out))
     else:
+        # The outputs in the matrix's layout, NaN where unobserved until reconstructed (the
+        # moving reference added back), observed entries restored at the end.
+        results = [np.where(mask, matrix, np.nan) for _ in sigmas]
         has_gap = ~obs_pt.all(axis=0)
         for k, i in enumerate(gapped):
             d = dist[k]
@@ -366,7 +390,7 @@ def pca_fills(
             base[i] = False
             prepared: dict[bytes, tuple[_Reconstruction, NDArray[np.intp], NDArray[np.intp]]]
             prepared = {}
-            for out, sigma in zip(filled, sigmas, strict=True):
+            for out, sigma in zip(results, sigmas, strict=True):
                 w = weights_for(d, sigma, np.array([i]))
                 # Markers whose weight is negligible change nothing but the cost: leave them
                 # out (the paper zeroes the dropped ones, which is the same as leaving them out).
@@ -381,7 +405,7 @@ def pca_fills(
                 key = drop.tobytes()
                 if key not in prepared:
                     prepared[key] = _prepare(
-                        centred, gap_i, drop, int(i), dims, max_train_frames, bridge
+                        centred, obs_pt, gap_i, drop, int(i), dims, max_train_frames, bridge
                     )
                 rec, frames, seen = prepared[key]
                 if not rec.ok:
@@ -395,26 +419,24 @@ def pca_fills(
                     )
                 else:
                     values = values[: frames.size]
-                out[frames, cols] = values
-
-    results: list[Array] = []
-    fallbacks: list[int] = []
-    fb: Array | None = None
-    for f in filled:
-        out = (f.reshape(n_frames, n_pts, dims) + ref[:, None, :]).reshape(n_frames, n_rows).T
-        out = np.where(mask, matrix, out)
-        left = ~np.isfinite(out)
-        if left.any():
-            if fb is None:
-                fb, _ = interpolate_rows(matrix, mask, "pchip")
+                out[cols, frames] = (values + ref[frames]).T
+        for out in results:
+            np.copyto(out, matrix, where=mask)
+    lefts = [~np.isfinite(out) for out in results]
+    rows = np.flatnonzero(np.any([left.any(axis=1) for left in lefts], axis=0))
+    if rows.size:
+        # Rows are interpolated on their own: only the rows some width left unfilled.
+        fb = np.full((n_rows, n_frames), np.nan)
+        fb[rows], _ = interpolate_rows(matrix[rows], mask[rows], local_pchip)
+        for out, left in zip(results, lefts, strict=True):
             out[left] = fb[left]
-        results.append(out)
-        fallbacks.append(int(left.sum()))
+    fallbacks = [int(left.sum()) for left in lefts]
     return results, fallbacks
 
 
 def _prepare(
     centred: Array,
+    obs_pt: BoolArray,
     gap_i: BoolArray,
     drop: BoolArray,
     i: int,
@@ -427,8 +449,9 @@ def _prepare(
     n_frames = centred.shape[0]
     kept = np.flatnonzero(~drop)
     kept_cols = (kept[:, None] * dims + np.arange(dims)).ravel()
-    sub = centred[:, kept_cols]
-    complete = ~np.isnan(sub).any(axis=1)
+    # A frame is complete when every kept point is observed in it (``centred`` is NaN exactly
+    # where a point is not): read from the points' mask, and only the rows used are copied.
+    complete = np.asarray(obs_pt[:, kept].all(axis=1))
     if max_train_frames is not None and complete.sum() > max_train_frames:
         keep = np.zeros(n_frames, dtype=bool)
         idx = np.flatnonzero(complete)
@@ -445,8 +468,8 @@ def _prepare(
     seen = _bridge_rows(frames, np.flatnonzero(complete & ~gap_i)) if bridge else frames[:0]
     # Training rows are the complete ones; the reconstruction is wanted at the gap frames and
     # at the frames the bridge reads.
-    train = sub[complete | gap_i]
     order = np.flatnonzero(complete | gap_i)
+    train = centred[order[:, None], kept_cols[None, :]]
     want = np.searchsorted(order, np.concatenate([frames, seen]))
     rec = _Reconstruction(train, gap_cols, want)
     return rec, frames, seen
