@@ -13,7 +13,7 @@ predicts the error on the gap it imitates. :func:`rankfill.fill` uses it to repo
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -133,6 +133,10 @@ def place_hidden(
     total = 0
     per = RUNS_PER_ROUND
     others_missing = missing.sum(axis=1).astype(np.float64)
+    # Per-frame counts of observed and of hidden samples, kept up to date as runs are hidden
+    # (a long take has too many frames to count them again for every gap).
+    obs_count = obs.sum(axis=1)
+    hidden_count = np.zeros(n_frames, dtype=obs_count.dtype)
     order = rng.permutation(len(shapes))
     if active is not None:
         keep = set(active)
@@ -144,7 +148,7 @@ def place_hidden(
         free = obs[:, p] & ~hidden[:, p]
         # Frames must keep some other point observed, or the hidden run is no longer a gap of
         # one marker but a frame nobody saw.
-        seen_others = obs.sum(axis=1) - hidden.sum(axis=1) - obs[:, p]
+        seen_others = obs_count - hidden_count - obs[:, p]
         if kind == "interior":
             starts = _interior_starts(free, ell)
             if starts.size == 0:
@@ -155,21 +159,20 @@ def place_hidden(
                 continue
             # Context: about as many other points missing as during the real gap.
             real = float(others_missing[shape.start : shape.stop].mean()) - 1.0
-            ctx = _window_sum(others_missing + hidden.sum(axis=1), ell)[starts] / ell
+            ctx = _window_sum(others_missing + hidden_count, ell)[starts] / ell
             diff = np.abs(ctx - real)
             near = starts[diff <= np.quantile(diff, CONTEXT_QUANTILE) + 1e-9]
             # Motion is most alike close in time: the nearest places first, either side.
             centre = 0.5 * (shape.start + shape.stop - ell)
             jitter = rng.uniform(0.0, 1.0, near.size)
-            picks = near[np.argsort(np.abs(near - centre) + jitter, kind="stable")]
             got = 0
-            for s in picks:
-                s = int(s)
+            for s in _nearest_first(near, np.abs(near - centre) + jitter):
                 if got >= per or used[p] + ell > cap_point[p] or total + ell > budget:
                     break
                 if hidden[max(0, s - 1) : s + ell + 1, p].any():
                     continue
                 hidden[s : s + ell, p] = True
+                hidden_count[s : s + ell] += 1
                 runs.append(Hidden(int(g), p, s, s + ell))
                 used[p] += ell
                 total += ell
@@ -199,10 +202,26 @@ def place_hidden(
             if (seen_others[lo:hi] < 1).any():
                 continue
             hidden[lo:hi, p] = True
+            hidden_count[lo:hi] += 1
             runs.append(Hidden(int(g), p, lo, hi))
             used[p] += ell
             total += ell
     return hidden, runs
+
+
+def _nearest_first(places: NDArray[np.intp], key: Array, first: int = 64) -> Iterator[int]:
+    """``places`` in the order of a stable sort by ``key``, sorting only the ``first`` smallest
+    (with their ties) unless more are asked for: a run is usually placed among the first few
+    of tens of thousands of places."""
+    if places.size > 4 * first:
+        cut = np.partition(key, first - 1)[first - 1]
+        head = np.flatnonzero(key <= cut)
+        order = head[np.argsort(key[head], kind="stable")]
+        yield from places[order].tolist()
+        done = order.size
+    else:
+        done = 0
+    yield from places[np.argsort(key, kind="stable")[done:]].tolist()
 
 
 def predict(
@@ -254,20 +273,35 @@ def predict(
 def _predictions(
     shapes: list[GapShape], errors: list[list[float]], n_frames: int
 ) -> list[float | None]:
+    kinds = [shape.kind(n_frames) for shape in shapes]
+    kind_of = np.array(kinds)
+    lengths = np.array([shape.stop - shape.start for shape in shapes], dtype=np.int64)
+    points = np.array([shape.point for shape in shapes], dtype=np.int64)
+    with_runs = np.array([bool(e) for e in errors], dtype=bool)
+    # The gaps alike to a gap depend only on its kind and length (a long take has thousands of
+    # gaps without runs of their own and few lengths): found once per kind and length, in the
+    # order of the gaps, as the errors were pooled one gap at a time.
+    alike_of: dict[tuple[str, int], NDArray[np.intp]] = {}
+    pooled_of: dict[tuple[str, int], float | None] = {}
     out: list[float | None] = []
     for i, shape in enumerate(shapes):
         mine = errors[i]
         if not mine:
-            kind, ell = shape.kind(n_frames), shape.stop - shape.start
-            alike = [
-                j
-                for j, other in enumerate(shapes)
-                if other.kind(n_frames) == kind
-                and max(ell, other.stop - other.start)
-                <= POOL_LENGTH_RATIO * min(ell, other.stop - other.start)
-            ]
-            own = [j for j in alike if shapes[j].point == shape.point and errors[j]]
-            mine = [e for j in (own or alike) for e in errors[j]]
+            key = (kinds[i], int(lengths[i]))
+            alike = alike_of.get(key)
+            if alike is None:
+                ell = lengths[i]
+                near = np.maximum(lengths, ell) <= POOL_LENGTH_RATIO * np.minimum(lengths, ell)
+                alike = np.flatnonzero((kind_of == kinds[i]) & near & with_runs)
+                alike_of[key] = alike
+            own = alike[points[alike] == shape.point]
+            if not own.size:
+                if key not in pooled_of:
+                    pooled = [e for j in alike for e in errors[j]]
+                    pooled_of[key] = PREDICTION_SCALE * _geomean(pooled) if pooled else None
+                out.append(pooled_of[key])
+                continue
+            mine = [e for j in own for e in errors[j]]
         out.append(PREDICTION_SCALE * _geomean(mine) if mine else None)
     return out
 

@@ -3,7 +3,6 @@ of a point, the donors that may serve a gap, and how rigidly two points move tog
 
 from __future__ import annotations
 
-import warnings
 from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
@@ -109,18 +108,31 @@ class Rigidity:
     def __init__(self, pos: Array, seen: NDArray[np.bool_]) -> None:
         self.pos, self.seen = pos, seen
         self._rows: dict[int, Array] = {}
+        # Points x frames, one array per coordinate (the layout of the motion matrix that
+        # ``pos`` views): each distance is then one contiguous pass, with the same sums in the
+        # same order as the norm over the (F, P, 3) view and np.nanstd over its frames.
+        self._coords = [pos[:, :, c].T for c in range(pos.shape[2])]
+        self._seen = np.ascontiguousarray(seen.T)
 
     def __call__(self, p: int, others: list[int]) -> Array:
         row = self._rows.get(p)
         if row is None:
-            both = self.seen[:, p][:, None] & self.seen
+            both = self._seen[p][None, :] & self._seen
+            sq = np.zeros(both.shape)
+            for x in self._coords:
+                diff = x - x[p][None, :]
+                diff *= diff
+                sq += diff
             with np.errstate(invalid="ignore"):
-                dist = np.linalg.norm(self.pos - self.pos[:, p : p + 1], axis=2)
-            dist = np.where(both, dist, np.nan)
-            n = both.sum(axis=0)
-            with np.errstate(invalid="ignore"), warnings.catch_warnings():
-                warnings.simplefilter("ignore", RuntimeWarning)
-                row = np.where(n >= 2, np.nanstd(dist, axis=0), np.inf)
+                dist = np.where(both, np.sqrt(sq), 0.0)
+            # The standard deviation over the frames where both are seen, as np.nanstd computes
+            # it with the others NaN: sum, mean, squared deviations, sum.
+            n = both.sum(axis=1)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                mean = dist.sum(axis=1, keepdims=True) / n[:, None]
+                dev = np.where(both, dist - mean, 0.0)
+                std = np.sqrt((dev * dev).sum(axis=1) / n)
+            row = np.where(n >= 2, std, np.inf)
             row[p] = np.inf
             self._rows[p] = row
         return row[others]
