@@ -98,6 +98,10 @@ def candidates(
     return [q for q in pool if q != gap.point and ok[q]]
 
 
+#: The rigidity of a pair is measured over at most this many frames, evenly spaced.
+RIGIDITY_FRAMES = 3000
+
+
 class Rigidity:
     """How far each point is from moving rigidly with a point ``p``: the standard deviation of
     their distance over the frames where both are seen (inf with fewer than 2 such frames).
@@ -107,6 +111,10 @@ class Rigidity:
 
     def __init__(self, pos: Array, seen: NDArray[np.bool_]) -> None:
         self.pos, self.seen = pos, seen
+        if seen.shape[0] > RIGIDITY_FRAMES:
+            # A long take: the spread of a distance over evenly spaced frames is as good.
+            step = int(np.ceil(seen.shape[0] / RIGIDITY_FRAMES))
+            pos, seen = pos[::step], seen[::step]
         self._rows: dict[int, Array] = {}
         # Points x frames, one array per coordinate (the layout of the motion matrix that
         # ``pos`` views): each distance is then one contiguous pass, with the same sums in the

@@ -105,7 +105,8 @@ def _mean_distances(pos: Array, obs_pt: BoolArray, markers: NDArray[np.intp]) ->
     # One coordinate at a time, frames x points contiguous: the squared differences are summed
     # in the order x, y, z, as a sum over a trailing axis of 3 would, without its strides.
     coords = [np.where(obs_pt, pos[:, :, c], 0.0) for c in range(pos.shape[2])]
-    # Frames in chunks: the (frames, markers, points) distances of one chunk stay near 16 MB.
+    # Frames in chunks: the (frames, markers, points) distances of one chunk stay near 1 MB,
+    # within the cache for the several passes over them.
     step = max(1, 2_000_000 // max(1, markers.size * n_pts))
     d = np.empty((min(step, n_frames), markers.size, n_pts))
     diff = np.empty_like(d)
@@ -412,14 +413,14 @@ def pca_fills(
                     continue
                 values = rec.fill(w[~drop], dims, min_cum_sv)
                 cols = slice(i * dims, (i + 1) * dims)
+                # In the matrix's layout (coordinates x gap frames): bridge, then reference.
+                block = values[: frames.size].T.copy()
                 if bridge and seen.size:
-                    err = centred[seen, cols] - values[frames.size :]
-                    values = values[: frames.size] + np.stack(
-                        [np.interp(frames, seen, err[:, c]) for c in range(dims)], axis=1
-                    )
-                else:
-                    values = values[: frames.size]
-                out[cols, frames] = (values + ref[frames]).T
+                    err = (centred[seen, cols] - values[frames.size :]).T
+                    for c in range(dims):
+                        block[c] += np.interp(frames, seen, err[c])
+                block += ref[frames].T
+                out[cols, frames] = block
         for out in results:
             np.copyto(out, matrix, where=mask)
     lefts = [~np.isfinite(out) for out in results]
@@ -469,7 +470,7 @@ def _prepare(
     # Training rows are the complete ones; the reconstruction is wanted at the gap frames and
     # at the frames the bridge reads.
     order = np.flatnonzero(complete | gap_i)
-    train = centred[order[:, None], kept_cols[None, :]]
+    train = np.take(np.take(centred, order, axis=0), kept_cols, axis=1)
     want = np.searchsorted(order, np.concatenate([frames, seen]))
     rec = _Reconstruction(train, gap_cols, want)
     return rec, frames, seen
