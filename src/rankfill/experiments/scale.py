@@ -149,9 +149,11 @@ def measure(
     motion = Motion(pos, [f"m{i:03d}" for i in range(n_points)], rate, units="mm")
     del pos
     input_mb = _peak_rss_mb()
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     filled = fill(motion, method, max_error=None)
     seconds = time.perf_counter() - t0
+    # CPU seconds of this process: on a shared machine the wall time also counts the others.
+    cpu_seconds = time.process_time() - c0
     est = filled.positions[f_idx, p_idx, :]
     ok = np.isfinite(est).all(axis=1)
     err = np.linalg.norm(est[ok] - truth[ok], axis=1)
@@ -161,6 +163,7 @@ def measure(
         "points": n_points,
         "method": method,
         "seconds": seconds,
+        "cpu_seconds": cpu_seconds,
         "peak_mb": _peak_rss_mb(),
         "input_mb": input_mb,
         "rmse_mm": float(np.sqrt(np.mean(err**2))) if err.size else None,
@@ -206,7 +209,8 @@ def run_scale(
     Returns
     -------
     list of dict
-        One row per size: ``frames, points, method, seconds`` (fill only), ``peak_mb`` (peak
+        One row per size: ``frames, points, method, seconds`` (fill only, wall clock),
+        ``cpu_seconds`` (the same, CPU time of the process), ``peak_mb`` (peak
         resident memory of the process), ``input_mb``, ``rmse_mm`` (on the cut samples),
         ``missing_fraction``, ``filled_samples``, ``unfilled_samples``, ``windows``, ``takes``.
     """

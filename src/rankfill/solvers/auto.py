@@ -52,9 +52,6 @@ SCALE_POINTS = 400
 #: part them, and a body has at least this many points (see :func:`_bodies`).
 BODY_GAP = 4.0
 BODY_MIN_POINTS = 4
-#: Per-point gaps are validated on 2 splits, or on 1 when the matrix has more frames than this
-#: (each split is a fill of every model, and a long window already hides thousands of runs).
-ONE_FOLD_FRAMES = 6000
 #: Iterations of the bridged low-rank model; it settles in 2-4 (measured on CMU walks).
 HYBRID_ITERATIONS = 4
 #: Power steps refining the bridged model's directions after its first iteration.
@@ -425,11 +422,7 @@ def solve(
     widths = tuple(float(w) for w in (DEFAULT_PCA_WIDTHS if pca_widths is None else pca_widths))
     triplets = _triplet_gaps(mask)
     unit_rows = 3 if triplets else 1
-    if n_folds is not None:
-        folds = n_folds
-    else:
-        # A long window hides enough runs in one split (thousands) for a stable choice.
-        folds = 2 if triplets and n_frames <= ONE_FOLD_FRAMES else 1
+    folds = n_folds if n_folds is not None else (2 if triplets else 1)
     params: dict[str, Any] = {
         "ranks": list(rank_grid),
         "pca_widths": list(widths),

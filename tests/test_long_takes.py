@@ -1,0 +1,230 @@
+"""The shortcuts that keep long takes affordable, each against an independent reference: a
+plain definition (scipy's PCHIP through every knot, np.nanstd, a loop over frames and pairs),
+the brute-force enumeration it replaces, or the full sort."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.interpolate import PchipInterpolator
+
+from rankfill import gap_validation as gv
+from rankfill.solvers import _donors
+from rankfill.solvers._auto_core import local_pchip, make_holdout, pchip_start
+from rankfill.solvers.pca import _mean_distances
+
+
+def _gappy_rows(seed: int, n_rows: int, n_frames: int) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    values = np.cumsum(rng.normal(size=(n_rows, n_frames)), axis=1)
+    mask = np.ones_like(values, dtype=bool)
+    for r in range(n_rows):
+        for _ in range(int(rng.integers(1, 6))):
+            a = int(rng.integers(0, n_frames - 1))
+            mask[r, a : a + int(rng.integers(1, 20))] = False
+    return values, mask
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 10_000))
+def test_pchip_through_local_knots_is_pchip_through_all(seed: int) -> None:
+    values, mask = _gappy_rows(seed, 4, 200)
+    got = pchip_start(values, mask)
+    for r in range(values.shape[0]):
+        t = np.flatnonzero(mask[r])
+        q = np.flatnonzero(~mask[r])
+        if t.size < 3 or q.size == 0:
+            continue
+        ref = PchipInterpolator(t, values[r, t])(np.clip(q, t[0], t[-1]))
+        np.testing.assert_allclose(got[r, q], ref, rtol=0, atol=1e-12)
+        inside = q[(q > t[0]) & (q < t[-1])]
+        if inside.size:
+            local = local_pchip(t.astype(float), values[r, t][:, None], inside.astype(float))
+            ref_in = PchipInterpolator(t, values[r, t])(inside)
+            np.testing.assert_array_equal(local[:, 0], ref_in)
+
+
+def _holdout_by_enumeration(mask: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """make_holdout as first written: every valid start of every length enumerated."""
+    n_frames = mask.shape[1]
+    units = mask.reshape(-1, 3, n_frames)[:, 0, :]
+    pad = np.zeros((units.shape[0], 1), dtype=np.int8)
+    edges = np.diff(np.hstack([pad, (~units).astype(np.int8), pad]), axis=1)
+    lengths = (np.nonzero(edges.T == -1)[0] - np.nonzero(edges.T == 1)[0]).astype(np.int64)
+    budget = int(0.1 * units.sum())
+    hide = np.zeros_like(units)
+    frame = np.arange(n_frames)
+    next_missing = np.minimum.accumulate(
+        np.where(units, n_frames, frame[None, :])[:, ::-1], axis=1
+    )[:, ::-1]
+    run_from = np.where(units, next_missing - frame[None, :], 0)
+    gapped = (~units).any(axis=1)
+    if gapped.any() and not gapped.all():
+        run_from[~gapped] = 0
+    per_frame = units.sum(axis=0)
+    cap_unit = units.sum(axis=1) // 2
+    used = np.zeros(units.shape[0], dtype=np.int64)
+    sampled = rng.choice(np.minimum(lengths, max(1, n_frames // 4)), size=max(8, lengths.size))
+    total = 0
+    for ell in rng.permutation(np.unique(sampled)):
+        ell = int(ell)
+        want = int((sampled == ell).sum())
+        cu, ca = np.nonzero(run_from[:, : n_frames - ell - 1] >= ell + 2)
+        if cu.size == 0:
+            continue
+        pick = rng.choice(cu.size, size=min(cu.size, 3 * want), replace=False)
+        got = 0
+        for k in pick:
+            u, a = int(cu[k]), int(ca[k]) + 1
+            b = a + ell
+            if got >= want or total + ell > budget:
+                break
+            if hide[u, a - 1 : b + 1].any() or used[u] + ell > cap_unit[u]:
+                continue
+            if (per_frame[a:b] < 2).any():
+                continue
+            hide[u, a:b] = True
+            per_frame[a:b] -= 1
+            used[u] += ell
+            total += ell
+            got += 1
+    return np.repeat(hide, 3, axis=0)
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 10_000))
+def test_holdout_starts_from_runs_match_the_enumeration(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    n_points, n_frames = 8, 300
+    seen = np.ones((n_points, n_frames), dtype=bool)
+    for p in rng.choice(n_points, size=int(rng.integers(1, n_points + 1)), replace=False):
+        for _ in range(int(rng.integers(1, 5))):
+            a = int(rng.integers(0, n_frames - 5))
+            seen[p, a : a + int(rng.integers(1, 40))] = False
+    mask = np.repeat(seen, 3, axis=0)
+    got = make_holdout(mask, 3, np.random.default_rng(seed))
+    want = _holdout_by_enumeration(mask, np.random.default_rng(seed))
+    np.testing.assert_array_equal(got, want)
+
+
+def test_mean_distances_are_the_loop_over_frames() -> None:
+    rng = np.random.default_rng(3)
+    pos = rng.normal(size=(40, 7, 3)) * 100
+    obs = rng.random((40, 7)) > 0.3
+    pos[~obs] = np.nan
+    markers = np.array([0, 3, 6])
+    got = _mean_distances(pos, obs, markers)
+    for k, i in enumerate(markers):
+        for j in range(7):
+            both = obs[:, i] & obs[:, j]
+            d = np.linalg.norm(pos[both, i] - pos[both, j], axis=1)
+            assert got[k, j] == (pytest.approx(d.mean(), rel=1e-12) if both.any() else np.inf)
+
+
+def test_rigidity_is_nanstd_of_the_distances() -> None:
+    rng = np.random.default_rng(4)
+    n_frames, n_points = 120, 6
+    matrix = rng.normal(size=(3 * n_points, n_frames)) * 50
+    mask = np.repeat(rng.random((n_points, n_frames)) > 0.2, 3, axis=0)
+    mask[3:6, 2:] = False  # a point seen in 2 frames only: its spread is defined on those
+    mask[6:9, 1:] = False  # one frame only: no spread (inf)
+    pos, seen = _donors.as_points(matrix, mask)
+    got = _donors.Rigidity(pos, seen)(0, list(range(n_points)))
+    for q in range(n_points):
+        both = seen[:, 0] & seen[:, q]
+        d = np.linalg.norm(pos[both, 0] - pos[both, q], axis=1)
+        want = np.inf if q == 0 or both.sum() < 2 else np.nanstd(d)
+        assert got[q] == pytest.approx(want, rel=1e-12)
+
+
+def test_rigidity_of_a_long_take_uses_evenly_spaced_frames() -> None:
+    n_frames = 2 * _donors.RIGIDITY_FRAMES + 10
+    t = np.arange(n_frames, dtype=float)
+    # Point 1 keeps its distance to point 0; point 2 swings.
+    x0 = np.stack([np.sin(t / 50), np.cos(t / 50), 0 * t])
+    x1 = x0 + np.array([[10.0], [0.0], [0.0]])
+    x2 = x0 + np.stack([10 * np.cos(t / 7), 0 * t, 0 * t])
+    matrix = np.concatenate([x0, x1, x2])
+    pos, seen = _donors.as_points(matrix, np.ones_like(matrix, dtype=bool))
+    row = _donors.Rigidity(pos, seen)(0, [1, 2])
+    step = int(np.ceil(n_frames / _donors.RIGIDITY_FRAMES))
+    d2 = np.abs(10 * np.cos(t[::step] / 7))
+    assert row[0] == pytest.approx(0.0, abs=1e-9)
+    assert row[1] == pytest.approx(np.std(d2), rel=1e-9)
+
+
+def test_nearest_first_is_the_stable_sort() -> None:
+    rng = np.random.default_rng(5)
+    places = np.arange(5000)
+    key = np.round(rng.uniform(0, 50, places.size))  # many ties
+    full = places[np.argsort(key, kind="stable")].tolist()
+    assert list(gv._nearest_first(places, key)) == full
+    head = gv._nearest_first(places, key)
+    assert [next(head) for _ in range(10)] == full[:10]
+
+
+def _pooled_by_definition(
+    shapes: list[gv.GapShape], errors: list[list[float]], n_frames: int
+) -> list[float | None]:
+    out: list[float | None] = []
+    for i, shape in enumerate(shapes):
+        mine = errors[i]
+        if not mine:
+            ell = shape.stop - shape.start
+            alike = [
+                j
+                for j, o in enumerate(shapes)
+                if o.kind(n_frames) == shape.kind(n_frames)
+                and max(ell, o.stop - o.start) <= 2.0 * min(ell, o.stop - o.start)
+            ]
+            own = [j for j in alike if shapes[j].point == shape.point and errors[j]]
+            mine = [e for j in (own or alike) for e in errors[j]]
+        out.append(gv.PREDICTION_SCALE * gv._geomean(mine) if mine else None)
+    return out
+
+
+def test_pooled_predictions_match_the_definition() -> None:
+    rng = np.random.default_rng(6)
+    n_frames = 2000
+    shapes = []
+    for _ in range(300):
+        p = int(rng.integers(0, 12))
+        a = int(rng.integers(0, n_frames - 60))
+        shapes.append(gv.GapShape(p, a, a + int(rng.integers(1, 60))))
+    shapes.append(gv.GapShape(0, 0, 7))
+    shapes.append(gv.GapShape(1, n_frames - 9, n_frames))
+    errors = [
+        [] if rng.random() < 0.7 else list(rng.uniform(0.5, 20, int(rng.integers(1, 4))))
+        for _ in shapes
+    ]
+    errors[5] = [float("inf")]
+    got = gv._predictions(shapes, errors, n_frames)
+    assert got == _pooled_by_definition(shapes, errors, n_frames)
+
+
+def test_validated_gaps_of_a_long_take_come_from_its_stretches() -> None:
+    rng = np.random.default_rng(7)
+    n_frames = 3 * gv.VALIDATION_REGIONS * gv.REGION_FRAMES
+    shapes = []
+    for p in range(40):
+        for a in np.sort(rng.choice(n_frames - 100, 40, replace=False)):
+            shapes.append(gv.GapShape(p, int(a), int(a) + int(rng.integers(1, 60))))
+    starts = np.linspace(0, n_frames - gv.REGION_FRAMES, gv.VALIDATION_REGIONS)
+    picked = gv.validated_sample(shapes, np.random.default_rng(0), n_frames=n_frames)
+    assert len(picked) == gv.MAX_VALIDATED_GAPS
+    for i in picked:
+        sh = shapes[i]
+        assert ((sh.start >= starts) & (sh.stop <= starts + gv.REGION_FRAMES)).any()
+    # A shorter take (or no length given) samples the whole take as before.
+    whole = gv.validated_sample(shapes, np.random.default_rng(0))
+    assert whole == gv.validated_sample(
+        shapes, np.random.default_rng(0), n_frames=2 * gv.VALIDATION_REGIONS * gv.REGION_FRAMES
+    )
+    outside = [
+        i
+        for i in whole
+        if not ((shapes[i].start >= starts) & (shapes[i].stop <= starts + gv.REGION_FRAMES)).any()
+    ]
+    assert outside
