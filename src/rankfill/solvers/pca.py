@@ -105,28 +105,34 @@ def _mean_distances(pos: Array, obs_pt: BoolArray, markers: NDArray[np.intp]) ->
     # One coordinate at a time, frames x points contiguous: the squared differences are summed
     # in the order x, y, z, as a sum over a trailing axis of 3 would, without its strides.
     coords = [np.where(obs_pt, pos[:, :, c], 0.0) for c in range(pos.shape[2])]
-    # Frames in chunks: the (frames, markers, points) distances of one chunk stay near 1 MB,
-    # within the cache for the several passes over them.
+    # The distances are summed over frames in blocks (one sum per block of ``step`` frames, in
+    # frame order) and computed a few frames at a time, so that the several passes over them
+    # stay within the cache.
     step = max(1, 2_000_000 // max(1, markers.size * n_pts))
-    d = np.empty((min(step, n_frames), markers.size, n_pts))
+    few = max(1, min(step, 131_072 // max(1, markers.size * n_pts)))
+    d = np.empty((min(few, n_frames), markers.size, n_pts))
     diff = np.empty_like(d)
-    for a in range(0, n_frames, step):
-        n = min(step, n_frames - a)
-        dd, df = d[:n], diff[:n]
-        for c, x in enumerate(coords):
-            part = x[a : a + n]
-            np.subtract(part[:, markers, None], part[:, None, :], out=df)
-            if c == 0:
-                np.multiply(df, df, out=dd)
-            else:
-                df *= df
-                dd += df
-        np.sqrt(dd, out=dd)
-        # Both observed: the distances of the others are not counted.
-        oo = o[a : a + n]
-        dd *= oo[:, markers, None]
-        dd *= oo[:, None, :]
-        tot += dd.sum(axis=0)
+    for block in range(0, n_frames, step):
+        acc = np.zeros((markers.size, n_pts))
+        for a in range(block, min(block + step, n_frames), few):
+            n = min(few, block + step - a, n_frames - a)
+            dd, df = d[:n], diff[:n]
+            for c, x in enumerate(coords):
+                part = x[a : a + n]
+                np.subtract(part[:, markers, None], part[:, None, :], out=df)
+                if c == 0:
+                    np.multiply(df, df, out=dd)
+                else:
+                    df *= df
+                    dd += df
+            np.sqrt(dd, out=dd)
+            # Both observed: the distances of the others are not counted.
+            oo = o[a : a + n]
+            dd *= oo[:, markers, None]
+            dd *= oo[:, None, :]
+            for frame in dd:
+                acc += frame
+        tot += acc
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where(cnt > 0, tot / np.maximum(cnt, 1), np.inf)
 
@@ -327,14 +333,14 @@ def pca_fills(
     """
     n_rows, n_frames = matrix.shape
     n_pts = n_rows // dims
-    # Frames x coordinates, NaN where unobserved: the paper's orientation.
-    data = np.where(mask, matrix, np.nan).T.copy()
-    obs_pt: BoolArray = np.asarray(mask.reshape(n_pts, dims, n_frames).all(axis=1).T)  # (F, P)
+    seen_pt = mask.reshape(n_pts, dims, n_frames).all(axis=1)  # (P, F)
+    obs_pt: BoolArray = np.asarray(seen_pt.T)  # (F, P)
     gapped = np.flatnonzero(~obs_pt.all(axis=0))
     if gapped.size == 0:
         return None, [0] * len(sigmas)
-    # A point counts as unobserved in a frame as a whole, as in the paper.
-    data[np.repeat(~obs_pt, dims, axis=1)] = np.nan
+    # Frames x coordinates, NaN where unobserved (the paper's orientation); a point counts as
+    # unobserved in a frame as a whole, as in the paper.
+    data = np.where(np.repeat(seen_pt, dims, axis=0), matrix, np.nan).T.copy()
 
     # 1. moving reference
     clean = np.flatnonzero(obs_pt.all(axis=0))
