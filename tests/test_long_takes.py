@@ -13,7 +13,8 @@ from scipy.interpolate import PchipInterpolator
 from rankfill import gap_validation as gv
 from rankfill.solvers import _donors
 from rankfill.solvers._auto_core import local_pchip, make_holdout, pchip_start
-from rankfill.solvers.pca import _mean_distances
+from rankfill.solvers.interp import interpolate_rows
+from rankfill.solvers.pca import _mean_distances, _pchip_rows
 
 
 def _gappy_rows(seed: int, n_rows: int, n_frames: int) -> tuple[np.ndarray, np.ndarray]:
@@ -228,3 +229,15 @@ def test_validated_gaps_of_a_long_take_come_from_its_stretches() -> None:
         if not ((shapes[i].start >= starts) & (shapes[i].stop <= starts + gv.REGION_FRAMES)).any()
     ]
     assert outside
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 10_000))
+def test_pca_pchip_rows_are_interpolate_rows(seed: int) -> None:
+    values, mask = _gappy_rows(seed, 9, 150)
+    mask[2] = False  # never observed: stays NaN
+    mask[3] = False
+    mask[3, 70] = True  # observed once: held
+    mask[4, :] = mask[5, :]  # rows sharing a mask
+    want, _ = interpolate_rows(values, mask, "pchip")
+    np.testing.assert_array_equal(_pchip_rows(values, mask), want)
