@@ -205,32 +205,6 @@ def test_pooled_predictions_match_the_definition() -> None:
     assert got == _pooled_by_definition(shapes, errors, n_frames)
 
 
-def test_validated_gaps_of_a_long_take_come_from_its_stretches() -> None:
-    rng = np.random.default_rng(7)
-    n_frames = 3 * gv.VALIDATION_REGIONS * gv.REGION_FRAMES
-    shapes = []
-    for p in range(40):
-        for a in np.sort(rng.choice(n_frames - 100, 40, replace=False)):
-            shapes.append(gv.GapShape(p, int(a), int(a) + int(rng.integers(1, 60))))
-    starts = np.linspace(0, n_frames - gv.REGION_FRAMES, gv.VALIDATION_REGIONS)
-    picked = gv.validated_sample(shapes, np.random.default_rng(0), n_frames=n_frames)
-    assert len(picked) == gv.MAX_VALIDATED_GAPS
-    for i in picked:
-        sh = shapes[i]
-        assert ((sh.start >= starts) & (sh.stop <= starts + gv.REGION_FRAMES)).any()
-    # A shorter take (or no length given) samples the whole take as before.
-    whole = gv.validated_sample(shapes, np.random.default_rng(0))
-    assert whole == gv.validated_sample(
-        shapes, np.random.default_rng(0), n_frames=2 * gv.VALIDATION_REGIONS * gv.REGION_FRAMES
-    )
-    outside = [
-        i
-        for i in whole
-        if not ((shapes[i].start >= starts) & (shapes[i].stop <= starts + gv.REGION_FRAMES)).any()
-    ]
-    assert outside
-
-
 @settings(max_examples=25, deadline=None)
 @given(st.integers(0, 10_000))
 def test_pca_pchip_rows_are_interpolate_rows(seed: int) -> None:

@@ -43,11 +43,6 @@ POOL_LENGTH_RATIO = 2.0
 #: are chosen; the others borrow the runs of alike gaps. This bounds the cost of validating a
 #: long take (each round fills the frames around every hidden run).
 MAX_VALIDATED_GAPS = 400
-#: On a take longer than twice their total, the sampled gaps are taken from this many evenly
-#: spaced stretches of this many frames: their hidden runs lie near them, so each validation
-#: round fills those stretches (and their context) instead of the whole take.
-VALIDATION_REGIONS = 4
-REGION_FRAMES = 6000
 
 
 @dataclass
@@ -93,27 +88,14 @@ def _interior_starts(obs: Mask, length: int) -> NDArray[np.intp]:
 
 
 def validated_sample(
-    shapes: list[GapShape],
-    rng: np.random.Generator,
-    limit: int = MAX_VALIDATED_GAPS,
-    n_frames: int | None = None,
+    shapes: list[GapShape], rng: np.random.Generator, limit: int = MAX_VALIDATED_GAPS
 ) -> list[int]:
     """Indices of the gaps that get hidden runs of their own (see :data:`MAX_VALIDATED_GAPS`):
-    all of them up to ``limit``, else a sample spread over points and length classes, taken
-    from :data:`VALIDATION_REGIONS` evenly spaced stretches of the take when it is long (see
-    :data:`REGION_FRAMES`; ``n_frames`` is the take's length)."""
+    all of them up to ``limit``, else a sample spread over points and length classes."""
     if len(shapes) <= limit:
         return list(range(len(shapes)))
-    pool = np.arange(len(shapes))
-    if n_frames is not None and n_frames > 2 * VALIDATION_REGIONS * REGION_FRAMES:
-        starts = np.linspace(0, n_frames - REGION_FRAMES, VALIDATION_REGIONS).astype(np.int64)
-        a = np.array([sh.start for sh in shapes])
-        b = np.array([sh.stop for sh in shapes])
-        inside = ((a[:, None] >= starts) & (b[:, None] <= starts + REGION_FRAMES)).any(axis=1)
-        if int(inside.sum()) > limit:
-            pool = pool[inside]
     strata: dict[tuple[int, int], list[int]] = {}
-    for i in pool[rng.permutation(pool.size)]:
+    for i in rng.permutation(len(shapes)):
         sh = shapes[int(i)]
         key = (sh.point, int(np.log2(max(1, sh.stop - sh.start))))
         strata.setdefault(key, []).append(int(i))
@@ -265,7 +247,7 @@ def predict(
     none either).
     """
     rng = np.random.default_rng(seed)
-    active = validated_sample(shapes, rng, n_frames=missing.shape[0])
+    active = validated_sample(shapes, rng)
     by_variant: dict[str, list[list[float]]] = {}
     for r in range(max(1, rounds)):
         hidden, runs = place_hidden(missing, shapes, r, rng, active)
