@@ -65,8 +65,9 @@ AVERAGE_GAIN = 0.03
 #: chosen over pca's 5.6 mm on a noisy validation).
 INTERPOLATION_MARGIN = 0.7
 INTERPOLATION = frozenset({"pchip", "linear"})
-#: Single models that read only the matrix and the mask, not the linear start.
-INTERPOLATION_ONLY_MASK = frozenset({"pchip"})
+#: Single models that read only the matrix and the mask, not the linear start (a fold must not
+#: be given the start of the whole mask, which saw its hidden samples).
+MASK_ONLY_MODELS = frozenset({"pchip"})
 
 
 def _triplet_gaps(mask: Mask) -> bool:
@@ -282,7 +283,7 @@ class _Models:
     @property
     def needs_start(self) -> bool:
         """Whether any model reads the linear start (local PCA and PCHIP do not)."""
-        return bool(self.ranks) or any(n not in INTERPOLATION_ONLY_MASK for n in self.single)
+        return bool(self.ranks) or any(n not in MASK_ONLY_MODELS for n in self.single)
 
     def run(
         self, names: list[str], m: Array, k: Mask, start: Array, interp: LinearRows
