@@ -104,7 +104,8 @@ RIGIDITY_FRAMES = 3000
 
 class Rigidity:
     """How far each point is from moving rigidly with a point ``p``: the standard deviation of
-    their distance over the frames where both are seen (inf with fewer than 2 such frames).
+    their distance over the frames where both are seen (inf with fewer than 2 such frames); in a
+    take longer than :data:`RIGIDITY_FRAMES`, over evenly spaced frames only.
 
     Computed once per ``p`` (it does not depend on the gap) and kept for the next gap.
     """
