@@ -15,7 +15,7 @@ then, do beyond a straight line). :func:`rankfill.fill` uses it to report a
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -148,6 +148,10 @@ def place_hidden(
     total = 0
     per = RUNS_PER_ROUND
     others_missing = missing.sum(axis=1).astype(np.float64)
+    # Per-frame counts of observed and of hidden samples, kept up to date as runs are hidden
+    # (a long take has too many frames to count them again for every gap).
+    obs_count = obs.sum(axis=1)
+    hidden_count = np.zeros(n_frames, dtype=obs_count.dtype)
     order = rng.permutation(len(shapes))
     if active is not None:
         keep = set(active)
@@ -159,7 +163,7 @@ def place_hidden(
         free = obs[:, p] & ~hidden[:, p]
         # Frames must keep some other point observed, or the hidden run is no longer a gap of
         # one marker but a frame nobody saw.
-        seen_others = obs.sum(axis=1) - hidden.sum(axis=1) - obs[:, p]
+        seen_others = obs_count - hidden_count - obs[:, p]
         if kind == "interior":
             starts = _interior_starts(free, ell)
             if starts.size == 0:
@@ -170,21 +174,20 @@ def place_hidden(
                 continue
             # Context: about as many other points missing as during the real gap.
             real = float(others_missing[shape.start : shape.stop].mean()) - 1.0
-            ctx = _window_sum(others_missing + hidden.sum(axis=1), ell)[starts] / ell
+            ctx = _window_sum(others_missing + hidden_count, ell)[starts] / ell
             diff = np.abs(ctx - real)
             near = starts[diff <= np.quantile(diff, CONTEXT_QUANTILE) + 1e-9]
             # Motion is most alike close in time: the nearest places first, either side.
             centre = 0.5 * (shape.start + shape.stop - ell)
             jitter = rng.uniform(0.0, 1.0, near.size)
-            picks = near[np.argsort(np.abs(near - centre) + jitter, kind="stable")]
             got = 0
-            for s in picks:
-                s = int(s)
+            for s in _nearest_first(near, np.abs(near - centre) + jitter):
                 if got >= per or used[p] + ell > cap_point[p] or total + ell > budget:
                     break
                 if hidden[max(0, s - 1) : s + ell + 1, p].any():
                     continue
                 hidden[s : s + ell, p] = True
+                hidden_count[s : s + ell] += 1
                 runs.append(Hidden(int(g), p, s, s + ell))
                 used[p] += ell
                 total += ell
@@ -214,10 +217,26 @@ def place_hidden(
             if (seen_others[lo:hi] < 1).any():
                 continue
             hidden[lo:hi, p] = True
+            hidden_count[lo:hi] += 1
             runs.append(Hidden(int(g), p, lo, hi))
             used[p] += ell
             total += ell
     return hidden, runs
+
+
+def _nearest_first(places: NDArray[np.intp], key: Array, first: int = 64) -> Iterator[int]:
+    """``places`` in the order of a stable sort by ``key``, sorting only the ``first`` smallest
+    (with their ties) unless more are asked for: a run is usually placed among the first few
+    of tens of thousands of places."""
+    if places.size > 4 * first:
+        cut = np.partition(key, first - 1)[first - 1]
+        head = np.flatnonzero(key <= cut)
+        order = head[np.argsort(key[head], kind="stable")]
+        yield from places[order].tolist()
+        done = order.size
+    else:
+        done = 0
+    yield from places[np.argsort(key, kind="stable")[done:]].tolist()
 
 
 def predict(
@@ -331,31 +350,54 @@ def _predictions(
     ]
     pooled = [r for rs in residual for r in rs if np.isfinite(r)]
     take = float(np.median(pooled)) if pooled else float("nan")
-    out: list[float | None] = []
-    for i, shape in enumerate(shapes):
-        source = [i]
-        if not errors[i]:
-            kind, ell = shape.kind(n_frames), shape.stop - shape.start
-            alike = [
-                j
-                for j, other in enumerate(shapes)
-                if other.kind(n_frames) == kind
-                and max(ell, other.stop - other.start)
-                <= POOL_LENGTH_RATIO * min(ell, other.stop - other.start)
-            ]
-            own = [j for j in alike if shapes[j].point == shape.point and errors[j]]
-            source = own or alike
+    kinds = [shape.kind(n_frames) for shape in shapes]
+    kind_of = np.array(kinds)
+    lengths = np.array([shape.stop - shape.start for shape in shapes], dtype=np.int64)
+    points = np.array([shape.point for shape in shapes], dtype=np.int64)
+    with_runs = np.array([bool(e) for e in errors], dtype=bool)
+    # The gaps alike to a gap depend only on its kind and length (a long take has thousands of
+    # gaps without runs of their own and few lengths): found, and their runs summed, once per
+    # kind and length.
+    alike_of: dict[tuple[str, int], NDArray[np.intp]] = {}
+    summed: dict[tuple[str, int], tuple[float, float, int]] = {}
+
+    def summary(source: list[int] | NDArray[np.intp]) -> tuple[float, float, int]:
+        """(geometric-mean prediction, sum of residuals, count) of the runs of ``source``."""
         mine = [e for j in source for e in errors[j]]
         if not mine:
+            return np.nan, np.nan, 0
+        res = [r for j in source for r in residual[j]]
+        ok = bool(np.isfinite(mine).all() and np.isfinite(res).all())
+        return PREDICTION_SCALE * _geomean(mine), float(sum(res)) if ok else np.nan, len(mine)
+
+    out: list[float | None] = []
+    for i, shape in enumerate(shapes):
+        if errors[i]:
+            plain, res_sum, n = summary([i])
+        else:
+            key = (kinds[i], int(lengths[i]))
+            alike = alike_of.get(key)
+            if alike is None:
+                ell = lengths[i]
+                near = np.maximum(lengths, ell) <= POOL_LENGTH_RATIO * np.minimum(lengths, ell)
+                alike = np.flatnonzero((kind_of == kinds[i]) & near & with_runs)
+                alike_of[key] = alike
+            own = alike[points[alike] == shape.point]
+            if own.size:
+                plain, res_sum, n = summary(own)
+            else:
+                if key not in summed:
+                    summed[key] = summary(alike)
+                plain, res_sum, n = summed[key]
+        if n == 0:
             out.append(None)
             continue
-        res = [r for j in source for r in residual[j]]
         act = gap_activity[i] if gap_activity is not None else float("nan")
-        if np.isfinite(mine).all() and np.isfinite(act) and np.isfinite(res).all():
-            a = (sum(res) + TAKE_PRIOR_RUNS * take) / (len(res) + TAKE_PRIOR_RUNS)
+        if np.isfinite(plain) and np.isfinite(act) and np.isfinite(res_sum) and np.isfinite(take):
+            a = (res_sum + TAKE_PRIOR_RUNS * take) / (n + TAKE_PRIOR_RUNS)
             out.append(ACTIVITY_SCALE * float(np.exp(a + beta * np.log(act))))
         else:
-            out.append(PREDICTION_SCALE * _geomean(mine))
+            out.append(plain)
     return out
 
 

@@ -3,7 +3,6 @@ of a point, the donors that may serve a gap, and how rigidly two points move tog
 
 from __future__ import annotations
 
-import warnings
 from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
@@ -99,28 +98,50 @@ def candidates(
     return [q for q in pool if q != gap.point and ok[q]]
 
 
+#: The rigidity of a pair is measured over at most this many frames, evenly spaced.
+RIGIDITY_FRAMES = 3000
+
+
 class Rigidity:
     """How far each point is from moving rigidly with a point ``p``: the standard deviation of
-    their distance over the frames where both are seen (inf with fewer than 2 such frames).
+    their distance over the frames where both are seen (inf with fewer than 2 such frames); in a
+    take longer than :data:`RIGIDITY_FRAMES`, over evenly spaced frames only.
 
     Computed once per ``p`` (it does not depend on the gap) and kept for the next gap.
     """
 
     def __init__(self, pos: Array, seen: NDArray[np.bool_]) -> None:
         self.pos, self.seen = pos, seen
+        if seen.shape[0] > RIGIDITY_FRAMES:
+            # A long take: the spread of a distance over evenly spaced frames is as good.
+            step = int(np.ceil(seen.shape[0] / RIGIDITY_FRAMES))
+            pos, seen = pos[::step], seen[::step]
         self._rows: dict[int, Array] = {}
+        # Points x frames, one array per coordinate (the layout of the motion matrix that
+        # ``pos`` views): each distance is then one contiguous pass, with the same sums in the
+        # same order as the norm over the (F, P, 3) view and np.nanstd over its frames.
+        self._coords = [pos[:, :, c].T for c in range(pos.shape[2])]
+        self._seen = np.ascontiguousarray(seen.T)
 
     def __call__(self, p: int, others: list[int]) -> Array:
         row = self._rows.get(p)
         if row is None:
-            both = self.seen[:, p][:, None] & self.seen
+            both = self._seen[p][None, :] & self._seen
+            sq = np.zeros(both.shape)
+            for x in self._coords:
+                diff = x - x[p][None, :]
+                diff *= diff
+                sq += diff
             with np.errstate(invalid="ignore"):
-                dist = np.linalg.norm(self.pos - self.pos[:, p : p + 1], axis=2)
-            dist = np.where(both, dist, np.nan)
-            n = both.sum(axis=0)
-            with np.errstate(invalid="ignore"), warnings.catch_warnings():
-                warnings.simplefilter("ignore", RuntimeWarning)
-                row = np.where(n >= 2, np.nanstd(dist, axis=0), np.inf)
+                dist = np.where(both, np.sqrt(sq), 0.0)
+            # The standard deviation over the frames where both are seen, as np.nanstd computes
+            # it with the others NaN: sum, mean, squared deviations, sum.
+            n = both.sum(axis=1)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                mean = dist.sum(axis=1, keepdims=True) / n[:, None]
+                dev = np.where(both, dist - mean, 0.0)
+                std = np.sqrt((dev * dev).sum(axis=1) / n)
+            row = np.where(n >= 2, std, np.inf)
             row[p] = np.inf
             self._rows[p] = row
         return row[others]

@@ -59,7 +59,7 @@ from numpy.typing import NDArray
 from ..errors import InputError
 from ..units import conversion_factor
 from . import register, settings_and_findings
-from .interp import interpolate_rows
+from ._auto_core import local_pchip
 from .result import CompletionResult
 
 Array = NDArray[np.float64]
@@ -98,17 +98,40 @@ def _mean_distances(pos: Array, obs_pt: BoolArray, markers: NDArray[np.intp]) ->
     """
     n_frames, n_pts = obs_pt.shape
     tot = np.zeros((markers.size, n_pts))
-    cnt = np.zeros((markers.size, n_pts))
-    clean = np.where(obs_pt[:, :, None], pos, 0.0)
-    # Frames in chunks: the (frames, markers, points) distances of one chunk stay near 16 MB.
+    # Frames both points are observed in: an exact count, as one product of 0/1 matrices.
+    o = obs_pt.astype(np.float64)
+    cnt = o[:, markers].T @ o
+    # One coordinate at a time, frames x points contiguous: the squared differences are summed
+    # in the order x, y, z, as a sum over a trailing axis of 3 would, without its strides.
+    coords = [np.where(obs_pt, pos[:, :, c], 0.0) for c in range(pos.shape[2])]
+    # The distances are summed over frames in blocks (one sum per block of ``step`` frames, in
+    # frame order) and computed a few frames at a time, so that the several passes over them
+    # stay within the cache.
     step = max(1, 2_000_000 // max(1, markers.size * n_pts))
-    for a in range(0, n_frames, step):
-        p = clean[a : a + step]
-        o = obs_pt[a : a + step]
-        d = np.sqrt(np.sum((p[:, markers, None, :] - p[:, None, :, :]) ** 2, axis=3))
-        both = o[:, markers, None] & o[:, None, :]
-        tot += np.where(both, d, 0.0).sum(axis=0)
-        cnt += both.sum(axis=0)
+    few = max(1, min(step, 131_072 // max(1, markers.size * n_pts)))
+    d = np.empty((min(few, n_frames), markers.size, n_pts))
+    diff = np.empty_like(d)
+    for block in range(0, n_frames, step):
+        acc = np.zeros((markers.size, n_pts))
+        for a in range(block, min(block + step, n_frames), few):
+            n = min(few, block + step - a, n_frames - a)
+            dd, df = d[:n], diff[:n]
+            for c, x in enumerate(coords):
+                part = x[a : a + n]
+                np.subtract(part[:, markers, None], part[:, None, :], out=df)
+                if c == 0:
+                    np.multiply(df, df, out=dd)
+                else:
+                    df *= df
+                    dd += df
+            np.sqrt(dd, out=dd)
+            # Both observed: the distances of the others are not counted.
+            oo = o[a : a + n]
+            dd *= oo[:, markers, None]
+            dd *= oo[:, None, :]
+            for frame in dd:
+                acc += frame
+        tot += acc
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where(cnt > 0, tot / np.maximum(cnt, 1), np.inf)
 
@@ -164,6 +187,32 @@ class _Reconstruction:
         v_full, v_zero = v_full[:, :k], v_zero[:, :k]
         rec = (self.z_want * w) @ v_zero @ (v_full.T @ v_zero) @ v_full[gap].T
         return np.asarray(self.mean[gap] + rec * self.std[gap] / w[gap])
+
+
+def _pchip_rows(matrix: Array, mask: BoolArray) -> Array:
+    """:func:`rankfill.solvers.interp.interpolate_rows`'s ``"pchip"`` fill (ends held, NaN in a
+    row never observed): the same numbers, with PCHIP through the knots near the gaps only and
+    no pass over the whole row per group of rows."""
+    out = np.where(mask, matrix, np.nan)
+    groups: dict[bytes, list[int]] = {}
+    for r in np.flatnonzero(~mask.all(axis=1)):
+        groups.setdefault(np.packbits(mask[r]).tobytes(), []).append(int(r))
+    for group in groups.values():
+        rows = np.asarray(group, dtype=np.intp)
+        obs = np.flatnonzero(mask[rows[0]])
+        if obs.size == 0:
+            continue
+        miss = np.flatnonzero(~mask[rows[0]])
+        y = matrix[np.ix_(rows, obs)]
+        vals = np.empty((rows.size, miss.size))
+        inside = (miss > obs[0]) & (miss < obs[-1])
+        if inside.any():
+            t = obs.astype(np.float64)
+            vals[:, inside] = local_pchip(t, y.T, miss[inside].astype(np.float64)).T
+        vals[:, miss < obs[0]] = y[:, :1]
+        vals[:, miss > obs[-1]] = y[:, -1:]
+        out[np.ix_(rows, miss)] = vals
+    return out
 
 
 def _bridge_rows(frames: NDArray[np.intp], seen: NDArray[np.intp]) -> NDArray[np.intp]:
@@ -309,14 +358,14 @@ def pca_fills(
     """
     n_rows, n_frames = matrix.shape
     n_pts = n_rows // dims
-    # Frames x coordinates, NaN where unobserved: the paper's orientation.
-    data = np.where(mask, matrix, np.nan).T.copy()
-    obs_pt: BoolArray = np.asarray(mask.reshape(n_pts, dims, n_frames).all(axis=1).T)  # (F, P)
+    seen_pt = mask.reshape(n_pts, dims, n_frames).all(axis=1)  # (P, F)
+    obs_pt: BoolArray = np.asarray(seen_pt.T)  # (F, P)
     gapped = np.flatnonzero(~obs_pt.all(axis=0))
     if gapped.size == 0:
         return None, [0] * len(sigmas)
-    # A point counts as unobserved in a frame as a whole, as in the paper.
-    data[np.repeat(~obs_pt, dims, axis=1)] = np.nan
+    # Frames x coordinates, NaN where unobserved (the paper's orientation); a point counts as
+    # unobserved in a frame as a whole, as in the paper.
+    data = np.where(np.repeat(seen_pt, dims, axis=0), matrix, np.nan).T.copy()
 
     # 1. moving reference
     clean = np.flatnonzero(obs_pt.all(axis=0))
@@ -324,11 +373,10 @@ def pca_fills(
     if clean.size:
         ref = pos[:, clean, :].mean(axis=1)  # (F, dims)
     else:
-        interp, _ = interpolate_rows(matrix, mask, "pchip")
+        interp = _pchip_rows(matrix, mask)
         ref = np.nanmean(interp.reshape(n_pts, dims, n_frames), axis=0).T
         ref = np.where(np.isfinite(ref), ref, 0.0)
     centred = (pos - ref[:, None, :]).reshape(n_frames, n_rows)
-    filled = [centred.copy() for _ in sigmas]
     if max_train_frames is not None and n_frames > max_train_frames:
         # A mean distance over evenly spaced frames is as good and bounds the cost.
         step = int(np.ceil(n_frames / max_train_frames))
@@ -343,7 +391,9 @@ def pca_fills(
         # A zero weight would divide by zero when undoing the normalisation.
         return np.maximum(w, 1e-12)
 
+    results: list[Array] = []
     if algorithm == 1:
+        filled = [centred.copy() for _ in sigmas]
         gap_cols = np.repeat(~obs_pt.all(axis=0), dims)
         rec = _Reconstruction(centred, gap_cols, np.arange(n_frames))
         if rec.ok:
@@ -353,7 +403,13 @@ def pca_fills(
                 block = out[:, gap_cols]
                 block[nan] = values[nan]
                 out[:, gap_cols] = block
+        for f in filled:
+            out = (f.reshape(n_frames, n_pts, dims) + ref[:, None, :]).reshape(n_frames, n_rows).T
+            results.append(np.where(mask, matrix, out))
     else:
+        # The outputs in the matrix's layout, NaN where unobserved until reconstructed (the
+        # moving reference added back), observed entries restored at the end.
+        results = [np.where(mask, matrix, np.nan) for _ in sigmas]
         has_gap = ~obs_pt.all(axis=0)
         for k, i in enumerate(gapped):
             d = dist[k]
@@ -366,7 +422,7 @@ def pca_fills(
             base[i] = False
             prepared: dict[bytes, tuple[_Reconstruction, NDArray[np.intp], NDArray[np.intp]]]
             prepared = {}
-            for out, sigma in zip(filled, sigmas, strict=True):
+            for out, sigma in zip(results, sigmas, strict=True):
                 w = weights_for(d, sigma, np.array([i]))
                 # Markers whose weight is negligible change nothing but the cost: leave them
                 # out (the paper zeroes the dropped ones, which is the same as leaving them out).
@@ -381,40 +437,38 @@ def pca_fills(
                 key = drop.tobytes()
                 if key not in prepared:
                     prepared[key] = _prepare(
-                        centred, gap_i, drop, int(i), dims, max_train_frames, bridge
+                        centred, obs_pt, gap_i, drop, int(i), dims, max_train_frames, bridge
                     )
                 rec, frames, seen = prepared[key]
                 if not rec.ok:
                     continue
                 values = rec.fill(w[~drop], dims, min_cum_sv)
                 cols = slice(i * dims, (i + 1) * dims)
+                # In the matrix's layout (coordinates x gap frames): bridge, then reference.
+                block = values[: frames.size].T.copy()
                 if bridge and seen.size:
-                    err = centred[seen, cols] - values[frames.size :]
-                    values = values[: frames.size] + np.stack(
-                        [np.interp(frames, seen, err[:, c]) for c in range(dims)], axis=1
-                    )
-                else:
-                    values = values[: frames.size]
-                out[frames, cols] = values
-
-    results: list[Array] = []
-    fallbacks: list[int] = []
-    fb: Array | None = None
-    for f in filled:
-        out = (f.reshape(n_frames, n_pts, dims) + ref[:, None, :]).reshape(n_frames, n_rows).T
-        out = np.where(mask, matrix, out)
-        left = ~np.isfinite(out)
-        if left.any():
-            if fb is None:
-                fb, _ = interpolate_rows(matrix, mask, "pchip")
+                    err = (centred[seen, cols] - values[frames.size :]).T
+                    for c in range(dims):
+                        block[c] += np.interp(frames, seen, err[c])
+                block += ref[frames].T
+                out[cols, frames] = block
+        for out in results:
+            np.copyto(out, matrix, where=mask)
+    lefts = [~np.isfinite(out) for out in results]
+    rows = np.flatnonzero(np.any([left.any(axis=1) for left in lefts], axis=0))
+    if rows.size:
+        # Rows are interpolated on their own: only the rows some width left unfilled.
+        fb = np.full((n_rows, n_frames), np.nan)
+        fb[rows] = _pchip_rows(matrix[rows], mask[rows])
+        for out, left in zip(results, lefts, strict=True):
             out[left] = fb[left]
-        results.append(out)
-        fallbacks.append(int(left.sum()))
+    fallbacks = [int(left.sum()) for left in lefts]
     return results, fallbacks
 
 
 def _prepare(
     centred: Array,
+    obs_pt: BoolArray,
     gap_i: BoolArray,
     drop: BoolArray,
     i: int,
@@ -427,8 +481,9 @@ def _prepare(
     n_frames = centred.shape[0]
     kept = np.flatnonzero(~drop)
     kept_cols = (kept[:, None] * dims + np.arange(dims)).ravel()
-    sub = centred[:, kept_cols]
-    complete = ~np.isnan(sub).any(axis=1)
+    # A frame is complete when every kept point is observed in it (``centred`` is NaN exactly
+    # where a point is not): read from the points' mask, and only the rows used are copied.
+    complete = np.asarray(obs_pt[:, kept].all(axis=1))
     if max_train_frames is not None and complete.sum() > max_train_frames:
         keep = np.zeros(n_frames, dtype=bool)
         idx = np.flatnonzero(complete)
@@ -445,8 +500,8 @@ def _prepare(
     seen = _bridge_rows(frames, np.flatnonzero(complete & ~gap_i)) if bridge else frames[:0]
     # Training rows are the complete ones; the reconstruction is wanted at the gap frames and
     # at the frames the bridge reads.
-    train = sub[complete | gap_i]
     order = np.flatnonzero(complete | gap_i)
+    train = np.take(np.take(centred, order, axis=0), kept_cols, axis=1)
     want = np.searchsorted(order, np.concatenate([frames, seen]))
     rec = _Reconstruction(train, gap_cols, want)
     return rec, frames, seen
