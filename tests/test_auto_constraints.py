@@ -81,6 +81,10 @@ def test_units_scale_the_tolerances() -> None:
     mm = solve(x, np.isfinite(x))
     m = solve(x / 1000.0, np.isfinite(x), units="m")
     assert np.allclose(m.matrix * 1000.0, mm.matrix, atol=1e-6)
+    # Not told: metres are recognised from the body's size, millimetres too.
+    guessed = solve(x / 1000.0, np.isfinite(x))
+    assert guessed.info["units_used"] == "m" and mm.info["units_used"] == "mm"
+    assert np.allclose(guessed.matrix * 1000.0, mm.matrix, atol=1e-6)
 
 
 def test_fill_and_auto_hold_the_same_distances() -> None:

@@ -52,6 +52,9 @@ SCALE_POINTS = 400
 #: part them, and a body has at least this many points (see :func:`_bodies`).
 BODY_GAP = 4.0
 BODY_MIN_POINTS = 4
+#: A body whose points lie at a median distance below this many units is guessed in metres
+#: (the smallest marker sets in mm, a hand or a face, are tens of mm across).
+METRE_GUESS = 12.0
 #: Iterations of the bridged low-rank model; it settles in 2-4 (measured on CMU walks).
 HYBRID_ITERATIONS = 4
 #: Power steps refining the bridged model's directions after its first iteration.
@@ -383,7 +386,7 @@ def solve(
     n_folds: int | None = None,
     seed: int = 0,
     constraints: bool = True,
-    units: str = "mm",
+    units: str | None = None,
 ) -> CompletionResult:
     """rankfill's default gap filler: validated low rank + temporal smoothness.
 
@@ -410,7 +413,11 @@ def solve(
         their observed frames keep (:func:`rankfill.constraints.hold_learned`, as
         :func:`rankfill.fill` does; ``fill`` turns this off and applies its own).
     units
-        Length unit of the matrix, for the constraints' tolerances (given in mm).
+        Length unit of the matrix, for the constraints' tolerances (given in mm). ``None``
+        (default) guesses between ``"mm"`` and ``"m"`` from the body's size (a median distance
+        between points below :data:`METRE_GUESS` units reads as metres, which holds every
+        marker set measured in mm; other units must be named: a guess of metres only makes the
+        constraints stricter). ``info["units_used"]`` says which.
 
     Returns
     -------
@@ -514,7 +521,9 @@ def solve(
         # Imported here: rankfill.constraints reaches the Motion module, which imports solvers.
         from ..constraints import hold_learned
 
-        params["constraints_held"] = hold_learned(out, mask, units=units)
+        unit = units or ("m" if _median_distance(start) < METRE_GUESS else "mm")
+        params["units_used"] = unit
+        params["constraints_held"] = hold_learned(out, mask, units=unit)
     ranks_used = [int(n.split("-")[1]) for n in used if n.startswith("smooth-")]
     rank = max(ranks_used) if ranks_used else None
     settings, found = settings_and_findings("auto", params)
