@@ -312,7 +312,19 @@ def fill(
         g.constrained = bool(learned)
 
     alt_gaps: dict[str, list[GapReport]] = {}
+    first: tuple[NDArray[np.bool_], Solved] | None = None
     if todo and validation_rounds > 0:
+        choice: dict[tuple[int, int], dict[str, Any]] = {}
+        if method == "auto":
+            # Solve first and let the validation fills average the models this fill chose in
+            # the window around them, instead of choosing again (two of the three local-PCA
+            # fits of each solve). The final fill reuses this solve (the same target) or, where
+            # gaps were left out since, at least each unchanged window's choice.
+            first = (
+                target.copy(),
+                _solve_only(motion.positions, target, keep, method, options, (win, ovl), progress),
+            )
+            choice = _window_choice(first[1][2])
         unique = sorted(set(shapes.values()))
         shape_list = [GapShape(p, a, b) for p, a, b in unique]
 
@@ -334,7 +346,13 @@ def fill(
             # Only the frames around the hidden runs: the real gaps elsewhere tell nothing.
             for a, b in _local_spans(hidden, context):
                 # One variant alive at a time: each is as large as the span (a long take's).
-                est, _, _, _ = _fill_positions(given[a:b], want[a:b], *fill_args, None)
+                est, _, _, _ = _fill_positions(
+                    given[a:b],
+                    want[a:b],
+                    *fill_args,
+                    None,
+                    window_options=_nearest_choice(choice, a) if choice else None,
+                )
                 keep_hidden("constrained", est, a, b)
                 del est
                 for alt in _alternatives(method):
@@ -383,9 +401,29 @@ def fill(
         for g in gaps:
             if g.reason is None and g.constrained:
                 movable[g.start : g.stop, motion.point_names.index(g.point)] = True
+        reuse: Solved | None = None
+        same: WindowOptions | None = None
+        if first is not None and np.array_equal(first[0], target):
+            reuse = first[1]
+        elif first is not None:
+            # A window solved over the same frames sees the same matrix: the same choice.
+            by_frames = _window_choice(first[1][2])
+            same = lambda lo, hi: by_frames.get((lo, hi), {})  # noqa: E731
+
         est, blind, summaries, crep = _fill_positions(
-            motion.positions, target, *fill_args, progress, movable=movable & target
+            motion.positions,
+            target,
+            *fill_args,
+            progress,
+            movable=movable & target,
+            window_options=same,
+            solved=reuse,
         )
+        if first is not None and reuse is None:
+            # Those windows' own summaries carry the choice's validation scores.
+            earlier = {tuple(s["frames"]): s for s in first[1][2] if "frames" in s}
+            summaries = [earlier.get(tuple(s.get("frames", ())), s) for s in summaries]
+        first = None
         out.positions[target] = est[target]
         for alt in list(alt_gaps):
             used = [g for g in alt_gaps[alt] if g.reason is None]
@@ -439,6 +477,12 @@ def fill(
     out.filled = motion.filled | target
     out.fill_report = report
     return out
+
+
+#: Extra solver options for the window solved over frames ``lo:hi``.
+WindowOptions = Callable[[int, int], dict[str, Any]]
+#: The solver's values at the target, the blind samples, the window summaries.
+Solved = tuple[NDArray[np.float64], NDArray[np.bool_], list[dict[str, Any]]]
 
 
 def _check_args(
@@ -601,16 +645,34 @@ def _fill_positions(
     units: str,
     progress: ProgressCallback | None,
     movable: NDArray[np.bool_] | None = None,
+    window_options: WindowOptions | None = None,
+    solved: Solved | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.bool_], list[dict[str, Any]], dict[str, Any]]:
     """Fill ``target`` of ``positions`` (not modified): solver, then distance constraints.
 
-    Only ``movable`` filled samples (default: all of ``target``) are projected. Returns the
-    filled positions (NaN where the solver gave nothing), the samples no window could support,
-    the solver summaries and the constraints report.
+    Only ``movable`` filled samples (default: all of ``target``) are projected. ``solved``: the
+    solver's output for this ``target`` (:func:`_solve_only`), which is then not solved again.
+    Returns the filled positions (NaN where the solver gave nothing), the samples no window
+    could support, the solver summaries and the constraints report.
     """
     est = positions.copy()
-    summaries: list[dict[str, Any]] = []
-    blind = _solve_into(est, positions, keep, target, method, options, summaries, sizes, progress)
+    if solved is None:
+        summaries: list[dict[str, Any]] = []
+        blind = _solve_into(
+            est,
+            positions,
+            keep,
+            target,
+            method,
+            options,
+            summaries,
+            sizes,
+            progress,
+            window_options,
+        )
+    else:
+        values, blind, summaries = solved
+        est[target] = values
     ok = target & np.isfinite(est).all(axis=2)
     est[target & ~ok] = np.nan
     report: dict[str, Any] = {}
@@ -624,6 +686,54 @@ def _fill_positions(
         report["n_band"] = sum(c.source == "band" for c in distances)
         report.pop("mode")
     return est, blind, summaries, report
+
+
+def _solve_only(
+    positions: NDArray[np.float64],
+    target: NDArray[np.bool_],
+    keep: NDArray[np.intp],
+    method: str,
+    options: dict[str, Any],
+    sizes: tuple[int, int],
+    progress: ProgressCallback | None,
+) -> Solved:
+    """The solver's values at ``target`` (before the distance constraints), the blind samples
+    and the window summaries: what :func:`_fill_positions` takes as ``solved``."""
+    est = positions.copy()
+    summaries: list[dict[str, Any]] = []
+    blind = _solve_into(est, positions, keep, target, method, options, summaries, sizes, progress)
+    return est[target], blind, summaries
+
+
+def _window_choice(summaries: list[dict[str, Any]]) -> dict[tuple[int, int], dict[str, Any]]:
+    """``auto``'s model choice per solved window (keyed by its frames), as the options that make
+    ``auto`` average the same models without choosing again."""
+    out: dict[tuple[int, int], dict[str, Any]] = {}
+    for s in summaries:
+        info = s.get("info", {})
+        if info.get("chosen") and "frames" in s:
+            lo, hi = s["frames"]
+            opts: dict[str, Any] = {"models": list(info["chosen"])}
+            if info.get("chosen_edge"):
+                opts["edge_models"] = list(info["chosen_edge"])
+            out[(int(lo), int(hi))] = opts
+    return out
+
+
+def _nearest_choice(choice: dict[tuple[int, int], dict[str, Any]], offset: int) -> WindowOptions:
+    """Window options for a fill of frames ``offset:``: the choice of the solved window that
+    overlaps the most (none: ``auto`` chooses itself)."""
+
+    def pick(lo: int, hi: int) -> dict[str, Any]:
+        lo, hi = lo + offset, hi + offset
+        best, found = 0, {}
+        for (a, b), opts in choice.items():
+            common = min(b, hi) - max(a, lo)
+            if common > best:
+                best, found = common, opts
+        return found
+
+    return pick
 
 
 def _local_spans(want: NDArray[np.bool_], context: int) -> list[tuple[int, int]]:
@@ -718,6 +828,7 @@ def _solve_into(
     report: list[dict[str, Any]],
     sizes: tuple[int, int],
     progress: ProgressCallback | None,
+    window_options: WindowOptions | None = None,
 ) -> NDArray[np.bool_]:
     """Solve ``positions`` window by window; write the blended ``target`` samples into ``dest``.
 
@@ -725,7 +836,8 @@ def _solve_into(
     left as they are. Only the points of ``keep`` that are observed somewhere in a window enter
     that window's matrix, so the matrix a solver sees is at most ``3 P x window_frames``.
     Overlapping windows are blended with linear ramps, normalised by the summed weight of each
-    frame.
+    frame. ``window_options(lo, hi)``, if given, adds options for the window solved over frames
+    ``lo:hi``.
 
     Returns
     -------
@@ -758,7 +870,8 @@ def _solve_into(
             if pts.size:
                 chunk = source[lo:hi] if pts.size == n_points else source[lo:hi, pts, :]
                 sub = positions_to_matrix(chunk)
-                res = complete(sub, np.isfinite(sub), method=method, **options)
+                extra = {} if window_options is None else window_options(lo, hi)
+                res = complete(sub, np.isfinite(sub), method=method, **options, **extra)
                 block = res.matrix[:, a - lo : b - lo]
                 full[:, pts, :] = matrix_to_positions(block)
                 summary = res.summary()

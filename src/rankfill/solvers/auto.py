@@ -367,6 +367,28 @@ def _select(
     return pool, {n: round(scores[n], 6) for n in ranked}, round(score, 6)
 
 
+def _given_models(
+    models: tuple[str, ...] | list[str] | None,
+    edge_models: tuple[str, ...] | list[str] | None,
+    names: list[str],
+) -> tuple[list[str], list[str]] | None:
+    """The models to average without validation (interior, edge), checked against the
+    candidates ``names``; None when none are given."""
+    if models is None:
+        if edge_models is not None:
+            raise InputError("edge_models needs models")
+        return None
+    inner = [str(n) for n in models]
+    edge = inner if edge_models is None else [str(n) for n in edge_models]
+    unknown = sorted({*inner, *edge} - set(names))
+    if not inner or not edge or unknown:
+        raise InputError(
+            f"models must name some of the candidates {', '.join(names)}"
+            + (f"; unknown: {', '.join(unknown)}" if unknown else "")
+        )
+    return inner, edge
+
+
 def _rmse(a: Array, b: Array) -> float:
     return float(np.sqrt(np.mean((a - b) ** 2))) if a.size else float("nan")
 
@@ -384,6 +406,8 @@ def solve(
     seed: int = 0,
     constraints: bool = True,
     units: str = "mm",
+    models: tuple[str, ...] | list[str] | None = None,
+    edge_models: tuple[str, ...] | list[str] | None = None,
 ) -> CompletionResult:
     """rankfill's default gap filler: validated low rank + temporal smoothness.
 
@@ -411,6 +435,11 @@ def solve(
         :func:`rankfill.fill` does; ``fill`` turns this off and applies its own).
     units
         Length unit of the matrix, for the constraints' tolerances (given in mm).
+    models, edge_models
+        Average these candidate models (names as in ``chosen`` and ``chosen_edge`` of an
+        earlier result) instead of choosing them on validation splits; ``edge_models`` (default
+        ``models``) for the runs at the start or end of the matrix. :func:`rankfill.fill` passes
+        its fill's choice to the fills of its validation, which then skip the splits.
 
     Returns
     -------
@@ -450,16 +479,17 @@ def solve(
 
     interp = LinearRows(mask)
     start = interp(matrix)
-    models = _candidates(start, rank_grid, widths, triplets)
+    cands = _candidates(start, rank_grid, widths, triplets)
     rng = np.random.default_rng(seed)
     # Edge gaps get their own judgement when whole points are missing (a marker not yet seen
     # at the start of a take); scattered entries at the edges are as short as the others.
     real_edge = edge_runs(~mask)[0] if triplets else np.zeros_like(mask)
     # Per hidden entry: the model predictions, the truth, and whether it sits in an edge run.
-    errors: dict[str, list[Array]] = {name: [] for name in models.names}
+    errors: dict[str, list[Array]] = {name: [] for name in cands.names}
     truth: list[Array] = []
     at_edge: list[Mask] = []
-    for _ in range(max(1, folds)):
+    given = _given_models(models, edge_models, cands.names)
+    for _ in range(0 if given else max(1, folds)):
         hide = make_holdout(mask, unit_rows, rng, max_fraction=holdout_fraction)
         hide_edge = (
             make_edge_holdout(mask, unit_rows, rng, exclude=hide, max_fraction=holdout_fraction / 2)
@@ -472,11 +502,11 @@ def solve(
         fold_mask = mask & ~hide
         # The linear start of the fold, only for the models that read it (building the
         # interpolation is a pass over every missing entry of the matrix).
-        fold_interp = LinearRows(fold_mask) if models.needs_start else interp
-        fold_start = fold_interp(matrix) if models.needs_start else start
+        fold_interp = LinearRows(fold_mask) if cands.needs_start else interp
+        fold_start = fold_interp(matrix) if cands.needs_start else start
         truth.append(matrix[hide])
         at_edge.append(hide_edge[hide])
-        preds_fold = models.run(models.names, matrix, fold_mask, fold_start, fold_interp)
+        preds_fold = cands.run(cands.names, matrix, fold_mask, fold_start, fold_interp)
         for name, pred in preds_fold.items():
             errors[name].append(pred[hide])
 
@@ -485,7 +515,11 @@ def solve(
     edge_hidden: Mask = np.concatenate(at_edge) if at_edge else np.zeros(0, dtype=bool)
     preds = {name: np.concatenate(v) if v else np.zeros(0) for name, v in errors.items()}
     params["n_holdout"] = int(target.size)
-    chosen, scores, best = _select(preds, target, ~edge_hidden, max_models, triplets)
+    chosen, scores, best = (
+        (given[0], {}, None)
+        if given
+        else _select(preds, target, ~edge_hidden, max_models, triplets)
+    )
     params["validation_rmse"] = scores
     params["validation_rmse_chosen"] = best
     chosen = chosen or fallback
@@ -494,14 +528,18 @@ def solve(
     if real_edge.any():
         # Gaps at the start or end of the take are judged on hidden edge runs alone: there,
         # interpolation can only hold a value, and what wins between measurements may not.
-        picked, edge_scores, edge_best = _select(preds, target, edge_hidden, max_models, triplets)
+        picked, edge_scores, edge_best = (
+            (given[1], {}, None)
+            if given
+            else _select(preds, target, edge_hidden, max_models, triplets)
+        )
         chosen_edge = picked or chosen
         params["validation_rmse_edge"] = edge_scores
         params["validation_rmse_edge_chosen"] = edge_best
         params["chosen_edge"] = chosen_edge
 
-    used = [n for n in models.names if n in {*chosen, *chosen_edge}]
-    fits = models.run(used, matrix, mask, start, interp)
+    used = [n for n in cands.names if n in {*chosen, *chosen_edge}]
+    fits = cands.run(used, matrix, mask, start, interp)
     out = np.mean([fits[name] for name in chosen], axis=0)
     if chosen_edge != chosen:
         out = np.where(real_edge, np.mean([fits[name] for name in chosen_edge], axis=0), out)
