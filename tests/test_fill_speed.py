@@ -5,6 +5,8 @@ the window it overlaps most."""
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 
@@ -63,10 +65,14 @@ def test_final_fill_from_the_first_solve_or_its_choice_is_the_plain_fill() -> No
     gappy, target = _take(3000)
     keep = np.arange(gappy.shape[1])
     sizes = (1200, 200)  # several windows
-    args = (keep, "auto", {"constraints": False}, sizes, [], "mm", None)
-    plain = _fill_positions(gappy, target, *args)
-    first = _solve_only(gappy, target, *args[:4], None)
-    again = _fill_positions(gappy, target, *args, solved=first)
+    opts: dict[str, Any] = {"constraints": False}
+
+    def run(t: np.ndarray, **how: Any) -> Any:
+        return _fill_positions(gappy, t, keep, "auto", opts, sizes, [], "mm", None, **how)
+
+    plain = run(target)
+    first = _solve_only(gappy, target, keep, "auto", opts, sizes, None)
+    again = run(target, solved=first)
     np.testing.assert_array_equal(again[0], plain[0])
     np.testing.assert_array_equal(again[1], plain[1])
     timeless = [
@@ -79,10 +85,8 @@ def test_final_fill_from_the_first_solve_or_its_choice_is_the_plain_fill() -> No
     fewer[:, 5] = False
     by_frames = _window_choice(first[2])
     assert len(by_frames) > 1
-    ref = _fill_positions(gappy, fewer, *args)
-    got = _fill_positions(
-        gappy, fewer, *args, window_options=lambda lo, hi: by_frames.get((lo, hi), {})
-    )
+    ref = run(fewer)
+    got = run(fewer, window_options=lambda lo, hi: by_frames.get((lo, hi), {}))
     np.testing.assert_array_equal(got[0], ref[0])
 
 
