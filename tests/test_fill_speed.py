@@ -9,8 +9,11 @@ from typing import Any
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from rankfill import Motion, fill
+from rankfill import gap_validation as gv
 from rankfill.errors import InputError
 from rankfill.experiments.scale import build_long_take
 from rankfill.fill import _fill_positions, _nearest_choice, _solve_only, _window_choice
@@ -115,3 +118,21 @@ def test_fill_with_validation_and_left_out_gaps_runs_both_paths() -> None:
     assert [g.predicted_rmse_mm for g in some.fill_report.gaps] == [
         g.predicted_rmse_mm for g in every.fill_report.gaps
     ]
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 10_000), st.integers(1, 40))
+def test_place_hidden_window_counts_are_the_plain_sums(seed: int, length: int) -> None:
+    rng = np.random.default_rng(seed)
+    obs = rng.random(300) > 0.1
+    counts = rng.integers(0, 50, 300)
+    brute = [s for s in range(1, 300 - length) if obs[s - 1 : s + length + 1].all()]
+    got = gv._interior_starts(obs, length)
+    np.testing.assert_array_equal(got, brute)
+    starts = np.arange(300 - length + 1)
+    for x in (obs, counts):
+        np.testing.assert_array_equal(
+            gv._count_sums(x, starts, length), gv._window_sum(x.astype(np.float64), length)
+        )
+        ref = [int(x[s : s + length].sum()) for s in starts]
+        np.testing.assert_array_equal(gv._count_sums(x, starts, length), ref)

@@ -93,12 +93,25 @@ def _window_sum(x: Array, length: int) -> Array:
     return np.asarray(c[length:] - c[:-length])
 
 
+def _count_sums(
+    x: NDArray[np.bool_] | NDArray[np.integer], starts: NDArray[np.intp], length: int
+) -> NDArray[np.int64]:
+    """Sums of the counts ``x`` over the windows of ``length`` frames at ``starts``: whole
+    numbers, so the same as :func:`_window_sum`'s at those starts, but without its pass over
+    every start (a long take has a hundred thousand)."""
+    c = np.zeros(x.size + 1, dtype=np.int64)
+    np.cumsum(x, out=c[1:])
+    return np.asarray(c[starts + length] - c[starts], dtype=np.int64)
+
+
 def _interior_starts(obs: Mask, length: int) -> NDArray[np.intp]:
     """Starts ``s`` with ``s-1 .. s+length`` all observed (a flanked run)."""
     n = obs.size
     if length + 2 > n:
         return np.zeros(0, dtype=np.intp)
-    ok = _window_sum(obs.astype(np.float64), length + 2) >= length + 2 - 0.5
+    c = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(obs, out=c[1:])
+    ok = c[length + 2 :] - c[: -(length + 2)] == length + 2
     return np.asarray(np.flatnonzero(ok) + 1, dtype=np.intp)
 
 
@@ -140,7 +153,9 @@ def place_hidden(
     """
     n_frames, n_points = missing.shape
     obs = ~missing
-    hidden = np.zeros_like(missing)
+    # One row per point (a point's frames contiguous: each gap reads its point's whole row).
+    obs_rows = np.ascontiguousarray(obs.T)
+    hidden_rows = np.zeros_like(obs_rows)
     runs: list[Hidden] = []
     cap_point = (MAX_POINT_FRACTION * obs.sum(axis=0)).astype(np.int64)
     budget = int(MAX_TOTAL_FRACTION * obs.sum())
@@ -148,6 +163,7 @@ def place_hidden(
     total = 0
     per = RUNS_PER_ROUND
     others_missing = missing.sum(axis=1).astype(np.float64)
+    missing_count = missing.sum(axis=1)
     # Per-frame counts of observed and of hidden samples, kept up to date as runs are hidden
     # (a long take has too many frames to count them again for every gap).
     obs_count = obs.sum(axis=1)
@@ -160,21 +176,21 @@ def place_hidden(
         shape = shapes[int(g)]
         p, ell = shape.point, shape.stop - shape.start
         kind = shape.kind(n_frames)
-        free = obs[:, p] & ~hidden[:, p]
+        free = obs_rows[p] & ~hidden_rows[p]
         # Frames must keep some other point observed, or the hidden run is no longer a gap of
         # one marker but a frame nobody saw.
-        seen_others = obs_count - hidden_count - obs[:, p]
+        seen_others = obs_count - hidden_count - obs_rows[p]
         if kind == "interior":
             starts = _interior_starts(free, ell)
             if starts.size == 0:
                 continue
-            ok = _window_sum((seen_others >= 1).astype(np.float64), ell)[starts] >= ell - 0.5
+            ok = _count_sums(seen_others >= 1, starts, ell) == ell
             starts = starts[ok]
             if starts.size == 0:
                 continue
             # Context: about as many other points missing as during the real gap.
             real = float(others_missing[shape.start : shape.stop].mean()) - 1.0
-            ctx = _window_sum(others_missing + hidden_count, ell)[starts] / ell
+            ctx = _count_sums(missing_count + hidden_count, starts, ell) / ell
             diff = np.abs(ctx - real)
             near = starts[diff <= np.quantile(diff, CONTEXT_QUANTILE) + 1e-9]
             # Motion is most alike close in time: the nearest places first, either side.
@@ -184,9 +200,9 @@ def place_hidden(
             for s in _nearest_first(near, np.abs(near - centre) + jitter):
                 if got >= per or used[p] + ell > cap_point[p] or total + ell > budget:
                     break
-                if hidden[max(0, s - 1) : s + ell + 1, p].any():
+                if hidden_rows[p, max(0, s - 1) : s + ell + 1].any():
                     continue
-                hidden[s : s + ell, p] = True
+                hidden_rows[p, s : s + ell] = True
                 hidden_count[s : s + ell] += 1
                 runs.append(Hidden(int(g), p, s, s + ell))
                 used[p] += ell
@@ -216,12 +232,12 @@ def place_hidden(
                 continue
             if (seen_others[lo:hi] < 1).any():
                 continue
-            hidden[lo:hi, p] = True
+            hidden_rows[p, lo:hi] = True
             hidden_count[lo:hi] += 1
             runs.append(Hidden(int(g), p, lo, hi))
             used[p] += ell
             total += ell
-    return hidden, runs
+    return np.ascontiguousarray(hidden_rows.T), runs
 
 
 def _nearest_first(places: NDArray[np.intp], key: Array, first: int = 64) -> Iterator[int]:
