@@ -136,3 +136,12 @@ def test_place_hidden_window_counts_are_the_plain_sums(seed: int, length: int) -
         )
         ref = [int(x[s : s + length].sum()) for s in starts]
         np.testing.assert_array_equal(gv._count_sums(x, starts, length), ref)
+
+
+def test_fill_with_models_named_by_the_user_validates_those() -> None:
+    gappy, _ = _take(800)
+    m = Motion(gappy, [f"m{i}" for i in range(gappy.shape[1])], 120.0, units="mm")
+    out = fill(m, max_error=None, validation_rounds=1, models=["pca-0.5"])
+    methods = {g.method for g in out.fill_report.gaps if g.filled}
+    assert "auto (pca-0.5)" in methods
+    assert methods <= {"auto (pca-0.5)", "rigid", "pchip"}

@@ -871,7 +871,7 @@ def _solve_into(
                 chunk = source[lo:hi] if pts.size == n_points else source[lo:hi, pts, :]
                 sub = positions_to_matrix(chunk)
                 extra = {} if window_options is None else window_options(lo, hi)
-                res = complete(sub, np.isfinite(sub), method=method, **options, **extra)
+                res = complete(sub, np.isfinite(sub), method=method, **{**options, **extra})
                 block = res.matrix[:, a - lo : b - lo]
                 full[:, pts, :] = matrix_to_positions(block)
                 summary = res.summary()
