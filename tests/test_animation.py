@@ -468,3 +468,38 @@ def test_local_correction_is_the_mean_residual_of_the_nearest_library_frames(
     np.testing.assert_allclose(got, expect, atol=1e-5)
     base, _ = plain.predict(z)
     assert not np.allclose(got, base)
+
+
+def test_smoothed_heading_is_the_low_passed_procrustes_heading() -> None:
+    from scipy.ndimage import gaussian_filter1d
+
+    from rankfill.prior import heading, normalise, rotate_z
+
+    # a body turning steadily (3 full turns, so the heading wraps) whose points wobble
+    rng = np.random.default_rng(5)
+    ref = rng.standard_normal((6, 3))
+    ref -= ref.mean(axis=0)
+    n = 400
+    true = np.linspace(0.0, 6 * np.pi, n)
+    x = rotate_z(np.broadcast_to(ref, (n, 6, 3)), true) + 0.05 * rng.standard_normal((n, 6, 3))
+    x += np.array([1.0, -2.0, 0.5])
+    plain, f0 = normalise(x, ref)
+    c, f = normalise(x, ref, smooth=6.0)
+    per_frame = heading(x - x.mean(axis=1, keepdims=True), ref)
+    np.testing.assert_allclose(f0.theta, per_frame, atol=1e-12)
+    want = gaussian_filter1d(np.unwrap(per_frame), 6.0, mode="nearest")
+    np.testing.assert_allclose(f.theta, want, atol=1e-12)
+    # the low-passed heading follows the true facing more closely than the per-frame one
+    inner = slice(20, n - 20)
+    err = np.abs(np.angle(np.exp(1j * (f.theta - true))))[inner]
+    err0 = np.abs(np.angle(np.exp(1j * (f0.theta - true))))[inner]
+    assert err.mean() < 0.6 * err0.mean()
+    # its coordinates are those of the frame it reports, and a subset is the same subset
+    # (at a given size: the spread-based one is a median over the frames normalised)
+    np.testing.assert_allclose(f.to_world(c), x, atol=1e-12)
+    c, f = normalise(x, ref, smooth=6.0, size=1.3)
+    at = np.arange(3, n, 7)
+    c_at, f_at = normalise(x, ref, smooth=6.0, at=at, size=1.3)
+    np.testing.assert_allclose(f_at.theta, f.theta[at], atol=1e-12)
+    np.testing.assert_allclose(c_at, c[at], atol=1e-12)
+    assert plain.shape == c.shape

@@ -38,6 +38,7 @@ from .errors import InputError
 from .ik import solve_skeleton
 from .motion import Motion, Skeleton
 from .prior import (
+    SKETCH_HEADING_SMOOTH,
     SKETCH_MIRROR,
     SKETCH_RETARGET,
     SKETCH_TILT,
@@ -117,6 +118,7 @@ def complete_from(
     tilt: float = SKETCH_TILT,
     mirror: bool = SKETCH_MIRROR,
     retarget: bool = SKETCH_RETARGET,
+    heading_smooth: float = SKETCH_HEADING_SMOOTH,
 ) -> Motion:
     """Produce every point of ``prior`` from the trajectories of the ``keep`` points.
 
@@ -153,6 +155,10 @@ def complete_from(
         regression on the library rebuilt with this body's proportions
         (:func:`rankfill.prior.retarget`; a fit per body, cached on the prior). See
         :data:`rankfill.prior.SKETCH_RETARGET`.
+    heading_smooth
+        Gaussian low-pass (sigma, seconds) of the regression frame's heading over time, in the
+        library and the take alike: see :data:`rankfill.prior.SKETCH_HEADING_SMOOTH`; 0 for
+        the per-frame heading.
 
     When the motion has a skeleton with the lengths of the prior's segments, the body is
     normalised by the sum of its bone lengths (:func:`rankfill.prior.skeleton_size`), which
@@ -183,6 +189,7 @@ def complete_from(
         mirror=mirror,
         skeleton_size=size is not None,
         lengths=lengths if retarget else None,
+        heading_smooth=heading_smooth,
     )
     order = np.argsort(pk)
     up = up_axis(motion)

@@ -99,6 +99,13 @@ SKETCH_MIRROR = True
 #: A sketch query with bone lengths is fitted on the library rebuilt with its body's
 #: proportions (:func:`retarget`): 4 held-out CMU subjects, 30.8 -> 29.4 mm.
 SKETCH_RETARGET = True
+#: A sketch query's heading (the rotation about up of its canonical frame) is low-passed over
+#: time, Gaussian sigma this many seconds, in the library takes and the query alike: the
+#: per-frame Procrustes heading of 6 kept joints turns with every arm swing, a body's facing
+#: does not. Leave-one-subject-out (the default pipeline otherwise; held-out 07, 16, 64, 02 /
+#: the 9 other subjects): none 27.23 / 33.91 mm, 0.05 s 27.18 / 33.80, 0.15 s 26.77 / 33.66,
+#: 0.3 s 26.60 / 33.68, 0.6 s 26.53 / 34.03, 1.2 s 26.57 / 34.21.
+SKETCH_HEADING_SMOOTH = 0.3
 #: Name prefixes that tell left from right (each pair both ways; the left one first).
 _MIRROR_PREFIXES = (
     ("l", "r"),
@@ -221,6 +228,8 @@ def normalise(
     size: float | None = None,
     tilt: float = 0.0,
     axis: tuple[int, int] | None = None,
+    smooth: float = 0.0,
+    at: NDArray[np.intp] | None = None,
 ) -> tuple[Array, Frame]:
     """Canonical ``(F, n, 3)`` coordinates of z-up points ``x`` observed as a whole.
 
@@ -231,15 +240,30 @@ def normalise(
     ``high - low`` by that fraction (1: the torso's own axis) and the heading axis is made
     orthogonal to it: a body bent forward keeps its upper body's coordinates. ``x`` must be
     finite.
+
+    With ``smooth`` > 0, ``x`` is consecutive frames and the heading is low-passed over them
+    (Gaussian, sigma ``smooth`` frames; see :data:`SKETCH_HEADING_SMOOTH`); with ``at`` too,
+    only those frames of ``x`` are normalised (the heading still smoothed over all of ``x``).
     """
+    ref = ref_obs - ref_obs.mean(axis=0)
+    if smooth > 0 and len(x) > 1:
+        from scipy.ndimage import gaussian_filter1d
+
+        whole = heading(x - x.mean(axis=1, keepdims=True), ref)
+        theta = gaussian_filter1d(np.unwrap(whole), smooth, mode="nearest")
+    else:
+        theta = None
+    if at is not None:
+        x = x[at]
+        theta = None if theta is None else theta[at]
     centre = x.mean(axis=1, keepdims=True)
     a = x - centre
     if size is None:
         size = body_size(a)
     if not np.isfinite(size) or size <= 0:
         raise InputError("the observed points do not span a body (all at one place)")
-    ref = ref_obs - ref_obs.mean(axis=0)
-    theta = heading(a, ref)
+    if theta is None:
+        theta = heading(a, ref)
     if tilt <= 0 or axis is None:
         return rotate_z(a, -theta) / size, Frame(centre, theta, size)
     n = len(a)
@@ -336,6 +360,7 @@ class Conditional:
     axis: tuple[int, int] | None = None  # (low, high) positions in ``observed`` the tilt uses
     skeleton_size: bool = False  # body size = sum of bone lengths (see skeleton_size)
     mirrored: bool = False  # trained on the library and its mirror image too (see SKETCH_MIRROR)
+    heading_smooth: float = 0.0  # seconds; see SKETCH_HEADING_SMOOTH
 
     def features(self, canonical_obs: Array) -> Array:
         return np.asarray((_features(canonical_obs) - self.mu) / self.sd)
@@ -350,17 +375,18 @@ class Conditional:
         """
         if self.skeleton_size and size is None:
             raise InputError("this conditional needs the body's size from its bone lengths")
+        if (self.window or self.heading_smooth) and frame_rate is None:
+            raise InputError("a windowed conditional needs the query's frame rate")
         c, frame = normalise(
             x_obs,
             self.ref_obs,
             size=size if self.skeleton_size else None,
             tilt=self.tilt,
             axis=self.axis,
+            smooth=self.heading_smooth * frame_rate if frame_rate else 0.0,
         )
         f = _features(c)
-        if self.window:
-            if frame_rate is None:
-                raise InputError("a windowed conditional needs the query's frame rate")
+        if self.window and frame_rate is not None:
             offs = window_offsets(self.window, frame_rate)
             f = np.concatenate([f, window_features(x_obs, frame, offs)], axis=1)
         fz = (f - self.mu) / self.sd
@@ -536,6 +562,7 @@ class Prior:
         mirror: bool = False,
         skeleton_size: bool = False,
         lengths: ArrayLike | None = None,
+        heading_smooth: float = 0.0,
     ) -> Conditional:
         """Ridge regression from the points ``observed`` (indices) to all the others.
 
@@ -557,13 +584,17 @@ class Prior:
         ``lengths`` too (the query body's bone lengths, in the order of the prior's segments,
         any unit: :func:`skeleton_lengths`), the library is first rebuilt with that body's
         proportions (:func:`retarget`, each take keeping its own overall size) and fitted on
-        at most :data:`RETARGET_FRAMES` frames: a fit per body, which the cache keeps. Cached
-        per subset and options; the returned model says what was used.
+        at most :data:`RETARGET_FRAMES` frames: a fit per body, which the cache keeps.
+        ``heading_smooth`` (seconds, :data:`SKETCH_HEADING_SMOOTH`) low-passes the heading of
+        each library take and of the query over time (ignored, like the window, when the prior
+        does not know its frame rate). Cached per subset and options; the returned model says
+        what was used.
         """
         obs = sorted({int(i) for i in observed})
         if len(obs) < 2:
             raise InputError("a prior needs at least 2 observed points to place a body")
         win = tuple(float(t) for t in window if t > 0) if self.frame_rate else ()
+        hsmooth = max(0.0, float(heading_smooth)) if self.frame_rate else 0.0
         offs = window_offsets(win, self.frame_rate) if self.frame_rate and win else []
         axis = tilt_axis(self.reference, obs) if tilt > 0 else None
         tilt = float(tilt) if axis is not None else 0.0
@@ -585,6 +616,8 @@ class Prior:
             tilt,
             perm is not None,
             by_skeleton,
+            "heading",
+            hsmooth,
             *shape_key,
         )
         if key in self._cache:
@@ -613,7 +646,15 @@ class Prior:
                 seg = np.linalg.norm(t[:, ends[:, 0]] - t[:, ends[:, 1]], axis=2)
                 size = float(np.median(seg, axis=0).sum())
             at = np.arange(0, len(t), stride)
-            c, frame = normalise(t[at][:, obs], ref_obs, size=size, tilt=tilt, axis=axis)
+            c, frame = normalise(
+                t[:, obs],
+                ref_obs,
+                size=size,
+                tilt=tilt,
+                axis=axis,
+                smooth=hsmooth * (self.frame_rate or 0.0),
+                at=at,
+            )
             canon_obs.append(c)
             windows.append(window_features(t[:, obs], frame, offs, at))
             canon_pred.append(frame.to_canonical(t[at][:, pred]))
@@ -659,6 +700,7 @@ class Prior:
             axis,
             by_skeleton,
             perm is not None,
+            hsmooth,
         )
         self._cache[key] = model
         return model
