@@ -91,8 +91,10 @@ RETARGET_FRAMES = 12000
 #: held-out CMU subjects (07, 16, 64, 02; mirror and skeleton size on; complete_from's
 #: pipeline, bone projection included): 31.8 mm at 0, 30.8 at 0.5, 31.3 at 1 (without the
 #: bone size: 31.4 at 0.3, 31.1 at 0.5, 31.0 at 0.7); the spine and neck gain most from 1,
-#: the legs and toes lose from it.
-SKETCH_TILT = 0.5
+#: the legs and toes lose from it. With the heading low-passed (SKETCH_HEADING_SMOOTH, wave 5;
+#: held-out 07, 16, 64, 02 / the 9 other subjects): 0.3 26.89 / 33.71 mm, 0.5 26.60 / 33.68,
+#: 0.7 26.45 / 33.61, 0.85 26.43 / 33.85, 1.0 26.60 / 34.07.
+SKETCH_TILT = 0.7
 #: A sketch query is trained on the library and its mirror image (left and right swapped):
 #: the same 4 subjects, 34.1 mm -> 32.1 mm (torso tilt 0.5: 33.2 -> 31.1 mm).
 SKETCH_MIRROR = True
