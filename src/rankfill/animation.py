@@ -67,8 +67,12 @@ SETTLE_ITERATIONS = 8 * ITERATIONS
 #: the exact solve alone 29.29 / 12 / 0.5; the exact solve then the settling rounds (this)
 #: 29.28 / 0.70 / 1.0; 160 Jacobi rounds before both 29.38 / 4.8 / 4.5.
 #: Temporal smoothing of produced joints (Gaussian sigma, seconds): removes the frame-to-frame
-#: jitter of a per-frame regression without lagging the motion.
-SMOOTH_SECONDS = 0.02
+#: jitter of a per-frame regression without lagging the motion. Wave 5 (smoothed heading, tilt
+#: 0.7; held-out 07, 16, 64, 02 / the 9 other subjects): none 26.33 / 33.54 mm, 0.01 s
+#: 26.34 / 33.53, 0.02 s 26.45 / 33.61, 0.03 s 26.76 / 33.89; mean second difference of the
+#: produced joints on the 4 subjects 2.10 / 1.15 / 1.06 mm per frame^2 at none / 0.01 / 0.02 s
+#: against 1.75 for the captured joints: 0.01 s is no more jittery than the real motion.
+SMOOTH_SECONDS = 0.01
 #: A segment counts as stretched by an edit beyond this fraction of the median segment length.
 #: Leave-subject-out edit bench (57 CMU takes, seed 0), median RMSE cut: 0.02 -> 6.9x,
 #: 0.01 -> 9.4x, 0.005 -> 12.2x (50 takes at 3x or more), 0.0025 -> 13.5x (49), 0.001 -> 13.1x
