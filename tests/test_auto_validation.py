@@ -29,6 +29,25 @@ def test_linear_rows_is_np_interp_row_by_row(seed: int, keep: float) -> None:
             t = np.flatnonzero(mask[i])
             want[i, ~mask[i]] = np.interp(np.flatnonzero(~mask[i]), t, values[i, t])
     np.testing.assert_allclose(LinearRows(mask)(values), want, atol=1e-12)
+    # The same in Fortran order (a transposed matrix): the layout must not matter.
+    fmask, fvalues = np.asfortranarray(mask), np.asfortranarray(values)
+    np.testing.assert_allclose(LinearRows(fmask)(fvalues), want, atol=1e-12)
+
+
+def test_complete_ignores_the_memory_layout() -> None:
+    """``positions.reshape(F, -1).T`` is the natural way to build the matrix and is Fortran
+    ordered; ``auto`` once filled its gaps from zeros instead of interpolation on such input."""
+    motion = _motion(seed=3)
+    x = np.asarray(motion.positions).reshape(motion.n_frames, -1).T
+    gapped = x.copy()
+    for r0, a, b in ((0, 40, 90), (12, 150, 200), (21, 60, 75)):
+        gapped[r0 : r0 + 3, a:b] = np.nan
+    transposed = np.ascontiguousarray(gapped.T).T
+    assert not transposed.flags.c_contiguous
+    for method in ("auto", "pca", "pchip"):
+        a = rankfill.complete(transposed, method=method).matrix
+        b = rankfill.complete(np.ascontiguousarray(transposed), method=method).matrix
+        np.testing.assert_array_equal(a, b)
 
 
 def test_holdout_hides_runs_only_in_points_with_gaps() -> None:

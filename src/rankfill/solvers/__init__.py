@@ -184,7 +184,9 @@ def validate(
     ``matrix``. Observed entries must be finite. Returns a float64 copy with unobserved entries
     set to 0 and a boolean mask.
     """
-    m = np.array(matrix, dtype=np.float64, copy=True)
+    # C order: solvers index flat copies of the matrix, and a transposed input (the natural
+    # ``positions.reshape(F, -1).T``) must give what its contiguous copy gives.
+    m = np.array(matrix, dtype=np.float64, order="C", copy=True)
     if m.ndim != 2:
         raise InputError(f"matrix must be 2-D, got shape {m.shape}")
     if m.size == 0:
@@ -192,7 +194,7 @@ def validate(
     if mask is None:
         obs = np.isfinite(m)
     else:
-        obs = np.array(mask, dtype=bool, copy=True)
+        obs = np.array(mask, dtype=bool, order="C", copy=True)
         if obs.shape != m.shape:
             raise InputError(f"mask shape {obs.shape} differs from matrix shape {m.shape}")
     bad = obs & ~np.isfinite(m)

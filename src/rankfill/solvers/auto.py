@@ -123,7 +123,9 @@ class LinearRows:
         if self.t.size and self.obs[0].size:
             flat = values.ravel()
             a = flat.take(self.left)
-            out.ravel()[self.miss_flat] = a + self.t * (flat.take(self.right) - a)
+            # np.put indexes in C order whatever the layout; ``out.ravel()`` of a Fortran-ordered
+            # array is a copy, and writing into it silently left every gap at 0.
+            np.put(out, self.miss_flat, a + self.t * (flat.take(self.right) - a))
         return out
 
 
