@@ -419,7 +419,7 @@ def test_validation_of_a_long_take_is_local_to_its_gaps() -> None:
 def test_rigid_model_must_win_every_hidden_run_of_the_gap() -> None:
     """A lower geometric mean is not enough: one hidden run where the rigid model is worse
     keeps the method (the looser rule made 14 of 51 peer cases worse)."""
-    from rankfill.fill import RIGID_MARGIN, _clearly_better
+    from rankfill.fill import RIGID_MARGIN, RUN_MARGIN, _clearly_better
 
     def _rigid_wins(v: dict, pick: str, k: int) -> bool:
         return _clearly_better(v, "rigid", pick, k, RIGID_MARGIN)
@@ -432,6 +432,15 @@ def test_rigid_model_must_win_every_hidden_run_of_the_gap() -> None:
     assert _rigid_wins(variants, "constrained", 0)
     variants["rigid"] = ([None], [one_loss])
     assert not _rigid_wins(variants, "constrained", 0)
+    # A tie on one run (0.9 x) and disasters of the method on the others: the geometric mean
+    # says 0.3 x, but the model is not clearly better (c_rolling_on_85_02: a toe, 19 mm
+    # against 14.5 on the real gap).
+    tie = [9.0, 1.0, 1.0, 1.0]
+    assert np.exp(np.mean(np.log(tie))) < RIGID_MARGIN * 10 and tie[0] > RUN_MARGIN * 10
+    variants["rigid"] = ([None], [tie])
+    assert not _rigid_wins(variants, "constrained", 0)
+    variants["rigid"] = ([None], [[0.4, 0.3, 0.2, 0.45]])
+    assert _rigid_wins(variants, "constrained", 0)
     variants["rigid"] = ([None], [[1.0]])  # a single run is not enough
     variants["constrained"] = ([None], [[10.0]])
     assert not _rigid_wins(variants, "constrained", 0)

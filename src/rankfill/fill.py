@@ -61,6 +61,10 @@ EXACT_MM = 0.05
 #: Interpolation over time (PCHIP) replaces the method on a gap under the same rule as the
 #: rigid-body model, with this margin: short gaps of a marker the others cannot explain.
 PCHIP_MARGIN = 0.5
+#: ... and on every one of those runs its error must be at most this fraction of the method's:
+#: a model that only ties on some runs and wins the mean on a few disasters of the method (a
+#: wrist at 145 mm) lost on 4 of the 5 peer-harness gaps where it replaced the method wrongly.
+RUN_MARGIN = 0.8
 
 #: Unlabelled trajectories: Vicon/Nexus ``*12``, ``Subject:*12``, QTM/Motive ``Unlabeled 12``.
 UNLABELLED = re.compile(r"^(.*:)?\*\d*$|^\s*unlab(el{1,2}ed)?[\s_\-:]*\d*\s*$|^\s*$", re.I)
@@ -764,8 +768,8 @@ def _clearly_better(
     margin: float,
 ) -> bool:
     """Whether ``challenger`` is clearly better than ``pick`` on gap ``k``'s own runs: on every
-    run (at least :data:`RIGID_MIN_CHECKS`, or one reproduced to :data:`EXACT_MM`), and by
-    ``margin`` in geometric mean."""
+    run (at least :data:`RIGID_MIN_CHECKS`, or one reproduced to :data:`EXACT_MM`) by
+    :data:`RUN_MARGIN` or reproduced to :data:`EXACT_MM`, and by ``margin`` in geometric mean."""
     if challenger not in variants:
         return False
     mine = variants[pick][1][k]
@@ -778,7 +782,7 @@ def _clearly_better(
     if len(other) < RIGID_MIN_CHECKS and not (r <= EXACT_MM).all():
         return False
     ratio = np.exp(np.mean(np.log(np.maximum(r, 1e-6)) - np.log(np.maximum(m, 1e-6))))
-    return bool(ratio < margin and (r < m).all())
+    return bool(ratio < margin and ((r < RUN_MARGIN * m) | (r <= EXACT_MM) & (r < m)).all())
 
 
 def _model_positions(
