@@ -7,6 +7,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 import rankfill
+from rankfill import Motion
 from rankfill.errors import InputError
 from rankfill.solvers import available_methods, complete, solver_spec
 
@@ -150,3 +151,80 @@ def test_rigid_needs_three_donors() -> None:
         complete(mat, np.isfinite(mat), method="rigid", n_donors=2)
     with pytest.raises(InputError, match="point indices"):
         complete(mat, np.isfinite(mat), method="rigid", donors=[99])
+
+
+def _tethered(truth: np.ndarray, seed: int = 0) -> np.ndarray:
+    """Three markers each at a constant distance from marker 0 but swinging about it on their
+    own (a chain of bones around a joint): no rigid body with it or with each other."""
+    rng = np.random.default_rng(seed)
+    n = truth.shape[0]
+    out = []
+    for k in range(3):
+        axis = rng.normal(size=3)
+        rot = Rotation.from_rotvec(np.outer(np.sin(np.arange(n) / (7 + 3 * k)), axis))
+        out.append(truth[:, 0] + rot.apply(rng.normal(0, 80, 3)))
+    return np.stack(out, axis=1)
+
+
+def test_rigid_takes_a_cluster_rigid_with_itself_not_only_with_the_point() -> None:
+    """Donors first in the pool and each at a constant distance from the point (zero spread to
+    it) but moving against each other must lose to a truly rigid cluster: the distances to the
+    point alone do not make a rigid body."""
+    from rankfill.solvers._donors import Gap, Rigidity
+    from rankfill.solvers.rigid import choose_cluster
+
+    seg = _rigid_take()[:, :5]
+    truth = np.concatenate([seg[:, :1], _tethered(seg), seg[:, 1:]], axis=1)  # 0, 3 tethered, 4
+    pos = truth.copy()
+    pos[40:80, 0] = np.nan
+    mat = _matrix(pos)
+    res = complete(mat, np.isfinite(mat), method="rigid")
+    assert set(res.info["clusters_used"]["0:40"]) <= {4, 5, 6, 7}
+    assert res.info["cluster_spread"]["0:40"] < 1e-9
+    np.testing.assert_allclose(_points(res.matrix)[40:80, 0], truth[40:80, 0], atol=1e-8)
+    # The tethered markers alone: a cluster is found, and its spread says it is not rigid.
+    seen = ~np.isnan(pos[..., 0])
+    found = choose_cluster(pos, Rigidity(pos, seen), Gap(0, 40, 80, 120), [1, 2, 3], 3)
+    assert found is not None and found[1] > 1.0
+
+
+def test_fill_does_not_trust_a_rigid_cluster_missing_a_donor_during_the_gap() -> None:
+    """Validation hides runs of the point where all its rigid partners are seen and the rigid
+    model reproduces them exactly; if one partner is missing during the real gap the model fills
+    it from a looser cluster, which validation never measured: the method keeps the gap."""
+    import sys
+
+    import rankfill.fill
+    from rankfill.solvers.rigid import cluster_spreads
+
+    fill_module = sys.modules["rankfill.fill"]
+    n = 600
+    seg = _rigid_take(n)[:, :4]  # 4 markers of one segment: 0 and its 3 rigid partners
+    truth = np.concatenate([seg, _tethered(seg, seed=2)], axis=1)
+    rng = np.random.default_rng(4)
+    truth = truth + rng.normal(0, 0.05, truth.shape)  # a little noise: spreads are not all 0
+    pos = truth.copy()
+    pos[200:300, 0] = np.nan
+    pos[230:260, 1] = np.nan  # a rigid partner occluded inside the gap
+    motion = rankfill.Motion(pos, [f"m{i}" for i in range(7)], 100.0, units="mm")
+    ((real, best),) = cluster_spreads(pos, [(0, 200, 300)])
+    assert real > fill_module.CLUSTER_RATIO * best + fill_module.CLUSTER_TOLERANCE_MM
+
+    def method_of_gap(out: Motion) -> str:
+        return next(g.method for g in out.fill_report.gaps if g.point == "m0")
+
+    # Validation as the hidden runs saw it: the rigid model clearly better (on this smooth
+    # synthetic take local PCA is as good, so its verdict is imposed here).
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(fill_module, "_clearly_better", lambda v, alt, *a: alt == "rigid")
+        careful = rankfill.fill(motion, max_error=None, constraints="none")
+        mp.setattr(fill_module, "CLUSTER_RATIO", np.inf)
+        naive = rankfill.fill(motion, max_error=None, constraints="none")
+    assert method_of_gap(naive) == "rigid"
+    assert method_of_gap(careful) != "rigid"
+
+    def error(out: Motion) -> float:
+        d = out.positions[200:300, 0] - truth[200:300, 0]
+        return float(np.sqrt(np.mean(np.sum(d**2, axis=1))))
+
+    assert error(careful) < 1.0 < 10.0 < error(naive)

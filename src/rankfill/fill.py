@@ -24,6 +24,7 @@ from .gap_validation import GapShape, predict
 from .layout import matrix_to_positions, positions_to_matrix
 from .motion import Motion, find_gaps
 from .solvers import complete, get_solver, require_kind
+from .solvers.rigid import cluster_spreads
 from .units import conversion_factor
 
 if TYPE_CHECKING:
@@ -65,6 +66,13 @@ PCHIP_MARGIN = 0.5
 #: a model that only ties on some runs and wins the mean on a few disasters of the method (a
 #: wrist at 145 mm) lost on 4 of the 5 peer-harness gaps where it replaced the method wrongly.
 RUN_MARGIN = 0.8
+
+#: The rigid-body model replaces the method on a gap only when the cluster it fills the gap from
+#: is as rigid as the one its hidden runs used (which see every donor): spread at most this
+#: ratio of it plus this tolerance. A CMU upper back reproduced exactly from the thorax and the
+#: clavicles on every run, and filled 5 mm off from the lower back while a clavicle was missing.
+CLUSTER_RATIO = 1.5
+CLUSTER_TOLERANCE_MM = 0.01
 
 #: Unlabelled trajectories: Vicon/Nexus ``*12``, ``Subject:*12``, QTM/Motive ``Unlabeled 12``.
 UNLABELLED = re.compile(r"^(.*:)?\*\d*$|^\s*unlab(el{1,2}ed)?[\s_\-:]*\d*\s*$|^\s*$", re.I)
@@ -375,13 +383,25 @@ def fill(
             rounds=validation_rounds,
             seed=seed,
         )
+        wins = {
+            id(g): [
+                alt
+                for alt, margin in _alternatives(method).items()
+                if "constrained" in variants
+                and _clearly_better(
+                    variants, alt, "constrained", unique.index(shapes[id(g)]), margin
+                )
+            ]
+            for g in todo
+        }
+        loose = _loose_clusters(motion, [shapes[id(g)] for g in todo if "rigid" in wins[id(g)]])
         for g in todo:
             k = unique.index(shapes[id(g)])
             # The constraints are always kept: dropping them for a gap whose hidden runs did
             # better without them made 16_01 (benchmarks/fill_calibration.py) twice worse.
             pick = "constrained"
-            for alt, margin in _alternatives(method).items():
-                if pick in variants and _clearly_better(variants, alt, pick, k, margin):
+            for alt in wins[id(g)]:
+                if not (alt == "rigid" and shapes[id(g)] in loose):
                     pick = alt
                     g.constrained = False
                     alt_gaps.setdefault(alt, []).append(g)
@@ -783,6 +803,22 @@ def _clearly_better(
         return False
     ratio = np.exp(np.mean(np.log(np.maximum(r, 1e-6)) - np.log(np.maximum(m, 1e-6))))
     return bool(ratio < margin and ((r < RUN_MARGIN * m) | (r <= EXACT_MM) & (r < m)).all())
+
+
+def _loose_clusters(motion: Motion, runs: list[tuple[int, int, int]]) -> set[tuple[int, int, int]]:
+    """The gap runs ``(point, start, stop)`` whose rigid-body cluster is looser than the one
+    validation measured (a donor is missing during the gap): spread above
+    :data:`CLUSTER_RATIO` times the cluster's with every donor seen, plus
+    :data:`CLUSTER_TOLERANCE_MM`."""
+    if not runs:
+        return set()
+    tol = CLUSTER_TOLERANCE_MM / conversion_factor(motion.units, "mm")
+    spreads = cluster_spreads(motion.positions, runs)
+    return {
+        r
+        for r, (real, best) in zip(runs, spreads, strict=True)
+        if real > CLUSTER_RATIO * best + tol
+    }
 
 
 def _model_positions(

@@ -14,14 +14,17 @@ after the gap rising from 0 to 1), so the fill meets both ends; at the take's ed
 is used. A truly rigid cluster refills ``p`` exactly.
 
 Donors: option ``donors`` names point indices of the matrix (row // 3), a list of candidates for
-every point or a dict ``{target: [candidates]}``; ``n_donors`` (default 3) of them are used: those
-seen over the gap and its anchors whose distance to ``p`` varies least over the take, with more
-added while the chosen ones are (nearly) collinear. A gap with fewer than 3 usable donors is left
-NaN (``info["n_unfilled"]`` counts its entries).
+every point or a dict ``{target: [candidates]}``; ``n_donors`` (default 3) of them are used: among
+those seen over the gap and its anchors, the three whose distances to ``p`` and to each other vary
+least over the take, then more (each the one that adds the least variation) up to ``n_donors`` and
+while the chosen ones are (nearly) collinear (``info["cluster_spread"]``: the largest standard
+deviation of a distance in the cluster; see :func:`choose_cluster`). A gap with fewer than 3
+usable donors is left NaN (``info["n_unfilled"]`` counts its entries).
 """
 
 from __future__ import annotations
 
+from itertools import combinations
 from typing import Any
 
 import numpy as np
@@ -70,21 +73,91 @@ def _not_collinear(pos: Array, frame: int, cluster: list[int]) -> bool:
     return bool(s[0] > 0 and s[1] > COLLINEAR * s[0])
 
 
+#: Candidates (the most rigid with the point) among which the best triple of donors is sought.
+TRIPLE_POOL = 10
+
+
+def _triples(n: int) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
+    """Indices ``a < b < c`` of every triple of ``n`` things, in lexicographic order."""
+    a, b, c = np.array(list(combinations(range(n), 3)), dtype=np.intp).reshape(-1, 3).T
+    return a, b, c
+
+
 def choose_cluster(
     pos: Array, rigidity: Rigidity, gap: Gap, pool: list[int], n_donors: int
-) -> list[int] | None:
-    """The ``n_donors`` most rigid donors (more while collinear), or None when under 3 remain."""
+) -> tuple[list[int], float] | None:
+    """The donors that move most rigidly with the point and with each other, and the cluster's
+    spread; None when no 3 that are not collinear remain.
+
+    The spread of a set is the largest standard deviation of a distance between two of its
+    points (the target included) over the take. The triple of least spread is sought among the
+    :data:`TRIPLE_POOL` candidates most rigid with the point, then donors are added one at a
+    time (the one that raises the spread least) up to ``n_donors`` and while collinear. Three
+    donors each at a constant distance from the point need not be a rigid body (CMU's lower
+    back, root and thorax around the upper back), and the Kabsch fit assumes one.
+    """
     if len(pool) < 3:
         return None
-    order = [pool[i] for i in np.argsort(rigidity(gap.point, pool), kind="stable")]
-    cluster = order[:n_donors]
-    extra = order[n_donors:]
+    to_p = np.asarray(rigidity(gap.point, pool), dtype=np.float64)
+    order = np.argsort(to_p, kind="stable")
+    top = [pool[int(i)] for i in order[:TRIPLE_POOL]]
+    pair = np.array([rigidity(q, top) for q in top])
+    pair = np.maximum(pair, pair.T)
+    ia, ib, ic = _triples(len(top))
+    near = to_p[order[: len(top)]]
+    costs = np.max([near[ia], near[ib], near[ic], pair[ia, ib], pair[ia, ic], pair[ib, ic]], axis=0)
     frame = gap.anchors[0]
-    while not _not_collinear(pos, frame, cluster):
-        if not extra:
+    # Least spread first; ties in the order of the candidates (stable, like the pool).
+    ranked = np.argsort(costs, kind="stable")
+    pick = int(ranked[0])
+    for t in ranked:
+        if not np.isfinite(costs[t]):
+            break
+        if _not_collinear(pos, frame, [top[ia[t]], top[ib[t]], top[ic[t]]]):
+            pick = int(t)
+            break
+    cluster = [top[ia[pick]], top[ib[pick]], top[ic[pick]]]
+    spread = float(costs[pick])
+    worst = np.maximum(to_p, 0.0)
+    for q in cluster:
+        worst = np.maximum(worst, rigidity(q, pool))
+    left = [i for i in range(len(pool)) if pool[i] not in cluster]
+    while len(cluster) < n_donors or not _not_collinear(pos, frame, cluster):
+        if not left:
             return None
-        cluster.append(extra.pop(0))
-    return cluster
+        i = min(left, key=lambda j: (worst[j], j))
+        left.remove(i)
+        cluster.append(pool[i])
+        spread = max(spread, float(worst[i]))
+        worst = np.maximum(worst, rigidity(pool[i], pool))
+    return cluster, spread
+
+
+def cluster_spreads(
+    positions: Array, gaps: list[tuple[int, int, int]], n_donors: int = 3
+) -> list[tuple[float, float]]:
+    """For each gap ``(point, start, stop)`` of ``positions`` (``(F, P, 3)``, NaN unseen): the
+    spread of the cluster the rigid model fills it from, and of the one it would use if every
+    point seen at the gap's anchors were seen over the whole gap (inf where there is none).
+
+    Validation hides runs of the point where its donors are mostly seen, so it measures the
+    second cluster; when the first is looser (a donor is missing during the real gap: CMU's
+    clavicle inside an upper-back gap), it did not measure the fill the gap gets.
+    """
+    seen = np.asarray(~np.isnan(positions).any(axis=2))
+    rigidity = Rigidity(positions, seen)
+    n_frames, n_points = seen.shape
+    out = []
+    for p, a, b in gaps:
+        gap = Gap(p, a, b, n_frames)
+        at_anchors = np.asarray(seen[gap.anchors].all(axis=0))
+        loose = [q for q in range(n_points) if q != p and at_anchors[q]]
+        pair = []
+        for pool in (candidates(None, gap, seen), loose):
+            found = choose_cluster(positions, rigidity, gap, pool, n_donors)
+            pair.append(np.inf if found is None else found[1])
+        out.append((pair[0], pair[1]))
+    return out
 
 
 @register("rigid", options=["donors", "n_donors"])
@@ -103,13 +176,15 @@ def rigid(
     table = donor_table(donors, pos.shape[1], "rigid")
     out = pos.copy()
     used: dict[str, list[int]] = {}
+    spread: dict[str, float] = {}
     n_gaps = 0
     rigidity = Rigidity(pos, seen)
     for gap in gaps(seen):
         n_gaps += 1
-        cluster = choose_cluster(pos, rigidity, gap, candidates(table, gap, seen), int(n_donors))
-        if cluster is None:
+        found = choose_cluster(pos, rigidity, gap, candidates(table, gap, seen), int(n_donors))
+        if found is None:
             continue
+        cluster, spread[f"{gap.point}:{gap.start}"] = found
         out[gap.start : gap.stop, gap.point] = rigid_fill(pos, gap, cluster)
         used[f"{gap.point}:{gap.start}"] = cluster
     filled = np.where(mask, matrix, to_matrix(out))
@@ -120,7 +195,12 @@ def rigid(
         n_iter=0,
         converged=True,
         residual=0.0,
-        info={"clusters_used": used, "n_gaps": n_gaps, "n_unfilled": unfilled},
+        info={
+            "clusters_used": used,
+            "cluster_spread": spread,
+            "n_gaps": n_gaps,
+            "n_unfilled": unfilled,
+        },
         message=f"rigid-body fill: {len(used)} of {n_gaps} gaps from a cluster"
         + (
             f"; {unfilled} entries left NaN (no rigid cluster seen over the gap)"
