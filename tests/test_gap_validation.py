@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from rankfill.gap_validation import (
     ACTIVITY_EXPONENT,
@@ -83,6 +84,34 @@ def test_gaps_without_runs_borrow_from_their_own_point_first() -> None:
     errors = [[2.0, 2.0], [50.0, 50.0], []]
     got = _predictions(shapes, errors, 1000)
     assert got[2] == PREDICTION_SCALE * 2.0
+
+
+def test_a_gap_whose_runs_were_reproduced_is_predicted_by_them_alone() -> None:
+    """Runs all within EXACT_MM: their geometric mean, not scaled, not shrunk toward the take's
+    other runs and not corrected by the activity (an exact rigid fill is exact however the body
+    moves); one run above it and the usual prediction applies."""
+    from rankfill.gap_validation import EXACT_MM, _predictions
+
+    shapes = [GapShape(0, 10, 30), GapShape(1, 50, 70), GapShape(2, 100, 125)]
+    errors = [[2e-13, 8e-13], [20.0, 30.0, 25.0], [0.01, 2 * EXACT_MM]]
+    gap_act = [50.0, 5.0, 5.0]
+    run_act = [[1.0, 1.0], [5.0, 5.0, 5.0], [5.0, 5.0]]
+    got = _predictions(shapes, errors, 1000, gap_act, run_act)
+    assert got[0] == pytest.approx(4e-13, rel=1e-9)
+    assert got[1] is not None and got[1] > 1.0
+    # Not reproduced (0.1 mm > EXACT_MM): the activity-corrected prediction, shrunk toward the
+    # take's median run (residuals floored at 1e-6 mm as before).
+    from rankfill.gap_validation import ACTIVITY_SCALE, TAKE_PRIOR_RUNS
+
+    res = [
+        np.log(max(e, 1e-6)) - ACTIVITY_EXPONENT * np.log(a)
+        for es, xs in zip(errors, run_act, strict=True)
+        for e, a in zip(es, xs, strict=True)
+    ]
+    a2 = (sum(res[-2:]) + TAKE_PRIOR_RUNS * np.median(res)) / (2 + TAKE_PRIOR_RUNS)
+    want = ACTIVITY_SCALE * np.exp(a2 + ACTIVITY_EXPONENT * np.log(gap_act[2]))
+    assert got[2] == pytest.approx(want, rel=1e-9)
+    assert got[2] != pytest.approx(np.sqrt(0.01 * 2 * EXACT_MM), rel=0.05)
 
 
 def test_activity_is_the_neighbours_distance_from_their_chord() -> None:

@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 
 from . import constraints as cons
 from .errors import InputError
-from .gap_validation import GapShape, predict
+from .gap_validation import EXACT_MM, GapShape, predict
 from .layout import matrix_to_positions, positions_to_matrix
 from .motion import Motion, find_gaps
 from .solvers import complete, get_solver, require_kind
@@ -56,9 +56,9 @@ RIGID_MARGIN = 0.5
 VALIDATION_CONTEXT_SECONDS = 5.0
 #: Hidden runs (distinct) a model must win on all of to replace the method on a gap ...
 RIGID_MIN_CHECKS = 2
-#: ... unless it reproduced every run to within this (mm): a cluster that is rigid to within
-#: any system's noise (CMU fingers on the hand) needs no second run to be believed.
-EXACT_MM = 0.05
+#: ... unless it reproduced every run to within :data:`EXACT_MM` (mm, the same limit as the
+#: predictions'): a cluster that is rigid to within any system's noise (CMU fingers on the
+#: hand) needs no second run to be believed.
 #: Interpolation over time (PCHIP) replaces the method on a gap under the same rule as the
 #: rigid-body model, with this margin: short gaps of a marker the others cannot explain.
 PCHIP_MARGIN = 0.5

@@ -50,6 +50,14 @@ TAKE_PRIOR_RUNS = 1.0
 ACTIVITY_NEIGHBOURS = 6
 #: Activities below this (mm) count as this: a still body is not infinitely easier.
 ACTIVITY_FLOOR_MM = 0.01
+#: A gap whose own hidden runs were all reproduced to within this (mm) is predicted by their
+#: geometric mean as it is: the motion around it and the take's other runs (the activity
+#: correction and the shrinkage above) say nothing about a fill that is exact (a rigid cluster,
+#: CMU fingers on the hand). On the 373 gaps of benchmarks/fill_calibration.py, 90 such gaps
+#: went from 19 % to 96 % within 0.5-2x of their actual error.
+EXACT_MM = 0.05
+#: Errors below this (mm) count as this in a geometric mean of reproduced runs (log of 0).
+ZERO_MM = 1e-15
 #: Gaps pooled as "alike" when one has no hidden run of its own: same kind, length within x2
 #: (the same point's first, when it has any).
 POOL_LENGTH_RATIO = 2.0
@@ -407,6 +415,10 @@ def _predictions(
                 plain, res_sum, n = summed[key]
         if n == 0:
             out.append(None)
+            continue
+        runs = errors[i]
+        if runs and np.isfinite(runs).all() and max(runs) <= EXACT_MM:
+            out.append(float(np.exp(np.mean(np.log(np.maximum(runs, ZERO_MM))))))
             continue
         act = gap_activity[i] if gap_activity is not None else float("nan")
         if np.isfinite(plain) and np.isfinite(act) and np.isfinite(res_sum) and np.isfinite(take):
