@@ -24,7 +24,7 @@ def test_registered_and_usable_through_fill() -> None:
     for name in ("woltring", "pattern", "rigid"):
         assert name in available_methods(kind="completion")
     assert solver_spec("pattern").options == {"donors"}
-    assert solver_spec("rigid").options == {"donors", "n_donors"}
+    assert solver_spec("rigid").options == {"donors", "n_donors", "fallback"}
     m = rankfill.data.load_sample_c3d()
     for name in ("woltring", "pattern", "rigid"):
         out = rankfill.fill(m, method=name)
@@ -147,6 +147,12 @@ def test_rigid_needs_three_donors() -> None:
     mat = _matrix(pos)
     res = complete(mat, np.isfinite(mat), method="rigid", donors={0: [1, 2]})
     assert res.info["n_unfilled"] == 3 * 40
+    # fallback: donors that cannot serve the gap give way to the model's own choice.
+    res = complete(mat, np.isfinite(mat), method="rigid", donors={0: [1, 2]}, fallback=True)
+    assert res.info["n_unfilled"] == 0
+    np.testing.assert_allclose(_points(res.matrix)[40:80, 0], truth[40:80, 0], atol=1e-8)
+    with pytest.raises(InputError, match="fallback"):
+        complete(mat, np.isfinite(mat), method="rigid", fallback="yes")
     with pytest.raises(InputError, match="n_donors"):
         complete(mat, np.isfinite(mat), method="rigid", n_donors=2)
     with pytest.raises(InputError, match="point indices"):
@@ -195,7 +201,7 @@ def test_fill_does_not_trust_a_rigid_cluster_missing_a_donor_during_the_gap() ->
     import sys
 
     import rankfill.fill
-    from rankfill.solvers.rigid import cluster_spreads
+    from rankfill.solvers.rigid import gap_clusters
 
     fill_module = sys.modules["rankfill.fill"]
     n = 600
@@ -207,8 +213,10 @@ def test_fill_does_not_trust_a_rigid_cluster_missing_a_donor_during_the_gap() ->
     pos[200:300, 0] = np.nan
     pos[230:260, 1] = np.nan  # a rigid partner occluded inside the gap
     motion = rankfill.Motion(pos, [f"m{i}" for i in range(7)], 100.0, units="mm")
-    ((real, best),) = cluster_spreads(pos, [(0, 200, 300)])
-    assert real > fill_module.CLUSTER_RATIO * best + fill_module.CLUSTER_TOLERANCE_MM
+    (found,) = gap_clusters(pos, [(0, 200, 300)])
+    assert found.donors is not None and 1 not in found.donors
+    tol = fill_module.CLUSTER_TOLERANCE_MM
+    assert found.spread > fill_module.CLUSTER_RATIO * found.best_spread + tol
 
     def method_of_gap(out: Motion) -> str:
         return next(g.method for g in out.fill_report.gaps if g.point == "m0")

@@ -24,7 +24,7 @@ from .gap_validation import EXACT_MM, GapShape, predict
 from .layout import matrix_to_positions, positions_to_matrix
 from .motion import Motion, find_gaps
 from .solvers import complete, get_solver, require_kind
-from .solvers.rigid import cluster_spreads
+from .solvers.rigid import GapCluster, gap_clusters
 from .units import conversion_factor
 
 if TYPE_CHECKING:
@@ -324,6 +324,7 @@ def fill(
         g.constrained = bool(learned)
 
     alt_gaps: dict[str, list[GapReport]] = {}
+    alt_options: dict[str, dict[str, Any]] = {}
     first: tuple[NDArray[np.bool_], Solved] | None = None
     if todo and validation_rounds > 0:
         choice: dict[tuple[int, int], dict[str, Any]] = {}
@@ -342,6 +343,15 @@ def fill(
 
         longest = max((g.stop - g.start for g in todo), default=0)
         context = max(int(VALIDATION_CONTEXT_SECONDS * rate), 2 * longest, 10)
+        # The rigid model's hidden runs are filled from the donors of the real gaps (else a run
+        # measures whatever cluster is seen there, not the one the gap gets).
+        clusters = (
+            gap_clusters(motion.positions, unique) if "rigid" in _alternatives(method) else []
+        )
+        if clusters:
+            # Where a run's own donors are hidden too (another gap's run), the model's choice.
+            pinned = _donors_by_point(unique, clusters)
+            alt_options = {"rigid": {"donors": pinned, "fallback": True}}
 
         def fill_hidden(hidden: NDArray[np.bool_]) -> dict[str, NDArray[np.float64]]:
             given = motion.positions.copy()
@@ -368,7 +378,9 @@ def fill(
                 keep_hidden("constrained", est, a, b)
                 del est
                 for alt in _alternatives(method):
-                    alt_est = _model_positions(given[a:b], want[a:b], keep, (win, ovl), alt)
+                    alt_est = _model_positions(
+                        given[a:b], want[a:b], keep, (win, ovl), alt, alt_options.get(alt)
+                    )
                     keep_hidden(alt, alt_est, a, b)
                     del alt_est
             return out
@@ -394,7 +406,7 @@ def fill(
             ]
             for g in todo
         }
-        loose = _loose_clusters(motion, [shapes[id(g)] for g in todo if "rigid" in wins[id(g)]])
+        loose = _loose_clusters(motion, unique, clusters) if clusters else set()
         for g in todo:
             k = unique.index(shapes[id(g)])
             # The constraints are always kept: dropping them for a gap whose hidden runs did
@@ -453,7 +465,9 @@ def fill(
             used = [g for g in alt_gaps[alt] if g.reason is None]
             if not used:
                 continue
-            alt_est = _model_positions(motion.positions, target, keep, (win, ovl), alt)
+            alt_est = _model_positions(
+                motion.positions, target, keep, (win, ovl), alt, alt_options.get(alt)
+            )
             for g in used:
                 p = motion.point_names.index(g.point)
                 block = alt_est[g.start : g.stop, p]
@@ -805,20 +819,29 @@ def _clearly_better(
     return bool(ratio < margin and ((r < RUN_MARGIN * m) | (r <= EXACT_MM) & (r < m)).all())
 
 
-def _loose_clusters(motion: Motion, runs: list[tuple[int, int, int]]) -> set[tuple[int, int, int]]:
-    """The gap runs ``(point, start, stop)`` whose rigid-body cluster is looser than the one
-    validation measured (a donor is missing during the gap): spread above
-    :data:`CLUSTER_RATIO` times the cluster's with every donor seen, plus
-    :data:`CLUSTER_TOLERANCE_MM`."""
-    if not runs:
-        return set()
+def _loose_clusters(
+    motion: Motion, runs: list[tuple[int, int, int]], clusters: list[GapCluster]
+) -> set[tuple[int, int, int]]:
+    """The gap runs ``(point, start, stop)`` whose rigid-body cluster is looser than the best the
+    point has (a donor is missing during the gap): spread above :data:`CLUSTER_RATIO` times
+    that, plus :data:`CLUSTER_TOLERANCE_MM`."""
     tol = CLUSTER_TOLERANCE_MM / conversion_factor(motion.units, "mm")
-    spreads = cluster_spreads(motion.positions, runs)
     return {
         r
-        for r, (real, best) in zip(runs, spreads, strict=True)
-        if real > CLUSTER_RATIO * best + tol
+        for r, c in zip(runs, clusters, strict=True)
+        if c.spread > CLUSTER_RATIO * c.best_spread + tol
     }
+
+
+def _donors_by_point(
+    runs: list[tuple[int, int, int]], clusters: list[GapCluster]
+) -> dict[int, list[int]]:
+    """Each point's donors: those of the clusters of its gaps (motion point indices)."""
+    out: dict[int, set[int]] = {}
+    for (p, _, _), c in zip(runs, clusters, strict=True):
+        if c.donors is not None:
+            out.setdefault(p, set()).update(c.donors)
+    return {p: sorted(d) for p, d in out.items()}
 
 
 def _model_positions(
@@ -827,11 +850,12 @@ def _model_positions(
     keep: NDArray[np.intp],
     sizes: tuple[int, int],
     model: str,
+    options: dict[str, Any] | None = None,
 ) -> NDArray[np.float64]:
     """``target`` of ``positions`` filled by another registered method (NaN where it gives
     nothing: the rigid-body model without a cluster), window by window like the method."""
     est = positions.copy()
-    _solve_into(est, positions, keep, target, model, {}, [], sizes, None)
+    _solve_into(est, positions, keep, target, model, options or {}, [], sizes, None)
     return est
 
 
@@ -911,7 +935,10 @@ def _solve_into(
                 chunk = source[lo:hi] if pts.size == n_points else source[lo:hi, pts, :]
                 sub = positions_to_matrix(chunk)
                 extra = {} if window_options is None else window_options(lo, hi)
-                res = complete(sub, np.isfinite(sub), method=method, **{**options, **extra})
+                opts = {**options, **extra}
+                if isinstance(opts.get("donors"), dict):
+                    opts["donors"] = _window_donors(opts["donors"], pts)
+                res = complete(sub, np.isfinite(sub), method=method, **opts)
                 block = res.matrix[:, a - lo : b - lo]
                 full[:, pts, :] = matrix_to_positions(block)
                 summary = res.summary()
@@ -925,6 +952,13 @@ def _solve_into(
             progress(i + 1, len(spans))
     dest[target] /= weight[np.nonzero(target)[0]][:, None]
     return blind
+
+
+def _window_donors(donors: dict[int, list[int]], pts: NDArray[np.intp]) -> dict[int, list[int]]:
+    """A ``donors`` table in motion point indices as the indices of a window's matrix, which
+    holds the points ``pts`` only."""
+    at = {int(q): i for i, q in enumerate(pts)}
+    return {at[p]: [at[q] for q in qs if q in at] for p, qs in donors.items() if p in at}
 
 
 def _reach_back(

@@ -24,6 +24,7 @@ usable donors is left NaN (``info["n_unfilled"]`` counts its entries).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from itertools import combinations
 from typing import Any
 
@@ -133,16 +134,29 @@ def choose_cluster(
     return cluster, spread
 
 
-def cluster_spreads(
-    positions: Array, gaps: list[tuple[int, int, int]], n_donors: int = 3
-) -> list[tuple[float, float]]:
-    """For each gap ``(point, start, stop)`` of ``positions`` (``(F, P, 3)``, NaN unseen): the
-    spread of the cluster the rigid model fills it from, and of the one it would use if every
-    point seen at the gap's anchors were seen over the whole gap (inf where there is none).
+@dataclass
+class GapCluster:
+    """The rigid-body cluster of a gap (:func:`gap_clusters`)."""
 
-    Validation hides runs of the point where its donors are mostly seen, so it measures the
-    second cluster; when the first is looser (a donor is missing during the real gap: CMU's
-    clavicle inside an upper-back gap), it did not measure the fill the gap gets.
+    #: The donors the gap is filled from (None: no 3 usable donors).
+    donors: list[int] | None
+    #: Its spread (inf without donors).
+    spread: float
+    #: The spread of the cluster it would get if every point seen at the gap's anchors were
+    #: seen over the whole gap.
+    best_spread: float
+
+
+def gap_clusters(
+    positions: Array, gaps: list[tuple[int, int, int]], n_donors: int = 3
+) -> list[GapCluster]:
+    """For each gap ``(point, start, stop)`` of ``positions`` (``(F, P, 3)``, NaN unseen): the
+    cluster the rigid model fills it from, and how rigid it is against the best the point has.
+
+    Validation hides runs of the point elsewhere, where other donors may be seen or missing;
+    a fill that passes these donors (option ``donors``) to its validation runs measures the
+    model the gap gets. When a donor is missing during the real gap (CMU's clavicle inside an
+    upper-back gap), ``spread`` is above ``best_spread``.
     """
     seen = np.asarray(~np.isnan(positions).any(axis=2))
     rigidity = Rigidity(positions, seen)
@@ -152,26 +166,37 @@ def cluster_spreads(
         gap = Gap(p, a, b, n_frames)
         at_anchors = np.asarray(seen[gap.anchors].all(axis=0))
         loose = [q for q in range(n_points) if q != p and at_anchors[q]]
-        pair = []
-        for pool in (candidates(None, gap, seen), loose):
-            found = choose_cluster(positions, rigidity, gap, pool, n_donors)
-            pair.append(np.inf if found is None else found[1])
-        out.append((pair[0], pair[1]))
+        real = choose_cluster(positions, rigidity, gap, candidates(None, gap, seen), n_donors)
+        best = choose_cluster(positions, rigidity, gap, loose, n_donors)
+        out.append(
+            GapCluster(
+                None if real is None else real[0],
+                np.inf if real is None else real[1],
+                np.inf if best is None else best[1],
+            )
+        )
     return out
 
 
-@register("rigid", options=["donors", "n_donors"])
+@register("rigid", options=["donors", "n_donors", "fallback"])
 def rigid(
     matrix: Array,
     mask: NDArray[np.bool_],
     *,
     donors: Any = None,
     n_donors: int = 3,
+    fallback: bool = False,
     **_: Any,
 ) -> CompletionResult:
-    """Rigid-body fill from a cluster of >= 3 donor points; see the module docstring."""
+    """Rigid-body fill from a cluster of >= 3 donor points; see the module docstring.
+
+    With ``fallback``, a gap the named ``donors`` cannot serve (fewer than 3 seen over it) is
+    filled from a cluster chosen among every point, as without ``donors``.
+    """
     if isinstance(n_donors, bool) or not isinstance(n_donors, int | np.integer) or n_donors < 3:
         raise InputError(f"rigid: n_donors must be a whole number >= 3, got {n_donors!r}")
+    if not isinstance(fallback, bool):
+        raise InputError(f"rigid: fallback must be True or False, got {fallback!r}")
     pos, seen = as_points(matrix, mask)
     table = donor_table(donors, pos.shape[1], "rigid")
     out = pos.copy()
@@ -182,6 +207,8 @@ def rigid(
     for gap in gaps(seen):
         n_gaps += 1
         found = choose_cluster(pos, rigidity, gap, candidates(table, gap, seen), int(n_donors))
+        if found is None and fallback and table is not None:
+            found = choose_cluster(pos, rigidity, gap, candidates(None, gap, seen), int(n_donors))
         if found is None:
             continue
         cluster, spread[f"{gap.point}:{gap.start}"] = found
