@@ -346,7 +346,9 @@ def fill(
         # The rigid model's hidden runs are filled from the donors of the real gaps (else a run
         # measures whatever cluster is seen there, not the one the gap gets).
         clusters = (
-            gap_clusters(motion.positions, unique) if "rigid" in _alternatives(method) else []
+            gap_clusters(motion.positions, unique, best=False)
+            if "rigid" in _alternatives(method)
+            else []
         )
         if clusters:
             # Where a run's own donors are hidden too (another gap's run), the model's choice.
@@ -406,7 +408,7 @@ def fill(
             ]
             for g in todo
         }
-        loose = _loose_clusters(motion, unique, clusters) if clusters else set()
+        loose = _loose_clusters(motion, [shapes[id(g)] for g in todo if "rigid" in wins[id(g)]])
         for g in todo:
             k = unique.index(shapes[id(g)])
             # The constraints are always kept: dropping them for a gap whose hidden runs did
@@ -819,16 +821,18 @@ def _clearly_better(
     return bool(ratio < margin and ((r < RUN_MARGIN * m) | (r <= EXACT_MM) & (r < m)).all())
 
 
-def _loose_clusters(
-    motion: Motion, runs: list[tuple[int, int, int]], clusters: list[GapCluster]
-) -> set[tuple[int, int, int]]:
+def _loose_clusters(motion: Motion, runs: list[tuple[int, int, int]]) -> set[tuple[int, int, int]]:
     """The gap runs ``(point, start, stop)`` whose rigid-body cluster is looser than the best the
     point has (a donor is missing during the gap): spread above :data:`CLUSTER_RATIO` times
     that, plus :data:`CLUSTER_TOLERANCE_MM`."""
+    if not runs:
+        return set()
     tol = CLUSTER_TOLERANCE_MM / conversion_factor(motion.units, "mm")
+    distinct = sorted(set(runs))
+    found = gap_clusters(motion.positions, distinct)
     return {
         r
-        for r, c in zip(runs, clusters, strict=True)
+        for r, c in zip(distinct, found, strict=True)
         if c.spread > CLUSTER_RATIO * c.best_spread + tol
     }
 

@@ -122,8 +122,23 @@ class Rigidity:
         # same order as the norm over the (F, P, 3) view and np.nanstd over its frames.
         self._coords = [pos[:, :, c].T for c in range(pos.shape[2])]
         self._seen = np.ascontiguousarray(seen.T)
+        self._order: dict[int, NDArray[np.intp]] = {}
+        #: Results of callers that depend only on these spreads, kept for the next gap.
+        self.memo: dict[Any, Any] = {}
+
+    def order(self, p: int) -> NDArray[np.intp]:
+        """Every point by its spread against ``p`` (stable: ties by index), ``p`` last."""
+        got = self._order.get(p)
+        if got is None:
+            got = np.argsort(self.row(p), kind="stable")
+            self._order[p] = got
+        return got
 
     def __call__(self, p: int, others: list[int]) -> Array:
+        return self.row(p)[others]
+
+    def row(self, p: int) -> Array:
+        """The spread of ``p`` against every point (inf for ``p`` itself), kept for later."""
         row = self._rows.get(p)
         if row is None:
             both = self._seen[p][None, :] & self._seen
@@ -144,7 +159,7 @@ class Rigidity:
             row = np.where(n >= 2, std, np.inf)
             row[p] = np.inf
             self._rows[p] = row
-        return row[others]
+        return row
 
 
 def ramp(gap: Gap) -> Array:

@@ -25,6 +25,7 @@ usable donors is left NaN (``info["n_unfilled"]`` counts its entries).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cache
 from itertools import combinations
 from typing import Any
 
@@ -78,6 +79,7 @@ def _not_collinear(pos: Array, frame: int, cluster: list[int]) -> bool:
 TRIPLE_POOL = 10
 
 
+@cache
 def _triples(n: int) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
     """Indices ``a < b < c`` of every triple of ``n`` things, in lexicographic order."""
     a, b, c = np.array(list(combinations(range(n), 3)), dtype=np.intp).reshape(-1, 3).T
@@ -99,30 +101,49 @@ def choose_cluster(
     """
     if len(pool) < 3:
         return None
-    to_p = np.asarray(rigidity(gap.point, pool), dtype=np.float64)
-    order = np.argsort(to_p, kind="stable")
-    top = [pool[int(i)] for i in order[:TRIPLE_POOL]]
-    pair = np.array([rigidity(q, top) for q in top])
-    pair = np.maximum(pair, pair.T)
+    pool_a = np.asarray(pool, dtype=np.intp)
+    to_p = rigidity.row(gap.point)[pool_a]
+    if np.all(pool_a[1:] > pool_a[:-1]):
+        # An ascending pool: its stable order by spread is the point's own order, filtered.
+        every = rigidity.order(gap.point)
+        member = np.zeros(every.size, dtype=bool)
+        member[pool_a] = True
+        top = every[member[every]][:TRIPLE_POOL]
+    else:
+        top = pool_a[np.argsort(to_p, kind="stable")[:TRIPLE_POOL]]
+    # The ranking of the triples depends only on the point and its top candidates, which most
+    # gaps of a point share.
+    key = ("triples", gap.point, top.tobytes())
+    found = rigidity.memo.get(key)
+    if found is None:
+        near = rigidity.row(gap.point)[top]
+        pair = np.array([rigidity.row(int(q))[top] for q in top])
+        pair = np.maximum(pair, pair.T)
+        ia, ib, ic = _triples(len(top))
+        costs = np.max(
+            [near[ia], near[ib], near[ic], pair[ia, ib], pair[ia, ic], pair[ib, ic]], axis=0
+        )
+        # Least spread first; ties in the order of the candidates (stable, like the pool).
+        found = (costs, np.argsort(costs, kind="stable"))
+        rigidity.memo[key] = found
+    costs, ranked = found
     ia, ib, ic = _triples(len(top))
-    near = to_p[order[: len(top)]]
-    costs = np.max([near[ia], near[ib], near[ic], pair[ia, ib], pair[ia, ic], pair[ib, ic]], axis=0)
     frame = gap.anchors[0]
-    # Least spread first; ties in the order of the candidates (stable, like the pool).
-    ranked = np.argsort(costs, kind="stable")
-    pick = int(ranked[0])
+    pick, flat = int(ranked[0]), True
     for t in ranked:
         if not np.isfinite(costs[t]):
             break
-        if _not_collinear(pos, frame, [top[ia[t]], top[ib[t]], top[ic[t]]]):
-            pick = int(t)
+        if _not_collinear(pos, frame, [int(top[ia[t]]), int(top[ib[t]]), int(top[ic[t]])]):
+            pick, flat = int(t), False
             break
-    cluster = [top[ia[pick]], top[ib[pick]], top[ic[pick]]]
+    cluster = [int(top[ia[pick]]), int(top[ib[pick]]), int(top[ic[pick]])]
     spread = float(costs[pick])
+    if n_donors <= 3 and not flat:
+        return cluster, spread
     worst = np.maximum(to_p, 0.0)
     for q in cluster:
-        worst = np.maximum(worst, rigidity(q, pool))
-    left = [i for i in range(len(pool)) if pool[i] not in cluster]
+        worst = np.maximum(worst, rigidity.row(q)[pool_a])
+    left = [int(i) for i in np.flatnonzero(~np.isin(pool_a, cluster))]
     while len(cluster) < n_donors or not _not_collinear(pos, frame, cluster):
         if not left:
             return None
@@ -130,7 +151,7 @@ def choose_cluster(
         left.remove(i)
         cluster.append(pool[i])
         spread = max(spread, float(worst[i]))
-        worst = np.maximum(worst, rigidity(pool[i], pool))
+        worst = np.maximum(worst, rigidity.row(pool[i])[pool_a])
     return cluster, spread
 
 
@@ -148,7 +169,7 @@ class GapCluster:
 
 
 def gap_clusters(
-    positions: Array, gaps: list[tuple[int, int, int]], n_donors: int = 3
+    positions: Array, gaps: list[tuple[int, int, int]], n_donors: int = 3, best: bool = True
 ) -> list[GapCluster]:
     """For each gap ``(point, start, stop)`` of ``positions`` (``(F, P, 3)``, NaN unseen): the
     cluster the rigid model fills it from, and how rigid it is against the best the point has.
@@ -156,23 +177,26 @@ def gap_clusters(
     Validation hides runs of the point elsewhere, where other donors may be seen or missing;
     a fill that passes these donors (option ``donors``) to its validation runs measures the
     model the gap gets. When a donor is missing during the real gap (CMU's clavicle inside an
-    upper-back gap), ``spread`` is above ``best_spread``.
+    upper-back gap), ``spread`` is above ``best_spread`` (``best=False``: not sought, inf).
     """
     seen = np.asarray(~np.isnan(positions).any(axis=2))
     rigidity = Rigidity(positions, seen)
-    n_frames, n_points = seen.shape
+    n_frames = seen.shape[0]
     out = []
     for p, a, b in gaps:
         gap = Gap(p, a, b, n_frames)
-        at_anchors = np.asarray(seen[gap.anchors].all(axis=0))
-        loose = [q for q in range(n_points) if q != p and at_anchors[q]]
         real = choose_cluster(positions, rigidity, gap, candidates(None, gap, seen), n_donors)
-        best = choose_cluster(positions, rigidity, gap, loose, n_donors)
+        top = None
+        if best:
+            at_anchors = np.asarray(seen[gap.anchors].all(axis=0))
+            at_anchors[p] = False
+            loose = [int(q) for q in np.flatnonzero(at_anchors)]
+            top = choose_cluster(positions, rigidity, gap, loose, n_donors)
         out.append(
             GapCluster(
                 None if real is None else real[0],
                 np.inf if real is None else real[1],
-                np.inf if best is None else best[1],
+                np.inf if top is None else top[1],
             )
         )
     return out
