@@ -42,11 +42,13 @@ NOISE_MM = (0.5, 1.0, 3.0)
 DENOISERS = ("auto", "butterworth", "gcvspl", "savgol", "tsvd-denoise")
 #: The default with one of its parts switched off: label -> options for :func:`rankfill.denoise`
 #: (``bands=False``: the per-component smoother alone, no SURE mix; ``local=False``: without
-#: the estimates from each point's rigid partners; ``edges=[]``: no
+#: the estimates from each point's rigid partners; ``wiener=False``: without the second stage
+#: (the empirical Wiener filters with the first mix as pilot); ``edges=[]``: no
 #: bone-length projection, which only takes with a skeleton have).
 ABLATIONS: dict[str, dict[str, Any]] = {
     "auto without the mix": {"bands": False},
     "auto without the local estimates": {"local": False},
+    "auto without the Wiener stage": {"wiener": False},
     "auto without bones": {"edges": []},
 }
 HINDSIGHT = "butterworth (best cutoff in hindsight)"

@@ -23,13 +23,20 @@ from scipy.optimize import nnls
 
 Array = NDArray[np.float64]
 Estimators = Callable[[Array], Sequence[Array]]
+#: ``(data, pilot) -> [g_1, ...]``: second-stage estimates made with a pilot estimate.
+Refiners = Callable[[Array, Array], Sequence[Array]]
 
 #: Step of the probe, in units of the noise's standard deviation.
 PROBE_STEP = 1e-3
 
 
 def sure_mix(
-    y: Array, estimators: Estimators, *, seed: int = 0, step: float = PROBE_STEP
+    y: Array,
+    estimators: Estimators,
+    *,
+    seed: int = 0,
+    step: float = PROBE_STEP,
+    refine: Refiners | None = None,
 ) -> tuple[Array, Array, Array]:
     """The mix of ``estimators(y)`` with the least estimated risk.
 
@@ -40,23 +47,47 @@ def sure_mix(
     estimators
         ``y -> [f_1(y), ..., f_K(y)]``, each of ``y``'s shape; called twice (on ``y`` and on
         the probed ``y``).
+    refine
+        Second stage: ``(y, pilot) -> [g_1(y, pilot), ...]``, estimates that use the first
+        mix as a pilot (e.g. an empirical Wiener filter). They join the first stage's
+        estimates in a second mix; their divergence comes from the same probe, with the pilot
+        of the probed ``y`` (the first mix's weights held, as the smoothers' are), so it
+        counts the pilot's own dependence on the data.
     seed
         Seed of the probe (the result is deterministic for a given seed).
 
     Returns
     -------
     mix, weights, divergence
-        The mixed estimate, the ``K`` weights (``>= 0``) and each estimator's estimated
-        divergence.
+        The mixed estimate, the weights (``>= 0``) and each estimator's estimated divergence
+        (the ``K`` estimators, then the refiners' estimates).
     """
     fits = [np.asarray(f, dtype=np.float64) for f in estimators(y)]
     probe = np.random.default_rng(seed).choice([-1.0, 1.0], size=y.shape)
-    moved = estimators(y + step * probe)
+    probed = y + step * probe
+    moved = [np.asarray(m, dtype=np.float64) for m in estimators(probed)]
+    mix, weights, div = _mix(y, fits, moved, probe, step)
+    if refine is None:
+        return mix, weights, div
+    pilot_moved = np.tensordot(weights, np.stack(moved), axes=1)
+    fits += [np.asarray(g, dtype=np.float64) for g in refine(y, mix)]
+    moved += [np.asarray(g, dtype=np.float64) for g in refine(probed, pilot_moved)]
+    first = np.concatenate([weights, np.zeros(len(fits) - len(weights))])
+    return _mix(y, fits, moved, probe, step, first)
+
+
+def _mix(
+    y: Array,
+    fits: list[Array],
+    moved: list[Array],
+    probe: Array,
+    step: float,
+    *also: Array,
+) -> tuple[Array, Array, Array]:
+    """The least-risk non-negative mix of ``fits`` (``moved``: the same on the probed data);
+    ``also``: more candidate weights (the first stage's mix: the second is never riskier)."""
     div = np.array(
-        [
-            float(np.sum(probe * (np.asarray(m) - f))) / step
-            for m, f in zip(moved, fits, strict=True)
-        ]
+        [float(np.sum(probe * (m - f))) / step for m, f in zip(moved, fits, strict=True)]
     )
     basis = np.stack([f.ravel() for f in fits], axis=1)
     flat = y.ravel()
@@ -71,10 +102,10 @@ def sure_mix(
     # Nearly equal estimates make the Gram matrix ill-conditioned and the closed form
     # unreliable: it competes, on the risk itself, with each estimate alone and their mean.
     k = len(fits)
-    candidates = [weights, *np.eye(k), np.full(k, 1.0 / k)]
+    candidates = [weights, *np.eye(k), np.full(k, 1.0 / k), *also]
     weights = min(candidates, key=risk)
     mix = (basis @ weights).reshape(y.shape)
     return mix, weights, div
 
 
-__all__ = ["PROBE_STEP", "sure_mix"]
+__all__ = ["PROBE_STEP", "Refiners", "sure_mix"]

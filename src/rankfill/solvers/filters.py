@@ -23,7 +23,8 @@ row separately, so a gap is never bridged and its edges are filtered as the ends
   Mallows' C_p with the known unit noise level (strong components keep their detail,
   noise-only ones are flattened: a per-component Wiener filter), rotates back, mixes that by
   Stein's unbiased risk with band-wise shrinkers, each row smoothed alone and the same kinds of
-  estimate made from each point and its rigid partners (:mod:`._localpca`), and is
+  estimate made from each point and its rigid partners (:mod:`._localpca`), mixes that again
+  with empirical Wiener filters that take the mix as their pilot (:mod:`._wiener`), and is
   guarded: a point whose RMS change exceeds ``guard`` times its noise level is pulled back
   towards its observed values.
 
@@ -51,6 +52,7 @@ from ._bandsvd import MIX_WINDOWS, band_shrink, windowed_band_shrink
 from ._lengths import project_lengths, rigid_edges
 from ._localpca import LOCAL_WINDOWS, local_band_shrink, local_pca_smooth, rigid_partners
 from ._sure import sure_mix
+from ._wiener import local_wiener, pca_wiener
 from .linalg import numerical_rank, relative_residual, thin_svd
 from .result import CompletionResult
 
@@ -802,7 +804,7 @@ def _edge_index(edges: NDArray[np.intp], chosen: NDArray[np.intp]) -> NDArray[np
 @register(
     "lowrank-smooth",
     kind="denoiser",
-    options=["sigma", "guard", "order", "bands", "local", "edges", "lengths"],
+    options=["sigma", "guard", "order", "bands", "local", "wiener", "edges", "lengths"],
     uses_constraints=True,
 )
 def lowrank_smooth(
@@ -814,6 +816,7 @@ def lowrank_smooth(
     order: int | None = None,
     bands: bool = True,
     local: bool = True,
+    wiener: bool = True,
     edges: ArrayLike | None = None,
     lengths: ArrayLike | None = None,
 ) -> CompletionResult:
@@ -829,8 +832,11 @@ def lowrank_smooth(
     and with each row smoothed alone (C_p, no rotation), and (``local``) with the same kinds
     of estimate made from each point and its rigid partners alone, the weights minimising
     Stein's unbiased risk (:func:`rankfill.solvers._sure.sure_mix`; ``bands=False`` skips
-    this); un-whiten; where ``edges`` (bones) are given, project every frame onto the bones'
-    constant lengths (those bones that are rigid in the estimate,
+    this); (``wiener``) mix again with two empirical Wiener filters that take that mix as
+    their pilot (:mod:`rankfill.solvers._wiener`: windowed DCTs along the pilot's directions
+    of each point's group and of the whole matrix); un-whiten; where ``edges`` (bones) are
+    given, project every frame onto the bones' constant lengths (those bones that are rigid in
+    the estimate,
     :mod:`rankfill.solvers._lengths`); and pull every point whose RMS change exceeds ``guard``
     times its noise level back towards its observed values (:func:`guard_change`).
 
@@ -854,6 +860,10 @@ def lowrank_smooth(
         components smoothed by C_p, and its band-wise shrinkage over the whole take and in
         windows of :data:`~rankfill.solvers._localpca.LOCAL_WINDOWS` frames (default);
         ``False``: without them.
+    wiener
+        The second stage (with ``bands``): the empirical Wiener filters with the first mix as
+        pilot, mixed with the first stage's estimates by the same risk (default); ``False``:
+        the first mix alone.
     edges
         ``(i, j)`` point pairs joined by a bone (rows ``3i..3i+2`` and ``3j..3j+2``):
         ``rankfill.denoise`` passes a motion's skeleton. Default: none.
@@ -934,7 +944,14 @@ def lowrank_smooth(
                 *near,
             ]
 
-        zhat, mix, _ = sure_mix(z, estimators)
+        def refine(y: Array, pilot: Array) -> list[Array]:
+            # The second stage: empirical Wiener filters with the first mix as the pilot, in
+            # short windows of time along the pilot's directions (each point's group, and the
+            # whole matrix's); mixed again with the first stage's estimates.
+            near = [] if groups is None else [local_wiener(y, pilot, groups)]
+            return [*near, pca_wiener(y, pilot)]
+
+        zhat, mix, _ = sure_mix(z, estimators, refine=refine if wiener else None)
         weights = [float(w) for w in mix]
     est = mean + zhat * sig[:, None]
     full_sig = np.zeros(matrix.shape[0])
@@ -962,6 +979,7 @@ def lowrank_smooth(
         "guarded_groups": pulled.tolist(),
         "bands": bool(bands),
         "local": bool(local),
+        "wiener": bool(wiener and bands),
         "mix_weights": weights,
         "edges": None if edges is None else int(bone_edges.shape[0]),
         "lengths": lengths,

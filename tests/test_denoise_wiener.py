@@ -1,0 +1,117 @@
+"""The default denoiser's second stage (solvers/_wiener.py, sure_mix's ``refine``): empirical
+Wiener filters with a pilot, against their definition, the oracle and the first stage."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.fft import dct, idct
+
+from rankfill import data
+from rankfill.solvers import complete
+from rankfill.solvers._localpca import rigid_partners
+from rankfill.solvers._sure import sure_mix
+from rankfill.solvers._wiener import local_wiener, pca_wiener, windowed_wiener
+from test_denoise_local import _clusters
+
+
+def test_one_window_is_the_dct_wiener_filter_with_the_pilots_gains() -> None:
+    rng = np.random.default_rng(0)
+    y = rng.normal(size=(4, 64))
+    pilot = 3.0 * rng.normal(size=(4, 64))
+    out = windowed_wiener(y, pilot, window=64, shifts=1)
+    p2 = dct(pilot, norm="ortho", axis=1) ** 2
+    ref = idct(dct(y, norm="ortho", axis=1) * p2 / (p2 + 1.0), norm="ortho", axis=1)
+    np.testing.assert_allclose(out, ref, atol=1e-12)
+
+
+@pytest.mark.parametrize("window, shifts", [(16, 4), (32, 8), (7, 3)])
+def test_gains_of_one_and_zero_give_the_data_and_nothing(window: int, shifts: int) -> None:
+    # A pilot far above the noise passes every coefficient (gain -> 1): the windows, their
+    # shifts, the reflected ends and the rotations add up to the data exactly; a zero pilot
+    # says there is no signal.
+    truth, _ = _clusters(n_frames=203, n_clusters=3, per=3)
+    rng = np.random.default_rng(1)
+    y = rng.normal(size=truth.shape)
+    loud = 1e9 * (truth - truth.mean(axis=1, keepdims=True) + rng.normal(size=truth.shape))
+    groups = rigid_partners(truth, 3)
+    kw = {"window": window, "shifts": shifts}
+    for out in (
+        windowed_wiener(y, loud, **kw),
+        pca_wiener(y, loud, **kw),
+        local_wiener(y, loud, groups, **kw),
+    ):
+        np.testing.assert_allclose(out, y, atol=1e-5)
+    assert np.abs(windowed_wiener(y, np.zeros_like(y), **kw)).max() == 0.0
+
+
+def test_with_the_truth_as_pilot_the_pilots_directions_help() -> None:
+    # The oracle pilot: in the directions of each point's rigid group the signal sits in few
+    # rows, so the Wiener filter there removes more noise than row by row.
+    truth, _ = _clusters(n_frames=600)
+    z = (truth - truth.mean(axis=1, keepdims=True)) / 20.0
+    y = z + np.random.default_rng(2).normal(size=z.shape)
+    groups = rigid_partners(truth)
+
+    def err(est: np.ndarray) -> float:
+        return float(np.sqrt(np.mean((est - z) ** 2)))
+
+    rows, local, whole = (
+        err(windowed_wiener(y, z)),
+        err(local_wiener(y, z, groups)),
+        err(pca_wiener(y, z)),
+    )
+    assert local < rows < 1.0 and whole < rows
+
+
+def test_refine_counts_the_pilots_divergence_and_is_never_riskier() -> None:
+    rng = np.random.default_rng(3)
+    truth = np.outer(rng.standard_normal(12), np.sin(np.arange(400) / 25.0)) * 4.0
+    y = truth + rng.standard_normal(truth.shape)
+    kernel = np.ones(7) / 7.0
+
+    def box(v: np.ndarray) -> np.ndarray:
+        return np.stack([np.convolve(r, kernel, mode="same") for r in v])
+
+    def estimators(v: np.ndarray) -> list[np.ndarray]:
+        return [0.5 * v, box(v)]
+
+    _, w, div = sure_mix(y, estimators)
+    # A refiner that returns the pilot has the first mix's divergence (the same probe);
+    # one that ignores it has its own (a quarter of the data: 0.25 N).
+    mix, w2, div2 = sure_mix(y, estimators, refine=lambda v, p: [p, 0.25 * v])
+    assert div2[:2] == pytest.approx(div)
+    assert div2[2] == pytest.approx(float(w @ div), rel=1e-6)
+    assert div2[3] == pytest.approx(0.25 * y.size, rel=1e-6)
+
+    def risk(weights: np.ndarray, fits: list[np.ndarray], d: np.ndarray) -> float:
+        f = sum(a * b for a, b in zip(weights, fits, strict=True))
+        return float(np.sum((y - f) ** 2) + 2 * weights @ d)
+
+    first = risk(w, estimators(y), div)
+    fits2 = [*estimators(y), sum(a * b for a, b in zip(w, estimators(y), strict=True))]
+    fits2.append(0.25 * y)
+    assert risk(w2, fits2, div2) <= first + 1e-9
+    assert np.allclose(mix, sum(a * b for a, b in zip(w2, fits2, strict=True)))
+
+
+@pytest.mark.parametrize("sigma_mm", [1.0, 3.0])
+def test_the_wiener_stage_lowers_the_default_denoisers_error_on_real_markers(
+    sigma_mm: float,
+) -> None:
+    # The bundled tennis serve (39 skin markers, 50 Hz), as in test_denoise_local.
+    truth = data.load_tennis_serve()[1].to_units("mm")
+    keep = np.isfinite(truth.positions).all(axis=(0, 2))
+    clean = truth.positions[:, keep]
+    noisy = clean + np.random.default_rng(11).normal(0, sigma_mm, clean.shape)
+    matrix = noisy.transpose(1, 2, 0).reshape(-1, noisy.shape[0])
+    ref = clean.transpose(1, 2, 0).reshape(-1, clean.shape[0])
+    mask = np.ones(matrix.shape, dtype=bool)
+    errs, weights = {}, {}
+    for wiener in (True, False):
+        res = complete(matrix, mask, method="lowrank-smooth", wiener=wiener)
+        errs[wiener] = float(np.sqrt(np.mean((res.matrix - ref) ** 2)))
+        weights[wiener] = res.info["mix_weights"]
+    assert len(weights[True]) == len(weights[False]) + 2
+    assert sum(weights[True][-2:]) > 0.1  # the mix uses the second stage
+    assert errs[True] < errs[False], errs
