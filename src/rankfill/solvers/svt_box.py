@@ -63,7 +63,7 @@ def _as_box(box: ArrayLike | None, mask: NDArray[np.bool_]) -> NDArray[np.bool_]
         raise InputError(f"box mask shape {b.shape} differs from matrix shape {mask.shape}")
     if b.dtype != bool:
         raise InputError(f"box must be a boolean mask, got dtype {b.dtype}")
-    return b & mask
+    return np.asarray(b & mask, dtype=bool)
 
 
 def _as_eps(eps: ArrayLike | None, shape: tuple[int, int]) -> Array:
