@@ -6,6 +6,7 @@ import contextlib
 import os
 import re
 import secrets
+import signal
 import socket
 import time
 from collections.abc import Iterable, Iterator
@@ -125,17 +126,41 @@ def atomic_path(path: str | Path, *, protect: Iterable[str | Path | None] = ()) 
     # Created 0o666 and left to the kernel's umask: the mode a plain open() gives, without
     # reading the umask (os.umask sets it, which races with files other threads create).
     tmp = folder / part_name(target)
+    # A SIGTERM or Ctrl-C between creating the file and entering the block that removes it
+    # would leave it behind: they wait (blocked) until that block is entered.
+    held = _hold_signals()
     try:
-        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
-    except OSError as exc:
-        raise OutputError(f"{target}: cannot write in {folder} ({exc.strerror or exc})") from None
-    os.close(fd)
-    try:
-        yield tmp
-        if not tmp.exists() or tmp.stat().st_size == 0:
-            raise OutputError(f"{target}: writer produced no data")
-        os.replace(tmp, target)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            tmp.unlink()
-        raise
+        try:
+            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+        except OSError as exc:
+            raise OutputError(
+                f"{target}: cannot write in {folder} ({exc.strerror or exc})"
+            ) from None
+        try:
+            os.close(fd)
+            _release_signals(held)
+            held = None
+            yield tmp
+            if not tmp.exists() or tmp.stat().st_size == 0:
+                raise OutputError(f"{target}: writer produced no data")
+            os.replace(tmp, target)
+        except BaseException:
+            with contextlib.suppress(OSError):
+                tmp.unlink()
+            raise
+    finally:
+        _release_signals(held)
+
+
+def _hold_signals() -> set[int] | None:
+    """Block SIGTERM and SIGINT in this thread (the previous mask; None where not possible)."""
+    if not hasattr(signal, "pthread_sigmask"):
+        return None
+    return set(signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGTERM, signal.SIGINT}))
+
+
+def _release_signals(held: set[int] | None) -> None:
+    """Restore the mask :func:`_hold_signals` returned; a signal that came meanwhile is then
+    delivered."""
+    if held is not None:
+        signal.pthread_sigmask(signal.SIG_SETMASK, held)
