@@ -23,7 +23,7 @@ def test_registered_and_usable_through_fill() -> None:
     for name in ("woltring", "pattern", "rigid"):
         assert name in available_methods(kind="completion")
     assert solver_spec("pattern").options == {"donors"}
-    assert solver_spec("rigid").options == {"donors", "n_donors"}
+    assert solver_spec("rigid").options == {"donors", "n_donors", "wanted"}
     m = rankfill.data.load_sample_c3d()
     for name in ("woltring", "pattern", "rigid"):
         out = rankfill.fill(m, method=name)

@@ -9,12 +9,20 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.interpolate import PchipInterpolator
+from scipy.spatial.transform import Rotation
 
+from rankfill import Motion, fill
+from rankfill import constraints as cons
 from rankfill import gap_validation as gv
-from rankfill.solvers import _donors
+from rankfill.errors import InputError
+from rankfill.experiments.scale import build_long_take, cut_gaps
+from rankfill.fill import _fill_positions, _model_positions
+from rankfill.layout import find_gaps, matrix_to_positions, positions_to_matrix
+from rankfill.solvers import _donors, complete
 from rankfill.solvers._auto_core import local_pchip, make_holdout, pchip_start
-from rankfill.solvers.interp import interpolate_rows
-from rankfill.solvers.pca import _mean_distances, _pchip_rows
+from rankfill.solvers.interp import interpolate_rows, pchip_rows
+from rankfill.solvers.pca import _mean_distances
+from rankfill.threads import MAX_DEFAULT_WORKERS, available_cores, ordered_map, resolve_workers
 
 
 def _gappy_rows(seed: int, n_rows: int, n_frames: int) -> tuple[np.ndarray, np.ndarray]:
@@ -214,4 +222,189 @@ def test_pca_pchip_rows_are_interpolate_rows(seed: int) -> None:
     mask[3, 70] = True  # observed once: held
     mask[4, :] = mask[5, :]  # rows sharing a mask
     want, _ = interpolate_rows(values, mask, "pchip")
-    np.testing.assert_array_equal(_pchip_rows(values, mask), want)
+    np.testing.assert_array_equal(pchip_rows(values, mask), want)
+
+
+def test_rigidity_asked_in_any_order_is_each_point_on_its_own() -> None:
+    # A pair is computed once, from whichever end is asked first: the same bits as the row of
+    # either point computed alone.
+    rng = np.random.default_rng(6)
+    n_frames, n_points = 300, 9
+    matrix = np.cumsum(rng.normal(size=(3 * n_points, n_frames)), axis=1) * 20
+    mask = np.repeat(rng.random((n_points, n_frames)) > 0.15, 3, axis=0)
+    mask[6:9, 1:] = False
+    pos, seen = _donors.as_points(matrix, mask)
+    everyone = list(range(n_points))
+    shared = _donors.Rigidity(pos, seen)
+    for p in rng.permutation(n_points):
+        alone = _donors.Rigidity(pos, seen)(int(p), everyone)
+        np.testing.assert_array_equal(shared(int(p), everyone), alone)
+        assert alone[p] == np.inf
+
+
+def _rigid_cluster_take(seed: int, gaps: bool = True) -> np.ndarray:
+    """Two rigid clusters of 5 points moving apart, gaps in several points (unless not
+    ``gaps``)."""
+    rng = np.random.default_rng(seed)
+    n = 400
+    rot = Rotation.from_rotvec(np.cumsum(rng.normal(0, 0.02, (n, 3)), axis=0))
+    body = rng.normal(0, 80, (5, 3))
+    pos = np.concatenate([rot[t].apply(body)[None] for t in range(n)]) + np.cumsum(
+        rng.normal(0, 3, (n, 1, 3)), axis=0
+    )
+    other = pos[:, ::-1] + 500.0 + rng.normal(0, 2, (n, 5, 3))
+    take = np.concatenate([pos, other], axis=1)
+    for p in range(take.shape[1] if gaps else 0):
+        for _ in range(3):
+            a = int(rng.integers(1, n - 40))
+            take[a : a + int(rng.integers(1, 30)), p] = np.nan
+    return take
+
+
+@settings(max_examples=15, deadline=None)
+@given(st.integers(0, 10_000))
+def test_rigid_fill_of_the_wanted_gaps_is_the_whole_fill_there(seed: int) -> None:
+    take = _rigid_cluster_take(seed)
+    matrix = positions_to_matrix(take)
+    mask = np.isfinite(matrix)
+    whole = complete(matrix, mask, method="rigid").matrix
+    rng = np.random.default_rng(seed)
+    wanted = ~mask & (rng.random(mask.shape[1]) < 0.05)[None, :]  # a few frames' samples
+    got = complete(matrix, mask, method="rigid", wanted=wanted).matrix
+    # Every gap holding a wanted sample is filled as without the option, in all its frames.
+    pos_w = matrix_to_positions(wanted).any(axis=2)
+    read = np.zeros_like(pos_w)
+    for p in range(pos_w.shape[1]):
+        for a, b in find_gaps(np.isnan(take[:, p, 0])):
+            if pos_w[a:b, p].any():
+                read[a:b, p] = True
+    rows = positions_to_matrix(np.repeat(read[:, :, None], 3, axis=2)) > 0
+    np.testing.assert_array_equal(got[rows], whole[rows])
+    np.testing.assert_array_equal(got[mask], matrix[mask])
+    assert np.isnan(got[~mask & ~rows]).all()
+
+
+def test_rigid_wanted_must_have_the_matrix_shape() -> None:
+    matrix = positions_to_matrix(_rigid_cluster_take(0))
+    with pytest.raises(InputError, match="wanted"):
+        complete(matrix, np.isfinite(matrix), method="rigid", wanted=np.ones((3, 3), bool))
+
+
+def test_pchip_method_is_interpolate_rows() -> None:
+    values, mask = _gappy_rows(7, 12, 300)
+    mask[2] = False
+    want, unfilled = interpolate_rows(values, mask, "pchip")
+    res = complete(values, mask, method="pchip")
+    np.testing.assert_array_equal(res.matrix, want)
+    assert res.info["n_unfilled"] == unfilled == 300
+
+
+def test_ordered_map_keeps_the_order_and_checks_workers() -> None:
+    items = list(range(23))
+    for workers in (1, 2, 5):
+        assert list(ordered_map(lambda i: i * i, items, workers)) == [i * i for i in items]
+    assert resolve_workers(None) == min(MAX_DEFAULT_WORKERS, available_cores())
+    assert resolve_workers(3) == 3
+    for bad in (0, -1, 1.5, True):
+        with pytest.raises(InputError, match="workers"):
+            resolve_workers(bad)  # type: ignore[arg-type]
+
+
+def test_projection_on_threads_is_the_serial_projection(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(cons, "CHUNK_FRAMES", 50)  # several chunks
+    take = _rigid_cluster_take(1)
+    gappy = np.isnan(take[..., 0])
+    truth = _rigid_cluster_take(1, gaps=False)
+    rng = np.random.default_rng(1)
+    est = np.where(gappy[..., None], np.nan_to_num(take) + rng.normal(0, 30, take.shape), take)
+    measured = ~gappy
+    dist = cons.learn_distances(np.where(gappy[..., None], np.nan, truth), measured)
+    assert dist
+    runs = []
+    for workers in (1, 2, 3):
+        pos = est.copy()
+        rep = cons.project_distances(pos, gappy, dist, workers=workers)
+        runs.append((pos, rep.as_dict()))
+    assert runs[0][1]["n_samples_moved"] > 0
+    for pos, rep in runs[1:]:
+        np.testing.assert_array_equal(pos, runs[0][0])
+        assert rep == runs[0][1]
+
+
+def test_fill_on_threads_is_the_serial_fill() -> None:
+    # Several windows, validation with the rigid-body refills, distances held: every sample,
+    # prediction and choice the same to the last bit.
+    pos, rate, _ = build_long_take(3000, 24, 2, None)
+    f_idx, _, _ = cut_gaps(pos, rate, 2)
+    assert f_idx.size
+    motion = Motion(pos, [f"m{i}" for i in range(pos.shape[1])], rate, units="mm")
+    runs = [
+        fill(motion, max_error=None, window_frames=1000, overlap_frames=150, workers=w)
+        for w in (1, 2)
+    ]
+    assert len(runs[0].fill_report.solver) > 2
+    np.testing.assert_array_equal(runs[1].positions, runs[0].positions)
+    np.testing.assert_array_equal(runs[1].filled, runs[0].filled)
+    gaps = [
+        [(g.point, g.start, g.method, g.predicted_rmse_mm, g.checks_mm) for g in r.fill_report.gaps]
+        for r in runs
+    ]
+    assert gaps[1] == gaps[0]
+    assert any(g[3] is not None for g in gaps[0])
+
+
+def test_validation_refill_at_the_hidden_runs_is_the_whole_refill() -> None:
+    pos, rate, _ = build_long_take(2500, 24, 3, None)
+    cut_gaps(pos, rate, 3)
+    target = np.isnan(pos[..., 0])
+    keep = np.arange(pos.shape[1])
+    hidden = np.zeros_like(target)
+    hidden[::7] = target[::7]  # some samples read, many gaps not
+    sizes = (900, 120)
+    whole = _model_positions(pos, target, keep, sizes, "rigid")
+    some = _model_positions(pos, target, keep, sizes, "rigid", hidden)
+    assert np.isfinite(whole[hidden]).any()
+    np.testing.assert_array_equal(some[hidden], whole[hidden])
+    assert np.isnan(some[target & ~hidden]).all()  # the samples not read are not given
+    # A model without the option fills everything as before.
+    np.testing.assert_array_equal(
+        _model_positions(pos, target, keep, sizes, "pchip", hidden),
+        _model_positions(pos, target, keep, sizes, "pchip"),
+    )
+
+
+def test_each_frame_is_projected_on_its_own(monkeypatch: pytest.MonkeyPatch) -> None:
+    # What lets validation project only the frames it reads: a frame's result does not depend
+    # on the frames projected with it (nor on the chunks they fall in).
+    take = _rigid_cluster_take(2)
+    gappy = np.isnan(take[..., 0])
+    truth = _rigid_cluster_take(2, gaps=False)
+    rng = np.random.default_rng(2)
+    est = np.where(gappy[..., None], truth + rng.normal(0, 40, take.shape), take)
+    dist = cons.learn_distances(np.where(gappy[..., None], np.nan, truth), ~gappy)
+    every = est.copy()
+    cons.project_distances(every, gappy, dist)
+    assert not np.array_equal(every, est)
+    frames = np.zeros(gappy.shape[0], dtype=bool)
+    frames[rng.choice(gappy.shape[0], 60, replace=False)] = True
+    monkeypatch.setattr(cons, "CHUNK_FRAMES", 7)
+    some = est.copy()
+    cons.project_distances(some, gappy & frames[:, None], dist)
+    np.testing.assert_array_equal(some[frames], every[frames])
+    np.testing.assert_array_equal(some[~frames], est[~frames])
+
+
+def test_fill_positions_in_place_is_the_copy() -> None:
+    pos, rate, _ = build_long_take(2000, 20, 4, None)
+    cut_gaps(pos, rate, 4)
+    target = np.isnan(pos[..., 0])
+    keep = np.arange(pos.shape[1])
+    dist = cons.learn_distances(pos, ~target)
+    args = (target, keep, "auto", {"constraints": False}, (800, 100), dist, "mm", None)
+    copy = _fill_positions(pos, *args)
+    given = pos.copy()
+    inplace = _fill_positions(given, *args, overwrite=True)
+    assert inplace[0] is given
+    np.testing.assert_array_equal(inplace[0], copy[0])
+    np.testing.assert_array_equal(inplace[1], copy[1])
+    assert np.isfinite(copy[0][target]).all()

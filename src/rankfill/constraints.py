@@ -25,6 +25,7 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 from .motion import Skeleton
+from .threads import ordered_map
 from .units import conversion_factor
 
 Array = NDArray[np.float64]
@@ -315,6 +316,7 @@ def project_distances(
     *,
     units: str = "mm",
     iterations: int = ITERATIONS,
+    workers: int = 1,
 ) -> ConstraintReport:
     """Move filled samples (in place) into the distance bands of ``constraints``.
 
@@ -330,6 +332,9 @@ def project_distances(
         Length unit of ``positions`` (the report is in mm).
     iterations
         Jacobi iterations.
+    workers
+        Threads projecting chunks of frames at once (each chunk is on its own; the same
+        numbers as one thread).
     """
     report = ConstraintReport(mode="")
     cons = [c for c in constraints if filled[:, c.a].any() or filled[:, c.b].any()]
@@ -342,11 +347,9 @@ def project_distances(
     lo = np.array([c.limits[0] for c in cons])
     hi = np.array([c.limits[1] for c in cons])
     rows = np.flatnonzero((filled[:, a] | filled[:, b]).any(axis=1))
-    sq_before = sq_after = 0.0
-    n_terms = 0
-    moved = 0
     to_mm = conversion_factor(units, "mm")
-    for s in range(0, rows.size, CHUNK_FRAMES):
+
+    def chunk(s: int) -> tuple[Array, float, float, int, int]:
         fr = rows[s : s + CHUNK_FRAMES]
         sub = positions[fr]
         fl = filled[fr]
@@ -364,38 +367,61 @@ def project_distances(
         n_samples = fr.size * n_points
         work = np.where(np.isfinite(sub), sub, 0.0).reshape(n_samples, 3)
         v0 = _violation(work[ib] - work[ia], tlo, thi)
+        # The terms of the frames still moving: a frame stops when none of its pairs is out of
+        # its band (its samples then stay as they are), so each frame's result is its own,
+        # whatever else is projected with it.
+        live = np.arange(t_frame.size)
         for _ in range(iterations):
-            d = work[ib] - work[ia]  # (terms, 3)
+            la, lb = ia[live], ib[live]
+            d = work[lb] - work[la]  # (terms, 3)
             norm = np.linalg.norm(d, axis=1)
-            target = np.clip(norm, tlo, thi)
+            target = np.clip(norm, tlo[live], thi[live])
             with np.errstate(invalid="ignore", divide="ignore"):
                 factor = np.where(norm > 1e-12, (norm - target) / norm, 0.0)
             viol = np.abs(factor) > 1e-9
-            if not viol.any():
+            moving = np.zeros(fr.size, dtype=bool)
+            moving[t_frame[live[viol]]] = True
+            keep = moving[t_frame[live]]
+            if not keep.any():
                 break
+            if not keep.all():
+                live, la, lb = live[keep], la[keep], lb[keep]
+                d, factor, viol = d[keep], factor[keep], viol[keep]
+            lwa, lwb = wa[live], wb[live]
             corr = factor[:, None] * d
             # Each sample moves by the mean of the corrections of its *violated* pairs: pairs
             # already in their band must not slow the others down.
-            count = np.bincount(ia[viol & (wa > 0)], minlength=n_samples) + np.bincount(
-                ib[viol & (wb > 0)], minlength=n_samples
+            count = np.bincount(la[viol & (lwa > 0)], minlength=n_samples) + np.bincount(
+                lb[viol & (lwb > 0)], minlength=n_samples
             )
             count = np.maximum(count, 1.0)
             delta = np.stack(
                 [
-                    np.bincount(ia, wa * corr[:, c], n_samples)
-                    - np.bincount(ib, wb * corr[:, c], n_samples)
+                    np.bincount(la, lwa * corr[:, c], n_samples)
+                    - np.bincount(lb, lwb * corr[:, c], n_samples)
                     for c in range(3)
                 ],
                 axis=1,
             )
             work += delta / count[:, None]
         v1 = _violation(work[ib] - work[ia], tlo, thi)
-        sq_before += float(np.sum(v0**2))
-        sq_after += float(np.sum(v1**2))
-        n_terms += int(v0.size)
         new = np.where(fl[:, :, None] & np.isfinite(sub), work.reshape(sub.shape), sub)
-        moved += int(np.count_nonzero(np.any(new != sub, axis=2)))
-        positions[fr] = new
+        moved = int(np.count_nonzero(np.any(new != sub, axis=2)))
+        return new, float(np.sum(v0**2)), float(np.sum(v1**2)), int(v0.size), moved
+
+    sq_before = sq_after = 0.0
+    n_terms = 0
+    moved = 0
+    starts = range(0, rows.size, CHUNK_FRAMES)
+    # In chunk order: the sums below are those of one thread.
+    for s, (new, sq0, sq1, terms, n_moved) in zip(
+        starts, ordered_map(chunk, starts, workers), strict=True
+    ):
+        sq_before += sq0
+        sq_after += sq1
+        n_terms += terms
+        moved += n_moved
+        positions[rows[s : s + CHUNK_FRAMES]] = new
     if n_terms:
         report.violation_before_mm = float(np.sqrt(sq_before / n_terms)) * to_mm
         report.violation_after_mm = float(np.sqrt(sq_after / n_terms)) * to_mm

@@ -23,7 +23,9 @@ from .errors import InputError
 from .gap_validation import GapShape, predict
 from .layout import matrix_to_positions, positions_to_matrix
 from .motion import Motion, find_gaps
-from .solvers import complete, get_solver, require_kind
+from .solvers import SINGLE_THREAD_ENTRIES, complete, get_solver, require_kind
+from .solvers.linalg import blas_threads
+from .threads import ordered_map, resolve_workers
 from .units import conversion_factor
 
 if TYPE_CHECKING:
@@ -61,6 +63,10 @@ EXACT_MM = 0.05
 #: Interpolation over time (PCHIP) replaces the method on a gap under the same rule as the
 #: rigid-body model, with this margin: short gaps of a marker the others cannot explain.
 PCHIP_MARGIN = 0.5
+
+#: Models that take ``wanted=`` (the samples a caller will read) and fill only the gaps holding
+#: them, each exactly as without it: validation reads a refill at its hidden runs only.
+WANTED_MODELS = frozenset({"rigid"})
 
 #: Unlabelled trajectories: Vicon/Nexus ``*12``, ``Subject:*12``, QTM/Motive ``Unlabeled 12``.
 UNLABELLED = re.compile(r"^(.*:)?\*\d*$|^\s*unlab(el{1,2}ed)?[\s_\-:]*\d*\s*$|^\s*$", re.I)
@@ -199,6 +205,7 @@ def fill(
     window_frames: int | None = None,
     overlap_frames: int | None = None,
     progress: ProgressCallback | None = None,
+    workers: int | None = None,
     **options: Any,
 ) -> Motion:
     """Fill the gaps of a motion, each with its predicted error.
@@ -249,6 +256,11 @@ def fill(
         ``overlap_frames`` and are blended linearly, so memory stays bounded.
     progress
         Called as ``progress(done, total)`` after each window of the final fill.
+    workers
+        Threads that solve the windows of a long take (and project its frames) at once: the
+        same result as with 1, to the last bit. Default: the cores available, at most 2
+        (:data:`rankfill.threads.MAX_DEFAULT_WORKERS`); each thread holds one window's solve in
+        memory.
     **options
         Passed to the solver.
 
@@ -262,6 +274,7 @@ def fill(
     require_kind(method, "completion")
     t0 = time.perf_counter()
     _check_args(max_gap, max_error, max_edge_gap, constraints, validation_rounds)
+    nw = resolve_workers(workers)
     placed: dict[str, Any] = {}
     if prior is not None:
         from .prior import fill_with_prior
@@ -322,7 +335,9 @@ def fill(
             # gaps were left out since, at least each unchanged window's choice.
             first = (
                 target.copy(),
-                _solve_only(motion.positions, target, keep, method, options, (win, ovl), progress),
+                _solve_only(
+                    motion.positions, target, keep, method, options, (win, ovl), progress, nw
+                ),
             )
             choice = _window_choice(first[1][2])
         unique = sorted(set(shapes.values()))
@@ -345,20 +360,31 @@ def fill(
 
             # Only the frames around the hidden runs: the real gaps elsewhere tell nothing.
             for a, b in _local_spans(hidden, context):
+                out.setdefault("constrained", np.full((frames.size, 3), np.nan))
                 # One variant alive at a time: each is as large as the span (a long take's).
+                for alt in _alternatives(method):
+                    # Only the hidden runs are read: a model that can skip the other gaps does.
+                    alt_est = _model_positions(
+                        given[a:b], want[a:b], keep, (win, ovl), alt, hidden[a:b], nw
+                    )
+                    keep_hidden(alt, alt_est, a, b)
+                    del alt_est
+                # Each frame is projected on its own: only those holding hidden samples are read.
+                read = np.zeros_like(want[a:b])
+                read[hidden[a:b].any(axis=1)] = True
+                # Last, in place: the other models have read this span as given.
                 est, _, _, _ = _fill_positions(
                     given[a:b],
                     want[a:b],
                     *fill_args,
                     None,
+                    movable=read,
                     window_options=_nearest_choice(choice, a) if choice else None,
+                    workers=nw,
+                    overwrite=True,
                 )
                 keep_hidden("constrained", est, a, b)
                 del est
-                for alt in _alternatives(method):
-                    alt_est = _model_positions(given[a:b], want[a:b], keep, (win, ovl), alt)
-                    keep_hidden(alt, alt_est, a, b)
-                    del alt_est
             return out
 
         # Hidden runs are taken from measured samples only (not from an earlier fill's).
@@ -410,26 +436,31 @@ def fill(
             by_frames = _window_choice(first[1][2])
             same = lambda lo, hi: by_frames.get((lo, hi), {})  # noqa: E731
 
-        est, blind, summaries, crep = _fill_positions(
-            motion.positions,
+        # Filled in place in the output's own copy of the take.
+        _, blind, summaries, crep = _fill_positions(
+            out.positions,
             target,
             *fill_args,
             progress,
             movable=movable & target,
             window_options=same,
             solved=reuse,
+            workers=nw,
+            overwrite=True,
         )
         if first is not None and reuse is None:
             # Those windows' own summaries carry the choice's validation scores.
             earlier = {tuple(s["frames"]): s for s in first[1][2] if "frames" in s}
             summaries = [earlier.get(tuple(s.get("frames", ())), s) for s in summaries]
         first = None
-        out.positions[target] = est[target]
         for alt in list(alt_gaps):
             used = [g for g in alt_gaps[alt] if g.reason is None]
             if not used:
                 continue
-            alt_est = _model_positions(motion.positions, target, keep, (win, ovl), alt)
+            read = np.zeros_like(target)
+            for g in used:
+                read[g.start : g.stop, motion.point_names.index(g.point)] = True
+            alt_est = _model_positions(motion.positions, target, keep, (win, ovl), alt, read, nw)
             for g in used:
                 p = motion.point_names.index(g.point)
                 block = alt_est[g.start : g.stop, p]
@@ -437,7 +468,6 @@ def fill(
                 # method's.
                 if np.isfinite(block).all():
                     out.positions[g.start : g.stop, p] = block
-                    est[g.start : g.stop, p] = block
                 else:
                     alt_gaps[alt] = [h for h in alt_gaps[alt] if h is not g]
         report.solver = summaries
@@ -647,15 +677,19 @@ def _fill_positions(
     movable: NDArray[np.bool_] | None = None,
     window_options: WindowOptions | None = None,
     solved: Solved | None = None,
+    workers: int = 1,
+    overwrite: bool = False,
 ) -> tuple[NDArray[np.float64], NDArray[np.bool_], list[dict[str, Any]], dict[str, Any]]:
-    """Fill ``target`` of ``positions`` (not modified): solver, then distance constraints.
+    """Fill ``target`` of ``positions`` (not modified, unless ``overwrite``: then filled in
+    place and returned, which saves a copy of the take): solver, then distance constraints.
 
     Only ``movable`` filled samples (default: all of ``target``) are projected. ``solved``: the
     solver's output for this ``target`` (:func:`_solve_only`), which is then not solved again.
+    ``workers``: threads for the windows and the projection (the same numbers as one).
     Returns the filled positions (NaN where the solver gave nothing), the samples no window
     could support, the solver summaries and the constraints report.
     """
-    est = positions.copy()
+    est = positions if overwrite else positions.copy()
     if solved is None:
         summaries: list[dict[str, Any]] = []
         blind = _solve_into(
@@ -669,6 +703,7 @@ def _fill_positions(
             sizes,
             progress,
             window_options,
+            workers=workers,
         )
     else:
         values, blind, summaries = solved
@@ -678,7 +713,7 @@ def _fill_positions(
     report: dict[str, Any] = {}
     if distances:
         rep = cons.project_distances(
-            est, ok if movable is None else ok & movable, distances, units=units
+            est, ok if movable is None else ok & movable, distances, units=units, workers=workers
         )
         report = rep.as_dict()
         report["n_learned"] = sum(c.source != "skeleton" for c in distances)
@@ -696,13 +731,15 @@ def _solve_only(
     options: dict[str, Any],
     sizes: tuple[int, int],
     progress: ProgressCallback | None,
+    workers: int = 1,
 ) -> Solved:
     """The solver's values at ``target`` (before the distance constraints), the blind samples
     and the window summaries: what :func:`_fill_positions` takes as ``solved``."""
-    est = positions.copy()
     summaries: list[dict[str, Any]] = []
-    blind = _solve_into(est, positions, keep, target, method, options, summaries, sizes, progress)
-    return est[target], blind, summaries
+    values, blind = _solve_values(
+        positions, keep, target, method, options, summaries, sizes, progress, workers=workers
+    )
+    return values, blind, summaries
 
 
 def _window_choice(summaries: list[dict[str, Any]]) -> dict[tuple[int, int], dict[str, Any]]:
@@ -787,11 +824,20 @@ def _model_positions(
     keep: NDArray[np.intp],
     sizes: tuple[int, int],
     model: str,
+    wanted: NDArray[np.bool_] | None = None,
+    workers: int = 1,
 ) -> NDArray[np.float64]:
     """``target`` of ``positions`` filled by another registered method (NaN where it gives
-    nothing: the rigid-body model without a cluster), window by window like the method."""
+    nothing: the rigid-body model without a cluster), window by window like the method.
+
+    ``wanted``: the samples that will be read, for a model that fills only what holds them
+    (:data:`WANTED_MODELS`; the others of ``target`` may then be NaN).
+    """
     est = positions.copy()
-    _solve_into(est, positions, keep, target, model, {}, [], sizes, None)
+    only = wanted if model in WANTED_MODELS else None
+    _solve_into(
+        est, positions, keep, target, model, {}, [], sizes, None, wanted=only, workers=workers
+    )
     return est
 
 
@@ -829,62 +875,136 @@ def _solve_into(
     sizes: tuple[int, int],
     progress: ProgressCallback | None,
     window_options: WindowOptions | None = None,
+    *,
+    wanted: NDArray[np.bool_] | None = None,
+    workers: int = 1,
 ) -> NDArray[np.bool_]:
-    """Solve ``positions`` window by window; write the blended ``target`` samples into ``dest``.
+    """Solve ``positions`` window by window; write the blended ``target`` samples into ``dest``
+    (:func:`_solve_values`; ``dest`` may be ``positions`` itself, written once every window is
+    solved). Returns the blind samples."""
+    values, blind = _solve_values(
+        positions,
+        keep,
+        target,
+        method,
+        options,
+        report,
+        sizes,
+        progress,
+        window_options,
+        wanted=wanted,
+        workers=workers,
+    )
+    dest[target] = values
+    return blind
 
-    ``dest`` and ``positions`` (the input) are ``(F, P, 3)``; samples outside ``target`` are
-    left as they are. Only the points of ``keep`` that are observed somewhere in a window enter
+
+def _solve_values(
+    positions: NDArray[np.float64],
+    keep: NDArray[np.intp],
+    target: NDArray[np.bool_],
+    method: str,
+    options: dict[str, Any],
+    report: list[dict[str, Any]],
+    sizes: tuple[int, int],
+    progress: ProgressCallback | None,
+    window_options: WindowOptions | None = None,
+    *,
+    wanted: NDArray[np.bool_] | None = None,
+    workers: int = 1,
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """Solve ``positions`` window by window: the blended values at the ``target`` samples.
+
+    ``positions`` (the input) is ``(F, P, 3)``; the values are ``(n_target, 3)`` in the order
+    of ``np.nonzero(target)`` (a long take's gaps hold a few percent of its samples: no copy of
+    the take is made). Only the points of ``keep`` that are observed somewhere in a window enter
     that window's matrix, so the matrix a solver sees is at most ``3 P x window_frames``.
     Overlapping windows are blended with linear ramps, normalised by the summed weight of each
     frame. ``window_options(lo, hi)``, if given, adds options for the window solved over frames
-    ``lo:hi``.
+    ``lo:hi``. ``wanted`` (``(F, P)``, for a method that takes the option: the rigid-body
+    model) is passed on window by window as the samples that will be read; a window without
+    any is not solved, and the samples of ``target`` outside ``wanted`` come back NaN.
+    ``workers > 1`` solves that many windows at once on threads
+    (the same numbers: each window's result is blended in the same order; windows too large
+    for one BLAS thread are solved one at a time, as ``complete`` gives them every thread).
 
     Returns
     -------
-    NDArray[np.bool_]
-        ``(F, P)``: samples lying in a window in which their point is never observed. Their value
-        is NaN: a window without support for a point must not make one up.
+    values, blind
+        The values, and ``(F, P)``: samples lying in a window in which their point is never
+        observed. Their value is NaN: a window without support for a point must not make one
+        up.
     """
     source = positions
     n_frames, n_points = source.shape[:2]
     spans = _windows(n_frames, *sizes)
     blind = np.zeros(target.shape, dtype=bool)
     weight = np.zeros(n_frames)
-    dest[target] = 0.0
-    for i, (a, b) in enumerate(spans):
-        w = _ramp(
-            a, b, spans[i - 1][1] if i > 0 else a, spans[i + 1][0] if i + 1 < len(spans) else b
-        )
-        weight[a:b] += w
-        tgt = target[a:b]
-        if tgt.any():
-            # Solve over a window widened to the observed samples around the gaps that cross its
-            # edges (at most window_frames more on each side), so a gap cut by a window edge is
-            # interpolated from both sides rather than extrapolated from one.
-            lo = _reach_back(source, target[a], a, sizes)
-            hi = n_frames - _reach_back(source[::-1], target[b - 1], n_frames - b, sizes)
-            seen = np.asarray(~np.isnan(source[lo:hi, :, 0]).all(axis=0))
-            pts = keep[seen[keep]]
-            blind[a:b, keep[~seen[keep]]] = True
-            full = np.full((b - a, n_points, 3), np.nan)
-            if pts.size:
-                chunk = source[lo:hi] if pts.size == n_points else source[lo:hi, pts, :]
-                sub = positions_to_matrix(chunk)
-                extra = {} if window_options is None else window_options(lo, hi)
-                res = complete(sub, np.isfinite(sub), method=method, **{**options, **extra})
-                block = res.matrix[:, a - lo : b - lo]
-                full[:, pts, :] = matrix_to_positions(block)
-                summary = res.summary()
-                summary["frames"] = [lo, hi]
-                report.append(summary)
-                del res, sub, chunk, block
-            # NaN in a block survives the sum, so a sample that some window could not fill stays
-            # missing instead of being blended towards 0.
-            dest[a:b][tgt] += (full * w[:, None, None])[tgt]
-        if progress is not None:
-            progress(i + 1, len(spans))
-    dest[target] /= weight[np.nonzero(target)[0]][:, None]
-    return blind
+    # The target samples of frames a:b are the values cum[a]:cum[b] (row-major order).
+    sample_frame = np.nonzero(target)[0]
+    cum = np.zeros(n_frames + 1, dtype=np.intp)
+    np.cumsum(target.sum(axis=1), out=cum[1:])
+    values = np.zeros((sample_frame.size, 3))
+    # Where each window is solved and from which points (cheap; here, so the workers only
+    # solve): a window widened to the observed samples around the gaps that cross its edges (at
+    # most window_frames more on each side), so a gap cut by a window edge is interpolated from
+    # both sides rather than extrapolated from one.
+    plans: list[tuple[int, int, NDArray[np.intp]] | None] = []
+    for a, b in spans:
+        if not target[a:b].any() or (wanted is not None and not wanted[a:b].any()):
+            plans.append(None)
+            continue
+        lo = _reach_back(source, target[a], a, sizes)
+        hi = n_frames - _reach_back(source[::-1], target[b - 1], n_frames - b, sizes)
+        seen = np.asarray(~np.isnan(source[lo:hi, :, 0]).all(axis=0))
+        blind[a:b, keep[~seen[keep]]] = True
+        plans.append((lo, hi, keep[seen[keep]]))
+    largest = max((3 * p[2].size * (p[1] - p[0]) for p in plans if p is not None), default=0)
+    if largest > SINGLE_THREAD_ENTRIES:
+        workers = 1
+
+    def solve(i: int) -> tuple[NDArray[np.float64], dict[str, Any]] | None:
+        plan = plans[i]
+        if plan is None or not plan[2].size:
+            return None
+        (a, b), (lo, hi, pts) = spans[i], plan
+        chunk = source[lo:hi] if pts.size == n_points else source[lo:hi, pts, :]
+        sub = positions_to_matrix(chunk)
+        extra = {} if window_options is None else window_options(lo, hi)
+        if wanted is not None:
+            extra = {**extra, "wanted": np.repeat(wanted[lo:hi, pts].T, 3, axis=0)}
+        res = complete(sub, np.isfinite(sub), method=method, **{**options, **extra})
+        # A copy: the window's own frames only, not the whole (widened) solved matrix.
+        block = matrix_to_positions(res.matrix[:, a - lo : b - lo]).copy()
+        summary = res.summary()
+        summary["frames"] = [lo, hi]
+        return block, summary
+
+    with blas_threads(1 if workers > 1 else None):
+        # One BLAS thread throughout when windows run at once: each ``complete`` sets and
+        # restores the limit, which must not undo another thread's.
+        for i, solved in enumerate(ordered_map(solve, range(len(spans)), workers)):
+            a, b = spans[i]
+            w = _ramp(
+                a, b, spans[i - 1][1] if i > 0 else a, spans[i + 1][0] if i + 1 < len(spans) else b
+            )
+            weight[a:b] += w
+            plan = plans[i]
+            if plan is not None:
+                full = np.full((b - a, n_points, 3), np.nan)
+                if solved is not None:
+                    full[:, plan[2], :] = solved[0]
+                    report.append(solved[1])
+                tgt = target[a:b]
+                # NaN in a block survives the sum, so a sample that some window could not fill
+                # stays missing instead of being blended towards 0.
+                values[cum[a] : cum[b]] += (full * w[:, None, None])[tgt]
+            if progress is not None:
+                progress(i + 1, len(spans))
+    values /= weight[sample_frame][:, None]
+    if wanted is not None:
+        values[~wanted[target]] = np.nan
+    return values, blind
 
 
 def _reach_back(

@@ -107,44 +107,58 @@ class Rigidity:
     their distance over the frames where both are seen (inf with fewer than 2 such frames); in a
     take longer than :data:`RIGIDITY_FRAMES`, over evenly spaced frames only.
 
-    Computed once per ``p`` (it does not depend on the gap) and kept for the next gap.
+    Computed for a ``p`` when first asked (it does not depend on the gap) and kept; a pair's
+    value is the same from either end (the same squared differences, summed in the same order),
+    so a later point only computes the pairs not met yet.
     """
 
     def __init__(self, pos: Array, seen: NDArray[np.bool_]) -> None:
-        self.pos, self.seen = pos, seen
         if seen.shape[0] > RIGIDITY_FRAMES:
             # A long take: the spread of a distance over evenly spaced frames is as good.
             step = int(np.ceil(seen.shape[0] / RIGIDITY_FRAMES))
             pos, seen = pos[::step], seen[::step]
-        self._rows: dict[int, Array] = {}
-        # Points x frames, one array per coordinate (the layout of the motion matrix that
-        # ``pos`` views): each distance is then one contiguous pass, with the same sums in the
-        # same order as the norm over the (F, P, 3) view and np.nanstd over its frames.
-        self._coords = [pos[:, :, c].T for c in range(pos.shape[2])]
+        n_points = seen.shape[1]
+        # Points x frames, one contiguous array per coordinate: each distance is then one
+        # contiguous pass, with the same sums in the same order as the norm over the (F, P, 3)
+        # view and np.nanstd over its frames.
+        self._coords = [np.ascontiguousarray(pos[:, :, c].T) for c in range(pos.shape[2])]
         self._seen = np.ascontiguousarray(seen.T)
+        self._spread = np.full((n_points, n_points), np.inf)
+        self._known = np.eye(n_points, dtype=bool)  # a point is not its own donor: inf
+        self._done = np.zeros(n_points, dtype=bool)
 
     def __call__(self, p: int, others: list[int]) -> Array:
-        row = self._rows.get(p)
-        if row is None:
-            both = self._seen[p][None, :] & self._seen
-            sq = np.zeros(both.shape)
-            for x in self._coords:
-                diff = x - x[p][None, :]
-                diff *= diff
-                sq += diff
-            with np.errstate(invalid="ignore"):
-                dist = np.where(both, np.sqrt(sq), 0.0)
-            # The standard deviation over the frames where both are seen, as np.nanstd computes
-            # it with the others NaN: sum, mean, squared deviations, sum.
-            n = both.sum(axis=1)
-            with np.errstate(invalid="ignore", divide="ignore"):
-                mean = dist.sum(axis=1, keepdims=True) / n[:, None]
-                dev = np.where(both, dist - mean, 0.0)
-                std = np.sqrt((dev * dev).sum(axis=1) / n)
-            row = np.where(n >= 2, std, np.inf)
-            row[p] = np.inf
-            self._rows[p] = row
-        return row[others]
+        if not self._done[p]:
+            todo = np.flatnonzero(~self._known[p])
+            if todo.size:
+                spread = self._pairs(p, todo)
+                self._spread[p, todo] = spread
+                self._spread[todo, p] = spread
+                self._known[p, todo] = True
+                self._known[todo, p] = True
+            self._done[p] = True
+        return np.asarray(self._spread[p][others])
+
+    def _pairs(self, p: int, todo: NDArray[np.intp]) -> Array:
+        """The spread of the distances from ``p`` to each of ``todo``."""
+        whole = todo.size == self._seen.shape[0]
+        seen = self._seen if whole else self._seen[todo]
+        both = self._seen[p][None, :] & seen
+        sq = np.zeros(both.shape)
+        for x in self._coords:
+            diff = (x if whole else x[todo]) - x[p][None, :]
+            diff *= diff
+            sq += diff
+        with np.errstate(invalid="ignore"):
+            dist = np.where(both, np.sqrt(sq), 0.0)
+        # The standard deviation over the frames where both are seen, as np.nanstd computes
+        # it with the others NaN: sum, mean, squared deviations, sum.
+        n = both.sum(axis=1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mean = dist.sum(axis=1, keepdims=True) / n[:, None]
+            dev = np.where(both, dist - mean, 0.0)
+            std = np.sqrt((dev * dev).sum(axis=1) / n)
+        return np.asarray(np.where(n >= 2, std, np.inf))
 
 
 def ramp(gap: Gap) -> Array:

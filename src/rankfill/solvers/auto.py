@@ -392,6 +392,16 @@ def _given_models(
     return inner, edge
 
 
+def _mean_of(arrays: list[Array]) -> Array:
+    """``np.mean(arrays, axis=0)`` without stacking them: the same sums in the same order
+    (first + second + ..., then divided by the count), one array of memory instead of all."""
+    total = arrays[0].copy()
+    for a in arrays[1:]:
+        total += a
+    total /= len(arrays)
+    return total
+
+
 def _rmse(a: Array, b: Array) -> float:
     return float(np.sqrt(np.mean((a - b) ** 2))) if a.size else float("nan")
 
@@ -516,6 +526,8 @@ def solve(
         preds_fold = cands.run(cands.names, matrix, fold_mask, fold_start, fold_interp)
         for name, pred in preds_fold.items():
             errors[name].append(pred[hide])
+        # Only the hidden entries are kept: the models' whole matrices go before the next fold.
+        del preds_fold, fold_start, fold_interp
 
     fallback = [f"smooth-{rank_grid[0]}"] if not triplets else ["pchip"]
     target = np.concatenate(truth) if truth else np.zeros(0)
@@ -547,10 +559,11 @@ def solve(
 
     used = [n for n in cands.names if n in {*chosen, *chosen_edge}]
     fits = cands.run(used, matrix, mask, start, interp)
-    out = np.mean([fits[name] for name in chosen], axis=0)
+    out = _mean_of([fits[name] for name in chosen])
     if chosen_edge != chosen:
-        out = np.where(real_edge, np.mean([fits[name] for name in chosen_edge], axis=0), out)
-    out = np.where(mask, matrix, out)
+        out = np.where(real_edge, _mean_of([fits[name] for name in chosen_edge]), out)
+    del fits
+    np.copyto(out, matrix, where=mask)
     if not np.isfinite(out).all():
         # Rows no model could reach (never observed): PCHIP's documented finite guess.
         out = np.where(np.isfinite(out), out, pchip_start(matrix, mask))

@@ -31,6 +31,7 @@ from numpy.typing import NDArray
 from scipy.interpolate import CubicSpline, PchipInterpolator
 
 from . import register
+from ._auto_core import local_pchip
 from .result import CompletionResult
 
 Array = NDArray[np.float64]
@@ -106,8 +107,40 @@ def interpolate_rows(
     return out, unfilled
 
 
+def pchip_rows(matrix: Array, mask: NDArray[np.bool_]) -> Array:
+    """:func:`interpolate_rows`'s ``"pchip"`` fill (ends held, NaN in a
+    row never observed): the same numbers, with PCHIP through the knots near the gaps only and
+    no pass over the whole row per group of rows."""
+    out = np.where(mask, matrix, np.nan)
+    groups: dict[bytes, list[int]] = {}
+    for r in np.flatnonzero(~mask.all(axis=1)):
+        groups.setdefault(np.packbits(mask[r]).tobytes(), []).append(int(r))
+    for group in groups.values():
+        rows = np.asarray(group, dtype=np.intp)
+        obs = np.flatnonzero(mask[rows[0]])
+        if obs.size == 0:
+            continue
+        miss = np.flatnonzero(~mask[rows[0]])
+        y = matrix[np.ix_(rows, obs)]
+        vals = np.empty((rows.size, miss.size))
+        inside = (miss > obs[0]) & (miss < obs[-1])
+        if inside.any():
+            t = obs.astype(np.float64)
+            vals[:, inside] = local_pchip(t, y.T, miss[inside].astype(np.float64)).T
+        vals[:, miss < obs[0]] = y[:, :1]
+        vals[:, miss > obs[-1]] = y[:, -1:]
+        out[np.ix_(rows, miss)] = vals
+    return out
+
+
 def _result(matrix: Array, mask: NDArray[np.bool_], kind: str) -> CompletionResult:
-    filled, unfilled = interpolate_rows(matrix, mask, kind)
+    if kind == "pchip":
+        # The same numbers as interpolate_rows, through the knots near the gaps only (a long
+        # take's rows have tens of thousands of knots and a few short gaps).
+        filled = pchip_rows(matrix, mask)
+        unfilled = int((~mask.any(axis=1)).sum()) * matrix.shape[1]
+    else:
+        filled, unfilled = interpolate_rows(matrix, mask, kind)
     msg = f"{kind} interpolation over time per row"
     if unfilled:
         msg += f"; {unfilled} entries left NaN (rows with no observed entry)"

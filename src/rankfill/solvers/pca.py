@@ -59,7 +59,7 @@ from numpy.typing import NDArray
 from ..errors import InputError
 from ..units import conversion_factor
 from . import register, settings_and_findings
-from ._auto_core import local_pchip
+from .interp import pchip_rows
 from .result import CompletionResult
 
 Array = NDArray[np.float64]
@@ -187,32 +187,6 @@ class _Reconstruction:
         v_full, v_zero = v_full[:, :k], v_zero[:, :k]
         rec = (self.z_want * w) @ v_zero @ (v_full.T @ v_zero) @ v_full[gap].T
         return np.asarray(self.mean[gap] + rec * self.std[gap] / w[gap])
-
-
-def _pchip_rows(matrix: Array, mask: BoolArray) -> Array:
-    """:func:`rankfill.solvers.interp.interpolate_rows`'s ``"pchip"`` fill (ends held, NaN in a
-    row never observed): the same numbers, with PCHIP through the knots near the gaps only and
-    no pass over the whole row per group of rows."""
-    out = np.where(mask, matrix, np.nan)
-    groups: dict[bytes, list[int]] = {}
-    for r in np.flatnonzero(~mask.all(axis=1)):
-        groups.setdefault(np.packbits(mask[r]).tobytes(), []).append(int(r))
-    for group in groups.values():
-        rows = np.asarray(group, dtype=np.intp)
-        obs = np.flatnonzero(mask[rows[0]])
-        if obs.size == 0:
-            continue
-        miss = np.flatnonzero(~mask[rows[0]])
-        y = matrix[np.ix_(rows, obs)]
-        vals = np.empty((rows.size, miss.size))
-        inside = (miss > obs[0]) & (miss < obs[-1])
-        if inside.any():
-            t = obs.astype(np.float64)
-            vals[:, inside] = local_pchip(t, y.T, miss[inside].astype(np.float64)).T
-        vals[:, miss < obs[0]] = y[:, :1]
-        vals[:, miss > obs[-1]] = y[:, -1:]
-        out[np.ix_(rows, miss)] = vals
-    return out
 
 
 def _bridge_rows(frames: NDArray[np.intp], seen: NDArray[np.intp]) -> NDArray[np.intp]:
@@ -373,7 +347,7 @@ def pca_fills(
     if clean.size:
         ref = pos[:, clean, :].mean(axis=1)  # (F, dims)
     else:
-        interp = _pchip_rows(matrix, mask)
+        interp = pchip_rows(matrix, mask)
         ref = np.nanmean(interp.reshape(n_pts, dims, n_frames), axis=0).T
         ref = np.where(np.isfinite(ref), ref, 0.0)
     centred = (pos - ref[:, None, :]).reshape(n_frames, n_rows)
@@ -459,7 +433,7 @@ def pca_fills(
     if rows.size:
         # Rows are interpolated on their own: only the rows some width left unfilled.
         fb = np.full((n_rows, n_frames), np.nan)
-        fb[rows] = _pchip_rows(matrix[rows], mask[rows])
+        fb[rows] = pchip_rows(matrix[rows], mask[rows])
         for out, left in zip(results, lefts, strict=True):
             out[left] = fb[left]
     fallbacks = [int(left.sum()) for left in lefts]

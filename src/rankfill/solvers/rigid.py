@@ -18,6 +18,11 @@ every point or a dict ``{target: [candidates]}``; ``n_donors`` (default 3) of th
 seen over the gap and its anchors whose distance to ``p`` varies least over the take, with more
 added while the chosen ones are (nearly) collinear. A gap with fewer than 3 usable donors is left
 NaN (``info["n_unfilled"]`` counts its entries).
+
+Option ``wanted`` (a boolean array of the matrix's shape, default all) fills only the gaps that
+hold a True entry of it and leaves the others NaN: a gap's fill reads the observed samples only,
+never another gap's fill, so the gaps filled are exactly as without it (a caller who reads a
+few gaps, such as :func:`rankfill.fill`'s validation at its hidden runs, skips the rest).
 """
 
 from __future__ import annotations
@@ -87,19 +92,29 @@ def choose_cluster(
     return cluster
 
 
-@register("rigid", options=["donors", "n_donors"])
+@register("rigid", options=["donors", "n_donors", "wanted"])
 def rigid(
     matrix: Array,
     mask: NDArray[np.bool_],
     *,
     donors: Any = None,
     n_donors: int = 3,
+    wanted: NDArray[np.bool_] | None = None,
     **_: Any,
 ) -> CompletionResult:
     """Rigid-body fill from a cluster of >= 3 donor points; see the module docstring."""
     if isinstance(n_donors, bool) or not isinstance(n_donors, int | np.integer) or n_donors < 3:
         raise InputError(f"rigid: n_donors must be a whole number >= 3, got {n_donors!r}")
     pos, seen = as_points(matrix, mask)
+    wanted_pt = None
+    if wanted is not None:
+        wanted = np.asarray(wanted, dtype=bool)
+        if wanted.shape != matrix.shape:
+            raise InputError(
+                f"rigid: wanted must have the matrix's shape {matrix.shape}, got {wanted.shape}"
+            )
+        # A point's gap is wanted when any of its coordinates is (its rows fill together).
+        wanted_pt = np.asarray(wanted.reshape(-1, 3, matrix.shape[1]).any(axis=1).T)
     table = donor_table(donors, pos.shape[1], "rigid")
     out = pos.copy()
     used: dict[str, list[int]] = {}
@@ -107,6 +122,8 @@ def rigid(
     rigidity = Rigidity(pos, seen)
     for gap in gaps(seen):
         n_gaps += 1
+        if wanted_pt is not None and not wanted_pt[gap.start : gap.stop, gap.point].any():
+            continue
         cluster = choose_cluster(pos, rigidity, gap, candidates(table, gap, seen), int(n_donors))
         if cluster is None:
             continue
