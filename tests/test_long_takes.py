@@ -380,7 +380,7 @@ def test_each_frame_is_projected_on_its_own(monkeypatch: pytest.MonkeyPatch) -> 
     gappy = np.isnan(take[..., 0])
     truth = _rigid_cluster_take(2, gaps=False)
     rng = np.random.default_rng(2)
-    est = np.where(gappy[..., None], truth + rng.normal(0, 40, take.shape), take)
+    est = np.where(gappy[..., None], truth + rng.normal(0, 150, take.shape), take)
     dist = cons.learn_distances(np.where(gappy[..., None], np.nan, truth), ~gappy)
     every = est.copy()
     cons.project_distances(every, gappy, dist)

@@ -997,8 +997,9 @@ def _solve_values(
                     report.append(solved[1])
                 tgt = target[a:b]
                 # NaN in a block survives the sum, so a sample that some window could not fill
-                # stays missing instead of being blended towards 0.
-                values[cum[a] : cum[b]] += (full * w[:, None, None])[tgt]
+                # stays missing instead of being blended towards 0. (Each sample times its
+                # frame's weight: the products of the whole block, at the target samples only.)
+                values[cum[a] : cum[b]] += full[tgt] * w[sample_frame[cum[a] : cum[b]] - a, None]
             if progress is not None:
                 progress(i + 1, len(spans))
     values /= weight[sample_frame][:, None]

@@ -383,7 +383,8 @@ def pca_fills(
     else:
         # The outputs in the matrix's layout, NaN where unobserved until reconstructed (the
         # moving reference added back), observed entries restored at the end.
-        results = [np.where(mask, matrix, np.nan) for _ in sigmas]
+        first = np.where(mask, matrix, np.nan)
+        results = [first.copy() if k else first for k in range(len(sigmas))]
         has_gap = ~obs_pt.all(axis=0)
         for k, i in enumerate(gapped):
             d = dist[k]
