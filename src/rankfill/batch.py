@@ -414,7 +414,8 @@ def fill_file(
         try:
             motion = read(src)
             rec.frames, rec.points = motion.n_frames, motion.n_points
-            filled = fill(motion, method, **fill_options)
+            # One thread per take too, unless asked: the pool's processes use the cores.
+            filled = fill(motion, method, **{"workers": 1, **fill_options})
             Path(dst).parent.mkdir(parents=True, exist_ok=True)
             write(filled, dst)
             rec.output_stat = _output_stat(Path(dst))

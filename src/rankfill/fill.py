@@ -923,10 +923,11 @@ def _solve_values(
     frame. ``window_options(lo, hi)``, if given, adds options for the window solved over frames
     ``lo:hi``. ``wanted`` (``(F, P)``, for a method that takes the option: the rigid-body
     model) is passed on window by window as the samples that will be read; a window without
-    any is not solved, and the samples of ``target`` outside ``wanted`` come back NaN.
-    ``workers > 1`` solves that many windows at once on threads
-    (the same numbers: each window's result is blended in the same order; windows too large
-    for one BLAS thread are solved one at a time, as ``complete`` gives them every thread).
+    any is not solved (nor its blind samples marked), and the samples of ``target`` outside
+    ``wanted`` come back NaN. ``workers > 1`` solves that many windows at once on threads (the
+    same numbers: each window's result is blended in the same order); when a window is too
+    large for one BLAS thread, which ``complete`` then gives every thread, the windows are
+    solved one at a time.
 
     Returns
     -------

@@ -10,11 +10,13 @@ from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import functools
 import os
+import sys
 from collections import deque
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
-from typing import TypeVar
+from typing import TypeVar, cast
 
 from .errors import InputError
 
@@ -45,19 +47,29 @@ def resolve_workers(workers: int | None) -> int:
     return workers
 
 
+@functools.cache
+def _malloc_trim() -> Callable[[int], int] | None:
+    """glibc's ``malloc_trim``, looked up once (None elsewhere)."""
+    name = ctypes.util.find_library("c") if sys.platform.startswith("linux") else None
+    if not name:
+        return None
+    try:
+        func = ctypes.CDLL(name).malloc_trim
+    except (OSError, AttributeError):
+        return None
+    func.argtypes = [ctypes.c_size_t]
+    func.restype = ctypes.c_int
+    return cast(Callable[[int], int], func)
+
+
 def _trim_heap() -> None:
     """Give the memory the worker threads freed back to the system (glibc only; elsewhere
     nothing): each thread allocates from its own heap, whose freed blocks another thread does
     not reuse, so without this a long fill's resident memory grows by a window's solve per
     thread and phase."""
-    name = ctypes.util.find_library("c")
-    if not name:
-        return
-    try:
-        trim = ctypes.CDLL(name).malloc_trim
-    except (OSError, AttributeError):
-        return
-    trim(ctypes.c_size_t(0))
+    trim = _malloc_trim()
+    if trim is not None:
+        trim(0)
 
 
 def ordered_map(func: Callable[[T], R], items: Iterable[T], workers: int) -> Iterator[R]:
