@@ -375,18 +375,21 @@ def test_validation_refill_at_the_hidden_runs_is_the_whole_refill() -> None:
 
 def test_each_frame_is_projected_on_its_own(monkeypatch: pytest.MonkeyPatch) -> None:
     # What lets validation project only the frames it reads: a frame's result does not depend
-    # on the frames projected with it (nor on the chunks they fall in).
-    take = _rigid_cluster_take(2)
-    gappy = np.isnan(take[..., 0])
-    truth = _rigid_cluster_take(2, gaps=False)
-    rng = np.random.default_rng(2)
-    est = np.where(gappy[..., None], truth + rng.normal(0, 150, take.shape), take)
-    dist = cons.learn_distances(np.where(gappy[..., None], np.nan, truth), ~gappy)
+    # on the frames projected with it (nor on the chunks they fall in). Before each frame
+    # stopped on its own, a frame done early moved on by up to 1.6e-7 here while others in its
+    # chunk were not done.
+    truth, rate, _ = build_long_take(1500, 24, 0, None)
+    pos = truth.copy()
+    cut_gaps(pos, rate, 0)
+    gappy = np.isnan(pos[..., 0])
+    rng = np.random.default_rng(0)
+    est = np.where(gappy[..., None], truth + rng.normal(0, 20, truth.shape), pos)
+    dist = cons.merge(cons.learn_distances(pos, ~gappy), cons.band_distances(pos, ~gappy, gappy))
     every = est.copy()
     cons.project_distances(every, gappy, dist)
     assert not np.array_equal(every, est)
     frames = np.zeros(gappy.shape[0], dtype=bool)
-    frames[rng.choice(gappy.shape[0], 60, replace=False)] = True
+    frames[rng.choice(gappy.shape[0], 300, replace=False)] = True
     monkeypatch.setattr(cons, "CHUNK_FRAMES", 7)
     some = est.copy()
     cons.project_distances(some, gappy & frames[:, None], dist)
