@@ -20,6 +20,11 @@ least over the take, then more (each the one that adds the least variation) up t
 while the chosen ones are (nearly) collinear (``info["cluster_spread"]``: the largest standard
 deviation of a distance in the cluster; see :func:`choose_cluster`). A gap with fewer than 3
 usable donors is left NaN (``info["n_unfilled"]`` counts its entries).
+
+Option ``wanted`` (a boolean array of the matrix's shape, default all) fills only the gaps that
+hold a True entry of it and leaves the others NaN: a gap's fill reads the observed samples only,
+never another gap's fill, so the gaps filled are exactly as without it (a caller who reads a
+few gaps, such as :func:`rankfill.fill`'s validation at its hidden runs, skips the rest).
 """
 
 from __future__ import annotations
@@ -202,7 +207,7 @@ def gap_clusters(
     return out
 
 
-@register("rigid", options=["donors", "n_donors", "fallback"])
+@register("rigid", options=["donors", "n_donors", "fallback", "wanted"])
 def rigid(
     matrix: Array,
     mask: NDArray[np.bool_],
@@ -210,6 +215,7 @@ def rigid(
     donors: Any = None,
     n_donors: int = 3,
     fallback: bool = False,
+    wanted: NDArray[np.bool_] | None = None,
     **_: Any,
 ) -> CompletionResult:
     """Rigid-body fill from a cluster of >= 3 donor points; see the module docstring.
@@ -222,6 +228,15 @@ def rigid(
     if not isinstance(fallback, bool):
         raise InputError(f"rigid: fallback must be True or False, got {fallback!r}")
     pos, seen = as_points(matrix, mask)
+    wanted_pt = None
+    if wanted is not None:
+        wanted = np.asarray(wanted, dtype=bool)
+        if wanted.shape != matrix.shape:
+            raise InputError(
+                f"rigid: wanted must have the matrix's shape {matrix.shape}, got {wanted.shape}"
+            )
+        # A point's gap is wanted when any of its coordinates is (its rows fill together).
+        wanted_pt = np.asarray(wanted.reshape(-1, 3, matrix.shape[1]).any(axis=1).T)
     table = donor_table(donors, pos.shape[1], "rigid")
     out = pos.copy()
     used: dict[str, list[int]] = {}
@@ -230,6 +245,8 @@ def rigid(
     rigidity = Rigidity(pos, seen)
     for gap in gaps(seen):
         n_gaps += 1
+        if wanted_pt is not None and not wanted_pt[gap.start : gap.stop, gap.point].any():
+            continue
         found = choose_cluster(pos, rigidity, gap, candidates(table, gap, seen), int(n_donors))
         if found is None and fallback and table is not None:
             found = choose_cluster(pos, rigidity, gap, candidates(None, gap, seen), int(n_donors))
