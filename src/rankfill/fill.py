@@ -354,6 +354,8 @@ def fill(
             )
             choice = _window_choice(first[1][2])
         unique = sorted(set(shapes.values()))
+        # Each gap's run in ``unique`` (a list scan per gap grew with the square of the gaps).
+        index_of = {run: i for i, run in enumerate(unique)}
         shape_list = [GapShape(p, a, b) for p, a, b in unique]
 
         longest = max((g.stop - g.start for g in todo), default=0)
@@ -433,15 +435,13 @@ def fill(
                 alt
                 for alt, margin in _alternatives(method).items()
                 if "constrained" in variants
-                and _clearly_better(
-                    variants, alt, "constrained", unique.index(shapes[id(g)]), margin
-                )
+                and _clearly_better(variants, alt, "constrained", index_of[shapes[id(g)]], margin)
             ]
             for g in todo
         }
         loose = _loose_clusters(motion, [shapes[id(g)] for g in todo if "rigid" in wins[id(g)]])
         for g in todo:
-            k = unique.index(shapes[id(g)])
+            k = index_of[shapes[id(g)]]
             # The constraints are always kept: dropping them for a gap whose hidden runs did
             # better without them made 16_01 (benchmarks/fill_calibration.py) twice worse.
             pick = "constrained"
