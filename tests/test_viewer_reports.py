@@ -268,12 +268,26 @@ def test_report_pages_in_a_real_browser(
     assert int(got["rings"]) >= 2  # type: ignore[call-overload]  # in both panels
 
     def colour_pixels(shot: str, box: object, rgb: tuple[int, int, int]) -> int:
+        """Pixels showing ``rgb`` at some opacity (at least 0.1) over a light grey or white: the
+        bands are translucent, and how a renderer stacks them over the grey missing-sample band
+        changes with its version (plotly 7 drew none of them in the pure colour)."""
         full = imread(tmp_path / shot)
         assert isinstance(box, dict)
         x, y, w, h = (int(box[k]) for k in ("x", "y", "width", "height"))
-        region = full[y : y + h, x : x + w, :3] * 255
-        return int((np.abs(region - np.asarray(rgb)).max(axis=2) < 20).sum())
+        px = full[y : y + h, x : x + w, :3].reshape(-1, 3) * 255
+        # Each pixel as alpha * rgb + k (k = (1 - alpha) * background, the same in every
+        # channel): least squares for (alpha, k), then the fit and the background checked.
+        design = np.stack([np.asarray(rgb, dtype=float), np.ones(3)], axis=1)
+        coef, *_ = np.linalg.lstsq(design, px.T, rcond=None)
+        alpha, k = coef
+        fit = np.abs(design @ coef - px.T).max(axis=0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            background = np.where(alpha < 0.98, k / (1 - alpha), 255.0)
+        return int(((fit < 8) & (alpha >= 0.1) & (alpha <= 1.05) & (background > 150)).sum())
 
-    # Red bands over the gaps left missing; pink bands over the spike in both panels.
-    assert colour_pixels("fill.png", got["fill_box"], (224, 49, 49)) > 100
-    assert colour_pixels("clean.png", got["clean_box"], (214, 51, 108)) > 100
+    # Red bands over the gaps left missing; pink bands over the spike in both panels, and none
+    # on the fill page, which has no spike (measured: 49 034 red and 3 670 pink pixels where
+    # the bands are, 33 pink on the fill page).
+    assert colour_pixels("fill.png", got["fill_box"], (224, 49, 49)) > 5000
+    assert colour_pixels("clean.png", got["clean_box"], (214, 51, 108)) > 1000
+    assert colour_pixels("fill.png", got["fill_box"], (214, 51, 108)) < 500
