@@ -125,7 +125,14 @@ def demo(
 
         if "pchip" in available_methods() and method_used != "pchip":
             with step(prog, "filling the tennis serve (pchip, for comparison)"):
-                base = fill_motion(tennis_nan, method="pchip", max_error=None)
+                # Plain interpolation: no per-gap rigid-body alternative, no distances.
+                base = fill_motion(
+                    tennis_nan,
+                    method="pchip",
+                    max_error=None,
+                    validation_rounds=0,
+                    constraints="none",
+                )
             result["tennis"]["pchip_rmse_mm"] = _rmse_mm(base, tennis, base.filled & where)
 
         with step(prog, "denoising the tennis serve (2 mm of added noise)", total=None):
