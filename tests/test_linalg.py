@@ -51,3 +51,24 @@ def test_validate_rejects_bad_matrices() -> None:
 def test_unknown_method_lists_the_known_ones() -> None:
     with pytest.raises(InputError, match="available"):
         complete(np.ones((2, 2)), method="no-such-method")
+
+
+def test_blas_threads_limits_every_blas_library_and_restores_them() -> None:
+    """Against threadpoolctl's own fresh scan: every BLAS it finds is at the limit inside the
+    context (the controller is kept between calls) and back to its own count after."""
+    import scipy.linalg  # noqa: F401  (its own OpenBLAS, loaded after rankfill's first calls)
+    from threadpoolctl import threadpool_info
+
+    from rankfill.solvers.linalg import blas_threads
+
+    def counts() -> dict[str, int]:
+        return {
+            i["filepath"]: i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"
+        }
+
+    before = counts()
+    assert before
+    for _ in range(2):
+        with blas_threads(1):
+            assert set(counts().values()) == {1}
+        assert counts() == before

@@ -119,13 +119,13 @@ class LinearRows:
         self.miss_flat = self.miss[0] * f + self.miss[1]
 
     def __call__(self, values: Array) -> Array:
-        out = np.where(self.mask, values, 0.0)
+        # C order, so that the flat view below is the array itself: ``ravel()`` of a
+        # Fortran-ordered array is a copy, and writing into it silently left every gap at 0.
+        out = np.ascontiguousarray(np.where(self.mask, values, 0.0))
         if self.t.size and self.obs[0].size:
             flat = values.ravel()
             a = flat.take(self.left)
-            # np.put indexes in C order whatever the layout; ``out.ravel()`` of a Fortran-ordered
-            # array is a copy, and writing into it silently left every gap at 0.
-            np.put(out, self.miss_flat, a + self.t * (flat.take(self.right) - a))
+            out.reshape(-1)[self.miss_flat] = a + self.t * (flat.take(self.right) - a)
         return out
 
 

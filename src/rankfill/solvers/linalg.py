@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import contextlib
+import sys
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -135,9 +137,24 @@ def blas_threads(limit: int | None) -> contextlib.AbstractContextManager[object]
     """
     if limit is None:
         return contextlib.nullcontext()
-    from threadpoolctl import threadpool_limits
-
-    limits: contextlib.AbstractContextManager[object] = threadpool_limits(
+    limits: contextlib.AbstractContextManager[object] = _controller().limit(
         limits=limit, user_api="blas"
     )
     return limits
+
+
+#: The BLAS libraries found, and how many modules were imported when they were looked for.
+_FOUND: tuple[int, Any] | None = None
+
+
+def _controller() -> Any:
+    """A threadpoolctl controller over the loaded BLAS libraries, looked for again only when
+    modules were imported since (a library is loaded by importing an extension). Finding them
+    walks every loaded shared object: 2.3 ms, 8 % of the paper's E1 when done at every call."""
+    global _FOUND
+    n = len(sys.modules)
+    if _FOUND is None or _FOUND[0] != n:
+        from threadpoolctl import ThreadpoolController
+
+        _FOUND = (n, ThreadpoolController())
+    return _FOUND[1]
