@@ -239,7 +239,6 @@ def make_holdout(
     edges = np.diff(np.hstack([pad, (~units).astype(np.int8), pad]), axis=1)
     lengths = (np.nonzero(edges.T == -1)[0] - np.nonzero(edges.T == 1)[0]).astype(np.int64)
     budget = int(max_fraction * units.sum())
-    hide = np.zeros_like(units)
     if lengths.size == 0 or budget < 1 or n_frames < 3:
         return np.zeros_like(mask)
     # Observed runs of each unit, in row-major order (unit, then start): a start a is valid for
@@ -255,9 +254,12 @@ def make_holdout(
     if gapped.any() and not gapped.all():
         chosen = gapped[run_unit]
         run_unit, run_start, run_len = run_unit[chosen], run_start[chosen], run_len[chosen]
-    per_frame = units.sum(axis=0)
-    cap_unit = units.sum(axis=1) // 2
-    used = np.zeros(units.shape[0], dtype=np.int64)
+    # Python rows and lists for the checks of each candidate run: most runs are a few frames
+    # (scattered entries: 1-3), where numpy's per-call cost was most of the work.
+    per_frame: list[int] = units.sum(axis=0).tolist()
+    cap_unit: list[int] = (units.sum(axis=1) // 2).tolist()
+    used = [0] * units.shape[0]
+    hidden = [bytearray(n_frames) for _ in range(units.shape[0])]
     n_target = max(min_runs, lengths.size)
     sampled = rng.choice(np.minimum(lengths, max(1, n_frames // 4)), size=n_target)
     total = 0
@@ -281,16 +283,17 @@ def make_holdout(
             if got >= want or total + ell > budget:
                 break
             if (
-                hide[u, a - 1 : b + 1].any()
+                any(hidden[u][a - 1 : b + 1])
                 or used[u] + ell > cap_unit[u]
-                or (per_frame[a:b] < 2).any()
+                or min(per_frame[a:b]) < 2
             ):
                 continue
-            hide[u, a:b] = True
-            per_frame[a:b] -= 1
+            hidden[u][a:b] = b"\x01" * ell
+            per_frame[a:b] = [v - 1 for v in per_frame[a:b]]
             used[u] += ell
             total += ell
             got += 1
+    hide = np.array([np.frombuffer(row, dtype=np.uint8) for row in hidden], dtype=bool)
     return np.repeat(hide, unit_rows, axis=0) if unit_rows > 1 else hide
 
 
