@@ -42,7 +42,6 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.fft import dct
 from scipy.linalg import eig_banded, solveh_banded
-from scipy.signal import butter, savgol_coeffs, savgol_filter, sosfiltfilt
 
 from ..errors import InputError
 from ..layout import find_gaps
@@ -55,6 +54,16 @@ from ._sure import sure_mix
 from ._wiener import local_wiener, pca_wiener
 from .linalg import numerical_rank, relative_residual, thin_svd
 from .result import CompletionResult
+
+
+def _signal() -> Any:
+    """``scipy.signal``, imported when a filter first needs it: importing it takes 0.8 s (it
+    imports ``scipy.stats``), which every first fill of a process paid when the solvers were
+    registered."""
+    import scipy.signal
+
+    return scipy.signal
+
 
 Array = NDArray[np.float64]
 Mask = NDArray[np.bool_]
@@ -179,7 +188,7 @@ def _sos(cutoff: float, frame_rate: float, order: int) -> Array:
     nyq = frame_rate / 2.0
     if not 0 < cutoff < nyq:
         raise InputError(f"cutoff must be in (0, {nyq:g}) Hz (half the frame rate), got {cutoff!r}")
-    return np.asarray(butter(order, cutoff / nyq, output="sos"))
+    return np.asarray(_signal().butter(order, cutoff / nyq, output="sos"))
 
 
 def _filtfilt_runs(values: Array, mask_row: Mask, sos: Array) -> Array:
@@ -187,7 +196,9 @@ def _filtfilt_runs(values: Array, mask_row: Mask, sos: Array) -> Array:
     out = values.copy()
     for a, b in _observed_runs(mask_row):
         if b - a >= MIN_RUN:
-            out[a:b] = sosfiltfilt(sos, values[a:b], padlen=min(3 * (2 * len(sos) + 1), b - a - 1))
+            out[a:b] = _signal().sosfiltfilt(
+                sos, values[a:b], padlen=min(3 * (2 * len(sos) + 1), b - a - 1)
+            )
     return out
 
 
@@ -196,7 +207,7 @@ def _butter_matrix(matrix: Array, mask: Mask, sos: Array) -> Array:
     full = mask.all(axis=1)
     n = matrix.shape[1]
     if full.any() and n >= MIN_RUN:
-        out[full] = sosfiltfilt(
+        out[full] = _signal().sosfiltfilt(
             sos, matrix[full], axis=1, padlen=min(3 * (2 * len(sos) + 1), n - 1)
         )
     for r in np.flatnonzero(~full):
@@ -526,8 +537,8 @@ def _savgol_gcv(y: Array, polyorder: int) -> tuple[Array, Array]:
     out = y.copy()
     chosen = np.zeros(y.shape[0], dtype=int)
     for w in windows:
-        fit = savgol_filter(y, w, polyorder, axis=1, mode="interp")
-        h0 = float(savgol_coeffs(w, polyorder)[w // 2])
+        fit = _signal().savgol_filter(y, w, polyorder, axis=1, mode="interp")
+        h0 = float(_signal().savgol_coeffs(w, polyorder)[w // 2])
         score = np.sum((y - fit) ** 2, axis=1) / max(1.0 - h0, 1e-9) ** 2
         better = score < best
         best[better] = score[better]
@@ -564,7 +575,7 @@ def savgol(
             out[full], w_full = _savgol_gcv(matrix[full], p)
             chosen.extend(int(w) for w in w_full)
         elif n >= int(window):
-            out[full] = savgol_filter(matrix[full], int(window), p, axis=1, mode="interp")
+            out[full] = _signal().savgol_filter(matrix[full], int(window), p, axis=1, mode="interp")
             chosen.extend([int(window)] * int(full.sum()))
     for r in np.flatnonzero(~full):
         for a, b in _observed_runs(mask[r]):
@@ -575,7 +586,7 @@ def savgol(
                     out[r, a:b] = fit[0]
                     chosen.append(int(w[0]))
             elif b - a >= int(window):
-                out[r, a:b] = savgol_filter(seg[0], int(window), p, mode="interp")
+                out[r, a:b] = _signal().savgol_filter(seg[0], int(window), p, mode="interp")
                 chosen.append(int(window))
     params: dict[str, Any] = {
         "window": window,
