@@ -4,6 +4,8 @@ the brute-force enumeration it replaces, or the full sort."""
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -331,17 +333,39 @@ def test_projection_on_threads_is_the_serial_projection(monkeypatch: pytest.Monk
         assert rep == runs[0][1]
 
 
-def test_fill_on_threads_is_the_serial_fill() -> None:
+@pytest.mark.parametrize("context_seconds", [None, 0.5])
+def test_fill_on_threads_is_the_serial_fill(
+    monkeypatch: pytest.MonkeyPatch, context_seconds: float | None
+) -> None:
     # Several windows, validation with the rigid-body refills, distances held: every sample,
-    # prediction and choice the same to the last bit.
+    # prediction and choice the same to the last bit. With a short validation context the
+    # hidden runs' spans are many, and they (not the windows) run on the threads.
+    fill_module = sys.modules["rankfill.fill"]
+    spans: list[int] = []
+    local_spans = fill_module._local_spans
+
+    def counted(want: np.ndarray, context: int) -> list[tuple[int, int]]:
+        out = local_spans(want, context)
+        spans.append(len(out))
+        return out
+
+    monkeypatch.setattr(fill_module, "_local_spans", counted)
     pos, rate, _ = build_long_take(3000, 24, 2, None)
-    f_idx, _, _ = cut_gaps(pos, rate, 2)
-    assert f_idx.size
+    if context_seconds is None:
+        f_idx, _, _ = cut_gaps(pos, rate, 2)
+        assert f_idx.size
+    else:
+        monkeypatch.setattr(fill_module, "VALIDATION_CONTEXT_SECONDS", context_seconds)
+        rng = np.random.default_rng(2)
+        for start in rng.choice(np.arange(50, 2900, 100), 12, replace=False):
+            pos[start : start + 8, rng.integers(pos.shape[1])] = np.nan
     motion = Motion(pos, [f"m{i}" for i in range(pos.shape[1])], rate, units="mm")
     runs = [
         fill(motion, max_error=None, window_frames=1000, overlap_frames=150, workers=w)
         for w in (1, 2)
     ]
+    if context_seconds is not None:
+        assert min(spans) > 2
     assert len(runs[0].fill_report.solver) > 2
     np.testing.assert_array_equal(runs[1].positions, runs[0].positions)
     np.testing.assert_array_equal(runs[1].filled, runs[0].filled)

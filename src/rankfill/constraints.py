@@ -364,8 +364,14 @@ def project_distances(
         wa = np.where(both, 0.5, fa[t_frame, t_pair].astype(np.float64))
         wb = np.where(both, 0.5, fb[t_frame, t_pair].astype(np.float64))
         tlo, thi = lo[t_pair], hi[t_pair]
-        n_samples = fr.size * n_points
-        work = np.where(np.isfinite(sub), sub, 0.0).reshape(n_samples, 3)
+        full = np.where(np.isfinite(sub), sub, 0.0).reshape(fr.size * n_points, 3)
+        # The iterations touch the samples of the terms alone: renumbered to those, each
+        # round costs what the terms hold, not the chunk's every sample (the same sums, in
+        # the same order, so the same bits).
+        used, inverse = np.unique(np.concatenate([ia, ib]), return_inverse=True)
+        ia, ib = inverse[: ia.size], inverse[ia.size :]
+        n_samples = used.size
+        work = full[used]
         v0 = _violation(work[ib] - work[ia], tlo, thi)
         # The terms of the frames still moving: a frame stops when none of its pairs is out of
         # its band (its samples then stay as they are), so each frame's result is its own,
@@ -405,7 +411,8 @@ def project_distances(
             )
             work += delta / count[:, None]
         v1 = _violation(work[ib] - work[ia], tlo, thi)
-        new = np.where(fl[:, :, None] & np.isfinite(sub), work.reshape(sub.shape), sub)
+        full[used] = work
+        new = np.where(fl[:, :, None] & np.isfinite(sub), full.reshape(sub.shape), sub)
         moved = int(np.count_nonzero(np.any(new != sub, axis=2)))
         return new, float(np.sum(v0**2)), float(np.sum(v1**2)), int(v0.size), moved
 

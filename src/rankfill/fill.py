@@ -377,16 +377,21 @@ def fill(
             given[hidden] = np.nan
             want = target | hidden
             frames, points = np.nonzero(hidden)
-            out: dict[str, NDArray[np.float64]] = {}
-
-            def keep_hidden(name: str, part: NDArray[np.float64], a: int, b: int) -> None:
-                inside = (frames >= a) & (frames < b)
-                block = out.setdefault(name, np.full((frames.size, 3), np.nan))
-                block[inside] = part[frames[inside] - a, points[inside]]
-
             # Only the frames around the hidden runs: the real gaps elsewhere tell nothing.
-            for a, b in _local_spans(hidden, context):
-                out.setdefault("constrained", np.full((frames.size, 3), np.nan))
+            spans = _local_spans(hidden, context)
+            # A long take's spans are each about one window, whose solve is serial: the spans
+            # run on the threads instead (each span's numbers are its own, so the same bits;
+            # not when a span's matrix would take several BLAS threads, as in _solve_values).
+            outer = nw if len(spans) > 1 else 1
+            if 3 * keep.size * max((b - a for a, b in spans), default=0) > SINGLE_THREAD_ENTRIES:
+                outer = 1
+            inner = 1 if outer > 1 else nw
+
+            def solve_span(span: tuple[int, int]) -> list[tuple[str, NDArray[np.float64]]]:
+                a, b = span
+                inside = (frames >= a) & (frames < b)
+                at = (frames[inside] - a, points[inside])
+                parts: list[tuple[str, NDArray[np.float64]]] = []
                 # One variant alive at a time: each is as large as the span (a long take's).
                 for alt in _alternatives(method):
                     # Only the hidden runs are read: a model that can skip the other gaps does.
@@ -397,10 +402,10 @@ def fill(
                         (win, ovl),
                         alt,
                         hidden[a:b],
-                        nw,
+                        inner,
                         alt_options.get(alt),
                     )
-                    keep_hidden(alt, alt_est, a, b)
+                    parts.append((alt, alt_est[at]))
                     del alt_est
                 # Each frame is projected on its own: only those holding hidden samples are read.
                 read = np.zeros_like(want[a:b])
@@ -413,11 +418,20 @@ def fill(
                     None,
                     movable=read,
                     window_options=_nearest_choice(choice, a) if choice else None,
-                    workers=nw,
+                    workers=inner,
                     overwrite=True,
                 )
-                keep_hidden("constrained", est, a, b)
-                del est
+                parts.append(("constrained", est[at]))
+                return parts
+
+            out: dict[str, NDArray[np.float64]] = {}
+            if spans:
+                out["constrained"] = np.full((frames.size, 3), np.nan)
+            with blas_threads(1 if outer > 1 else None):
+                for (a, b), parts in zip(spans, ordered_map(solve_span, spans, outer), strict=True):
+                    inside = (frames >= a) & (frames < b)
+                    for name, part in parts:
+                        out.setdefault(name, np.full((frames.size, 3), np.nan))[inside] = part
             return out
 
         # Hidden runs are taken from measured samples only (not from an earlier fill's).
