@@ -286,3 +286,26 @@ def test_kill_mid_write_leaves_old_or_new_output(tmp_path: Path) -> None:
         assert back.positions.shape == (40000, 40, 3)
     else:
         assert rankfill.read(target).n_frames == 5
+
+
+def test_a_readers_warning_is_in_the_record_and_printed_once(tmp_path: Path) -> None:
+    # A BVH without units whose figure no unit makes human-sized: the reader warns. In a batch
+    # the warning must come back in the file's record (and as one CLI line), not as a Python
+    # warning trace printed by a worker process.
+    from rankfill.batch import fill_file
+
+    src = tmp_path / "in" / "tiny.bvh"
+    src.parent.mkdir()
+    joints = "ROOT hips\n{\n  OFFSET 0 0 0\n  CHANNELS 6 Xposition Yposition Zposition "
+    joints += "Zrotation Xrotation Yrotation\n  End Site\n  {\n    OFFSET 0 2 0\n  }\n}\n"
+    frames = "".join(f"{i} 0 0 0 0 {i}\n" for i in range(5))
+    src.write_text(f"HIERARCHY\n{joints}MOTION\nFrames: 5\nFrame Time: 0.04\n{frames}")
+    rec = fill_file(src, tmp_path / "out" / "tiny.npz", method="pchip")
+    assert rec.status == "done", rec.error
+    assert len(rec.warnings) == 1 and "BVH has no units" in rec.warnings[0]
+    assert str(src) in rec.warnings[0]
+    result = CliRunner().invoke(app, ["batch", str(src), "-o", str(tmp_path / "cli"), "-w", "1"])
+    assert result.exit_code == 0, result.output
+    lines = [line for line in result.output.splitlines() if "BVH has no units" in line]
+    assert len(lines) == 1 and lines[0].startswith("warning: ")
+    assert "UserWarning" not in result.output

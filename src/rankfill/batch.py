@@ -34,6 +34,7 @@ import json
 import os
 import re
 import time
+import warnings
 from collections.abc import Callable, Generator, Sequence
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
@@ -75,6 +76,8 @@ class FileRecord:
     input_fingerprint: dict[str, Any] | None = None
     settings: dict[str, Any] | None = None
     output_stat: list[int] | None = None
+    #: What the reader or the fill warned about (e.g. a guessed BVH unit), one line each.
+    warnings: list[str] = field(default_factory=list)
 
 
 @dataclass
@@ -410,7 +413,10 @@ def fill_file(
     rec = FileRecord(input=str(src), output=str(dst), status="failed")
     # Parallelism comes from the workers, one file each: several BLAS threads per task would
     # only fight over the same cores (and small eigh calls get 10x slower that way).
-    with blas_threads(1):
+    with blas_threads(1), warnings.catch_warnings(record=True) as caught:
+        # A worker's warnings would reach the terminal as Python's two-line traces from another
+        # process: they go in the record, which the CLI prints as one line each.
+        warnings.simplefilter("always")
         try:
             motion = read(src)
             rec.frames, rec.points = motion.n_frames, motion.n_points
@@ -433,6 +439,7 @@ def fill_file(
             )
         except Exception as exc:  # a reader bug must not stop the batch; record it instead
             rec.error = f"{src}: {type(exc).__name__}: {exc}"
+    rec.warnings = list(dict.fromkeys(str(w.message) for w in caught))
     rec.seconds = time.perf_counter() - t0
     return rec
 

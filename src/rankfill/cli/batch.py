@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING, Any
 
 import typer
 from rich.table import Table
+from rich.text import Text
 
 from . import app
 from .common import EXIT_SOME_FAILED, console, err_console, handle_errors, print_json, progress_bar
@@ -103,6 +104,11 @@ def batch_command(
         _summary(report)
     for pattern in report.unmatched_patterns:
         err_console.print(f"[yellow]warning:[/] no motion files match {pattern!r}")
+    for rec in report.files:
+        for message in rec.warnings:
+            # A reader's message names its file; a fill's may not.
+            named = message if rec.input in message else f"{rec.input}: {message}"
+            err_console.print(Text.assemble(("warning: ", "yellow"), named))
     if report.failed:
         raise typer.Exit(EXIT_SOME_FAILED)
 
