@@ -160,8 +160,6 @@ def main() -> None:
                 ratios[mode].append(f / a)
                 cells.append(f"{f / a:7.3f} {sec:4.1f}s")
                 if mode == modes[0]:
-                    for g in out.fill_report.gaps:
-                        g.point_index = truth.point_names.index(g.point)
                     pairs += gap_errors(out.positions, truth.positions, out.fill_report.gaps)
             print(f"{name + ' s' + str(seed):28s} {a:8.2f} " + " ".join(cells), flush=True)
     pred = np.array([p for p, _, _ in pairs])

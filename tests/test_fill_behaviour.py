@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import rankfill
-from rankfill import Motion
+from rankfill import Motion, data
 
 GAPS = [(1, 50, 90), (3, 120, 170), (5, 200, 260), (7, 300, 330), (2, 150, 185)]
 
@@ -137,3 +137,25 @@ def test_one_hidden_run_replaces_the_method_only_when_reproduced_exactly() -> No
     assert not better(variants([9.0], [0.9]), "rigid", "constrained", 0, 0.5)
     assert better(variants([9.0, 8.0], [0.9, 0.8]), "rigid", "constrained", 0, 0.5)
     assert not better(variants([9.0, 0.5], [0.9, 0.8]), "rigid", "constrained", 0, 0.5)
+
+
+def test_points_labelled_alike_are_filled_each_as_itself() -> None:
+    # A real C3D (btk's others_561xxa01_anonym.C3D) labels eight pairs of points alike. A gap
+    # of the second of a pair must be filled in that point, never written over the first's
+    # measured samples (which the fill once did, flagging them filled).
+    base = data.load_tennis_serve()[1].to_units("mm")
+    names = list(base.point_names)
+    names[7] = names[3]
+    pos = base.positions.copy()
+    pos[300:340, 7] = np.nan
+    motion = base.replace(positions=pos, point_names=names, filled=None)
+    out = rankfill.fill(motion, max_error=None)
+    measured = ~motion.missing
+    np.testing.assert_array_equal(out.positions[measured], motion.positions[measured])
+    assert not (out.filled & measured).any()
+    assert out.filled[300:340, 7].all() and not out.filled[:, 3].any()
+    (gap,) = out.fill_report.gaps
+    assert (gap.point, gap.point_index, gap.start, gap.stop) == (names[3], 7, 300, 340)
+    assert gap.as_dict()["point_index"] == 7
+    err = np.linalg.norm(out.positions[300:340, 7] - base.positions[300:340, 7], axis=1)
+    assert err.max() < 50.0

@@ -413,7 +413,8 @@ def project_distances(
         v1 = _violation(work[ib] - work[ia], tlo, thi)
         full[used] = work
         new = np.where(fl[:, :, None] & np.isfinite(sub), full.reshape(sub.shape), sub)
-        moved = int(np.count_nonzero(np.any(new != sub, axis=2)))
+        # (A missing sample left NaN is not moved: NaN != NaN.)
+        moved = int(np.count_nonzero(np.any(new != sub, axis=2) & fl))
         return new, float(np.sum(v0**2)), float(np.sum(v1**2)), int(v0.size), moved
 
     sq_before = sq_after = 0.0

@@ -113,12 +113,15 @@ class GapReport:
     constrained: bool = False  # held to the distance constraints (not when another model took it)
     n_checks: int = 0  # hidden runs of this very gap behind the prediction
     checks_mm: list[float] = field(default_factory=list)  # their errors
+    #: 0-based index of the point in the motion: a file may label two points alike.
+    point_index: int = -1
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-friendly form."""
         pred = self.predicted_rmse_mm
         return {
             "point": self.point,
+            "point_index": self.point_index,
             "start": self.start,
             "stop": self.stop,
             "first_frame": self.first_frame,
@@ -325,7 +328,7 @@ def fill(
     todo = [g for g in gaps if g.reason is None]
     target = np.zeros_like(miss)
     for g in todo:
-        target[g.start : g.stop, motion.point_names.index(g.point)] = True
+        target[g.start : g.stop, g.point_index] = True
     keep = np.flatnonzero(~never)
     learned = _constraints_for(motion, miss, target, constraints)
     if method == "auto":
@@ -476,14 +479,14 @@ def fill(
                     if np.isfinite(pred)
                     else "the fill of observed runs like this gap failed"
                 )
-                target[g.start : g.stop, motion.point_names.index(g.point)] = False
+                target[g.start : g.stop, g.point_index] = False
 
     out = motion.replace()
     if target.any():
         movable = np.zeros_like(target)
         for g in gaps:
             if g.reason is None and g.constrained:
-                movable[g.start : g.stop, motion.point_names.index(g.point)] = True
+                movable[g.start : g.stop, g.point_index] = True
         reuse: Solved | None = None
         same: WindowOptions | None = None
         if first is not None and np.array_equal(first[0], target):
@@ -516,12 +519,12 @@ def fill(
                 continue
             read = np.zeros_like(target)
             for g in used:
-                read[g.start : g.stop, motion.point_names.index(g.point)] = True
+                read[g.start : g.stop, g.point_index] = True
             alt_est = _model_positions(
                 motion.positions, target, keep, (win, ovl), alt, read, nw, alt_options.get(alt)
             )
             for g in used:
-                p = motion.point_names.index(g.point)
+                p = g.point_index
                 block = alt_est[g.start : g.stop, p]
                 # A gap the model could not fill (the rigid one: no cluster seen) keeps the
                 # method's.
@@ -535,7 +538,7 @@ def fill(
         if bad.any():
             out.positions[bad] = np.nan
             for g in gaps:
-                p = motion.point_names.index(g.point)
+                p = g.point_index
                 if g.reason is None and bad[g.start : g.stop, p].any():
                     g.reason = (
                         f"the point is not observed anywhere in a fill window of {win} frames"
@@ -672,6 +675,7 @@ def _plan_gaps(
             False,
             reason,
             kind,
+            point_index=p,
         )
         gaps.append(g)
         return g
@@ -704,7 +708,7 @@ def _plan_gaps(
                 g = entry(p, a + lo, a + hi, kind, reason)
                 if reason is None:
                     shapes[id(g)] = (p, a, b)
-    gaps.sort(key=lambda g: (names.index(g.point), g.start))
+    gaps.sort(key=lambda g: (g.point_index, g.start))
     return gaps, shapes
 
 
