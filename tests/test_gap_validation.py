@@ -198,3 +198,35 @@ def test_a_run_hidden_in_two_rounds_is_one_check() -> None:
     assert placed == [list(range(41, 61))]
     _, checks = out["constrained"]
     assert checks[0] == [5.0]
+
+
+def test_a_long_take_hides_every_rounds_interior_runs_at_once(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # Each round of a long take refills nearly all of it: its interior gaps get all their runs
+    # in the first round; the second holds the mirrored edge runs alone.
+    import rankfill.gap_validation as gv
+
+    missing = np.zeros((3000, 6), dtype=bool)
+    missing[1000:1040, 2] = True
+    missing[:30, 4] = True
+    shapes = [GapShape(2, 1000, 1040), GapShape(4, 0, 30)]
+    truth = np.zeros((3000, 6, 3))
+    rounds: list[list[tuple[int, int, int]]] = []
+
+    def fill_hidden(hidden: np.ndarray) -> dict[str, np.ndarray]:
+        fr, pt = np.nonzero(hidden)
+        rounds.append(sorted({(int(p), int(f)) for f, p in zip(fr, pt, strict=True)}))
+        return {"constrained": truth[hidden] + 1.0}
+
+    monkeypatch.setattr(gv, "MERGED_ROUNDS_FRAMES", 3000)
+    _, checks = predict(missing, shapes, fill_hidden, truth, 1.0, rounds=2)["constrained"]
+    assert len(rounds) == 2
+    first, second = ({p for p, _ in r} for r in rounds)
+    assert first == {2, 4} and second == {4}  # round 2: the edge gap's mirrored run only
+    assert len(checks[0]) == 2 * gv.RUNS_PER_ROUND and len(checks[1]) == 2
+    monkeypatch.setattr(gv, "MERGED_ROUNDS_FRAMES", 3001)  # a shorter take: as before
+    rounds.clear()
+    _, checks = predict(missing, shapes, fill_hidden, truth, 1.0, rounds=2)["constrained"]
+    assert {p for p, _ in rounds[1]} == {2, 4}
+    assert gv.RUNS_PER_ROUND < len(checks[0]) <= 2 * gv.RUNS_PER_ROUND

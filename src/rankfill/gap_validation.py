@@ -26,6 +26,9 @@ Mask = NDArray[np.bool_]
 
 #: Hidden runs per gap and round (within the budgets below).
 RUNS_PER_ROUND = 3
+#: Takes of at least this many frames get their interior gaps' runs of every round in the
+#: first round (see :func:`predict`).
+MERGED_ROUNDS_FRAMES = 24_000
 #: At most this fraction of a point's observed samples, and of all observed samples, is hidden.
 MAX_POINT_FRACTION = 0.8
 MAX_TOTAL_FRACTION = 0.15
@@ -153,11 +156,15 @@ def place_hidden(
     round_index: int,
     rng: np.random.Generator,
     active: list[int] | None = None,
+    *,
+    per: int = RUNS_PER_ROUND,
+    interior: bool = True,
 ) -> tuple[Mask, list[Hidden]]:
     """One round of hidden runs imitating ``shapes`` (see the module docstring).
 
-    Only the gaps ``active`` (default all) get runs. Returns the hidden mask ``(F, P)`` (a
-    subset of the observed samples) and the runs.
+    Only the gaps ``active`` (default all) get runs: ``per`` runs for each interior gap (none
+    when not ``interior``) and one for each gap at an edge. Returns the hidden mask ``(F, P)``
+    (a subset of the observed samples) and the runs.
     """
     n_frames, n_points = missing.shape
     obs = ~missing
@@ -169,7 +176,6 @@ def place_hidden(
     budget = int(MAX_TOTAL_FRACTION * obs.sum())
     used = np.zeros(n_points, dtype=np.int64)
     total = 0
-    per = RUNS_PER_ROUND
     others_missing = missing.sum(axis=1).astype(np.float64)
     missing_count = missing.sum(axis=1)
     # Per-frame counts of observed and of hidden samples, kept up to date as runs are hidden
@@ -189,6 +195,8 @@ def place_hidden(
         # one marker but a frame nobody saw.
         seen_others = obs_count - hidden_count - obs_rows[p]
         if kind == "interior":
+            if not interior:
+                continue
             starts = _interior_starts(free, ell)
             if starts.size == 0:
                 continue
@@ -291,8 +299,22 @@ def predict(
     by_variant: dict[str, list[list[float]]] = {}
     run_activity: list[list[float]] = [[] for _ in shapes]
     measured: set[tuple[int, int, int]] = set()
+    # A long take's rounds each fill nearly all of it again (its hidden runs are everywhere):
+    # its interior gaps get every round's runs at once in the first, and the later rounds
+    # hold only the mirrored edge runs, which are filled around those runs alone.
+    merged = missing.shape[0] >= MERGED_ROUNDS_FRAMES
     for r in range(max(1, rounds)):
-        hidden, runs = place_hidden(missing, shapes, r, rng, active)
+        if merged and r > 1:
+            break
+        hidden, runs = place_hidden(
+            missing,
+            shapes,
+            r,
+            rng,
+            active,
+            per=RUNS_PER_ROUND * max(1, rounds) if merged else RUNS_PER_ROUND,
+            interior=not (merged and r > 0),
+        )
         # A run hidden again in a later round is the same check: counted once (it was 19 % of
         # the runs of the 51 peer cases, and let two "checks" of one run decide a model).
         runs = [h for h in runs if (h.gap, h.start, h.stop) not in measured]
