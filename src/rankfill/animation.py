@@ -35,7 +35,7 @@ from .constraints import (
     rest_lengths,
 )
 from .errors import InputError
-from .ik import solve_skeleton
+from .ik import solve_skeleton, weighted_lengths
 from .motion import Motion, Skeleton
 from .prior import (
     SKETCH_HEADING_SMOOTH,
@@ -56,16 +56,20 @@ from .solvers.linalg import truncate
 Array = NDArray[np.float64]
 
 #: A frame whose segments end further than this (fraction of the median segment) off their
-#: lengths after the projection gets SETTLE_ITERATIONS more Jacobi rounds.
+#: lengths after the exact solve gets SETTLE_ROUNDS more rounds (see :func:`_settle`).
 SETTLE_TOL = 2e-3
-SETTLE_ITERATIONS = 8 * ITERATIONS
+#: Gauss-Seidel rounds of rankfill.ik.weighted_lengths for those frames (wave 6; they replaced
+#: 8 * ITERATIONS Jacobi rounds of the bone projection). Leave-one-subject-out bench, 57 CMU
+#: takes, mean error / mean of each take's largest segment error / largest: the Jacobi rounds
+#: 28.97 / 0.29 / 1.57 mm; 40 rounds 28.98 / 0.42 / 3.06; 100 rounds 28.96 / 0.25 / 1.42.
+SETTLE_ROUNDS = 100
 #: complete_from places the produced joints by the exact solve (rankfill.ik.solve_skeleton),
-#: then gives SETTLE_ITERATIONS Jacobi rounds to the frames still off (a hand out of the
-#: arm's reach from the produced thorax). Measured on 4 held-out CMU subjects (07, 16, 64,
-#: 02), mean error / largest segment error / CPU seconds of their 26 takes: the Jacobi
-#: projection of every frame (160 rounds, then the settling rounds) 29.38 mm / 1.03 mm / 8.1 s;
-#: the exact solve alone 29.29 / 12 / 0.5; the exact solve then the settling rounds (this)
-#: 29.28 / 0.70 / 1.0; 160 Jacobi rounds before both 29.38 / 4.8 / 4.5.
+#: then settles the frames still off (a hand out of the arm's reach from the produced
+#: thorax). Measured in wave 4 on 4 held-out CMU subjects (07, 16, 64, 02), mean error /
+#: largest segment error / CPU seconds of their 26 takes: the Jacobi projection of every frame
+#: (160 rounds, then the settling rounds) 29.38 mm / 1.03 mm / 8.1 s; the exact solve alone
+#: 29.29 / 12 / 0.5; the exact solve then 320 Jacobi settling rounds 29.28 / 0.70 / 1.0; 160
+#: Jacobi rounds before both 29.38 / 4.8 / 4.5.
 #: Temporal smoothing of produced joints (Gaussian sigma, seconds): removes the frame-to-frame
 #: jitter of a per-frame regression without lagging the motion. Wave 5 (smoothed heading, tilt
 #: 0.7; held-out 07, 16, 64, 02 / the 9 other subjects): none 26.33 / 33.54 mm, 0.01 s
@@ -123,6 +127,7 @@ def complete_from(
     mirror: bool = SKETCH_MIRROR,
     retarget: bool = SKETCH_RETARGET,
     heading_smooth: float = SKETCH_HEADING_SMOOTH,
+    weighted: bool = True,
 ) -> Motion:
     """Produce every point of ``prior`` from the trajectories of the ``keep`` points.
 
@@ -163,6 +168,12 @@ def complete_from(
         Gaussian low-pass (sigma, seconds) of the regression frame's heading over time, in the
         library and the take alike: see :data:`rankfill.prior.SKETCH_HEADING_SMOOTH`; 0 for
         the per-frame heading.
+    weighted
+        Before the exact solve, pull the segments toward their lengths moving each produced
+        joint by its share, the variance of the regression's error on it in the library
+        (:func:`rankfill.ik.weighted_lengths`, inverse masses ``Conditional.spread ** 2``): the
+        hips, which the regression places within a few cm of the kept root, are then not
+        dragged toward the knees. Leave-one-subject-out bench: 30.25 -> 28.97 mm.
 
     When the motion has a skeleton with the lengths of the prior's segments, the body is
     normalised by the sum of its bone lengths (:func:`rankfill.prior.skeleton_size`), which
@@ -213,6 +224,12 @@ def complete_from(
         if skeleton.lengths is None:
             project_bone_lengths(positions, filled, skeleton)
         else:
+            if weighted and model.spread is not None:
+                inverse_mass = np.zeros(prior.n_points)
+                inverse_mass[model.predicted] = model.spread**2
+                positions = weighted_lengths(
+                    positions, inverse_mass, skeleton.edges, skeleton.lengths
+                )
             exact = solve_skeleton(positions, pk, skeleton.edges, skeleton.lengths)
             if exact is not None:
                 positions = exact
@@ -232,13 +249,15 @@ def complete_from(
 
 
 def _settle(positions: Array, filled: NDArray[np.bool_], skeleton: Skeleton) -> None:
-    """Frames whose segments the projection left off get more rounds of it (in place).
+    """Frames whose segments the exact solve left off get SETTLE_ROUNDS more rounds (in place).
 
-    A nearly straight chain between two kept joints (a spine between root and head) converges
-    slowly under the Jacobi projection. Measured on 4 held-out CMU subjects (07, 16, 64, 02):
-    36 % of frames were off by more than SETTLE_TOL; redoing them from the per-frame
-    regression (the former rule) cost 1.9 mm of mean error (30.8 -> 32.7 mm), more rounds
-    cost nothing and lower the largest segment error (1.06 -> 0.99 mm, median 0.45 -> 0.24).
+    Where a kept hand is out of the arm's reach no placement makes every segment exact; the
+    frames off by more than SETTLE_TOL get Gauss-Seidel rounds of
+    :func:`rankfill.ik.weighted_lengths` moving the produced points alike (the kept ones
+    never). Against the former SETTLE_ITERATIONS Jacobi rounds of the bone projection
+    (leave-one-subject-out bench, 57 CMU takes): mean error 28.97 -> 28.96 mm, largest segment
+    error per take mean 0.29 -> 0.25 mm, at most 1.57 -> 1.42 mm, and about 0.1 s less CPU on
+    a 1000-frame take.
     """
     assert skeleton.lengths is not None
     rest = np.asarray(skeleton.lengths)
@@ -246,9 +265,10 @@ def _settle(positions: Array, filled: NDArray[np.bool_], skeleton: Skeleton) -> 
     bad = np.flatnonzero(off > SETTLE_TOL * float(np.median(rest)))
     if bad.size == 0:
         return
-    sub = positions[bad]
-    project_bone_lengths(sub, filled[bad], skeleton, iterations=SETTLE_ITERATIONS)
-    positions[bad] = sub
+    movable = np.asarray(filled[bad].any(axis=0), dtype=np.float64)
+    positions[bad] = weighted_lengths(
+        positions[bad], movable, skeleton.edges, skeleton.lengths, SETTLE_ROUNDS
+    )
 
 
 def _skeleton_for(motion: Motion, prior: Prior, size: float) -> Skeleton | None:

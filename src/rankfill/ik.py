@@ -11,6 +11,11 @@ limb's bend where the regression put it:
   joint by the analytic two-bone solution, so that every segment ends exact;
 * a produced point with nothing held below it (toes, fingers) keeps its direction from its
   parent at the segment's length.
+
+:func:`weighted_lengths` comes first: a few rounds that pull every segment toward its length,
+each end moving in proportion to how uncertain its guess is (its inverse mass), so that the
+exact solve starts from a guess whose well-placed joints (hips beside the kept root) have not
+been dragged by the poorly placed ones (knees, elbows).
 """
 
 from __future__ import annotations
@@ -24,6 +29,11 @@ Array = NDArray[np.float64]
 
 #: FABRIK rounds per chain; the chain's last joint is then placed exactly by two_bone.
 FABRIK_ROUNDS = 12
+#: Rounds of :func:`weighted_lengths` before complete_from's exact solve. Leave-one-subject-out
+#: sketch bench (57 CMU takes, inverse masses = the regression's squared residual spread per
+#: joint): mean error 30.25 mm without it; 1 round 29.16, 2 29.01, 3 28.98, 5 28.97,
+#: 10 28.97, 20 28.98, 40 28.98 mm.
+WEIGHTED_ROUNDS = 5
 
 
 def _unit(v: Array) -> Array:
@@ -98,6 +108,42 @@ def fabrik(chain: Array, lengths: Sequence[float], rounds: int = FABRIK_ROUNDS) 
     x[:, n] = target
     x[:, n - 1] = two_bone(x[:, n - 2], target, ell[n - 2], ell[n - 1], x[:, n - 1])
     return x
+
+
+def weighted_lengths(
+    positions: Array,
+    inverse_mass: Array,
+    edges: Sequence[tuple[int, int]],
+    lengths: Sequence[float],
+    rounds: int = WEIGHTED_ROUNDS,
+) -> Array:
+    """Segments pulled toward their lengths, each end moving by its share of the correction.
+
+    Position-based dynamics (Gauss-Seidel over ``edges`` in their order, ``rounds`` times):
+    a segment ``(a, b)`` whose length is ``n`` instead of ``L`` moves ``a`` by
+    ``m_a / (m_a + m_b)`` and ``b`` by ``m_b / (m_a + m_b)`` of the ``n - L`` gap along it,
+    ``m`` = ``inverse_mass`` (``(P,)``; 0: a point that never moves, e.g. a kept joint). With
+    inverse masses proportional to the variance of each point's guess this approximates the
+    weighted least-squares move onto the lengths: the better-known end moves less. Segments
+    whose two ends have no mass are skipped; a copy is returned. Not exact after a few rounds:
+    :func:`solve_skeleton` finishes the job.
+    """
+    out = np.array(positions, dtype=np.float64)
+    mass = np.asarray(inverse_mass, dtype=np.float64)
+    ell = np.asarray(lengths, dtype=np.float64)
+    for _ in range(rounds):
+        for k, (a, b) in enumerate(edges):
+            total = mass[a] + mass[b]
+            if total <= 0:
+                continue
+            d = out[:, b] - out[:, a]
+            norm = np.linalg.norm(d, axis=1, keepdims=True)
+            corr = (norm - ell[k]) / np.maximum(norm, 1e-12) * d
+            if mass[a] > 0:
+                out[:, a] += (mass[a] / total) * corr
+            if mass[b] > 0:
+                out[:, b] -= (mass[b] / total) * corr
+    return out
 
 
 def solve_skeleton(

@@ -84,6 +84,10 @@ LOCAL_WEIGHT = 0.75
 LOCAL_EPS = 0.5
 #: Library frames the principal directions of the local correction are computed from, at most.
 LOCAL_SVD_FRAMES = 2000
+#: Library frames the residual spread of a conditional (``Conditional.spread``: how well the
+#: regression places each point, which weighs complete_from's first bone pass) is measured on,
+#: at most (evenly spaced).
+SPREAD_FRAMES = 4000
 #: Library frames a per-body (retargeted) or local sketch model is fitted on, at most.
 RETARGET_FRAMES = 12000
 #: Torso tilt of a sketch query's canonical frame (:func:`normalise`): the up axis leans this
@@ -363,6 +367,9 @@ class Conditional:
     skeleton_size: bool = False  # body size = sum of bone lengths (see skeleton_size)
     mirrored: bool = False  # trained on the library and its mirror image too (see SKETCH_MIRROR)
     heading_smooth: float = 0.0  # seconds; see SKETCH_HEADING_SMOOTH
+    #: ``(len(predicted),)``: RMS distance (canonical units) of the ridge's prediction of each
+    #: point from the library's own, on its training frames (see SPREAD_FRAMES); None: unknown
+    spread: Array | None = None
 
     def features(self, canonical_obs: Array) -> Array:
         return np.asarray((_features(canonical_obs) - self.mu) / self.sd)
@@ -679,6 +686,7 @@ class Prior:
         gram = fz.T @ fz + RIDGE * n * np.eye(fz.shape[1])
         w = np.linalg.solve(gram, fz.T @ (y - my))
         correction = None
+        every = max(1, n // SPREAD_FRAMES)
         if local and n > LOCAL_K:
             from scipy.spatial import cKDTree
 
@@ -687,6 +695,10 @@ class Prior:
             residual = (y - (fz @ w + my)).astype(np.float32)
             tree = cKDTree(fz @ directions)
             correction = _LocalCorrection(directions, tree, residual, LOCAL_K, LOCAL_WEIGHT)
+            sample = residual[::every].astype(np.float64)
+        else:
+            sample = y[::every] - (fz[::every] @ w + my)
+        spread = np.sqrt(np.mean(np.sum(sample.reshape(len(sample), len(pred), 3) ** 2, axis=2), 0))
         model = Conditional(
             obs,
             pred,
@@ -703,6 +715,7 @@ class Prior:
             by_skeleton,
             perm is not None,
             hsmooth,
+            spread,
         )
         self._cache[key] = model
         return model
