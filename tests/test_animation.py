@@ -503,3 +503,55 @@ def test_smoothed_heading_is_the_low_passed_procrustes_heading() -> None:
     np.testing.assert_allclose(f_at.theta, f.theta[at], atol=1e-12)
     np.testing.assert_allclose(c_at, c[at], atol=1e-12)
     assert plain.shape == c.shape
+
+
+def test_conditional_spread_is_the_rms_ridge_residual_per_point(
+    split: tuple[Prior, rankfill.Motion],
+) -> None:
+    """``Conditional.spread``: the RMS distance of the ridge's prediction of each point from
+    the library's own, on the library frames (canonical units), recomputed here."""
+    from rankfill.prior import _features, normalise, rotate_z
+
+    prior, _ = split
+    model = prior.conditional(prior.indices(KEEP))
+    assert model.spread is not None and model.spread.shape == (len(model.predicted),)
+    x = prior.frames.astype(np.float64)
+    c, frame = normalise(x[:, model.observed], model.ref_obs)
+    fz = (_features(c) - model.mu) / model.sd
+    y = (rotate_z(x[:, model.predicted] - frame.centre, -frame.theta) / frame.size).reshape(
+        len(x), -1
+    )
+    residual = (y - (fz @ model.weights + model.my)).reshape(len(x), -1, 3)
+    want = np.sqrt(np.mean(np.sum(residual**2, axis=2), axis=0))
+    np.testing.assert_allclose(model.spread, want, rtol=1e-9)
+    # the regression knows the hips beside the kept root better than the knees
+    names = [prior.point_names[i] for i in model.predicted]
+    spread = dict(zip(names, model.spread, strict=True))
+    assert max(spread["lhipjoint"], spread["rhipjoint"]) < min(spread["lfemur"], spread["rfemur"])
+
+
+def test_weighted_bone_pass_lowers_the_error_on_held_out_subjects(shared_data: Path) -> None:
+    """complete_from's first bone pass moves each produced joint by the variance of the
+    regression's error on it (``weighted=True``, the default): on held-out CMU subjects it is
+    closer to the captured joints than the same solve with every joint moving alike."""
+    cmu = shared_data / "cmu" / "asf_amc"
+    if not cmu.is_dir():
+        pytest.skip("no CMU ASF/AMC in the shared data")
+    from rankfill.experiments.animation import load_cmu
+
+    lib = load_cmu(cmu, max_takes_per_subject=2)
+    for subject in ("07", "16"):
+        if subject not in lib:
+            pytest.skip(f"no CMU subject {subject} in the shared data")
+        prior = Prior.build([m for s, ms in lib.items() if s != subject for m in ms])
+        m = lib[subject][0]
+        names = [n for n in prior.point_names if n not in KEEP]
+        truth = m.positions[:, [m.point_names.index(n) for n in names]]
+        errors = []
+        for weighted in (True, False):
+            got = rankfill.complete_from(m, KEEP, prior, weighted=weighted)
+            kept = got.positions[:, [got.point_names.index(n) for n in KEEP]]
+            assert np.array_equal(kept, m.positions[:, [m.point_names.index(n) for n in KEEP]])
+            produced = got.positions[:, [got.point_names.index(n) for n in names]]
+            errors.append(float(np.linalg.norm(produced - truth, axis=2).mean() * _mm(m)))
+        assert errors[0] < errors[1] - 0.2, (subject, errors)

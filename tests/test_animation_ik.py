@@ -12,7 +12,7 @@ import pytest
 import rankfill
 from rankfill.data import load_cmu_07_01
 from rankfill.errors import InputError
-from rankfill.ik import fabrik, solve_skeleton, swivel, two_bone
+from rankfill.ik import fabrik, solve_skeleton, swivel, two_bone, weighted_lengths
 from rankfill.prior import (
     Prior,
     mirror_frames,
@@ -223,3 +223,42 @@ def test_skeleton_size_and_retarget(take: rankfill.Motion, prior: Prior) -> None
         retarget(x, [(0, 1), (1, 0)], np.ones(2))
     with pytest.raises(InputError, match="lengths"):
         prior.conditional(prior.indices(KEEP), skeleton_size=True, lengths=[1.0, 2.0])
+
+
+def test_weighted_lengths_moves_each_end_by_its_share() -> None:
+    # one segment twice its length: the ends close the gap in proportion to their inverse mass
+    x = np.array([[[0.0, 0.0, 0.0], [2.0, 0.0, 0.0]]])
+    got = weighted_lengths(x, np.array([1.0, 3.0]), [(0, 1)], [1.0], rounds=1)
+    np.testing.assert_allclose(got[0, 0], [0.25, 0.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(got[0, 1], [1.25, 0.0, 0.0], atol=1e-12)
+    np.testing.assert_array_equal(x[0, 1], [2.0, 0.0, 0.0])  # a copy
+    # a point of no mass never moves; nor does a segment between two of them
+    got = weighted_lengths(x, np.array([0.0, 1.0]), [(0, 1)], [1.0], rounds=1)
+    np.testing.assert_array_equal(got[0, 0], x[0, 0])
+    np.testing.assert_allclose(got[0, 1], [1.0, 0.0, 0.0], atol=1e-12)
+    np.testing.assert_array_equal(weighted_lengths(x, np.zeros(2), [(0, 1)], [1.0]), x)
+
+
+def test_weighted_lengths_keeps_the_sure_joints_on_a_cmu_take(take: rankfill.Motion) -> None:
+    """On noisy CMU poses with the kept joints held, the rounds bring every segment toward its
+    length, and joints given a small inverse mass (guesses trusted more) move less."""
+    skel = take.skeleton
+    assert skel is not None and skel.lengths is not None
+    held = [take.point_names.index(n) for n in KEEP]
+    x = take.positions[:100]
+    rng = np.random.default_rng(4)
+    noisy = x + 0.1 * rng.standard_normal(x.shape)  # about 6 mm (ASF units)
+    noisy[:, held] = x[:, held]
+    rest = np.asarray(skel.lengths)[None]
+    mass = np.ones(take.n_points)
+    mass[held] = 0.0
+    even = weighted_lengths(noisy, mass, skel.edges, skel.lengths, rounds=100)
+    np.testing.assert_array_equal(even[:, held], x[:, held])
+    before = np.abs(skel.edge_lengths(noisy) - rest).mean()
+    assert np.abs(skel.edge_lengths(even) - rest).mean() < 0.05 * before
+    # the knees, between a produced hip and ankle, trusted more
+    knees = [take.point_names.index(n) for n in ("lfemur", "rfemur")]
+    mass[knees] = 0.01
+    sure = weighted_lengths(noisy, mass, skel.edges, skel.lengths, rounds=100)
+    moved = np.linalg.norm(sure[:, knees] - noisy[:, knees], axis=2).mean()
+    assert moved < 0.2 * np.linalg.norm(even[:, knees] - noisy[:, knees], axis=2).mean()
