@@ -9,7 +9,7 @@ from scipy.fft import dct, idct
 
 from rankfill import data
 from rankfill.solvers import complete
-from rankfill.solvers._localpca import rigid_partners
+from rankfill.solvers._localpca import rigid_clusters, rigid_partners
 from rankfill.solvers._sure import sure_mix
 from rankfill.solvers._wiener import local_wiener, pca_wiener, windowed_wiener
 from test_denoise_local import _clusters
@@ -115,3 +115,71 @@ def test_the_wiener_stage_lowers_the_default_denoisers_error_on_real_markers(
     assert len(weights[True]) == len(weights[False]) + 2
     assert sum(weights[True][-2:]) > 0.1  # the mix uses the second stage
     assert errs[True] < errs[False], errs
+
+
+def _two_segments(seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Rows 0-59 a slow movement, rows 60-119 a fast one (unit noise added)."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(600)
+    slow = np.outer(rng.standard_normal(60), np.sin(t / 60.0)) * 6.0
+    fast = np.outer(rng.standard_normal(60), np.sin(t / 3.0)) * 6.0
+    truth = np.concatenate([slow, fast])
+    return truth, truth + rng.standard_normal(truth.shape)
+
+
+def test_weights_per_group_of_rows_follow_what_each_segment_needs() -> None:
+    # A wide smoother suits the slow rows, a narrow one the fast rows: one set of weights for
+    # all rows is a compromise; each group moving towards its own weights (the whole
+    # matrix's a candidate) beats it.
+    def smoother(width: int):
+        kernel = np.ones(width) / width
+        return lambda v: np.stack([np.convolve(r, kernel, mode="same") for r in v])
+
+    wide, narrow = smoother(31), smoother(3)
+
+    def estimators(v: np.ndarray) -> list[np.ndarray]:
+        return [wide(v), narrow(v)]
+
+    def refine(v: np.ndarray, pilot: np.ndarray) -> list[np.ndarray]:
+        return [0.5 * (v + pilot)]
+
+    groups = [np.arange(60), np.arange(60, 120)]
+    for seed in range(3):
+        truth, y = _two_segments(seed)
+        one, w, _ = sure_mix(y, estimators, refine=refine)
+        per, w_per, _ = sure_mix(y, estimators, refine=refine, row_groups=groups)
+        assert np.array_equal(w_per, w)  # the whole matrix's weights are reported
+        err_one = float(np.mean((one - truth) ** 2))
+        err_per = float(np.mean((per - truth) ** 2))
+        assert err_per < 0.8 * err_one, (err_per, err_one)
+        for rows in groups:  # each group gains
+            own = float(np.mean((per[rows] - truth[rows]) ** 2))
+            assert own < float(np.mean((one[rows] - truth[rows]) ** 2))
+    # A single group of all rows gives the whole matrix's mix again.
+    assert np.allclose(sure_mix(y, estimators, refine=refine, row_groups=[np.arange(120)])[0], one)
+
+
+def test_rigid_clusters_partition_the_points_within_rigid_bodies() -> None:
+    truth, label = _clusters(n_frames=300, n_clusters=5, per=4)
+    groups = rigid_partners(truth, 5)
+    clusters = rigid_clusters(groups)
+    points = np.concatenate(clusters)
+    assert np.array_equal(np.sort(points), np.arange(label.size))  # each point exactly once
+    assert min(len(c) for c in clusters) >= 3
+    # With 4-marker rigid bodies and 5 partners, a cluster holds a body and spills over at
+    # most into one other; no body is split over more than two clusters.
+    for body in range(5):
+        assert (
+            len(
+                {
+                    i
+                    for i, c in enumerate(clusters)
+                    if np.isin(c, np.flatnonzero(label == body)).any()
+                }
+            )
+            <= 2
+        )
+    # A point alone would be a cluster of one: it joins its most rigid partner's cluster.
+    g = np.array([[0, 1, 2], [1, 0, 2], [2, 1, 0], [3, 2, 1]])
+    assert [c.tolist() for c in rigid_clusters(g)] == [[0, 1, 2, 3]]
+    assert [c.tolist() for c in rigid_clusters(g, min_size=1)] == [[0, 1, 2], [3]]

@@ -47,6 +47,10 @@ PARTNER_FRAMES = 1000
 LOG_LAM_GRID = np.arange(-3.0, 12.01, 0.25)
 #: Rows smoothed at once (bounds the memory of long takes).
 CHUNK_VALUES = 4_000_000
+#: Smallest cluster of :func:`rigid_clusters`: the second SURE mix of ``lowrank-smooth`` sets
+#: its weights per cluster, and one point's three rows are too few for them (per-point weights
+#: made a synthetic take of rigid clusters 1.17 x worse; docs/denoise.md).
+MIN_CLUSTER = 3
 
 #: ``(lam, order)`` of every row of every point's components, as chosen on the data.
 Chosen = list[tuple[Array, Array]]
@@ -77,6 +81,48 @@ def rigid_partners(positions: Array, n_partners: int = LOCAL_PARTNERS) -> NDArra
         spread[p] = np.linalg.norm(pos - pos[p], axis=1).std(axis=1)
     np.fill_diagonal(spread, -1.0)  # the point itself sorts first
     return np.argsort(spread, axis=1, kind="stable")[:, : k + 1]
+
+
+def rigid_clusters(groups: NDArray[np.intp], min_size: int = MIN_CLUSTER) -> list[NDArray[np.intp]]:
+    """Disjoint clusters of points from their rigid partners.
+
+    Each point not yet in a cluster, in order, starts one with those of its partners
+    (``groups[p]``, from :func:`rigid_partners`) not yet in one; a point left in a cluster of
+    fewer than ``min_size`` points then joins the cluster of its most rigid partner in one of at
+    least ``min_size`` (where it has such a partner).
+
+    Parameters
+    ----------
+    groups
+        ``(P, m)`` point indices, each point first, then its partners, most rigid first.
+    min_size
+        Smallest cluster wanted (a point without a partner in a large enough cluster stays in
+        a smaller one).
+
+    Returns
+    -------
+    list of ndarray
+        The clusters' point indices (sorted); every point is in exactly one.
+    """
+    n_points = groups.shape[0]
+    label = np.full(n_points, -1, dtype=np.intp)
+    n_labels = 0
+    for p in range(n_points):
+        if label[p] >= 0:
+            continue
+        members = [int(q) for q in groups[p] if label[q] < 0]
+        label[members] = n_labels
+        n_labels += 1
+    size = np.bincount(label, minlength=n_labels)
+    moved = label.copy()
+    for p in range(n_points):
+        if size[label[p]] >= min_size:
+            continue
+        for q in groups[p, 1:]:
+            if size[label[q]] >= min_size:
+                moved[p] = label[q]
+                break
+    return [np.flatnonzero(moved == k) for k in np.unique(moved)]
 
 
 def _eigen(n: int, order: int) -> Array:
@@ -241,5 +287,6 @@ __all__ = [
     "dct_fixed",
     "local_band_shrink",
     "local_pca_smooth",
+    "rigid_clusters",
     "rigid_partners",
 ]

@@ -28,6 +28,10 @@ Refiners = Callable[[Array, Array], Sequence[Array]]
 
 #: Step of the probe, in units of the noise's standard deviation.
 PROBE_STEP = 1e-3
+#: Share of the way each group of ``row_groups`` moves from the whole matrix's second mix to
+#: its own (docs/denoise.md: on the denoising bench 1 and 0.5 gained alike, but 1 made a
+#: synthetic take of rigid clusters up to 3 % worse, where one mix is right for all rows).
+GROUP_SHARE = 0.5
 
 
 def sure_mix(
@@ -37,6 +41,7 @@ def sure_mix(
     seed: int = 0,
     step: float = PROBE_STEP,
     refine: Refiners | None = None,
+    row_groups: Sequence[NDArray[np.intp]] | None = None,
 ) -> tuple[Array, Array, Array]:
     """The mix of ``estimators(y)`` with the least estimated risk.
 
@@ -53,14 +58,20 @@ def sure_mix(
         estimates in a second mix; their divergence comes from the same probe, with the pilot
         of the probed ``y`` (the first mix's weights held, as the smoothers' are), so it
         counts the pilot's own dependence on the data.
+    row_groups
+        With ``refine``: disjoint groups of rows (e.g. each cluster of rigid partners' rows)
+        whose second-mix weights are chosen again on their own rows, the whole matrix's
+        second-mix weights a candidate of each; each group's rows move
+        :data:`GROUP_SHARE` of the way from the whole matrix's mix to their own (rows in no
+        group keep the whole matrix's). Default: one set of weights for all rows.
     seed
         Seed of the probe (the result is deterministic for a given seed).
 
     Returns
     -------
     mix, weights, divergence
-        The mixed estimate, the weights (``>= 0``) and each estimator's estimated divergence
-        (the ``K`` estimators, then the refiners' estimates).
+        The mixed estimate, the weights (``>= 0``; the whole matrix's) and each estimator's
+        estimated divergence (the ``K`` estimators, then the refiners' estimates).
     """
     fits = [np.asarray(f, dtype=np.float64) for f in estimators(y)]
     probe = np.random.default_rng(seed).choice([-1.0, 1.0], size=y.shape)
@@ -73,7 +84,17 @@ def sure_mix(
     fits += [np.asarray(g, dtype=np.float64) for g in refine(y, mix)]
     moved += [np.asarray(g, dtype=np.float64) for g in refine(probed, pilot_moved)]
     first = np.concatenate([weights, np.zeros(len(fits) - len(weights))])
-    return _mix(y, fits, moved, probe, step, first)
+    mix, weights, div = _mix(y, fits, moved, probe, step, first)
+    for rows in row_groups or ():
+        # The best mix differs between segments (a golf club, the trunk), so each group
+        # chooses its own weights on its own rows, the whole matrix's a candidate. A group's
+        # risk comes from fewer entries and one probe, and the choice overfits it: the group
+        # moves only GROUP_SHARE of the way from the whole matrix's mix to its own.
+        own = _mix(
+            y[rows], [f[rows] for f in fits], [m[rows] for m in moved], probe[rows], step, weights
+        )[0]
+        mix[rows] += GROUP_SHARE * (own - mix[rows])
+    return mix, weights, div
 
 
 def _mix(
@@ -108,4 +129,4 @@ def _mix(
     return mix, weights, div
 
 
-__all__ = ["PROBE_STEP", "Refiners", "sure_mix"]
+__all__ = ["GROUP_SHARE", "PROBE_STEP", "Refiners", "sure_mix"]

@@ -49,7 +49,13 @@ from . import register
 from ._bandsvd import DEFAULT_LAYOUTS as BAND_LAYOUTS
 from ._bandsvd import MIX_WINDOWS, band_shrink, windowed_band_shrink
 from ._lengths import project_lengths, rigid_edges
-from ._localpca import LOCAL_WINDOWS, local_band_shrink, local_pca_smooth, rigid_partners
+from ._localpca import (
+    LOCAL_WINDOWS,
+    local_band_shrink,
+    local_pca_smooth,
+    rigid_clusters,
+    rigid_partners,
+)
 from ._sure import sure_mix
 from ._wiener import local_wiener, pca_wiener
 from .linalg import numerical_rank, relative_residual, thin_svd
@@ -845,9 +851,11 @@ def lowrank_smooth(
     Stein's unbiased risk (:func:`rankfill.solvers._sure.sure_mix`; ``bands=False`` skips
     this); (``wiener``) mix again with two empirical Wiener filters that take that mix as
     their pilot (:mod:`rankfill.solvers._wiener`: windowed DCTs along the pilot's directions
-    of each point's group and of the whole matrix); un-whiten; where ``edges`` (bones) are
-    given, project every frame onto the bones' constant lengths (those bones that are rigid in
-    the estimate,
+    of each point's group and of the whole matrix), that second mix's weights chosen again per
+    cluster of rigid partners (:func:`rankfill.solvers._localpca.rigid_clusters`; each
+    cluster moves half-way to its own, :data:`rankfill.solvers._sure.GROUP_SHARE`); un-whiten;
+    where ``edges`` (bones) are given, project every frame onto the bones' constant lengths
+    (those bones that are rigid in the estimate,
     :mod:`rankfill.solvers._lengths`); and pull every point whose RMS change exceeds ``guard``
     times its noise level back towards its observed values (:func:`guard_change`).
 
@@ -873,7 +881,8 @@ def lowrank_smooth(
         ``False``: without them.
     wiener
         The second stage (with ``bands``): the empirical Wiener filters with the first mix as
-        pilot, mixed with the first stage's estimates by the same risk (default); ``False``:
+        pilot, mixed with the first stage's estimates by the same risk, with weights per
+        cluster of rigid partners where the rows are points and ``local`` (default); ``False``:
         the first mix alone.
     edges
         ``(i, j)`` point pairs joined by a bone (rows ``3i..3i+2`` and ``3j..3j+2``):
@@ -888,8 +897,9 @@ def lowrank_smooth(
     CompletionResult
         ``params`` holds ``sigma_median`` (the noise level used), ``effective_rank`` (the sum
         over components of the share of each kept by its smoother: its degrees of freedom per
-        frame), ``components_kept`` (components keeping more than half of their energy) and
-        ``guarded_groups`` (points pulled back by the guard).
+        frame), ``components_kept`` (components keeping more than half of their energy),
+        ``mix_clusters`` (clusters with their own second-mix weights) and ``guarded_groups``
+        (points pulled back by the guard).
     """
     if not guard > 0:
         raise InputError(f"guard must be > 0, got {guard!r}")
@@ -915,6 +925,7 @@ def lowrank_smooth(
     kept = np.sum(smooth**2, axis=1) / np.maximum(np.sum(comps**2, axis=1), 1e-300)
     zhat = u @ smooth
     weights: list[float] = [1.0]
+    n_clusters = 0
     if bands:
         # Estimates with different errors: one rotation for all time scales, smoothed per
         # component; one rotation per band of frequencies (over the whole take, and per
@@ -962,8 +973,15 @@ def lowrank_smooth(
             near = [] if groups is None else [local_wiener(y, pilot, groups)]
             return [*near, pca_wiener(y, pilot)]
 
-        zhat, mix, _ = sure_mix(z, estimators, refine=refine if wiener else None)
+        # The second mix's weights are chosen again per cluster of rigid partners (docs/denoise.md:
+        # on the bench the best mix differs between segments, e.g. a golf club and the trunk).
+        clusters = [] if groups is None else rigid_clusters(groups)
+        cluster_rows = [(3 * c[:, None] + np.arange(3)).ravel() for c in clusters]
+        zhat, mix, _ = sure_mix(
+            z, estimators, refine=refine if wiener else None, row_groups=cluster_rows
+        )
         weights = [float(w) for w in mix]
+        n_clusters = len(clusters)
     est = mean + zhat * sig[:, None]
     full_sig = np.zeros(matrix.shape[0])
     full_sig[rows] = sig
@@ -992,6 +1010,7 @@ def lowrank_smooth(
         "local": bool(local),
         "wiener": bool(wiener and bands),
         "mix_weights": weights,
+        "mix_clusters": n_clusters if wiener and bands else 0,
         "edges": None if edges is None else int(bone_edges.shape[0]),
         "lengths": lengths,
         "edges_projected": n_projected,
