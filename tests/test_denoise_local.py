@@ -21,15 +21,23 @@ from rankfill.solvers._localpca import (
 from rankfill.solvers.filters import whittaker
 
 
-def _clusters(n_frames: int = 600, n_clusters: int = 4, per: int = 4, seed: int = 0):
+def _clusters(
+    n_frames: int = 600,
+    n_clusters: int = 4,
+    per: int = 4,
+    seed: int = 0,
+    fast: tuple[float, float] | None = None,
+):
     """``(3P, F)`` markers of rigid clusters, each moving (translation and rotation) on its own
-    smooth path; returns the matrix and each point's cluster."""
+    smooth path (0.5-3 cycles over the take; ``fast``: every second cluster's range instead);
+    returns the matrix and each point's cluster."""
     rng = np.random.default_rng(seed)
     t = np.linspace(0, 1, n_frames)
     rows, label = [], []
     for c in range(n_clusters):
         local = rng.normal(0, 60.0, (per, 3))
-        freq = rng.uniform(0.5, 3.0, 6)
+        lo, hi = fast if fast is not None and c % 2 else (0.5, 3.0)
+        freq = rng.uniform(lo, hi, 6)
         phase = rng.uniform(0, 2 * np.pi, 6)
         angles = 0.8 * np.sin(2 * np.pi * freq[:3, None] * t + phase[:3, None]).T  # (F, 3)
         shift = 300 * np.sin(2 * np.pi * freq[3:, None] * t + phase[3:, None]).T + 500 * c

@@ -8,7 +8,7 @@ import pytest
 from scipy.fft import dct, idct
 
 from rankfill import data
-from rankfill.solvers import complete
+from rankfill.solvers import complete, filters
 from rankfill.solvers._localpca import rigid_clusters, rigid_partners
 from rankfill.solvers._sure import sure_mix
 from rankfill.solvers._wiener import local_wiener, pca_wiener, windowed_wiener
@@ -183,3 +183,23 @@ def test_rigid_clusters_partition_the_points_within_rigid_bodies() -> None:
     g = np.array([[0, 1, 2], [1, 0, 2], [2, 1, 0], [3, 2, 1]])
     assert [c.tolist() for c in rigid_clusters(g)] == [[0, 1, 2, 3]]
     assert [c.tolist() for c in rigid_clusters(g, min_size=1)] == [[0, 1, 2], [3]]
+
+
+def test_weights_per_cluster_lower_the_default_denoisers_error_on_mixed_segments(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # Rigid clusters, every second one moving 4-8 times faster: per cluster of rigid partners
+    # the second mix follows what each needs; with no clusters it is the previous default.
+    truth, _ = _clusters(n_frames=600, n_clusters=6, per=4, seed=1, fast=(6.0, 12.0))
+    mask = np.ones(truth.shape, dtype=bool)
+    for sigma in (1.0, 3.0):
+        noisy = truth + np.random.default_rng(11).normal(0, sigma, truth.shape)
+        errs = {}
+        for per_cluster in (True, False):
+            if not per_cluster:
+                monkeypatch.setattr(filters, "rigid_clusters", lambda groups: [])
+            res = complete(noisy, mask, method="lowrank-smooth")
+            errs[per_cluster] = float(np.sqrt(np.mean((res.matrix - truth) ** 2)))
+            assert (res.info["mix_clusters"] > 1) == per_cluster
+        monkeypatch.undo()
+        assert errs[True] < 0.997 * errs[False], errs
