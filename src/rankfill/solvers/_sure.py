@@ -29,8 +29,9 @@ Refiners = Callable[[Array, Array], Sequence[Array]]
 #: Step of the probe, in units of the noise's standard deviation.
 PROBE_STEP = 1e-3
 #: Share of the way each group of ``row_groups`` moves from the whole matrix's second mix to
-#: its own (docs/denoise.md: on the denoising bench 1 and 0.5 gained alike, but 1 made a
-#: synthetic take of rigid clusters up to 3 % worse, where one mix is right for all rows).
+#: its own (docs/denoise.md: on the denoising bench 1 and 0.5 gained alike, but 1 lost on the
+#: held-out takes and made synthetic takes of rigid clusters, where one mix is right for all
+#: rows, up to 3 % worse; 0.5 at most 0.6 %).
 GROUP_SHARE = 0.5
 
 
