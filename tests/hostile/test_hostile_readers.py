@@ -299,4 +299,7 @@ def test_sigterm_mid_write_leaves_no_temporary_file(tmp_path: Path) -> None:
         pytest.skip("the write finished before the signal arrived")
     assert proc.returncode == 143, err
     assert "Traceback" not in err
-    assert not list(tmp_path.glob(".*.part")) and not out.exists()
+    assert not list(tmp_path.glob(".*.part"))
+    if out.exists():
+        # The signal came between the rename and the exit: the output is then whole.
+        assert rankfill.read(out).n_frames == pos.shape[0]
