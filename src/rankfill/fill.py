@@ -386,7 +386,11 @@ def fill(
             # run on the threads instead (each span's numbers are its own, so the same bits;
             # not when a span's matrix would take several BLAS threads, as in _solve_values).
             outer = nw if len(spans) > 1 else 1
-            if 3 * keep.size * max((b - a for a, b in spans), default=0) > SINGLE_THREAD_ENTRIES:
+            if outer > 1 and any(
+                _largest_matrix(_window_plans(given[a:b], keep, want[a:b], (win, ovl))[0])
+                > SINGLE_THREAD_ENTRIES
+                for a, b in spans
+            ):
                 outer = 1
             inner = 1 if outer > 1 else nw
 
@@ -1041,29 +1045,14 @@ def _solve_values(
     source = positions
     n_frames, n_points = source.shape[:2]
     spans = _windows(n_frames, *sizes)
-    blind = np.zeros(target.shape, dtype=bool)
     weight = np.zeros(n_frames)
     # The target samples of frames a:b are the values cum[a]:cum[b] (row-major order).
     sample_frame = np.nonzero(target)[0]
     cum = np.zeros(n_frames + 1, dtype=np.intp)
     np.cumsum(target.sum(axis=1), out=cum[1:])
     values = np.zeros((sample_frame.size, 3))
-    # Where each window is solved and from which points (cheap; here, so the workers only
-    # solve): a window widened to the observed samples around the gaps that cross its edges (at
-    # most window_frames more on each side), so a gap cut by a window edge is interpolated from
-    # both sides rather than extrapolated from one.
-    plans: list[tuple[int, int, NDArray[np.intp]] | None] = []
-    for a, b in spans:
-        if not target[a:b].any() or (wanted is not None and not wanted[a:b].any()):
-            plans.append(None)
-            continue
-        lo = _reach_back(source, target[a], a, sizes)
-        hi = n_frames - _reach_back(source[::-1], target[b - 1], n_frames - b, sizes)
-        seen = np.asarray(~np.isnan(source[lo:hi, :, 0]).all(axis=0))
-        blind[a:b, keep[~seen[keep]]] = True
-        plans.append((lo, hi, keep[seen[keep]]))
-    largest = max((3 * p[2].size * (p[1] - p[0]) for p in plans if p is not None), default=0)
-    if largest > SINGLE_THREAD_ENTRIES:
+    plans, blind = _window_plans(source, keep, target, sizes, wanted)
+    if _largest_matrix(plans) > SINGLE_THREAD_ENTRIES:
         workers = 1
 
     def solve(i: int) -> tuple[NDArray[np.float64], dict[str, Any]] | None:
@@ -1112,6 +1101,41 @@ def _solve_values(
     if wanted is not None:
         values[~wanted[target]] = np.nan
     return values, blind
+
+
+Plan = tuple[int, int, NDArray[np.intp]] | None
+
+
+def _window_plans(
+    source: NDArray[np.float64],
+    keep: NDArray[np.intp],
+    target: NDArray[np.bool_],
+    sizes: tuple[int, int],
+    wanted: NDArray[np.bool_] | None = None,
+) -> tuple[list[Plan], NDArray[np.bool_]]:
+    """Where each window of :func:`_solve_values` is solved and from which points (cheap, so
+    that the workers only solve): ``(lo, hi, points)`` per window (None: nothing to solve), and
+    the blind samples. A window is widened to the observed samples around the gaps that cross
+    its edges (at most window_frames more on each side), so a gap cut by a window edge is
+    interpolated from both sides rather than extrapolated from one."""
+    n_frames = source.shape[0]
+    blind = np.zeros(target.shape, dtype=bool)
+    plans: list[Plan] = []
+    for a, b in _windows(n_frames, *sizes):
+        if not target[a:b].any() or (wanted is not None and not wanted[a:b].any()):
+            plans.append(None)
+            continue
+        lo = _reach_back(source, target[a], a, sizes)
+        hi = n_frames - _reach_back(source[::-1], target[b - 1], n_frames - b, sizes)
+        seen = np.asarray(~np.isnan(source[lo:hi, :, 0]).all(axis=0))
+        blind[a:b, keep[~seen[keep]]] = True
+        plans.append((lo, hi, keep[seen[keep]]))
+    return plans, blind
+
+
+def _largest_matrix(plans: list[Plan]) -> int:
+    """Entries of the largest window matrix of ``plans``."""
+    return max((3 * p[2].size * (p[1] - p[0]) for p in plans if p is not None), default=0)
 
 
 def _window_donors(donors: dict[int, list[int]], pts: NDArray[np.intp]) -> dict[int, list[int]]:
