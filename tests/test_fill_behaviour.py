@@ -157,5 +157,10 @@ def test_points_labelled_alike_are_filled_each_as_itself() -> None:
     (gap,) = out.fill_report.gaps
     assert (gap.point, gap.point_index, gap.start, gap.stop) == (names[3], 7, 300, 340)
     assert gap.as_dict()["point_index"] == 7
+    # Left missing, the two are told apart by index too.
+    pos[:, 3] = np.nan
+    both = rankfill.fill(base.replace(positions=pos, point_names=names, filled=None))
+    assert sorted(u.point_index for u in both.fill_report.unfilled) == [3]
+    assert both.fill_report.as_dict()["unfilled"][0]["point_index"] == 3
     err = np.linalg.norm(out.positions[300:340, 7] - base.positions[300:340, 7], axis=1)
     assert err.max() < 50.0

@@ -146,6 +146,8 @@ class UnfilledGap:
     start_frame: int
     stop_frame: int  # exclusive
     reason: str
+    #: 0-based index of the point in the motion: a file may label two points alike.
+    point_index: int = -1
 
     @property
     def n_frames(self) -> int:
@@ -184,6 +186,7 @@ class FillReport:
             "unfilled": [
                 {
                     "point": g.point,
+                    "point_index": g.point_index,
                     "start_frame": g.start_frame,
                     "stop_frame": g.stop_frame,
                     "reason": g.reason,
@@ -561,8 +564,12 @@ def fill(
             g.method = by_alt.get(id(g)) or _method_label(method, report.solver, g)
     report.gaps = gaps
     report.unfilled = sorted(
-        (UnfilledGap(g.point, g.start, g.stop, g.reason) for g in gaps if g.reason is not None),
-        key=lambda u: (u.point, u.start_frame),
+        (
+            UnfilledGap(g.point, g.start, g.stop, g.reason, g.point_index)
+            for g in gaps
+            if g.reason is not None
+        ),
+        key=lambda u: (u.point, u.point_index, u.start_frame),
     )
     report.n_filled_samples = int(target.sum())
     report.filled_points = [motion.point_names[p] for p in np.flatnonzero(target.any(axis=0))]
