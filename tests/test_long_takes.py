@@ -435,3 +435,32 @@ def test_fill_positions_in_place_is_the_copy() -> None:
     np.testing.assert_array_equal(inplace[0], copy[0])
     np.testing.assert_array_equal(inplace[1], copy[1])
     assert np.isfinite(copy[0][target]).all()
+
+
+def test_gaps_left_out_reuse_the_first_solve_to_the_bit(monkeypatch: pytest.MonkeyPatch) -> None:
+    # Gaps predicted above max_error were missing in every window's matrix all along: the
+    # first solve's values at the other gaps are what a second solve gives, bit for bit.
+    fill_module = sys.modules["rankfill.fill"]
+    pos, rate, _ = build_long_take(3000, 24, 4, None)
+    cut_gaps(pos, rate, 4)
+    motion = Motion(pos, [f"m{i}" for i in range(pos.shape[1])], rate, units="mm")
+    used: list[bool] = []
+    narrowed = fill_module._narrowed
+
+    def spy(*args: object, **kwargs: object) -> object:
+        out = narrowed(*args, **kwargs)
+        used.append(out is not None)
+        return out
+
+    monkeypatch.setattr(fill_module, "_narrowed", spy)
+    limit = 8.0  # some gaps are left out; one window, so no window changes
+    reused = fill(motion, max_error=limit)
+    assert used == [True]
+    left = [
+        g for g in reused.fill_report.gaps if not g.filled and g.reason and "max_error" in g.reason
+    ]
+    assert left and any(g.filled for g in reused.fill_report.gaps)
+    monkeypatch.setattr(fill_module, "_narrowed", lambda *a, **k: None)
+    solved = fill(motion, max_error=limit)
+    np.testing.assert_array_equal(reused.positions, solved.positions)
+    np.testing.assert_array_equal(reused.filled, solved.filled)

@@ -498,6 +498,10 @@ def fill(
         same: WindowOptions | None = None
         if first is not None and np.array_equal(first[0], target):
             reuse = first[1]
+        elif first is not None and (
+            narrowed := _narrowed(first, target, motion.positions, keep, (win, ovl))
+        ):
+            reuse = narrowed
         elif first is not None:
             # A window solved over the same frames sees the same matrix: the same choice.
             by_frames = _window_choice(first[1][2])
@@ -586,6 +590,30 @@ def fill(
 WindowOptions = Callable[[int, int], dict[str, Any]]
 #: The solver's values at the target, the blind samples, the window summaries.
 Solved = tuple[NDArray[np.float64], NDArray[np.bool_], list[dict[str, Any]]]
+
+
+def _narrowed(
+    first: tuple[NDArray[np.bool_], Solved],
+    target: NDArray[np.bool_],
+    positions: NDArray[np.float64],
+    keep: NDArray[np.intp],
+    sizes: tuple[int, int],
+) -> Solved | None:
+    """The first solve's values at ``target``, when ``target`` only drops samples of the
+    first's and every window is solved as it was (same frames, same points): a gap left
+    missing was missing in the matrices all along, so each window's fill, and the blend of
+    them at every sample still wanted, is what solving again would give. None otherwise."""
+    before, (values, blind, summaries) = first
+    if (target & ~before).any():
+        return None
+    old, _ = _window_plans(positions, keep, before, sizes)
+    new, _ = _window_plans(positions, keep, target, sizes)
+    for a, b in zip(old, new, strict=True):
+        if (a is None) != (b is None):
+            return None
+        if a is not None and b is not None and (a[:2] != b[:2] or not np.array_equal(a[2], b[2])):
+            return None
+    return values[target[before]], blind, summaries
 
 
 def _check_args(

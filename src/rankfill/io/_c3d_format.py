@@ -497,7 +497,7 @@ def _encode_group(g: Group) -> bytes:
     return struct.pack("<bb", nlen, -g.id) + name + struct.pack("<H", len(body) + 2) + body
 
 
-def encode(raw: RawC3D) -> bytes:
+def encode(raw: RawC3D) -> bytearray:
     """Encode ``raw`` as an Intel, floating-point C3D file.
 
     The header and the POINT counts/pointers are taken from ``raw.header`` / ``raw.points``;
@@ -576,9 +576,15 @@ def encode(raw: RawC3D) -> bytes:
     psec = bytearray(n_blocks * BLOCK)
     psec[:4] = bytes([1, PARAM_MAGIC, n_blocks, PROC_INTEL])
     psec[4 : 4 + len(params)] = params
-    frame = np.concatenate(
-        [raw.points.reshape(n_frames, 4 * n_points), raw.analog.reshape(n_frames, -1)], axis=1
-    )
-    body = frame.astype("<f4").tobytes()
-    pad = (-len(body)) % BLOCK
-    return bytes(header) + bytes(psec) + body + b"\x00" * pad
+    # The file is built in one buffer, the frames cast to float32 straight into it: a long
+    # take's data section is its size, and each copy of it (in float64 first, then as bytes)
+    # was another.
+    n_values = n_frames * (4 * n_points + n_ratio * n_channels)
+    start = len(header) + len(psec)
+    out = bytearray(start + 4 * n_values + (-4 * n_values) % BLOCK)
+    out[: len(header)] = header
+    out[len(header) : start] = psec
+    body = np.frombuffer(out, dtype="<f4", count=n_values, offset=start).reshape(n_frames, -1)
+    body[:, : 4 * n_points] = raw.points.reshape(n_frames, 4 * n_points)
+    body[:, 4 * n_points :] = raw.analog.reshape(n_frames, -1)
+    return out

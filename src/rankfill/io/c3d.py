@@ -389,44 +389,55 @@ def _subset(src: C3DSource, names: list[str]) -> C3DSource | None:
 
 
 def _fourth_words(
-    motion: Motion, old_word: NDArray[np.float64] | None, old_invalid: NDArray[np.bool_] | None
+    motion: Motion,
+    old_word: NDArray[np.float64] | None,
+    old_invalid: NDArray[np.bool_] | None,
+    out: NDArray[np.float64] | None = None,
 ) -> NDArray[np.float64]:
+    """The fourth word of every sample (written into ``out`` when given: a long take's
+    ``(frames, points)`` arrays are large, so no temporaries of that size but masks)."""
     missing = motion.missing
     filled = motion.filled & ~missing
-    measured = ~missing & ~filled
-    unknown = np.full(missing.shape, WORD_MEASURED_UNKNOWN if filled.any() else WORD_FILLED)
+    word = np.empty(missing.shape) if out is None else out
+    word[...] = WORD_MEASURED_UNKNOWN if filled.any() else WORD_FILLED
     if old_word is not None and old_invalid is not None:
-        known = ~old_invalid & (old_word > 0)
-        base = np.where(known, old_word, unknown)
-    else:
-        base = unknown
-    word = np.where(measured, base, WORD_FILLED)
-    return np.where(missing, WORD_INVALID, word)
+        np.copyto(word, old_word, where=~old_invalid & (old_word > 0))
+    np.copyto(word, WORD_FILLED, where=filled)
+    np.copyto(word, WORD_INVALID, where=missing)
+    return word
 
 
 def _from_source(motion: Motion, src: C3DSource) -> RawC3D:
-    raw = copy.deepcopy(src.raw)
+    # The parameters and header are copied; the point data, the file's largest array, is
+    # built anew (a deep copy of it was overwritten) and the analog data is only read.
+    raw = copy.copy(src.raw)
+    raw.header = copy.deepcopy(src.raw.header)
+    raw.groups = copy.deepcopy(src.raw.groups)
+    stored_all = src.raw.points
+    raw.points = stored_all.copy()
     idx = src.point_index
-    old = raw.points[:, idx, :]
+    every = idx.size == stored_all.shape[1] and bool(np.all(idx == np.arange(idx.size)))
+    old = stored_all if every else stored_all[:, idx, :]
     old_invalid = invalid_mask(old)
-    pos = motion.positions * conversion_factor(motion.units, src.units)
     missing = motion.missing
-    word = _fourth_words(motion, old[..., 3], old_invalid)
-    new = np.empty_like(old)
-    new[..., :3] = np.where(missing[..., None], 0.0, pos)
-    new[..., 3] = word
+    new = raw.points if every else np.empty_like(old)
+    np.multiply(motion.positions, conversion_factor(motion.units, src.units), out=new[..., :3])
     # Samples missing in the source too keep their stored coordinates; the word says missing.
     keep = missing & old_invalid
+    new[missing & ~old_invalid, :3] = 0.0
     new[keep, :3] = old[keep, :3]
-    raw.points[:, idx, :] = new
+    new[..., 3] = _fourth_words(motion, old[..., 3], old_invalid)
+    if not every:
+        raw.points[:, idx, :] = new
     # The other points (model outputs) are given back as stored, except that a sample missing by
     # the zero-coordinates convention gets a negative word too: the output's readers are told
     # (by the provenance group) to trust the word alone.
     rest = np.setdiff1d(np.arange(raw.points.shape[1]), idx)
-    stored = raw.points[:, rest, :]
-    zeros = invalid_mask(stored) & ~invalid_mask(stored, zeros_missing=False)
-    stored[..., 3][zeros] = WORD_INVALID
-    raw.points[:, rest, :] = stored
+    if rest.size:
+        stored = raw.points[:, rest, :]
+        zeros = invalid_mask(stored) & ~invalid_mask(stored, zeros_missing=False)
+        stored[..., 3][zeros] = WORD_INVALID
+        raw.points[:, rest, :] = stored
     raw.header.first_frame = max(0, motion.first_frame)
     _set_trial_fields(raw, raw.header.first_frame, motion.n_frames)
     analog = raw.groups.get("ANALOG")
