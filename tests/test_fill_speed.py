@@ -86,7 +86,7 @@ def test_final_fill_from_the_first_solve_or_its_choice_is_the_plain_fill() -> No
     # averages the models chosen then, which is what it would choose again.
     fewer = target.copy()
     fewer[:, 5] = False
-    by_frames = _window_choice(first[2])
+    by_frames = _window_choice(first.summaries)
     assert len(by_frames) > 1
     ref = run(fewer)
     got = run(fewer, window_options=lambda lo, hi: by_frames.get((lo, hi), {}))

@@ -437,30 +437,49 @@ def test_fill_positions_in_place_is_the_copy() -> None:
     assert np.isfinite(copy[0][target]).all()
 
 
-def test_gaps_left_out_reuse_the_first_solve_to_the_bit(monkeypatch: pytest.MonkeyPatch) -> None:
-    # Gaps predicted above max_error were missing in every window's matrix all along: the
-    # first solve's values at the other gaps are what a second solve gives, bit for bit.
+def test_gaps_left_out_reuse_the_unchanged_windows_to_the_bit(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # Gaps predicted above max_error were missing in every window's matrix all along: a window
+    # planned as before gives what a second solve gives, bit for bit; a window whose plan
+    # changed (a left-out gap crossed its edge and had widened it) is solved again.
     fill_module = sys.modules["rankfill.fill"]
     pos, rate, _ = build_long_take(3000, 24, 4, None)
     cut_gaps(pos, rate, 4)
     motion = Motion(pos, [f"m{i}" for i in range(pos.shape[1])], rate, units="mm")
-    used: list[bool] = []
-    narrowed = fill_module._narrowed
-
-    def spy(*args: object, **kwargs: object) -> object:
-        out = narrowed(*args, **kwargs)
-        used.append(out is not None)
-        return out
-
-    monkeypatch.setattr(fill_module, "_narrowed", spy)
-    limit = 8.0  # some gaps are left out; one window, so no window changes
-    reused = fill(motion, max_error=limit)
-    assert used == [True]
-    left = [
-        g for g in reused.fill_report.gaps if not g.filled and g.reason and "max_error" in g.reason
+    sizes = {"window_frames": 800, "overlap_frames": 100}
+    edges = [e for a, b in fill_module._windows(3000, 800, 100) for e in (a, b)]
+    every = fill(motion, max_error=None, **sizes)
+    crossing = [
+        g.predicted_rmse_mm
+        for g in every.fill_report.gaps
+        if g.predicted_rmse_mm is not None and any(g.start < e < g.stop for e in edges)
     ]
-    assert left and any(g.filled for g in reused.fill_report.gaps)
-    monkeypatch.setattr(fill_module, "_narrowed", lambda *a, **k: None)
-    solved = fill(motion, max_error=limit)
+    assert crossing
+    limit = max(crossing) * 0.999  # that gap (and all above it) left out
+    calls = [0]
+    solver = fill_module.complete
+
+    def counted(*args: object, **kwargs: object) -> object:
+        calls[0] += 1
+        return solver(*args, **kwargs)
+
+    monkeypatch.setattr(fill_module, "complete", counted)
+    reused = fill(motion, max_error=limit, **sizes)
+    with_reuse = calls[0]
+    solve_values = fill_module._solve_values
+
+    def without_reuse(*args: object, **kwargs: object) -> object:
+        kwargs.pop("earlier", None)
+        return solve_values(*args, **kwargs)
+
+    monkeypatch.setattr(fill_module, "_solve_values", without_reuse)
+    calls[0] = 0
+    solved = fill(motion, max_error=limit, **sizes)
+    final = reused.filled & ~motion.filled
+    plans, _ = fill_module._window_plans(pos, np.arange(pos.shape[1]), final, (800, 100))
+    windows = sum(p is not None and p[2].size > 0 for p in plans)
+    assert any(not g.filled for g in reused.fill_report.gaps)
+    assert 0 < calls[0] - with_reuse < windows
     np.testing.assert_array_equal(reused.positions, solved.positions)
     np.testing.assert_array_equal(reused.filled, solved.filled)

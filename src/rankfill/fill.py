@@ -344,21 +344,19 @@ def fill(
 
     alt_gaps: dict[str, list[GapReport]] = {}
     alt_options: dict[str, dict[str, Any]] = {}
-    first: tuple[NDArray[np.bool_], Solved] | None = None
+    first: Solved | None = None
     if todo and validation_rounds > 0:
         choice: dict[tuple[int, int], dict[str, Any]] = {}
         if method == "auto":
             # Solve first and let the validation fills average the models this fill chose in
             # the window around them, instead of choosing again (two of the three local-PCA
-            # fits of each solve). The final fill reuses this solve (the same target) or, where
-            # gaps were left out since, at least each unchanged window's choice.
-            first = (
-                target.copy(),
-                _solve_only(
-                    motion.positions, target, keep, method, options, (win, ovl), progress, nw
-                ),
+            # fits of each solve). The final fill reuses this solve's windows that did not
+            # change since (gaps left out can widen or empty a window) and each re-solved
+            # window's choice where its frames did not change.
+            first = _solve_only(
+                motion.positions, target, keep, method, options, (win, ovl), progress, nw
             )
-            choice = _window_choice(first[1][2])
+            choice = _window_choice(first.summaries)
         unique = sorted(set(shapes.values()))
         # Each gap's run in ``unique`` (a list scan per gap grew with the square of the gaps).
         index_of = {run: i for i, run in enumerate(unique)}
@@ -496,15 +494,11 @@ def fill(
                 movable[g.start : g.stop, g.point_index] = True
         reuse: Solved | None = None
         same: WindowOptions | None = None
-        if first is not None and np.array_equal(first[0], target):
-            reuse = first[1]
-        elif first is not None and (
-            narrowed := _narrowed(first, target, motion.positions, keep, (win, ovl))
-        ):
-            reuse = narrowed
+        if first is not None and np.array_equal(first.target, target):
+            reuse = first
         elif first is not None:
             # A window solved over the same frames sees the same matrix: the same choice.
-            by_frames = _window_choice(first[1][2])
+            by_frames = _window_choice(first.summaries)
             same = lambda lo, hi: by_frames.get((lo, hi), {})  # noqa: E731
 
         # Filled in place in the output's own copy of the take.
@@ -516,12 +510,13 @@ def fill(
             movable=movable & target,
             window_options=same,
             solved=reuse,
+            earlier=None if reuse is not None else first,
             workers=nw,
             overwrite=True,
         )
         if first is not None and reuse is None:
             # Those windows' own summaries carry the choice's validation scores.
-            earlier = {tuple(s["frames"]): s for s in first[1][2] if "frames" in s}
+            earlier = {tuple(s["frames"]): s for s in first.summaries if "frames" in s}
             summaries = [earlier.get(tuple(s.get("frames", ())), s) for s in summaries]
         first = None
         for alt in list(alt_gaps):
@@ -588,32 +583,26 @@ def fill(
 
 #: Extra solver options for the window solved over frames ``lo:hi``.
 WindowOptions = Callable[[int, int], dict[str, Any]]
-#: The solver's values at the target, the blind samples, the window summaries.
-Solved = tuple[NDArray[np.float64], NDArray[np.bool_], list[dict[str, Any]]]
+#: Where a window is solved and from which points: ``(lo, hi, points)``, None: not solved.
+Plan = tuple[int, int, NDArray[np.intp]] | None
 
 
-def _narrowed(
-    first: tuple[NDArray[np.bool_], Solved],
-    target: NDArray[np.bool_],
-    positions: NDArray[np.float64],
-    keep: NDArray[np.intp],
-    sizes: tuple[int, int],
-) -> Solved | None:
-    """The first solve's values at ``target``, when ``target`` only drops samples of the
-    first's and every window is solved as it was (same frames, same points): a gap left
-    missing was missing in the matrices all along, so each window's fill, and the blend of
-    them at every sample still wanted, is what solving again would give. None otherwise."""
-    before, (values, blind, summaries) = first
-    if (target & ~before).any():
-        return None
-    old, _ = _window_plans(positions, keep, before, sizes)
-    new, _ = _window_plans(positions, keep, target, sizes)
-    for a, b in zip(old, new, strict=True):
-        if (a is None) != (b is None):
-            return None
-        if a is not None and b is not None and (a[:2] != b[:2] or not np.array_equal(a[2], b[2])):
-            return None
-    return values[target[before]], blind, summaries
+@dataclass
+class Solved:
+    """A solve of the take's ``target`` samples, before the distance constraints.
+
+    ``values`` are the blended values at ``target`` (in the order of ``np.nonzero(target)``),
+    ``blind`` the samples no window could support, ``summaries`` the solved windows' reports.
+    ``parts`` holds, per window, its plan, its own (unblended) values at the ``target`` samples
+    of its frames and its summary (None: not solved), so that a later solve of fewer samples
+    reuses every window whose plan did not change.
+    """
+
+    target: NDArray[np.bool_]
+    values: NDArray[np.float64]
+    blind: NDArray[np.bool_]
+    summaries: list[dict[str, Any]]
+    parts: list[tuple[Plan, NDArray[np.float64], dict[str, Any]] | None]
 
 
 def _check_args(
@@ -779,6 +768,7 @@ def _fill_positions(
     movable: NDArray[np.bool_] | None = None,
     window_options: WindowOptions | None = None,
     solved: Solved | None = None,
+    earlier: Solved | None = None,
     workers: int = 1,
     overwrite: bool = False,
 ) -> tuple[NDArray[np.float64], NDArray[np.bool_], list[dict[str, Any]], dict[str, Any]]:
@@ -786,8 +776,9 @@ def _fill_positions(
     place and returned, which saves a copy of the take): solver, then distance constraints.
 
     Only ``movable`` filled samples (default: all of ``target``) are projected. ``solved``: the
-    solver's output for this ``target`` (:func:`_solve_only`), which is then not solved again.
-    ``workers``: threads for the windows and the projection (the same numbers as one).
+    solver's output for this ``target`` (:func:`_solve_only`), which is then not solved again;
+    ``earlier``: one for more samples, whose unchanged windows are reused. ``workers``: threads
+    for the windows and the projection (the same numbers as one).
     Returns the filled positions (NaN where the solver gave nothing), the samples no window
     could support, the solver summaries and the constraints report.
     """
@@ -805,11 +796,12 @@ def _fill_positions(
             sizes,
             progress,
             window_options,
+            earlier=earlier,
             workers=workers,
         )
     else:
-        values, blind, summaries = solved
-        est[target] = values
+        blind, summaries = solved.blind, solved.summaries
+        est[target] = solved.values
     ok = target & np.isfinite(est).all(axis=2)
     est[target & ~ok] = np.nan
     report: dict[str, Any] = {}
@@ -838,10 +830,20 @@ def _solve_only(
     """The solver's values at ``target`` (before the distance constraints), the blind samples
     and the window summaries: what :func:`_fill_positions` takes as ``solved``."""
     summaries: list[dict[str, Any]] = []
+    parts: list[tuple[Plan, NDArray[np.float64], dict[str, Any]] | None] = []
     values, blind = _solve_values(
-        positions, keep, target, method, options, summaries, sizes, progress, workers=workers
+        positions,
+        keep,
+        target,
+        method,
+        options,
+        summaries,
+        sizes,
+        progress,
+        parts=parts,
+        workers=workers,
     )
-    return values, blind, summaries
+    return Solved(target.copy(), values, blind, summaries, parts)
 
 
 def _window_choice(summaries: list[dict[str, Any]]) -> dict[tuple[int, int], dict[str, Any]]:
@@ -1018,6 +1020,7 @@ def _solve_into(
     window_options: WindowOptions | None = None,
     *,
     wanted: NDArray[np.bool_] | None = None,
+    earlier: Solved | None = None,
     workers: int = 1,
 ) -> NDArray[np.bool_]:
     """Solve ``positions`` window by window; write the blended ``target`` samples into ``dest``
@@ -1034,6 +1037,7 @@ def _solve_into(
         progress,
         window_options,
         wanted=wanted,
+        earlier=earlier,
         workers=workers,
     )
     dest[target] = values
@@ -1052,6 +1056,8 @@ def _solve_values(
     window_options: WindowOptions | None = None,
     *,
     wanted: NDArray[np.bool_] | None = None,
+    earlier: Solved | None = None,
+    parts: list[tuple[Plan, NDArray[np.float64], dict[str, Any]] | None] | None = None,
     workers: int = 1,
 ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
     """Solve ``positions`` window by window: the blended values at the ``target`` samples.
@@ -1070,6 +1076,12 @@ def _solve_values(
     large for one BLAS thread, which ``complete`` then gives every thread, the windows are
     solved one at a time.
 
+    ``earlier``: a solve (:class:`Solved`, without ``wanted``) of a ``target`` holding this
+    one. A window planned as it was then (the same frames and points) sees the same matrix, so
+    its values are taken from there instead of solving it again (the same bits; a gap left out
+    was missing in its matrix all along). ``parts``, if given, receives each window's plan,
+    values at the target samples of its frames and summary, for a later call's ``earlier``.
+
     Returns
     -------
     values, blind
@@ -1087,14 +1099,22 @@ def _solve_values(
     np.cumsum(target.sum(axis=1), out=cum[1:])
     values = np.zeros((sample_frame.size, 3))
     plans, blind = _window_plans(source, keep, target, sizes, wanted)
+    if earlier is not None and (wanted is not None or (target & ~earlier.target).any()):
+        earlier = None
     if _largest_matrix(plans) > SINGLE_THREAD_ENTRIES:
         workers = 1
 
     def solve(i: int) -> tuple[NDArray[np.float64], dict[str, Any]] | None:
+        """Window ``i``'s own values at the target samples of its frames, and its summary."""
         plan = plans[i]
         if plan is None or not plan[2].size:
             return None
         (a, b), (lo, hi, pts) = spans[i], plan
+        tgt = target[a:b]
+        if earlier is not None and (then := earlier.parts[i]) is not None:
+            was = then[0]
+            if was is not None and was[:2] == (lo, hi) and np.array_equal(was[2], pts):
+                return then[1][tgt[earlier.target[a:b]]], then[2]
         chunk = source[lo:hi] if pts.size == n_points else source[lo:hi, pts, :]
         sub = positions_to_matrix(chunk)
         extra = {} if window_options is None else window_options(lo, hi)
@@ -1104,11 +1124,11 @@ def _solve_values(
         if isinstance(opts.get("donors"), dict):
             opts["donors"] = _window_donors(opts["donors"], pts)
         res = complete(sub, np.isfinite(sub), method=method, **opts)
-        # A copy: the window's own frames only, not the whole (widened) solved matrix.
-        block = matrix_to_positions(res.matrix[:, a - lo : b - lo]).copy()
+        full = np.full((b - a, n_points, 3), np.nan)
+        full[:, pts, :] = matrix_to_positions(res.matrix[:, a - lo : b - lo])
         summary = res.summary()
         summary["frames"] = [lo, hi]
-        return block, summary
+        return full[tgt], summary
 
     with blas_threads(1 if workers > 1 else None):
         # One BLAS thread throughout when windows run at once: each ``complete`` sets and
@@ -1120,25 +1140,23 @@ def _solve_values(
             )
             weight[a:b] += w
             plan = plans[i]
+            if parts is not None:
+                parts.append(None if solved is None else (plan, solved[0], solved[1]))
             if plan is not None:
-                full = np.full((b - a, n_points, 3), np.nan)
-                if solved is not None:
-                    full[:, plan[2], :] = solved[0]
+                if solved is None:
+                    own = np.full((cum[b] - cum[a], 3), np.nan)
+                else:
+                    own = solved[0]
                     report.append(solved[1])
-                tgt = target[a:b]
                 # NaN in a block survives the sum, so a sample that some window could not fill
-                # stays missing instead of being blended towards 0. (Each sample times its
-                # frame's weight: the products of the whole block, at the target samples only.)
-                values[cum[a] : cum[b]] += full[tgt] * w[sample_frame[cum[a] : cum[b]] - a, None]
+                # stays missing instead of being blended towards 0.
+                values[cum[a] : cum[b]] += own * w[sample_frame[cum[a] : cum[b]] - a, None]
             if progress is not None:
                 progress(i + 1, len(spans))
     values /= weight[sample_frame][:, None]
     if wanted is not None:
         values[~wanted[target]] = np.nan
     return values, blind
-
-
-Plan = tuple[int, int, NDArray[np.intp]] | None
 
 
 def _window_plans(
