@@ -18,7 +18,7 @@ from rankfill import constraints as cons
 from rankfill import gap_validation as gv
 from rankfill.errors import InputError
 from rankfill.experiments.scale import build_long_take, cut_gaps
-from rankfill.fill import _fill_positions, _model_positions
+from rankfill.fill import _fill_positions, _model_values
 from rankfill.layout import find_gaps, matrix_to_positions, positions_to_matrix
 from rankfill.solvers import _donors, complete
 from rankfill.solvers._auto_core import local_pchip, make_holdout, pchip_start
@@ -385,15 +385,16 @@ def test_validation_refill_at_the_hidden_runs_is_the_whole_refill() -> None:
     hidden = np.zeros_like(target)
     hidden[::7] = target[::7]  # some samples read, many gaps not
     sizes = (900, 120)
-    whole = _model_positions(pos, target, keep, sizes, "rigid")
-    some = _model_positions(pos, target, keep, sizes, "rigid", hidden)
-    assert np.isfinite(whole[hidden]).any()
-    np.testing.assert_array_equal(some[hidden], whole[hidden])
-    assert np.isnan(some[target & ~hidden]).all()  # the samples not read are not given
-    # A model without the option fills everything as before.
+    whole = _model_values(pos, target, keep, sizes, "rigid", target)
+    some = _model_values(pos, target, keep, sizes, "rigid", hidden)
+    assert some.shape == (hidden.sum(), 3)
+    assert np.isfinite(some).any()
+    np.testing.assert_array_equal(some, whole[hidden[target]])
+    # A model without the option fills everything as before; its values are the fill's.
+    m = positions_to_matrix(pos)
+    filled = matrix_to_positions(complete(m, np.isfinite(m), method="pchip").matrix)
     np.testing.assert_array_equal(
-        _model_positions(pos, target, keep, sizes, "pchip", hidden),
-        _model_positions(pos, target, keep, sizes, "pchip"),
+        _model_values(pos, target, keep, (5000, 120), "pchip", hidden), filled[hidden]
     )
 
 

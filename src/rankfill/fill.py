@@ -403,18 +403,21 @@ def fill(
                 # One variant alive at a time: each is as large as the span (a long take's).
                 for alt in _alternatives(method):
                     # Only the hidden runs are read: a model that can skip the other gaps does.
-                    alt_est = _model_positions(
-                        given[a:b],
-                        want[a:b],
-                        keep,
-                        (win, ovl),
-                        alt,
-                        hidden[a:b],
-                        inner,
-                        alt_options.get(alt),
+                    parts.append(
+                        (
+                            alt,
+                            _model_values(
+                                given[a:b],
+                                want[a:b],
+                                keep,
+                                (win, ovl),
+                                alt,
+                                hidden[a:b],
+                                inner,
+                                alt_options.get(alt),
+                            ),
+                        )
                     )
-                    parts.append((alt, alt_est[at]))
-                    del alt_est
                 # Each frame is projected on its own: only those holding hidden samples are read.
                 read = np.zeros_like(want[a:b])
                 read[hidden[a:b].any(axis=1)] = True
@@ -523,21 +526,24 @@ def fill(
             used = [g for g in alt_gaps[alt] if g.reason is None]
             if not used:
                 continue
-            read = np.zeros_like(target)
-            for g in used:
-                read[g.start : g.stop, g.point_index] = True
-            alt_est = _model_positions(
+            # Each read sample's gap (a label per sample: a long take's copy would be 6 times
+            # larger).
+            label = np.full(target.shape, -1, dtype=np.int32)
+            for k, g in enumerate(used):
+                label[g.start : g.stop, g.point_index] = k
+            read = label >= 0
+            values = _model_values(
                 motion.positions, target, keep, (win, ovl), alt, read, nw, alt_options.get(alt)
             )
-            for g in used:
-                p = g.point_index
-                block = alt_est[g.start : g.stop, p]
-                # A gap the model could not fill (the rigid one: no cluster seen) keeps the
-                # method's.
-                if np.isfinite(block).all():
-                    out.positions[g.start : g.stop, p] = block
-                else:
-                    alt_gaps[alt] = [h for h in alt_gaps[alt] if h is not g]
+            of = label[read]
+            # A gap the model could not fill (the rigid one: no cluster seen) keeps the method's.
+            whole = np.bincount(of[~np.isfinite(values).all(axis=1)], minlength=len(used)) == 0
+            take = whole[of]
+            frames_read, points_read = np.nonzero(read)
+            out.positions[frames_read[take], points_read[take]] = values[take]
+            del label, read, values, of, take, frames_read, points_read
+            dropped = {id(g) for g, ok in zip(used, whole, strict=True) if not ok}
+            alt_gaps[alt] = [h for h in alt_gaps[alt] if id(h) not in dropped]
         report.solver = summaries
         report.constraints = crep
         bad = target & ~np.isfinite(out.positions).all(axis=2)
@@ -949,27 +955,25 @@ def _donors_by_point(
     return {p: sorted(d) for p, d in out.items()}
 
 
-def _model_positions(
+def _model_values(
     positions: NDArray[np.float64],
     target: NDArray[np.bool_],
     keep: NDArray[np.intp],
     sizes: tuple[int, int],
     model: str,
-    wanted: NDArray[np.bool_] | None = None,
+    read: NDArray[np.bool_],
     workers: int = 1,
     options: dict[str, Any] | None = None,
 ) -> NDArray[np.float64]:
-    """``target`` of ``positions`` filled by another registered method (NaN where it gives
-    nothing: the rigid-body model without a cluster), window by window like the method, with
-    the solver ``options`` (a ``donors`` table in motion point indices).
+    """The ``read`` samples (some of ``target``, ``(n_read, 3)`` in the order of
+    ``np.nonzero(read)``) when ``target`` of ``positions`` is filled by another registered
+    method, window by window like the method, with the solver ``options`` (a ``donors`` table in
+    motion point indices). NaN where it gives nothing (the rigid-body model without a cluster).
 
-    ``wanted``: the samples that will be read, for a model that fills only what holds them
-    (:data:`WANTED_MODELS`; the others of ``target`` may then be NaN).
+    A model that fills only what is read (:data:`WANTED_MODELS`) is told so; the others solve
+    every window of ``target`` (so the values are what a whole fill gives).
     """
-    est = positions.copy()
-    only = wanted if model in WANTED_MODELS else None
-    _solve_into(
-        est,
+    values, _ = _solve_values(
         positions,
         keep,
         target,
@@ -978,10 +982,10 @@ def _model_positions(
         [],
         sizes,
         None,
-        wanted=only,
+        wanted=read if model in WANTED_MODELS else None,
         workers=workers,
     )
-    return est
+    return values[read[target]]
 
 
 def _method_label(method: str, summaries: list[dict[str, Any]], gap: GapReport) -> str:

@@ -18,6 +18,7 @@ from __future__ import annotations
 import struct
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -166,6 +167,10 @@ class Header:
     event_labels: list[bytes] = field(default_factory=list)
 
 
+#: The stored point and analog numbers (:class:`RawC3D`).
+Stored = NDArray[np.floating[Any]]
+
+
 @dataclass
 class RawC3D:
     """A decoded C3D file: header, parameters and data, all in native numbers.
@@ -173,15 +178,16 @@ class RawC3D:
     ``points`` is ``(frames, points, 4)``: x, y, z in POINT:UNITS (integer files already
     multiplied by the scale) and the fourth word as stored (the signed residual word; for
     float files the float value). ``analog`` is ``(frames, ratio, channels)`` raw stored values
-    (ANALOG:SCALE/OFFSET not applied), float64.
+    (ANALOG:SCALE/OFFSET not applied). Both are float32 for Intel and MIPS float files (the
+    stored numbers, exactly), float64 for integer files (scaled) and DEC ones.
     """
 
     header: Header
     groups: dict[str, Group]
     processor: int
     is_float: bool
-    points: NDArray[np.float64]
-    analog: NDArray[np.float64]
+    points: Stored
+    analog: Stored
 
     def param(self, group: str, name: str) -> Param | None:
         g = self.groups.get(group.upper())
@@ -407,15 +413,20 @@ def parse(data: bytes, path: Path | None = None) -> RawC3D:
             frame=got,
         )
     buf = data[start : start + n_frames * frame_bytes]
-    if is_float:
-        words = _floats(buf, proc)
+    words: Stored
+    if is_float and proc != PROC_DEC:
+        # Kept in float32, the file's own numbers (exactly): a long take's data section is the
+        # largest thing held while it is filled, and float64 doubled it.
+        words = np.frombuffer(buf, dtype=">f4" if proc == PROC_MIPS else "<f4")
+    elif is_float:
+        words = dec_to_float(buf)
     else:
         words = _ints(buf, proc, "i2").astype(np.float64)
     words = words.reshape(n_frames, frame_words)
-    points = words[:, : 4 * n_points].reshape(n_frames, n_points, 4).copy()
+    points = _native(words[:, : 4 * n_points].reshape(n_frames, n_points, 4))
     if not is_float:
         points[:, :, :3] *= scale
-    analog = words[:, 4 * n_points :].reshape(n_frames, ratio, n_channels).copy()
+    analog = _native(words[:, 4 * n_points :].reshape(n_frames, ratio, n_channels))
     if not is_float and n_channels:
         fmt = param("ANALOG", "FORMAT")
         if fmt is not None and fmt.strings() and fmt.strings()[0].upper().startswith("UNSIGNED"):
@@ -423,6 +434,13 @@ def parse(data: bytes, path: Path | None = None) -> RawC3D:
     hdr.n_points = n_points
     hdr.scale = float(scale)
     return RawC3D(hdr, groups, proc, is_float, points, analog)
+
+
+def _native(words: Stored) -> Stored:
+    """A native-endian copy of ``words``, float32 when they are 4-byte floats."""
+    if words.dtype.itemsize == 4:
+        return words.astype(np.float32)
+    return words.astype(np.float64)
 
 
 def _positive(p: Param | None, default: float | None) -> float | None:

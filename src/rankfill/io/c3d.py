@@ -75,7 +75,7 @@ from numpy.typing import NDArray
 from ..errors import FormatError, InputError, OutputError, RankfillError
 from ..motion import Motion
 from ..units import conversion_factor
-from ._c3d_format import Group, Header, Param, RawC3D, encode, make_param, parse
+from ._c3d_format import Group, Header, Param, RawC3D, Stored, encode, make_param, parse
 
 #: POINT parameters (Vicon convention) listing the labels of points that are model outputs.
 MODEL_OUTPUT_PARAMS = ("ANGLES", "FORCES", "MOMENTS", "POWERS", "SCALARS", "REACTIONS")
@@ -144,7 +144,7 @@ class C3DSource:
         return _labels(self.raw)
 
     @property
-    def analog(self) -> NDArray[np.float64]:
+    def analog(self) -> Stored:
         """Analog channels as stored, ``(n_frames * ratio, channels)`` (no scale applied)."""
         a = self.raw.analog
         return a.reshape(a.shape[0] * a.shape[1], a.shape[2])
@@ -267,7 +267,7 @@ def _units(raw: RawC3D, path: Path) -> str:
     return _UNITS[key]
 
 
-def invalid_mask(points: NDArray[np.float64], *, zeros_missing: bool = True) -> NDArray[np.bool_]:
+def invalid_mask(points: Stored, *, zeros_missing: bool = True) -> NDArray[np.bool_]:
     """``(frames, points)``: True where a stored sample is missing by any C3D convention.
 
     ``zeros_missing=False`` trusts the residual word alone (files rankfill wrote, which mark
@@ -305,7 +305,7 @@ def _to_motion(raw: RawC3D, path: Path, model_outputs: bool) -> Motion:
     invalid = invalid_mask(raw.points, zeros_missing=not _zero_is_data(raw))
     word = raw.points[..., 3]
     residuals_known = bool((word[~invalid] > 0).any())
-    pos = raw.points[:, index, :3].copy()
+    pos = raw.points[:, index, :3].astype(np.float64)
     pos[invalid[:, index]] = np.nan
     filled = (~invalid & (word == 0))[:, index] if residuals_known else None
     source = C3DSource(raw, index.astype(np.int64), units, residuals_known)
@@ -390,7 +390,7 @@ def _subset(src: C3DSource, names: list[str]) -> C3DSource | None:
 
 def _fourth_words(
     motion: Motion,
-    old_word: NDArray[np.float64] | None,
+    old_word: Stored | None,
     old_invalid: NDArray[np.bool_] | None,
     out: NDArray[np.float64] | None = None,
 ) -> NDArray[np.float64]:

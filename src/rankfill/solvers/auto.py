@@ -102,7 +102,8 @@ class LinearRows:
         last = np.where(has, f - 1 - mask[:, ::-1].argmax(axis=1), 0)
         keep = has[miss_r]
         self.miss = (miss_r[keep], miss_c[keep])
-        self.obs = (obs_r, obs_c)
+        # Only the count is kept: the observed entries' indices are as large as the matrix.
+        self.n_obs = int(obs_r.size)
         # Rows laid end to end (row i at abscissae i * 2F + t) so one search serves them all.
         x_obs = obs_r * stride + obs_c
         query = np.clip(self.miss[1], first[self.miss[0]], last[self.miss[0]])
@@ -122,7 +123,7 @@ class LinearRows:
         # C order, so that the flat view below is the array itself: ``ravel()`` of a
         # Fortran-ordered array is a copy, and writing into it silently left every gap at 0.
         out = np.ascontiguousarray(np.where(self.mask, values, 0.0))
-        if self.t.size and self.obs[0].size:
+        if self.t.size and self.n_obs:
             flat = values.ravel()
             a = flat.take(self.left)
             out.reshape(-1)[self.miss_flat] = a + self.t * (flat.take(self.right) - a)

@@ -339,7 +339,10 @@ def pca_fills(
         return None, [0] * len(sigmas)
     # Frames x coordinates, NaN where unobserved (the paper's orientation); a point counts as
     # unobserved in a frame as a whole, as in the paper.
-    data = np.where(np.repeat(seen_pt, dims, axis=0), matrix, np.nan).T.copy()
+    # (Built and centred in place: a long take's window holds millions of entries, and this
+    # runs on several windows at once.)
+    data = matrix.T.copy()
+    data[~np.repeat(seen_pt, dims, axis=0).T] = np.nan
 
     # 1. moving reference
     clean = np.flatnonzero(obs_pt.all(axis=0))
@@ -350,13 +353,15 @@ def pca_fills(
         interp = pchip_rows(matrix, mask)
         ref = np.nanmean(interp.reshape(n_pts, dims, n_frames), axis=0).T
         ref = np.where(np.isfinite(ref), ref, 0.0)
-    centred = (pos - ref[:, None, :]).reshape(n_frames, n_rows)
     if max_train_frames is not None and n_frames > max_train_frames:
         # A mean distance over evenly spaced frames is as good and bounds the cost.
         step = int(np.ceil(n_frames / max_train_frames))
         dist = _mean_distances(pos[::step], obs_pt[::step], gapped)
     else:
         dist = _mean_distances(pos, obs_pt, gapped)  # (n_gapped, P)
+    pos -= ref[:, None, :]
+    centred = data
+    del pos
 
     def weights_for(d: Array, sigma: float, target: NDArray[np.intp]) -> Array:
         w = np.exp(-(d**2) / (2.0 * sigma**2))
@@ -476,7 +481,9 @@ def _prepare(
     # Training rows are the complete ones; the reconstruction is wanted at the gap frames and
     # at the frames the bridge reads.
     order = np.flatnonzero(complete | gap_i)
-    train = np.take(np.take(centred, order, axis=0), kept_cols, axis=1)
+    # One gather of exactly the rows and columns used (taking the rows first copied every
+    # column of them: a whole window's matrix when the gap is long).
+    train = centred[np.ix_(order, kept_cols)]
     want = np.searchsorted(order, np.concatenate([frames, seen]))
     rec = _Reconstruction(train, gap_cols, want)
     return rec, frames, seen
