@@ -34,6 +34,22 @@ def test_linear_rows_is_np_interp_row_by_row(seed: int, keep: float) -> None:
     np.testing.assert_allclose(LinearRows(fmask)(fvalues), want, atol=1e-12)
 
 
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 10_000), st.floats(0.05, 0.95))
+def test_bridge_in_place_is_the_interpolated_residual_to_the_bit(seed: int, keep: float) -> None:
+    rng = np.random.default_rng(seed)
+    mask = rng.random((6, 25)) < keep
+    mask[rng.integers(6)] = False
+    matrix = np.where(mask, rng.normal(size=mask.shape), np.nan)
+    low = np.asfortranarray(rng.normal(size=mask.shape))  # any layout
+    rows = LinearRows(mask)
+    want = np.where(mask, matrix, low + rows(np.where(mask, matrix, 0.0) - low))
+    x = np.where(mask, matrix, rng.normal(size=mask.shape))  # whatever the gaps held before
+    flat = matrix.ravel()
+    rows.bridge(x, low, flat.take(rows.left), flat.take(rows.right))
+    np.testing.assert_array_equal(x, want)
+
+
 def test_complete_ignores_the_memory_layout() -> None:
     """``positions.reshape(F, -1).T`` is the natural way to build the matrix and is Fortran
     ordered; ``auto`` once filled its gaps from zeros instead of interpolation on such input."""

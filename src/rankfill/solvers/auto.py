@@ -94,30 +94,45 @@ class LinearRows:
     def __init__(self, mask: Mask) -> None:
         f = mask.shape[1]
         self.mask = mask
-        stride = 2 * f
-        obs_r, obs_c = np.nonzero(mask)
+        # Each entry's nearest observed column at or before it and at or after it in its row
+        # (-1 and F where there is none), by running extrema over the rows.
+        cols = np.arange(f, dtype=np.int32)
+        before = np.maximum.accumulate(np.where(mask, cols, -1), axis=1)
+        after = np.minimum.accumulate(np.where(mask, cols, f)[:, ::-1], axis=1)[:, ::-1]
         miss_r, miss_c = np.nonzero(~mask)
-        has = np.asarray(mask.any(axis=1))
-        first = np.where(has, mask.argmax(axis=1), 0)
-        last = np.where(has, f - 1 - mask[:, ::-1].argmax(axis=1), 0)
+        has = before[:, -1] >= 0 if f else np.zeros(mask.shape[0], dtype=bool)
         keep = has[miss_r]
         self.miss = (miss_r[keep], miss_c[keep])
-        # Only the count is kept: the observed entries' indices are as large as the matrix.
-        self.n_obs = int(obs_r.size)
-        # Rows laid end to end (row i at abscissae i * 2F + t) so one search serves them all.
-        x_obs = obs_r * stride + obs_c
-        query = np.clip(self.miss[1], first[self.miss[0]], last[self.miss[0]])
-        x_miss = self.miss[0] * stride + query
-        right = np.minimum(np.searchsorted(x_obs, x_miss), max(x_obs.size - 1, 0))
-        exact = x_obs[right] == x_miss if x_obs.size else np.ones(x_miss.size, dtype=bool)
-        left = np.where(exact, right, right - 1)
-        span = (x_obs[right] - x_obs[left]).astype(np.float64)
-        self.t = np.where(exact, 0.0, (x_miss - x_obs[left]) / np.where(exact, 1.0, span))
+        self.n_obs = int(np.count_nonzero(mask))
+        rows, query = self.miss
+        lo, hi = before[rows, query], after[rows, query]
+        # Beyond the row's first or last observation the end value is held: both sides are it.
+        lo = np.where(lo < 0, hi, lo)
+        hi = np.where(hi >= f, lo, hi)
+        exact = lo == hi
+        span = (hi - lo).astype(np.float64)
+        self.t = np.where(exact, 0.0, (query - lo) / np.where(exact, 1.0, span))
         # Flat indices into the matrix: one gather per side and one scatter per call.
-        obs_flat = obs_r * f + obs_c
-        self.left = obs_flat[left] if obs_flat.size else left
-        self.right = obs_flat[right] if obs_flat.size else right
-        self.miss_flat = self.miss[0] * f + self.miss[1]
+        self.left = rows * f + lo
+        self.right = rows * f + hi
+        self.miss_flat = rows * f + query
+        # Missing entries of rows never observed: the interpolation gives them 0.
+        self.blind_flat = miss_r[~keep] * f + miss_c[~keep]
+
+    def bridge(self, x: Array, low: Array, left: Array, right: Array) -> None:
+        """Set the missing entries of ``x`` to ``low`` plus the interpolated residual: the same
+        bits as ``where(mask, matrix, low + self(matrix - low))`` when ``x`` (C-ordered) holds
+        the matrix at its observed entries and ``left``, ``right`` are the matrix's values at
+        :attr:`left`, :attr:`right`. Only the entries the gaps read and the gaps themselves
+        are touched: a model iterates this, and the observed entries never change."""
+        base = np.ascontiguousarray(low).reshape(-1)
+        flat = x.reshape(-1)
+        if self.t.size:
+            a = left - base.take(self.left)
+            b = right - base.take(self.right)
+            flat[self.miss_flat] = base.take(self.miss_flat) + (a + self.t * (b - a))
+        if self.blind_flat.size:
+            flat[self.blind_flat] = base.take(self.blind_flat) + 0.0
 
     def __call__(self, values: Array) -> Array:
         # C order, so that the flat view below is the array itself: ``ravel()`` of a
@@ -160,10 +175,13 @@ def hybrid(
     when given, are the principal directions of ``start`` (leading columns first), shared by
     the models of several ranks.
     """
-    x = start
     rank = max(1, min(rank, matrix.shape[0] - 1, matrix.shape[1] - 1))
     if interp is None:
         interp = LinearRows(mask)
+    # Updated in place at the gaps only: its observed entries are the matrix's throughout.
+    x = np.ascontiguousarray(np.where(mask, matrix, start))
+    values = matrix.ravel()
+    left, right = values.take(interp.left), values.take(interp.right)
     u: Array | None = None if directions is None else directions[:, :rank]
     for it in range(HYBRID_ITERATIONS):
         mean = x.mean(axis=1, keepdims=True)
@@ -174,7 +192,7 @@ def hybrid(
             u = _refine_subspace(xc, u)
         low = mean + u @ (u.T @ xc)
         # Bridge: the model's error on observed samples, interpolated across each gap.
-        x = np.where(mask, matrix, low + interp(matrix - low))
+        interp.bridge(x, low, left, right)
     return x
 
 
