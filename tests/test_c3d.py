@@ -249,9 +249,18 @@ def test_round_trip_keeps_the_file(shared_data: Path, tmp_path: Path, rel: str) 
     assert back.point_names == m.point_names and back.frame_rate == m.frame_rate
     assert np.array_equal(back.missing, filled.missing)
     assert np.array_equal(back.filled, filled.filled)
-    assert _same(back.positions, filled.positions, 1e-3 * np.nanmax(np.abs(m.positions)) * 1e-3)
     a, b = m.source, back.source
-    assert np.array_equal(b.analog, a.analog.astype(np.float32))
+    # The source's storage is kept: an integer file's measured samples are the same words,
+    # its filled ones are rounded to the scale; a float file's are float32.
+    assert b.raw.is_float == a.raw.is_float
+    measured = ~filled.missing & ~filled.filled
+    if a.raw.is_float:
+        assert _same(back.positions, filled.positions, 1e-6 * np.nanmax(np.abs(m.positions)))
+        assert np.array_equal(b.analog, a.analog.astype(np.float32))
+    else:
+        assert np.array_equal(back.positions[measured], filled.positions[measured])
+        assert _same(back.positions, filled.positions, abs(a.raw.header.scale) / 2 + 1e-9)
+        assert np.array_equal(b.analog, a.analog)
     others = np.setdiff1d(np.arange(a.raw.points.shape[1]), a.point_index)
     assert np.allclose(
         b.raw.points[:, others], a.raw.points[:, others].astype(np.float32), equal_nan=True
@@ -261,6 +270,25 @@ def test_round_trip_keeps_the_file(shared_data: Path, tmp_path: Path, rel: str) 
     # An independent reader agrees with what we wrote, filled marks included (word 0).
     ez = _ezc3d_points(out)
     assert _same(back.positions, ez[:, b.point_index], 1e-9)
+
+
+def test_integer_file_too_far_for_its_scale_is_written_as_floats(
+    shared_data: Path, tmp_path: Path
+) -> None:
+    src = _c3d_dir(shared_data) / "btkdata/others_Gait.c3d"
+    if not src.exists():
+        pytest.skip("others_Gait.c3d absent")
+    m = c3d.read(src)
+    assert not m.source.raw.is_float
+    far = _fake_fill(m)
+    pos, gap = far.positions.copy(), far.filled & ~m.filled
+    pos[np.argwhere(gap)[0][0], np.argwhere(gap)[0][1]] = 40_000 * abs(m.source.raw.header.scale)
+    far = far.replace(positions=pos)
+    with pytest.warns(UserWarning, match="does not fit"):
+        out = rio.write(far, tmp_path / "far.c3d")
+    back = c3d.read(out)
+    assert back.source.raw.is_float
+    assert _same(back.positions, far.positions, 1e-6 * np.nanmax(np.abs(far.positions)))
 
 
 def test_filled_marking_seen_by_ezc3d(tmp_path: Path) -> None:

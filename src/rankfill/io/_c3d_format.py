@@ -515,14 +515,36 @@ def _encode_group(g: Group) -> bytes:
     return struct.pack("<bb", nlen, -g.id) + name + struct.pack("<H", len(body) + 2) + body
 
 
+def integer_words(raw: RawC3D) -> NDArray[np.int16] | None:
+    """The point data of ``raw`` as the 16-bit words of an integer C3D at its scale
+    (``(frames, points, 4)``: coordinates divided by ``raw.header.scale`` and rounded, the fourth
+    word as given); None when a coordinate or a word does not fit 16 bits."""
+    scale = abs(raw.header.scale)
+    words = np.empty(raw.points.shape, dtype=np.float64)
+    np.divide(raw.points[..., :3], scale, out=words[..., :3])
+    np.rint(words[..., :3], out=words[..., :3])
+    words[..., 3] = np.rint(raw.points[..., 3])
+    if not (np.isfinite(words).all() and np.abs(words).max(initial=0) <= 32767):
+        return None
+    return words.astype(np.int16)
+
+
 def encode(raw: RawC3D) -> bytearray:
-    """Encode ``raw`` as an Intel, floating-point C3D file.
+    """Encode ``raw`` as an Intel C3D file, floating point or, when ``raw.is_float`` is False,
+    integer (16-bit words at ``raw.header.scale``, as the file it was read from: its measured
+    samples are then the same words).
 
     The header and the POINT counts/pointers are taken from ``raw.header`` / ``raw.points``;
     every parameter in ``raw.groups`` is written (POINT:DATA_START, USED, FRAMES and SCALE are
     set here). Point coordinates and the fourth word are written as given, analog values as
-    given (raw, unscaled).
+    given (raw, unscaled). Raises ValueError when integer point data does not fit 16 bits
+    (:func:`integer_words`).
     """
+    ints = None if raw.is_float else integer_words(raw)
+    if not raw.is_float and ints is None:
+        raise ValueError(f"a coordinate does not fit 16 bits at POINT:SCALE {raw.header.scale:g}")
+    # The scale's sign says the storage: negative for floats.
+    scale = float(abs(raw.header.scale) if ints is not None else -abs(raw.header.scale))
     n_frames, n_points = raw.points.shape[:2]
     n_ratio, n_channels = raw.analog.shape[1:]
     hdr = raw.header
@@ -534,9 +556,7 @@ def encode(raw: RawC3D) -> bytearray:
         n_frames if n_frames <= 65535 else float(n_frames),
         description="Number of frames",
     )
-    point.params["SCALE"] = make_param(
-        "SCALE", point.id, float(-abs(hdr.scale)), description="3D scale factor"
-    )
+    point.params["SCALE"] = make_param("SCALE", point.id, scale, description="3D scale factor")
     point.params["RATE"] = make_param(
         "RATE", point.id, float(hdr.frame_rate), description="3D frame rate"
     )
@@ -579,7 +599,7 @@ def encode(raw: RawC3D) -> bytearray:
         first,
         max(0, min(last, 65535)),
         min(hdr.max_gap, 65535),
-        -abs(hdr.scale),
+        scale,
         min(data_block, 65535),
         n_ratio,
         hdr.frame_rate,
@@ -598,11 +618,15 @@ def encode(raw: RawC3D) -> bytearray:
     # take's data section is its size, and each copy of it (in float64 first, then as bytes)
     # was another.
     n_values = n_frames * (4 * n_points + n_ratio * n_channels)
+    size = 4 if ints is None else 2
     start = len(header) + len(psec)
-    out = bytearray(start + 4 * n_values + (-4 * n_values) % BLOCK)
+    out = bytearray(start + size * n_values + (-size * n_values) % BLOCK)
     out[: len(header)] = header
     out[len(header) : start] = psec
-    body = np.frombuffer(out, dtype="<f4", count=n_values, offset=start).reshape(n_frames, -1)
-    body[:, : 4 * n_points] = raw.points.reshape(n_frames, 4 * n_points)
-    body[:, 4 * n_points :] = raw.analog.reshape(n_frames, -1)
+    kind = "<f4" if ints is None else "<i2"
+    body = np.frombuffer(out, dtype=kind, count=n_values, offset=start).reshape(n_frames, -1)
+    body[:, : 4 * n_points] = (raw.points if ints is None else ints).reshape(n_frames, -1)
+    analog = raw.analog.reshape(n_frames, -1)
+    # Unsigned analog words were read as 0..65535: the same 16 bits again.
+    body[:, 4 * n_points :] = analog if ints is None else np.mod(analog + 32768, 65536) - 32768
     return out

@@ -50,8 +50,11 @@ Frames and cropping
     frame.
 
 Writing
-    Always an Intel floating-point C3D (``POINT:SCALE`` negative): integer and DEC/MIPS files are
-    converted, analog words are copied as stored (their ``ANALOG:SCALE``/``OFFSET`` kept), all
+    An Intel C3D in the source's storage: an integer file stays integer (16-bit words at its
+    ``POINT:SCALE``, so its measured samples are the same words and filled ones are rounded to
+    the scale; floating point, with a warning, when a coordinate does not fit 16 bits), a float
+    one float (``POINT:SCALE`` negative); DEC and MIPS files are converted to Intel. Analog words
+    are copied as stored (their ``ANALOG:SCALE``/``OFFSET`` kept), all
     parameter groups, header events and the other points (model outputs) are given back. A
     motion reduced to some of its markers (same frames, names each labelling one marker of the
     source) keeps all of that too, with only those markers. A motion not read from C3D (or
@@ -75,7 +78,17 @@ from numpy.typing import NDArray
 from ..errors import FormatError, InputError, OutputError, RankfillError
 from ..motion import Motion
 from ..units import conversion_factor
-from ._c3d_format import Group, Header, Param, RawC3D, Stored, encode, make_param, parse
+from ._c3d_format import (
+    Group,
+    Header,
+    Param,
+    RawC3D,
+    Stored,
+    encode,
+    integer_words,
+    make_param,
+    parse,
+)
 
 #: POINT parameters (Vicon convention) listing the labels of points that are model outputs.
 MODEL_OUTPUT_PARAMS = ("ANGLES", "FORCES", "MOMENTS", "POWERS", "SCALARS", "REACTIONS")
@@ -356,6 +369,13 @@ def write(motion: Motion, path: str | Path, **options: Any) -> None:
         src = None
     raw = _from_source(motion, src) if src is not None else _plain(motion)
     _set_provenance(raw, motion)
+    if not raw.is_float and integer_words(raw) is None:
+        warnings.warn(
+            f"{path}: a coordinate does not fit the source's integer storage at POINT:SCALE "
+            f"{raw.header.scale:g}; writing floating point",
+            stacklevel=2,
+        )
+        raw.is_float = True
     try:
         data = encode(raw)
     except (ValueError, struct.error) as exc:
