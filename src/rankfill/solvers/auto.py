@@ -94,30 +94,32 @@ class LinearRows:
     def __init__(self, mask: Mask) -> None:
         f = mask.shape[1]
         self.mask = mask
-        # Each entry's nearest observed column at or before it and at or after it in its row
-        # (-1 and F where there is none), by running extrema over the rows.
-        cols = np.arange(f, dtype=np.int32)
-        before = np.maximum.accumulate(np.where(mask, cols, -1), axis=1)
-        after = np.minimum.accumulate(np.where(mask, cols, f)[:, ::-1], axis=1)[:, ::-1]
-        miss_r, miss_c = np.nonzero(~mask)
-        has = before[:, -1] >= 0 if f else np.zeros(mask.shape[0], dtype=bool)
-        keep = has[miss_r]
-        self.miss = (miss_r[keep], miss_c[keep])
-        self.n_obs = int(np.count_nonzero(mask))
-        rows, query = self.miss
-        lo, hi = before[rows, query], after[rows, query]
+        # Rows laid end to end: each entry's nearest observed entry at or before it and at or
+        # after it, as flat indices, by running extrema over the whole matrix (1-D, branch
+        # free: on a random mask the 2-D searches and selections cost ten times more).
+        seen = np.ascontiguousarray(mask).reshape(-1)
+        n = seen.size
+        idx = np.arange(n)
+        before = np.maximum.accumulate((idx + 1) * seen - 1)
+        after = np.minimum.accumulate((n + (idx - n) * seen)[::-1])[::-1]
+        missing = np.flatnonzero(~seen)
+        row_start = missing - missing % f if f else missing
+        lo, hi = before[missing], after[missing]
+        lo_in, hi_in = lo >= row_start, hi < row_start + f
+        # A row never observed has no anchor on either side: the interpolation gives it 0.
+        keep = lo_in | hi_in
+        self.blind_flat = missing[~keep]
+        self.n_obs = n - int(missing.size)
         # Beyond the row's first or last observation the end value is held: both sides are it.
-        lo = np.where(lo < 0, hi, lo)
-        hi = np.where(hi >= f, lo, hi)
+        lo, hi, lo_in, hi_in = lo[keep], hi[keep], lo_in[keep], hi_in[keep]
+        lo, hi = np.where(lo_in, lo, hi), np.where(hi_in, hi, lo)
+        self.miss_flat = missing[keep]
         exact = lo == hi
         span = (hi - lo).astype(np.float64)
-        self.t = np.where(exact, 0.0, (query - lo) / np.where(exact, 1.0, span))
+        self.t = np.where(exact, 0.0, (self.miss_flat - lo) / np.where(exact, 1.0, span))
         # Flat indices into the matrix: one gather per side and one scatter per call.
-        self.left = rows * f + lo
-        self.right = rows * f + hi
-        self.miss_flat = rows * f + query
-        # Missing entries of rows never observed: the interpolation gives them 0.
-        self.blind_flat = miss_r[~keep] * f + miss_c[~keep]
+        self.left = lo
+        self.right = hi
 
     def bridge(self, x: Array, low: Array, left: Array, right: Array) -> None:
         """Set the missing entries of ``x`` to ``low`` plus the interpolated residual: the same
