@@ -555,3 +555,75 @@ def test_weighted_bone_pass_lowers_the_error_on_held_out_subjects(shared_data: P
             produced = got.positions[:, [got.point_names.index(n) for n in names]]
             errors.append(float(np.linalg.norm(produced - truth, axis=2).mean() * _mm(m)))
         assert errors[0] < errors[1] - 0.2, (subject, errors)
+
+
+def test_weighted_ridge_fits_the_rows_it_weighs() -> None:
+    """``weighted_ridge``: equal weights give the ordinary ridge on centred data; weights on
+    one of two regions that follow different linear maps recover that region's map."""
+    from rankfill.prior import weighted_ridge
+
+    rng = np.random.default_rng(3)
+    n = 400
+    x = rng.standard_normal((n, 4))
+    a = rng.standard_normal((4, 2))
+    b = rng.standard_normal((4, 2))
+    region = x[:, 0] > 0
+    y = np.where(region[:, None], x @ a + 1.0, x @ b - 1.0)
+    coef, icpt = weighted_ridge(x, y, np.ones(n), 1e-3)
+    xc, yc = x - x.mean(axis=0), y - y.mean(axis=0)
+    want = np.linalg.solve(xc.T @ xc + 1e-3 * n * np.eye(4), xc.T @ yc)
+    np.testing.assert_allclose(coef, want, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(icpt, y.mean(axis=0) - x.mean(axis=0) @ want, atol=1e-12)
+    coef, icpt = weighted_ridge(x, y, np.where(region, 1.0, 1e-9), 1e-9)
+    np.testing.assert_allclose(coef, a, atol=1e-6)
+    np.testing.assert_allclose(icpt, [1.0, 1.0], atol=1e-6)
+
+
+def test_adapted_prediction_is_the_library_fit_with_equal_weights(
+    split: tuple[Prior, rankfill.Motion],
+) -> None:
+    """``predict(adapt=...)`` refits the ridge on the library weighted toward the query: with
+    every frame weighted alike (floor 1) it is the one fit and its local correction; with the
+    default weights the prediction moves, and the kept joints' frame does not."""
+    from rankfill.prior import SKETCH_ADAPT, _features, normalise
+
+    prior, test = split
+    model = prior.conditional(prior.indices(KEEP), local=True)
+    assert model.local is not None and model.local.inputs is not None
+    z = to_z_up(test.positions[:300, sorted(test.point_names.index(n) for n in KEEP)], 1)
+    c, _ = normalise(z, model.ref_obs)
+    fz = (_features(c) - model.mu) / model.sd
+    alike = model.local.adapted(fz, SKETCH_ADAPT, floor=1.0)
+    assert alike is not None
+    np.testing.assert_allclose(alike, fz @ model.weights + model.my + model.local(fz), atol=1e-8)
+    plain, f0 = model.predict(z)
+    got, f1 = model.predict(z, adapt=SKETCH_ADAPT)
+    assert np.array_equal(f0.theta, f1.theta) and np.array_equal(f0.centre, f1.centre)
+    assert not np.allclose(got, plain)
+
+
+def test_adapting_to_the_take_lowers_the_error_on_held_out_subjects(shared_data: Path) -> None:
+    """complete_from's per-take adaptation (``adapt``, the default) is closer to the captured
+    joints of held-out CMU subjects (a walk, a golf swing) than the one fit over the whole
+    library (here, with two takes a subject: 09_01 33.1 -> 30.0 mm, 64_01 61.9 -> 60.3)."""
+    cmu = shared_data / "cmu" / "asf_amc"
+    if not cmu.is_dir():
+        pytest.skip("no CMU ASF/AMC in the shared data")
+    from rankfill.experiments.animation import load_cmu
+
+    lib = load_cmu(cmu, max_takes_per_subject=2)
+    for subject in ("09", "64"):
+        if subject not in lib:
+            pytest.skip(f"no CMU subject {subject} in the shared data")
+        prior = Prior.build([m for s, ms in lib.items() if s != subject for m in ms])
+        m = lib[subject][0]
+        names = [n for n in prior.point_names if n not in KEEP]
+        truth = m.positions[:, [m.point_names.index(n) for n in names]]
+        errors = []
+        for adapt in (0.5, 0.0):
+            got = rankfill.complete_from(m, KEEP, prior, adapt=adapt)
+            kept = got.positions[:, [got.point_names.index(n) for n in KEEP]]
+            assert np.array_equal(kept, m.positions[:, [m.point_names.index(n) for n in KEEP]])
+            produced = got.positions[:, [got.point_names.index(n) for n in names]]
+            errors.append(float(np.linalg.norm(produced - truth, axis=2).mean() * _mm(m)))
+        assert errors[0] < errors[1] - 1.0, (subject, errors)

@@ -38,6 +38,7 @@ from .errors import InputError
 from .ik import solve_skeleton, weighted_lengths
 from .motion import Motion, Skeleton
 from .prior import (
+    SKETCH_ADAPT,
     SKETCH_HEADING_SMOOTH,
     SKETCH_MIRROR,
     SKETCH_RETARGET,
@@ -128,6 +129,7 @@ def complete_from(
     retarget: bool = SKETCH_RETARGET,
     heading_smooth: float = SKETCH_HEADING_SMOOTH,
     weighted: bool = True,
+    adapt: float = SKETCH_ADAPT,
 ) -> Motion:
     """Produce every point of ``prior`` from the trajectories of the ``keep`` points.
 
@@ -174,6 +176,11 @@ def complete_from(
         (:func:`rankfill.ik.weighted_lengths`, inverse masses ``Conditional.spread ** 2``): the
         hips, which the regression places within a few cm of the kept root, are then not
         dragged toward the knees. Leave-one-subject-out bench: 30.25 -> 28.97 mm.
+    adapt
+        With ``local``: refit the ridge on the library weighted toward this take's frames
+        (bandwidth, relative to the median distance of a library frame to the nearest frame
+        of the take; see :data:`rankfill.prior.SKETCH_ADAPT`); 0 for the one fit over the
+        whole library.
 
     When the motion has a skeleton with the lengths of the prior's segments, the body is
     normalised by the sum of its bone lengths (:func:`rankfill.prior.skeleton_size`), which
@@ -209,7 +216,7 @@ def complete_from(
     order = np.argsort(pk)
     up = up_axis(motion)
     z = to_z_up(given, up)[:, order]  # sorted prior order, as the model expects
-    produced, frame = model.predict(z, motion.frame_rate, size)
+    produced, frame = model.predict(z, motion.frame_rate, size, adapt=adapt)
     if smooth_seconds > 0 and motion.n_frames > 3:
         produced = gaussian_filter1d(produced, smooth_seconds * motion.frame_rate, axis=0)
     out_z = np.empty((motion.n_frames, prior.n_points, 3))

@@ -112,6 +112,19 @@ SKETCH_RETARGET = True
 #: the 9 other subjects): none 27.23 / 33.91 mm, 0.05 s 27.18 / 33.80, 0.15 s 26.77 / 33.66,
 #: 0.3 s 26.60 / 33.68, 0.6 s 26.53 / 34.03, 1.2 s 26.57 / 34.21.
 SKETCH_HEADING_SMOOTH = 0.3
+#: Per-take adaptation of a sketch query (wave 7, ``Conditional.predict(adapt=...)``, used by
+#: complete_from): the ridge is refitted with every library frame weighted by how near it is to
+#: the query's frames (its distance to the nearest query frame in the local correction's
+#: directions, a Gaussian of bandwidth SKETCH_ADAPT times the median of those distances, plus
+#: ADAPT_FLOOR), and the local correction uses that fit's residuals. The global ridge is one
+#: compromise over every motion of the library; a take of one kind of motion is better served
+#: by the part of the library that looks like it. Leave-one-subject-out, 57 CMU takes
+#: (held-out 07, 16, 64, 02 / the 9 other subjects): none 25.70 / 31.70 mm, bandwidth 0.25
+#: 25.43 / -, 0.5 25.43 / 31.23, 1 25.50 / 31.42, 2 25.62 / -; floor 0 / 0.03 / 0.1 / 0.2 at
+#: 0.5: 25.92 / 25.57 / 25.43 / 25.43 (4 subjects). See docs/animation.md, wave 7.
+SKETCH_ADAPT = 0.5
+#: Weight every library frame keeps in the adapted fit (relative to the nearest ones, 1).
+ADAPT_FLOOR = 0.1
 #: Name prefixes that tell left from right (each pair both ways; the left one first).
 _MIRROR_PREFIXES = (
     ("l", "r"),
@@ -340,11 +353,61 @@ class _LocalCorrection:
     k: int
     weight: float
     eps: float = LOCAL_EPS
+    #: the library's standardised inputs and its targets the ridge was fitted on
+    #: (``(frames, inputs)``, ``(frames, outputs)``): what :meth:`adapted` refits on
+    inputs: Array | None = None
+    targets: Array | None = None
 
     def __call__(self, fz: Array) -> Array:
-        _, nn = self.tree.query(fz @ self.directions, k=self.k, eps=self.eps)
-        nn = np.asarray(nn).reshape(len(fz), -1)
-        return np.asarray(self.weight * self.residual[nn].mean(axis=1, dtype=np.float64))
+        return self._mean_residual(fz @ self.directions, self.residual)
+
+    def _mean_residual(self, projected: Array, residual: NDArray[Any]) -> Array:
+        _, nn = self.tree.query(projected, k=self.k, eps=self.eps)
+        nn = np.asarray(nn).reshape(len(projected), -1)
+        return np.asarray(self.weight * residual[nn].mean(axis=1, dtype=np.float64))
+
+    def adapted(self, fz: Array, bandwidth: float, floor: float = ADAPT_FLOOR) -> Array | None:
+        """Prediction for the standardised query inputs ``fz`` (consecutive frames of one take)
+        of a ridge refitted on the library weighted toward the query, plus this correction
+        taken on that fit's residuals (see :data:`SKETCH_ADAPT`); None without the library's
+        inputs."""
+        if self.inputs is None or self.targets is None or len(fz) == 0:
+            return None
+        from scipy.spatial import cKDTree
+
+        query = fz @ self.directions
+        # approximate like the neighbour search: distances within 1 + eps of the nearest
+        near, _ = cKDTree(query).query(self.tree.data, k=1, eps=self.eps)
+        weights = _adapt_weights(np.asarray(near), bandwidth, floor)
+        coef, intercept = weighted_ridge(self.inputs, self.targets, weights, RIDGE)
+        residual = self.targets - (self.inputs @ coef + intercept)
+        return np.asarray(fz @ coef + intercept + self._mean_residual(query, residual))
+
+
+def _adapt_weights(distance: Array, bandwidth: float, floor: float) -> Array:
+    """Library-frame weights from their distances to the nearest query frame: a Gaussian of
+    ``bandwidth`` times the median distance, scaled to 1 at the nearest frame, plus ``floor``."""
+    h = bandwidth * float(np.median(distance))
+    if not np.isfinite(h) or h <= 0:
+        return np.ones_like(distance)
+    g = np.exp(-0.5 * (distance / h) ** 2)
+    return np.asarray(floor + (1.0 - floor) * g / g.max())
+
+
+def weighted_ridge(x: Array, y: Array, weights: Array, penalty: float) -> tuple[Array, Array]:
+    """Ridge regression of ``y`` on ``x`` with per-row ``weights``: ``(coef, intercept)``.
+
+    The penalty is relative to the total weight (as :data:`RIDGE` is to the number of frames),
+    and the intercept is the weighted mean, so equal weights give the ordinary ridge on
+    centred data.
+    """
+    total = float(weights.sum())
+    mx = (weights @ x) / total
+    my = (weights @ y) / total
+    xc = x - mx
+    gram = xc.T @ (weights[:, None] * xc) + penalty * total * np.eye(x.shape[1])
+    coef = np.linalg.solve(gram, xc.T @ (weights[:, None] * (y - my)))
+    return np.asarray(coef, dtype=np.float64), np.asarray(my - mx @ coef, dtype=np.float64)
 
 
 # ---------------------------------------------------------------------------- the prior
@@ -375,12 +438,20 @@ class Conditional:
         return np.asarray((_features(canonical_obs) - self.mu) / self.sd)
 
     def predict(
-        self, x_obs: Array, frame_rate: float | None = None, size: float | None = None
+        self,
+        x_obs: Array,
+        frame_rate: float | None = None,
+        size: float | None = None,
+        *,
+        adapt: float = 0.0,
     ) -> tuple[Array, Frame]:
         """Predicted z-up world positions ``(F, len(predicted), 3)`` from observed ``x_obs``.
 
         With a temporal ``window``, ``x_obs`` must be consecutive frames at ``frame_rate``.
         A model with ``skeleton_size`` needs the body's ``size`` (:func:`skeleton_size`).
+        With ``adapt`` > 0 and a local correction, ``x_obs`` is one take and the ridge is
+        refitted on the library weighted toward it (bandwidth ``adapt``, see
+        :data:`SKETCH_ADAPT`).
         """
         if self.skeleton_size and size is None:
             raise InputError("this conditional needs the body's size from its bone lengths")
@@ -399,9 +470,13 @@ class Conditional:
             offs = window_offsets(self.window, frame_rate)
             f = np.concatenate([f, window_features(x_obs, frame, offs)], axis=1)
         fz = (f - self.mu) / self.sd
-        y = fz @ self.weights + self.my
-        if self.local is not None:
-            y = y + self.local(fz)
+        y = None
+        if adapt > 0 and self.local is not None:
+            y = self.local.adapted(fz, adapt)
+        if y is None:
+            y = fz @ self.weights + self.my
+            if self.local is not None:
+                y = y + self.local(fz)
         canon = y.reshape(x_obs.shape[0], len(self.predicted), 3)
         return frame.to_world(canon), frame
 
@@ -694,7 +769,9 @@ class Prior:
             directions = np.ascontiguousarray(vt[:LOCAL_DIMS].T)
             residual = (y - (fz @ w + my)).astype(np.float32)
             tree = cKDTree(fz @ directions)
-            correction = _LocalCorrection(directions, tree, residual, LOCAL_K, LOCAL_WEIGHT)
+            correction = _LocalCorrection(
+                directions, tree, residual, LOCAL_K, LOCAL_WEIGHT, inputs=fz, targets=y
+            )
             sample = residual[::every].astype(np.float64)
         else:
             sample = y[::every] - (fz[::every] @ w + my)
