@@ -128,22 +128,26 @@ def weighted_lengths(
     whose two ends have no mass are skipped; a copy is returned. Not exact after a few rounds:
     :func:`solve_skeleton` finishes the job.
     """
-    out = np.array(positions, dtype=np.float64)
     mass = np.asarray(inverse_mass, dtype=np.float64)
     ell = np.asarray(lengths, dtype=np.float64)
+    # points first, so that each point's frames are one contiguous block (the rounds are
+    # thousands of small steps: the settling of complete_from runs 100 over 30 segments)
+    out = np.array(np.moveaxis(np.asarray(positions, dtype=np.float64), 1, 0), order="C")
+    steps = []
+    for k, (a, b) in enumerate(edges):
+        total = mass[a] + mass[b]
+        if total > 0:
+            steps.append((a, b, ell[k], mass[a] / total, mass[b] / total))
     for _ in range(rounds):
-        for k, (a, b) in enumerate(edges):
-            total = mass[a] + mass[b]
-            if total <= 0:
-                continue
-            d = out[:, b] - out[:, a]
-            norm = np.linalg.norm(d, axis=1, keepdims=True)
-            corr = (norm - ell[k]) / np.maximum(norm, 1e-12) * d
-            if mass[a] > 0:
-                out[:, a] += (mass[a] / total) * corr
-            if mass[b] > 0:
-                out[:, b] -= (mass[b] / total) * corr
-    return out
+        for a, b, length, share_a, share_b in steps:
+            d = out[b] - out[a]
+            norm = np.sqrt(np.einsum("ij,ij->i", d, d))[:, None]
+            corr = (norm - length) / np.maximum(norm, 1e-12) * d
+            if share_a > 0:
+                out[a] += share_a * corr
+            if share_b > 0:
+                out[b] -= share_b * corr
+    return np.ascontiguousarray(np.moveaxis(out, 0, 1))
 
 
 def solve_skeleton(

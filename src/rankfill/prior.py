@@ -125,6 +125,8 @@ SKETCH_HEADING_SMOOTH = 0.3
 SKETCH_ADAPT = 0.5
 #: Weight every library frame keeps in the adapted fit (relative to the nearest ones, 1).
 ADAPT_FLOOR = 0.1
+#: The library frames' distances to the take are to every this-many-th frame of it.
+ADAPT_STRIDE = 4
 #: Name prefixes that tell left from right (each pair both ways; the left one first).
 _MIRROR_PREFIXES = (
     ("l", "r"),
@@ -376,8 +378,9 @@ class _LocalCorrection:
         from scipy.spatial import cKDTree
 
         query = fz @ self.directions
-        # approximate like the neighbour search: distances within 1 + eps of the nearest
-        near, _ = cKDTree(query).query(self.tree.data, k=1, eps=self.eps)
+        # approximate like the neighbour search (within 1 + eps of the nearest), and to every
+        # ADAPT_STRIDE-th frame of the take only: consecutive frames are near one another
+        near, _ = cKDTree(query[::ADAPT_STRIDE]).query(self.tree.data, k=1, eps=self.eps)
         weights = _adapt_weights(np.asarray(near), bandwidth, floor)
         coef, intercept = weighted_ridge(self.inputs, self.targets, weights, RIDGE)
         residual = self.targets - (self.inputs @ coef + intercept)
@@ -404,9 +407,10 @@ def weighted_ridge(x: Array, y: Array, weights: Array, penalty: float) -> tuple[
     total = float(weights.sum())
     mx = (weights @ x) / total
     my = (weights @ y) / total
-    xc = x - mx
-    gram = xc.T @ (weights[:, None] * xc) + penalty * total * np.eye(x.shape[1])
-    coef = np.linalg.solve(gram, xc.T @ (weights[:, None] * (y - my)))
+    root = np.sqrt(weights)[:, None]
+    xw = root * (x - mx)
+    gram = xw.T @ xw + penalty * total * np.eye(x.shape[1])  # one symmetric product
+    coef = np.linalg.solve(gram, xw.T @ (root * (y - my)))
     return np.asarray(coef, dtype=np.float64), np.asarray(my - mx @ coef, dtype=np.float64)
 
 
@@ -712,8 +716,12 @@ class Prior:
         if perm is not None:
             takes += [mirror_frames(t, perm) for t in takes]
         stride = 1
+        # each take's size (the sum of its median segment lengths) when by_skeleton; a
+        # retargeted take's is what its rebuilt segments were scaled to sum to
+        sized: list[tuple[Array, float | None]] = [(t, None) for t in takes]
         if shape is not None:
-            takes = [retarget(t, self.edges, shape) for t in takes]
+            sized = [_retargeted(t, self.edges, shape) for t in takes]
+            takes = [t for t, _ in sized]
         if shape is not None or local:
             # a fit per body or with a neighbour search: on a subsample (leave-subjects-out,
             # 4 CMU subjects, retargeted: 80 000, 20 000 and 10 000 frames within 0.02 mm)
@@ -724,9 +732,8 @@ class Prior:
         windows: list[Array] = []
         sizes: list[float] = []
         ends = np.asarray(self.edges, dtype=np.intp).reshape(-1, 2)
-        for t in takes:
-            size = None
-            if by_skeleton:
+        for t, size in sized:
+            if by_skeleton and size is None:
                 seg = np.linalg.norm(t[:, ends[:, 0]] - t[:, ends[:, 1]], axis=2)
                 size = float(np.median(seg, axis=0).sum())
             at = np.arange(0, len(t), stride)
@@ -1072,20 +1079,28 @@ def retarget(x: Array, edges: Sequence[tuple[int, int]], shape: Array) -> Array:
     take's own (median over frames); each forest root stays where it is, and the points
     below it are placed down the chain. ``edges`` must be a forest (parent, child).
     """
+    return _retargeted(x, edges, shape)[0]
+
+
+def _retargeted(x: Array, edges: Sequence[tuple[int, int]], shape: Array) -> tuple[Array, float]:
+    """:func:`retarget`'s frames and the sum of their segment lengths (the take's own)."""
     order = _tree_order(edges)
     if order is None:
         raise InputError("retarget needs segments that form a tree")
     ends = np.asarray(edges, dtype=np.intp).reshape(-1, 2)
-    seg = x[:, ends[:, 1]] - x[:, ends[:, 0]]
-    length = np.linalg.norm(seg, axis=2)
+    # points first (each point's frames one contiguous block): a library is retargeted take
+    # by take at query time, thousands of small steps
+    pts = np.array(np.moveaxis(np.asarray(x, dtype=np.float64), 1, 0), order="C")
+    seg = pts[ends[:, 1]] - pts[ends[:, 0]]
+    length = np.sqrt(np.einsum("kfi,kfi->kf", seg, seg))
     target = np.asarray(shape, dtype=np.float64)
-    target = target / target.sum() * float(np.median(length, axis=0).sum())
+    total = float(np.median(length, axis=1).sum())
+    target = target / target.sum() * total
     unit = seg / np.maximum(length, 1e-12)[..., None]
-    out = np.array(x, dtype=np.float64)
     for k in order:
         a, b = edges[k]
-        out[:, b] = out[:, a] + unit[:, k] * target[k]
-    return out
+        pts[b] = pts[a] + unit[k] * target[k]
+    return np.ascontiguousarray(np.moveaxis(pts, 0, 1)), total
 
 
 def prior_skeleton(prior: Prior, size: float) -> Skeleton | None:
