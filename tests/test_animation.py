@@ -579,33 +579,58 @@ def test_weighted_ridge_fits_the_rows_it_weighs() -> None:
     np.testing.assert_allclose(icpt, [1.0, 1.0], atol=1e-6)
 
 
+def test_adapt_weights_favour_the_library_takes_near_the_query() -> None:
+    """Each library take gets one weight: 1 for the take whose frames are nearest the query,
+    the floor for one far from it, in between for one half near, half far."""
+    from rankfill.prior import _adapt_weights
+
+    takes = np.repeat([0, 1, 2], [50, 30, 40])
+    near, far = np.full(50, 0.1), np.full(30, 100.0)
+    distance = np.concatenate([near, far, np.r_[np.full(20, 0.1), np.full(20, 100.0)]])
+    w = _adapt_weights(distance, takes, 0.5, 0.03)
+    for t in range(3):
+        assert np.ptp(w[takes == t]) == 0
+    assert w[0] == pytest.approx(1.0)
+    assert w[50] == pytest.approx(0.03, abs=1e-9)
+    assert w[80] == pytest.approx(0.03 + 0.97 * 0.5)
+    # without a spread of distances there is nothing to prefer
+    np.testing.assert_array_equal(_adapt_weights(np.zeros(120), takes, 0.5, 0.03), 1.0)
+
+
 def test_adapted_prediction_is_the_library_fit_with_equal_weights(
-    split: tuple[Prior, rankfill.Motion],
+    take: rankfill.Motion, split: tuple[Prior, rankfill.Motion]
 ) -> None:
     """``predict(adapt=...)`` refits the ridge on the library weighted toward the query: with
-    every frame weighted alike (floor 1) it is the one fit and its local correction; with the
-    default weights the prediction moves, and the kept joints' frame does not."""
+    every take weighted alike (floor 1, or a one-take library) it is the one fit and its local
+    correction; with the default weights on a library of two takes the prediction moves, and
+    the kept joints' frame does not."""
     from rankfill.prior import SKETCH_ADAPT, _features, normalise
 
-    prior, test = split
-    model = prior.conditional(prior.indices(KEEP), local=True)
-    assert model.local is not None and model.local.inputs is not None
+    one, test = split
+    two = Prior.build([take.select_frames(0, 100), take.select_frames(100, 200)])
     z = to_z_up(test.positions[:300, sorted(test.point_names.index(n) for n in KEEP)], 1)
-    c, _ = normalise(z, model.ref_obs)
-    fz = (_features(c) - model.mu) / model.sd
-    alike = model.local.adapted(fz, SKETCH_ADAPT, floor=1.0)
-    assert alike is not None
-    np.testing.assert_allclose(alike, fz @ model.weights + model.my + model.local(fz), atol=1e-8)
-    plain, f0 = model.predict(z)
-    got, f1 = model.predict(z, adapt=SKETCH_ADAPT)
-    assert np.array_equal(f0.theta, f1.theta) and np.array_equal(f0.centre, f1.centre)
-    assert not np.allclose(got, plain)
+    for prior in (one, two):
+        model = prior.conditional(prior.indices(KEEP), local=True)
+        assert model.local is not None and model.local.inputs is not None
+        c, _ = normalise(z, model.ref_obs)
+        fz = (_features(c) - model.mu) / model.sd
+        alike = model.local.adapted(fz, SKETCH_ADAPT, floor=1.0)
+        assert alike is not None
+        want = fz @ model.weights + model.my + model.local(fz)
+        np.testing.assert_allclose(alike, want, atol=1e-8)
+        plain, f0 = model.predict(z)
+        got, f1 = model.predict(z, adapt=SKETCH_ADAPT)
+        assert np.array_equal(f0.theta, f1.theta) and np.array_equal(f0.centre, f1.centre)
+        if prior is one:
+            np.testing.assert_allclose(got, plain, atol=1e-8)
+        else:
+            assert not np.allclose(got, plain, atol=1e-3)
 
 
 def test_adapting_to_the_take_lowers_the_error_on_held_out_subjects(shared_data: Path) -> None:
     """complete_from's per-take adaptation (``adapt``, the default) is closer to the captured
     joints of held-out CMU subjects (a walk, a golf swing) than the one fit over the whole
-    library (here, with two takes a subject: 09_01 33.1 -> 30.0 mm, 64_01 61.9 -> 60.3)."""
+    library (here, with two takes a subject: 09_01 33.1 -> 29.5 mm, 64_01 61.9 -> 60.6)."""
     cmu = shared_data / "cmu" / "asf_amc"
     if not cmu.is_dir():
         pytest.skip("no CMU ASF/AMC in the shared data")

@@ -113,18 +113,21 @@ SKETCH_RETARGET = True
 #: 0.3 s 26.60 / 33.68, 0.6 s 26.53 / 34.03, 1.2 s 26.57 / 34.21.
 SKETCH_HEADING_SMOOTH = 0.3
 #: Per-take adaptation of a sketch query (wave 7, ``Conditional.predict(adapt=...)``, used by
-#: complete_from): the ridge is refitted with every library frame weighted by how near it is to
-#: the query's frames (its distance to the nearest query frame in the local correction's
-#: directions, a Gaussian of bandwidth SKETCH_ADAPT times the median of those distances, plus
-#: ADAPT_FLOOR), and the local correction uses that fit's residuals. The global ridge is one
-#: compromise over every motion of the library; a take of one kind of motion is better served
-#: by the part of the library that looks like it. Leave-one-subject-out, 57 CMU takes
-#: (held-out 07, 16, 64, 02 / the 9 other subjects): none 25.70 / 31.70 mm, bandwidth 0.25
-#: 25.43 / -, 0.5 25.43 / 31.23, 1 25.50 / 31.42, 2 25.62 / -; floor 0 / 0.03 / 0.1 / 0.2 at
-#: 0.5: 25.92 / 25.57 / 25.43 / 25.43 (4 subjects). See docs/animation.md, wave 7.
+#: complete_from): the ridge is refitted with every library take weighted by how near its
+#: frames are to the query's (the mean over its frames of a Gaussian of each frame's distance
+#: to the nearest query frame, in the local correction's directions, bandwidth SKETCH_ADAPT
+#: times the median of those distances; scaled to 1 for the nearest take, plus ADAPT_FLOOR),
+#: and the local correction uses that fit's residuals. The global ridge is one compromise over
+#: every motion of the library; a take of one kind of motion is better served by the library
+#: takes that look like it. Leave-one-subject-out, 57 CMU takes (held-out 07, 16, 64, 02 / the
+#: 9 other subjects): none 25.70 / 31.70 mm; per-frame weights (each frame its own Gaussian,
+#: floor 0.1) bandwidth 0.25 25.43 / -, 0.5 25.43 / 31.22, 1 25.50 / 31.42, 2 25.62 / -; per
+#: take, floor 0.1: bandwidth 0.25 25.15 / -, 0.5 25.18 / 31.06, 1 25.47 / -, 2 25.63 / -;
+#: bandwidth 0.5, floor 0 / 0.01 / 0.03 / 0.3: 25.11 / 25.11 / 25.12 / 25.35 (9 subjects at
+#: 0.03: 31.01). See docs/animation.md, wave 7.
 SKETCH_ADAPT = 0.5
-#: Weight every library frame keeps in the adapted fit (relative to the nearest ones, 1).
-ADAPT_FLOOR = 0.1
+#: Weight every library take keeps in the adapted fit (relative to the nearest take's, 1).
+ADAPT_FLOOR = 0.03
 #: The library frames' distances to the take are to every this-many-th frame of it.
 ADAPT_STRIDE = 4
 #: Name prefixes that tell left from right (each pair both ways; the left one first).
@@ -356,9 +359,11 @@ class _LocalCorrection:
     weight: float
     eps: float = LOCAL_EPS
     #: the library's standardised inputs and its targets the ridge was fitted on
-    #: (``(frames, inputs)``, ``(frames, outputs)``): what :meth:`adapted` refits on
+    #: (``(frames, inputs)``, ``(frames, outputs)``), and the library take of each frame
+    #: (``(frames,)``, 0 ...): what :meth:`adapted` refits on
     inputs: Array | None = None
     targets: Array | None = None
+    takes: NDArray[np.intp] | None = None
 
     def __call__(self, fz: Array) -> Array:
         return self._mean_residual(fz @ self.directions, self.residual)
@@ -373,7 +378,7 @@ class _LocalCorrection:
         of a ridge refitted on the library weighted toward the query, plus this correction
         taken on that fit's residuals (see :data:`SKETCH_ADAPT`); None without the library's
         inputs."""
-        if self.inputs is None or self.targets is None or len(fz) == 0:
+        if self.inputs is None or self.targets is None or self.takes is None or len(fz) == 0:
             return None
         from scipy.spatial import cKDTree
 
@@ -381,20 +386,28 @@ class _LocalCorrection:
         # approximate like the neighbour search (within 1 + eps of the nearest), and to every
         # ADAPT_STRIDE-th frame of the take only: consecutive frames are near one another
         near, _ = cKDTree(query[::ADAPT_STRIDE]).query(self.tree.data, k=1, eps=self.eps)
-        weights = _adapt_weights(np.asarray(near), bandwidth, floor)
+        weights = _adapt_weights(np.asarray(near), self.takes, bandwidth, floor)
         coef, intercept = weighted_ridge(self.inputs, self.targets, weights, RIDGE)
         residual = self.targets - (self.inputs @ coef + intercept)
         return np.asarray(fz @ coef + intercept + self._mean_residual(query, residual))
 
 
-def _adapt_weights(distance: Array, bandwidth: float, floor: float) -> Array:
-    """Library-frame weights from their distances to the nearest query frame: a Gaussian of
-    ``bandwidth`` times the median distance, scaled to 1 at the nearest frame, plus ``floor``."""
+def _adapt_weights(
+    distance: Array, takes: NDArray[np.intp], bandwidth: float, floor: float
+) -> Array:
+    """Library-frame weights of the adapted fit (see :data:`SKETCH_ADAPT`): each take's mean
+    over its frames of a Gaussian of their ``distance`` to the query (bandwidth ``bandwidth``
+    times the median distance), scaled to 1 for the nearest take, plus ``floor``; every frame
+    gets its take's weight (``takes``: the take of each frame)."""
     h = bandwidth * float(np.median(distance))
     if not np.isfinite(h) or h <= 0:
         return np.ones_like(distance)
-    g = np.exp(-0.5 * (distance / h) ** 2)
-    return np.asarray(floor + (1.0 - floor) * g / g.max())
+    near = np.exp(-0.5 * (distance / h) ** 2)
+    per_take = np.bincount(takes, weights=near) / np.maximum(np.bincount(takes), 1)
+    top = float(per_take.max())
+    if top <= 0:  # every frame far beyond the bandwidth: no take to prefer
+        return np.ones_like(distance)
+    return np.asarray(floor + (1.0 - floor) * per_take[takes] / top)
 
 
 def weighted_ridge(x: Array, y: Array, weights: Array, penalty: float) -> tuple[Array, Array]:
@@ -777,7 +790,14 @@ class Prior:
             residual = (y - (fz @ w + my)).astype(np.float32)
             tree = cKDTree(fz @ directions)
             correction = _LocalCorrection(
-                directions, tree, residual, LOCAL_K, LOCAL_WEIGHT, inputs=fz, targets=y
+                directions,
+                tree,
+                residual,
+                LOCAL_K,
+                LOCAL_WEIGHT,
+                inputs=fz,
+                targets=y,
+                takes=np.repeat(np.arange(len(canon_obs)), [len(c) for c in canon_obs]),
             )
             sample = residual[::every].astype(np.float64)
         else:
