@@ -601,10 +601,10 @@ def test_adapted_prediction_is_the_library_fit_with_equal_weights(
     take: rankfill.Motion, split: tuple[Prior, rankfill.Motion]
 ) -> None:
     """``predict(adapt=...)`` refits the ridge on the library weighted toward the query: with
-    every take weighted alike (floor 1, or a one-take library) it is the one fit and its local
-    correction; with the default weights on a library of two takes the prediction moves, and
-    the kept joints' frame does not."""
-    from rankfill.prior import SKETCH_ADAPT, _features, normalise
+    every take weighted alike (floor 1, or a one-take library) it is the one fit plus its
+    local correction at ADAPT_LOCAL_WEIGHT; with the default weights on a library of two
+    takes the fit moves; the kept joints' frame never does."""
+    from rankfill.prior import ADAPT_LOCAL_WEIGHT, SKETCH_ADAPT, _features, normalise
 
     one, test = split
     two = Prior.build([take.select_frames(0, 100), take.select_frames(100, 200)])
@@ -612,25 +612,29 @@ def test_adapted_prediction_is_the_library_fit_with_equal_weights(
     for prior in (one, two):
         model = prior.conditional(prior.indices(KEEP), local=True)
         assert model.local is not None and model.local.inputs is not None
-        c, _ = normalise(z, model.ref_obs)
+        c, frame = normalise(z, model.ref_obs)
         fz = (_features(c) - model.mu) / model.sd
         alike = model.local.adapted(fz, SKETCH_ADAPT, floor=1.0)
         assert alike is not None
-        want = fz @ model.weights + model.my + model.local(fz)
+        share = ADAPT_LOCAL_WEIGHT / model.local.weight
+        want = fz @ model.weights + model.my + share * model.local(fz)
         np.testing.assert_allclose(alike, want, atol=1e-8)
-        plain, f0 = model.predict(z)
+        adapted = model.local.adapted(fz, SKETCH_ADAPT)
+        assert adapted is not None
         got, f1 = model.predict(z, adapt=SKETCH_ADAPT)
+        np.testing.assert_allclose(got, frame.to_world(adapted.reshape(len(z), -1, 3)), atol=1e-8)
+        _, f0 = model.predict(z)
         assert np.array_equal(f0.theta, f1.theta) and np.array_equal(f0.centre, f1.centre)
         if prior is one:
-            np.testing.assert_allclose(got, plain, atol=1e-8)
+            np.testing.assert_allclose(adapted, alike, atol=1e-8)
         else:
-            assert not np.allclose(got, plain, atol=1e-3)
+            assert not np.allclose(adapted, alike, atol=1e-3)
 
 
 def test_adapting_to_the_take_lowers_the_error_on_held_out_subjects(shared_data: Path) -> None:
     """complete_from's per-take adaptation (``adapt``, the default) is closer to the captured
     joints of held-out CMU subjects (a walk, a golf swing) than the one fit over the whole
-    library (here, with two takes a subject: 09_01 33.1 -> 29.5 mm, 64_01 61.9 -> 60.6)."""
+    library (here, with two takes a subject: 09_01 33.1 -> 29.6 mm, 64_01 61.9 -> 59.9)."""
     cmu = shared_data / "cmu" / "asf_amc"
     if not cmu.is_dir():
         pytest.skip("no CMU ASF/AMC in the shared data")

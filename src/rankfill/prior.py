@@ -128,6 +128,12 @@ SKETCH_HEADING_SMOOTH = 0.3
 SKETCH_ADAPT = 0.5
 #: Weight every library take keeps in the adapted fit (relative to the nearest take's, 1).
 ADAPT_FLOOR = 0.03
+#: Weight of the local correction on the adapted fit's residuals (LOCAL_WEIGHT on the one fit):
+#: the adapted fit already follows the part of the library that looks like the take. Held-out
+#: 07, 16, 64, 02 / the 9 others (adaptation per take, floor 0.03): 0.35 24.88 / -, 0.5 24.94 /
+#: 30.85, 0.6 24.99 / 30.89, 0.75 25.12 / 31.01, 0.9 25.31 / - mm; the lower weights gain on
+#: the golf swings (64: 58.6 mm at 0.75, 56.9 at 0.5) and lose on the walks (07: 19.5, 19.8).
+ADAPT_LOCAL_WEIGHT = 0.5
 #: The library frames' distances to the take are to every this-many-th frame of it.
 ADAPT_STRIDE = 4
 #: Name prefixes that tell left from right (each pair both ways; the left one first).
@@ -368,16 +374,19 @@ class _LocalCorrection:
     def __call__(self, fz: Array) -> Array:
         return self._mean_residual(fz @ self.directions, self.residual)
 
-    def _mean_residual(self, projected: Array, residual: NDArray[Any]) -> Array:
+    def _mean_residual(
+        self, projected: Array, residual: NDArray[Any], weight: float | None = None
+    ) -> Array:
         _, nn = self.tree.query(projected, k=self.k, eps=self.eps)
         nn = np.asarray(nn).reshape(len(projected), -1)
-        return np.asarray(self.weight * residual[nn].mean(axis=1, dtype=np.float64))
+        w = self.weight if weight is None else weight
+        return np.asarray(w * residual[nn].mean(axis=1, dtype=np.float64))
 
     def adapted(self, fz: Array, bandwidth: float, floor: float = ADAPT_FLOOR) -> Array | None:
         """Prediction for the standardised query inputs ``fz`` (consecutive frames of one take)
         of a ridge refitted on the library weighted toward the query, plus this correction
-        taken on that fit's residuals (see :data:`SKETCH_ADAPT`); None without the library's
-        inputs."""
+        taken on that fit's residuals at :data:`ADAPT_LOCAL_WEIGHT` (see
+        :data:`SKETCH_ADAPT`); None without the library's inputs."""
         if self.inputs is None or self.targets is None or self.takes is None or len(fz) == 0:
             return None
         from scipy.spatial import cKDTree
@@ -389,7 +398,8 @@ class _LocalCorrection:
         weights = _adapt_weights(np.asarray(near), self.takes, bandwidth, floor)
         coef, intercept = weighted_ridge(self.inputs, self.targets, weights, RIDGE)
         residual = self.targets - (self.inputs @ coef + intercept)
-        return np.asarray(fz @ coef + intercept + self._mean_residual(query, residual))
+        correction = self._mean_residual(query, residual, ADAPT_LOCAL_WEIGHT)
+        return np.asarray(fz @ coef + intercept + correction)
 
 
 def _adapt_weights(
