@@ -179,8 +179,9 @@ def complete_from(
     adapt
         With ``local``: refit the ridge on the library weighted toward this take's frames
         (bandwidth, relative to the median distance of a library frame to the nearest frame
-        of the take; see :data:`rankfill.prior.SKETCH_ADAPT`); 0 for the one fit over the
-        whole library.
+        of the take; see :data:`rankfill.prior.SKETCH_ADAPT`), each library take weighted as a
+        whole, and take the local correction on that fit; 0 for the one fit over the whole
+        library. Leave-one-subject-out bench (57 CMU takes): 28.96 -> 28.15 mm.
 
     When the motion has a skeleton with the lengths of the prior's segments, the body is
     normalised by the sum of its bone lengths (:func:`rankfill.prior.skeleton_size`), which

@@ -1113,7 +1113,8 @@ def retarget(x: Array, edges: Sequence[tuple[int, int]], shape: Array) -> Array:
 
 
 def _retargeted(x: Array, edges: Sequence[tuple[int, int]], shape: Array) -> tuple[Array, float]:
-    """:func:`retarget`'s frames and the sum of their segment lengths (the take's own)."""
+    """:func:`retarget`'s frames and the take's own size, the sum of its median segment
+    lengths, which the rebuilt segments are scaled to sum to (each of zero length stays so)."""
     order = _tree_order(edges)
     if order is None:
         raise InputError("retarget needs segments that form a tree")
