@@ -112,6 +112,30 @@ SKETCH_RETARGET = True
 #: the 9 other subjects): none 27.23 / 33.91 mm, 0.05 s 27.18 / 33.80, 0.15 s 26.77 / 33.66,
 #: 0.3 s 26.60 / 33.68, 0.6 s 26.53 / 34.03, 1.2 s 26.57 / 34.21.
 SKETCH_HEADING_SMOOTH = 0.3
+#: Per-take adaptation of a sketch query (wave 7, ``Conditional.predict(adapt=...)``, used by
+#: complete_from): the ridge is refitted with every library take weighted by how near its
+#: frames are to the query's (the mean over its frames of a Gaussian of each frame's distance
+#: to the nearest query frame, in the local correction's directions, bandwidth SKETCH_ADAPT
+#: times the median of those distances; scaled to 1 for the nearest take, plus ADAPT_FLOOR),
+#: and the local correction uses that fit's residuals. The global ridge is one compromise over
+#: every motion of the library; a take of one kind of motion is better served by the library
+#: takes that look like it. Leave-one-subject-out, 57 CMU takes (held-out 07, 16, 64, 02 / the
+#: 9 other subjects): none 25.70 / 31.70 mm; per-frame weights (each frame its own Gaussian,
+#: floor 0.1) bandwidth 0.25 25.43 / -, 0.5 25.43 / 31.22, 1 25.50 / 31.42, 2 25.62 / -; per
+#: take, floor 0.1: bandwidth 0.25 25.15 / -, 0.5 25.18 / 31.06, 1 25.47 / -, 2 25.63 / -;
+#: bandwidth 0.5, floor 0 / 0.01 / 0.03 / 0.3: 25.11 / 25.11 / 25.12 / 25.35 (9 subjects at
+#: 0.03: 31.01). See docs/animation.md, wave 7.
+SKETCH_ADAPT = 0.5
+#: Weight every library take keeps in the adapted fit (relative to the nearest take's, 1).
+ADAPT_FLOOR = 0.03
+#: Weight of the local correction on the adapted fit's residuals (LOCAL_WEIGHT on the one fit):
+#: the adapted fit already follows the part of the library that looks like the take. Held-out
+#: 07, 16, 64, 02 / the 9 others (adaptation per take, floor 0.03): 0.35 24.88 / -, 0.5 24.94 /
+#: 30.85, 0.6 24.99 / 30.89, 0.75 25.12 / 31.01, 0.9 25.31 / - mm; the lower weights gain on
+#: the golf swings (64: 58.6 mm at 0.75, 56.9 at 0.5) and lose on the walks (07: 19.5, 19.8).
+ADAPT_LOCAL_WEIGHT = 0.5
+#: The library frames' distances to the take are to every this-many-th frame of it.
+ADAPT_STRIDE = 4
 #: Name prefixes that tell left from right (each pair both ways; the left one first).
 _MIRROR_PREFIXES = (
     ("l", "r"),
@@ -340,11 +364,77 @@ class _LocalCorrection:
     k: int
     weight: float
     eps: float = LOCAL_EPS
+    #: the library's standardised inputs and its targets the ridge was fitted on
+    #: (``(frames, inputs)``, ``(frames, outputs)``), and the library take of each frame
+    #: (``(frames,)``, 0 ...): what :meth:`adapted` refits on
+    inputs: Array | None = None
+    targets: Array | None = None
+    takes: NDArray[np.intp] | None = None
 
     def __call__(self, fz: Array) -> Array:
-        _, nn = self.tree.query(fz @ self.directions, k=self.k, eps=self.eps)
-        nn = np.asarray(nn).reshape(len(fz), -1)
-        return np.asarray(self.weight * self.residual[nn].mean(axis=1, dtype=np.float64))
+        return self._mean_residual(fz @ self.directions, self.residual)
+
+    def _mean_residual(
+        self, projected: Array, residual: NDArray[Any], weight: float | None = None
+    ) -> Array:
+        _, nn = self.tree.query(projected, k=self.k, eps=self.eps)
+        nn = np.asarray(nn).reshape(len(projected), -1)
+        w = self.weight if weight is None else weight
+        return np.asarray(w * residual[nn].mean(axis=1, dtype=np.float64))
+
+    def adapted(self, fz: Array, bandwidth: float, floor: float = ADAPT_FLOOR) -> Array | None:
+        """Prediction for the standardised query inputs ``fz`` (consecutive frames of one take)
+        of a ridge refitted on the library weighted toward the query, plus this correction
+        taken on that fit's residuals at :data:`ADAPT_LOCAL_WEIGHT` (see
+        :data:`SKETCH_ADAPT`); None without the library's inputs."""
+        if self.inputs is None or self.targets is None or self.takes is None or len(fz) == 0:
+            return None
+        from scipy.spatial import cKDTree
+
+        query = fz @ self.directions
+        # approximate like the neighbour search (within 1 + eps of the nearest), and to every
+        # ADAPT_STRIDE-th frame of the take only: consecutive frames are near one another
+        near, _ = cKDTree(query[::ADAPT_STRIDE]).query(self.tree.data, k=1, eps=self.eps)
+        weights = _adapt_weights(np.asarray(near), self.takes, bandwidth, floor)
+        coef, intercept = weighted_ridge(self.inputs, self.targets, weights, RIDGE)
+        residual = self.targets - (self.inputs @ coef + intercept)
+        correction = self._mean_residual(query, residual, ADAPT_LOCAL_WEIGHT)
+        return np.asarray(fz @ coef + intercept + correction)
+
+
+def _adapt_weights(
+    distance: Array, takes: NDArray[np.intp], bandwidth: float, floor: float
+) -> Array:
+    """Library-frame weights of the adapted fit (see :data:`SKETCH_ADAPT`): each take's mean
+    over its frames of a Gaussian of their ``distance`` to the query (bandwidth ``bandwidth``
+    times the median distance), scaled to 1 for the nearest take, plus ``floor``; every frame
+    gets its take's weight (``takes``: the take of each frame)."""
+    h = bandwidth * float(np.median(distance))
+    if not np.isfinite(h) or h <= 0:
+        return np.ones_like(distance)
+    near = np.exp(-0.5 * (distance / h) ** 2)
+    per_take = np.bincount(takes, weights=near) / np.maximum(np.bincount(takes), 1)
+    top = float(per_take.max())
+    if top <= 0:  # every frame far beyond the bandwidth: no take to prefer
+        return np.ones_like(distance)
+    return np.asarray(floor + (1.0 - floor) * per_take[takes] / top)
+
+
+def weighted_ridge(x: Array, y: Array, weights: Array, penalty: float) -> tuple[Array, Array]:
+    """Ridge regression of ``y`` on ``x`` with per-row ``weights``: ``(coef, intercept)``.
+
+    The penalty is relative to the total weight (as :data:`RIDGE` is to the number of frames),
+    and the intercept is the weighted mean, so equal weights give the ordinary ridge on
+    centred data.
+    """
+    total = float(weights.sum())
+    mx = (weights @ x) / total
+    my = (weights @ y) / total
+    root = np.sqrt(weights)[:, None]
+    xw = root * (x - mx)
+    gram = xw.T @ xw + penalty * total * np.eye(x.shape[1])  # one symmetric product
+    coef = np.linalg.solve(gram, xw.T @ (root * (y - my)))
+    return np.asarray(coef, dtype=np.float64), np.asarray(my - mx @ coef, dtype=np.float64)
 
 
 # ---------------------------------------------------------------------------- the prior
@@ -375,12 +465,20 @@ class Conditional:
         return np.asarray((_features(canonical_obs) - self.mu) / self.sd)
 
     def predict(
-        self, x_obs: Array, frame_rate: float | None = None, size: float | None = None
+        self,
+        x_obs: Array,
+        frame_rate: float | None = None,
+        size: float | None = None,
+        *,
+        adapt: float = 0.0,
     ) -> tuple[Array, Frame]:
         """Predicted z-up world positions ``(F, len(predicted), 3)`` from observed ``x_obs``.
 
         With a temporal ``window``, ``x_obs`` must be consecutive frames at ``frame_rate``.
         A model with ``skeleton_size`` needs the body's ``size`` (:func:`skeleton_size`).
+        With ``adapt`` > 0 and a local correction, ``x_obs`` is one take and the ridge is
+        refitted on the library weighted toward it (bandwidth ``adapt``, see
+        :data:`SKETCH_ADAPT`).
         """
         if self.skeleton_size and size is None:
             raise InputError("this conditional needs the body's size from its bone lengths")
@@ -399,9 +497,13 @@ class Conditional:
             offs = window_offsets(self.window, frame_rate)
             f = np.concatenate([f, window_features(x_obs, frame, offs)], axis=1)
         fz = (f - self.mu) / self.sd
-        y = fz @ self.weights + self.my
-        if self.local is not None:
-            y = y + self.local(fz)
+        y = None
+        if adapt > 0 and self.local is not None:
+            y = self.local.adapted(fz, adapt)
+        if y is None:
+            y = fz @ self.weights + self.my
+            if self.local is not None:
+                y = y + self.local(fz)
         canon = y.reshape(x_obs.shape[0], len(self.predicted), 3)
         return frame.to_world(canon), frame
 
@@ -637,8 +739,12 @@ class Prior:
         if perm is not None:
             takes += [mirror_frames(t, perm) for t in takes]
         stride = 1
+        # each take's size (the sum of its median segment lengths) when by_skeleton; a
+        # retargeted take's is what its rebuilt segments were scaled to sum to
+        sized: list[tuple[Array, float | None]] = [(t, None) for t in takes]
         if shape is not None:
-            takes = [retarget(t, self.edges, shape) for t in takes]
+            sized = [_retargeted(t, self.edges, shape) for t in takes]
+            takes = [t for t, _ in sized]
         if shape is not None or local:
             # a fit per body or with a neighbour search: on a subsample (leave-subjects-out,
             # 4 CMU subjects, retargeted: 80 000, 20 000 and 10 000 frames within 0.02 mm)
@@ -649,9 +755,8 @@ class Prior:
         windows: list[Array] = []
         sizes: list[float] = []
         ends = np.asarray(self.edges, dtype=np.intp).reshape(-1, 2)
-        for t in takes:
-            size = None
-            if by_skeleton:
+        for t, size in sized:
+            if by_skeleton and size is None:
                 seg = np.linalg.norm(t[:, ends[:, 0]] - t[:, ends[:, 1]], axis=2)
                 size = float(np.median(seg, axis=0).sum())
             at = np.arange(0, len(t), stride)
@@ -694,7 +799,16 @@ class Prior:
             directions = np.ascontiguousarray(vt[:LOCAL_DIMS].T)
             residual = (y - (fz @ w + my)).astype(np.float32)
             tree = cKDTree(fz @ directions)
-            correction = _LocalCorrection(directions, tree, residual, LOCAL_K, LOCAL_WEIGHT)
+            correction = _LocalCorrection(
+                directions,
+                tree,
+                residual,
+                LOCAL_K,
+                LOCAL_WEIGHT,
+                inputs=fz,
+                targets=y,
+                takes=np.repeat(np.arange(len(canon_obs)), [len(c) for c in canon_obs]),
+            )
             sample = residual[::every].astype(np.float64)
         else:
             sample = y[::every] - (fz[::every] @ w + my)
@@ -995,20 +1109,29 @@ def retarget(x: Array, edges: Sequence[tuple[int, int]], shape: Array) -> Array:
     take's own (median over frames); each forest root stays where it is, and the points
     below it are placed down the chain. ``edges`` must be a forest (parent, child).
     """
+    return _retargeted(x, edges, shape)[0]
+
+
+def _retargeted(x: Array, edges: Sequence[tuple[int, int]], shape: Array) -> tuple[Array, float]:
+    """:func:`retarget`'s frames and the take's own size, the sum of its median segment
+    lengths, which the rebuilt segments are scaled to sum to (each of zero length stays so)."""
     order = _tree_order(edges)
     if order is None:
         raise InputError("retarget needs segments that form a tree")
     ends = np.asarray(edges, dtype=np.intp).reshape(-1, 2)
-    seg = x[:, ends[:, 1]] - x[:, ends[:, 0]]
-    length = np.linalg.norm(seg, axis=2)
+    # points first (each point's frames one contiguous block): a library is retargeted take
+    # by take at query time, thousands of small steps
+    pts = np.array(np.moveaxis(np.asarray(x, dtype=np.float64), 1, 0), order="C")
+    seg = pts[ends[:, 1]] - pts[ends[:, 0]]
+    length = np.sqrt(np.einsum("kfi,kfi->kf", seg, seg))
     target = np.asarray(shape, dtype=np.float64)
-    target = target / target.sum() * float(np.median(length, axis=0).sum())
+    total = float(np.median(length, axis=1).sum())
+    target = target / target.sum() * total
     unit = seg / np.maximum(length, 1e-12)[..., None]
-    out = np.array(x, dtype=np.float64)
     for k in order:
         a, b = edges[k]
-        out[:, b] = out[:, a] + unit[:, k] * target[k]
-    return out
+        pts[b] = pts[a] + unit[k] * target[k]
+    return np.ascontiguousarray(np.moveaxis(pts, 0, 1)), total
 
 
 def prior_skeleton(prior: Prior, size: float) -> Skeleton | None:
