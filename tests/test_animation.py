@@ -314,6 +314,44 @@ def test_leave_subjects_out_on_shared_cmu(shared_data: Path) -> None:
         assert err < np.linalg.norm(pred - truth, axis=2).mean(), name
 
 
+def test_a_prior_replaces_the_fill_of_a_gap_only_where_its_runs_predict_better(
+    take: rankfill.Motion,
+) -> None:
+    """A gap of a joint: a prior that knows this motion's poses places it (and the gap says
+    so, with the prior's predicted error); a prior whose left and right elbows are swapped
+    predicts badly on the gap's own hidden runs and changes nothing, to the bit."""
+    j = take.point_names.index("lhumerus")
+    gapped = take.replace(positions=take.positions.copy())
+    gapped.positions[130:190, j] = np.nan
+    plain = rankfill.fill(gapped, max_error=None)
+    good = rankfill.fill(gapped, max_error=None, prior=Prior.build([take]))
+    (gap,) = [g for g in good.fill_report.gaps if g.point_index == j]
+    assert gap.method == "prior" and gap.filled and gap.predicted_rmse_mm is not None
+
+    def rmse(m: rankfill.Motion, a: int, b: int) -> float:
+        d = m.positions[a:b, j] - take.positions[a:b, j]
+        return float(np.sqrt(np.mean(np.sum(d**2, axis=1))))
+
+    assert rmse(good, 130, 190) < 0.5 * rmse(plain, 130, 190)
+    measured = ~gapped.missing
+    np.testing.assert_array_equal(good.positions[measured], gapped.positions[measured])
+    k = take.point_names.index("rhumerus")
+    swapped = take.replace(positions=take.positions.copy())
+    swapped.positions[:, [j, k]] = take.positions[:, [k, j]]
+    wrong = rankfill.fill(gapped, max_error=None, prior=Prior.build([swapped]))
+    assert [g.method for g in wrong.fill_report.gaps] == [g.method for g in plain.fill_report.gaps]
+    np.testing.assert_array_equal(wrong.positions, plain.positions)
+    # A gap too long for any hidden run to fit in the take: no prediction either way, and the
+    # prior's placement is used.
+    long = take.replace(positions=take.positions.copy())
+    long.positions[60:260, j] = np.nan
+    plain = rankfill.fill(long, max_error=None)
+    placed = rankfill.fill(long, max_error=None, prior=Prior.build([take]))
+    (gap,) = [g for g in placed.fill_report.gaps if g.point_index == j]
+    assert gap.method == "prior" and gap.predicted_rmse_mm is None
+    assert rmse(placed, 60, 260) < 0.5 * rmse(plain, 60, 260)
+
+
 def test_fill_with_a_prior_places_a_joint_missing_for_the_whole_take(
     split: tuple[Prior, rankfill.Motion], tmp_path: Path
 ) -> None:

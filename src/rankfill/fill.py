@@ -68,6 +68,12 @@ PCHIP_MARGIN = 0.5
 #: a model that only ties on some runs and wins the mean on a few disasters of the method (a
 #: wrist at 145 mm) lost on 4 of the 5 peer-harness gaps where it replaced the method wrongly.
 RUN_MARGIN = 0.8
+#: A motion-library prior's placement replaces the method on a gap whose predicted error (from
+#: the gap's own hidden runs, refilled both ways) is below this fraction of the method's, and
+#: on a gap too long for any hidden run to fit in its take (no prediction either way): there,
+#: on 2 s gaps of single CMU joints left out subject by subject, the method's error was 58.9 mm
+#: on average and the prior's 18.8 (better on 119 of 132; docs/animation.md).
+PRIOR_MARGIN = 0.8
 
 #: The rigid-body model replaces the method on a gap only when the cluster it fills the gap from
 #: is as rigid as the one its hidden runs used (which see every donor): spread at most this
@@ -267,8 +273,12 @@ def fill(
     prior
         A motion-library :class:`~rankfill.prior.Prior`: points missing for the whole take,
         which no single take can recover, are first placed from it
-        (:func:`rankfill.prior.fill_with_prior`) and then count as filled; every other gap is
-        filled as without it. ``FillReport.prior`` says which points it placed.
+        (:func:`rankfill.prior.fill_with_prior`) and then count as filled
+        (``FillReport.prior`` says which). It is also one more model for every other gap of a
+        point it knows (its pose regression from the points measured in the same frames,
+        bridged to the gap's measured ends), used where the gap's predicted error with it is
+        below :data:`PRIOR_MARGIN` times the method's, or where the gap is too long for any
+        hidden run (no prediction either way); the gap's ``method`` is then ``"prior"``.
     window_frames, overlap_frames
         Takes longer than ``window_frames`` are solved in windows that overlap by
         ``overlap_frames`` and are blended linearly, so memory stays bounded.
@@ -294,8 +304,11 @@ def fill(
     _check_args(max_gap, max_error, max_edge_gap, constraints, validation_rounds)
     nw = resolve_workers(workers)
     placed: dict[str, Any] = {}
+    up = 2
     if prior is not None:
-        from .prior import fill_with_prior
+        from .prior import fill_with_prior, up_axis
+
+        up = up_axis(motion)
 
         before = motion.filled
         motion = fill_with_prior(motion, prior)
@@ -342,6 +355,7 @@ def fill(
     for g in todo:
         g.constrained = bool(learned)
 
+    alts = _alternatives(method, prior is not None)
     alt_gaps: dict[str, list[GapReport]] = {}
     alt_options: dict[str, dict[str, Any]] = {}
     first: Solved | None = None
@@ -366,11 +380,7 @@ def fill(
         context = max(int(VALIDATION_CONTEXT_SECONDS * rate), 2 * longest, 10)
         # The rigid model's hidden runs are filled from the donors of the real gaps (else a run
         # measures whatever cluster is seen there, not the one the gap gets).
-        clusters = (
-            gap_clusters(motion.positions, unique, best=False)
-            if "rigid" in _alternatives(method)
-            else []
-        )
+        clusters = gap_clusters(motion.positions, unique, best=False) if "rigid" in alts else []
         if clusters:
             # Where a run's own donors are hidden too (another gap's run), the model's choice.
             pinned = _donors_by_point(unique, clusters)
@@ -401,7 +411,13 @@ def fill(
                 at = (frames[inside] - a, points[inside])
                 parts: list[tuple[str, NDArray[np.float64]]] = []
                 # One variant alive at a time: each is as large as the span (a long take's).
-                for alt in _alternatives(method):
+                for alt in alts:
+                    if alt == "prior" and prior is not None:
+                        values = _prior_values(
+                            given[a:b], motion.filled[a:b], motion, prior, up, hidden[a:b]
+                        )
+                        parts.append((alt, values))
+                        continue
                     # Only the hidden runs are read: a model that can skip the other gaps does.
                     parts.append(
                         (
@@ -458,9 +474,15 @@ def fill(
         wins = {
             id(g): [
                 alt
-                for alt, margin in _alternatives(method).items()
+                for alt, margin in alts.items()
                 if "constrained" in variants
-                and _clearly_better(variants, alt, "constrained", index_of[shapes[id(g)]], margin)
+                and (
+                    _predicted_better(variants, alt, "constrained", index_of[shapes[id(g)]], margin)
+                    if alt == "prior"
+                    else _clearly_better(
+                        variants, alt, "constrained", index_of[shapes[id(g)]], margin
+                    )
+                )
             ]
             for g in todo
         }
@@ -470,12 +492,21 @@ def fill(
             # The constraints are always kept: dropping them for a gap whose hidden runs did
             # better without them made 16_01 (benchmarks/fill_calibration.py) twice worse.
             pick = "constrained"
-            for alt in wins[id(g)]:
-                if not (alt == "rigid" and shapes[id(g)] in loose):
-                    pick = alt
-                    g.constrained = False
-                    alt_gaps.setdefault(alt, []).append(g)
-                    break
+            winners = [
+                alt for alt in wins[id(g)] if not (alt == "rigid" and shapes[id(g)] in loose)
+            ]
+            unknown = "constrained" not in variants or variants["constrained"][0][k] is None
+            if not winners and "prior" in alts and unknown:
+                winners = ["prior"]
+            if winners:
+                pick = winners[0]
+                # The prior, when it wins too, where its runs predict less.
+                if "prior" in winners and pick != "prior":
+                    theirs, mine = variants["prior"][0][k], variants[pick][0][k]
+                    if theirs is not None and mine is not None and theirs < mine:
+                        pick = "prior"
+                g.constrained = False
+                alt_gaps.setdefault(pick, []).append(g)
             if pick in variants:
                 g.predicted_rmse_mm = variants[pick][0][k]
                 g.checks_mm = variants[pick][1][k]
@@ -532,9 +563,12 @@ def fill(
             for k, g in enumerate(used):
                 label[g.start : g.stop, g.point_index] = k
             read = label >= 0
-            values = _model_values(
-                motion.positions, target, keep, (win, ovl), alt, read, nw, alt_options.get(alt)
-            )
+            if alt == "prior" and prior is not None:
+                values = _prior_values(motion.positions, motion.filled, motion, prior, up, read)
+            else:
+                values = _model_values(
+                    motion.positions, target, keep, (win, ovl), alt, read, nw, alt_options.get(alt)
+                )
             of = label[read]
             # A gap the model could not fill (the rigid one: no cluster seen) keeps the method's.
             whole = np.bincount(of[~np.isfinite(values).all(axis=1)], minlength=len(used)) == 0
@@ -893,14 +927,61 @@ def _local_spans(want: NDArray[np.bool_], context: int) -> list[tuple[int, int]]
     return [(int(a), int(b)) for a, b in find_gaps(near)]
 
 
-def _alternatives(method: str) -> dict[str, float]:
+def _alternatives(method: str, with_prior: bool = False) -> dict[str, float]:
     """The models that may replace ``method`` on a gap, with their margins: the rigid-body model
     for any other method; interpolation over time only for ``auto`` (a user who names a method
-    gets it, unless a rigid cluster refills the gap far better)."""
+    gets it, unless a rigid cluster refills the gap far better); a motion-library prior's
+    placement (:func:`_prior_values`) when one is given."""
     out = {} if method == "rigid" else {"rigid": RIGID_MARGIN}
     if method == "auto":
         out["pchip"] = PCHIP_MARGIN
+    if with_prior:
+        out["prior"] = PRIOR_MARGIN
     return out
+
+
+def _prior_values(
+    positions: NDArray[np.float64],
+    filled: NDArray[np.bool_],
+    motion: Motion,
+    prior: Prior,
+    up: int,
+    read: NDArray[np.bool_],
+) -> NDArray[np.float64]:
+    """The ``read`` samples (``(n_read, 3)``, in the order of ``np.nonzero(read)``) placed by
+    the prior from the points measured in the same frame (:func:`rankfill.prior.
+    conditional_positions`), each run of a point's read samples bridged to its measured ends.
+
+    The regression knows poses, not this body's own offsets from them: its error at the
+    measured sample just before a run and just after it is added back across the run, blended
+    linearly (one end: held). NaN where the frame has too little measured to go on. Filled
+    samples (``filled``: an earlier fill's, such as the prior's whole-take points) do not
+    condition anything.
+    """
+    from .prior import conditional_positions
+
+    measured = np.isfinite(positions).all(axis=2) & ~filled
+    given = np.where(measured[..., None], positions, np.nan)
+    # The measured samples next to each run, placed too (the point is left out there as well).
+    ends = np.zeros_like(read)
+    ends[:-1] |= read[1:] & ~read[:-1]
+    ends[1:] |= read[:-1] & ~read[1:]
+    ends &= measured & ~read
+    est = conditional_positions(given, motion.point_names, prior, read | ends, up)
+    for p in np.flatnonzero(read.any(axis=0)):
+        step = np.diff(np.concatenate([[0], read[:, p].astype(np.int8), [0]]))
+        for a, b in zip(np.flatnonzero(step == 1), np.flatnonzero(step == -1), strict=True):
+            off = [
+                given[f, p] - est[f, p]
+                for f in (a - 1, b)
+                if 0 <= f < len(read) and ends[f, p] and np.isfinite(est[f, p]).all()
+            ]
+            if len(off) == 2:
+                w = (np.arange(1, b - a + 1) / (b - a + 1))[:, None]
+                est[a:b, p] += (1 - w) * off[0] + w * off[1]
+            elif off:
+                est[a:b, p] += off[0]
+    return np.asarray(est[read])
 
 
 def _clearly_better(
@@ -926,6 +1007,27 @@ def _clearly_better(
         return False
     ratio = np.exp(np.mean(np.log(np.maximum(r, 1e-6)) - np.log(np.maximum(m, 1e-6))))
     return bool(ratio < margin and ((r < RUN_MARGIN * m) | (r <= EXACT_MM) & (r < m)).all())
+
+
+def _predicted_better(
+    variants: dict[str, tuple[list[float | None], list[list[float]]]],
+    challenger: str,
+    pick: str,
+    k: int,
+    margin: float,
+) -> bool:
+    """Whether ``challenger``'s predicted error for gap ``k`` is below ``margin`` times
+    ``pick``'s (both known)."""
+    if challenger not in variants:
+        return False
+    theirs, mine = variants[challenger][0][k], variants[pick][0][k]
+    return bool(
+        theirs is not None
+        and mine is not None
+        and np.isfinite(theirs)
+        and np.isfinite(mine)
+        and theirs < margin * mine
+    )
 
 
 def _loose_clusters(motion: Motion, runs: list[tuple[int, int, int]]) -> set[tuple[int, int, int]]:

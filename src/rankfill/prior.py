@@ -1148,9 +1148,8 @@ def fill_with_prior(motion: Motion, prior: Prior, *, max_patterns: int = 32) -> 
 
     In every frame the points the frame observes (those the prior knows) condition a ridge
     regression learned from the library (:meth:`Prior.conditional`), which places the points
-    never observed in the take. Frames are grouped by which points they observe; patterns
-    seen in few frames use the largest observed subset they share with a frequent pattern.
-    Observed samples are never changed; the filled ones are flagged in ``filled``.
+    never observed in the take (:func:`conditional_positions`). Observed samples are never
+    changed; the filled ones are flagged in ``filled``.
 
     Parameters
     ----------
@@ -1173,22 +1172,62 @@ def fill_with_prior(motion: Motion, prior: Prior, *, max_patterns: int = 32) -> 
     out = motion.copy()
     if not never:
         return out
-    seen = [i for i in known if not miss[:, i].all()]
-    if len(seen) < 3:
+    if sum(not miss[:, i].all() for i in known) < 3:
         raise InputError("the take observes fewer than 3 of the prior's points; nothing to go on")
-    up = up_axis(motion)
-    pos = to_z_up(motion.positions, up)
-    pidx = {i: prior.point_names.index(motion.point_names[i]) for i in known}
-    obs_mask = ~miss[:, seen]  # (F, S)
-    patterns, inverse, counts = np.unique(obs_mask, axis=0, return_inverse=True, return_counts=True)
+    want = np.zeros(miss.shape, dtype=bool)
+    want[:, never] = True
+    placed = conditional_positions(
+        motion.positions, motion.point_names, prior, want, up_axis(motion), max_patterns
+    )
+    got = want & np.isfinite(placed).all(axis=2)
+    positions = out.positions.copy()
+    positions[got] = placed[got]
+    filled = out.filled | got
+    if motion.skeleton is not None and motion.skeleton.edges:
+        # A regression places a bent limb's middle joint off its segments (measured: knees 35-170
+        # mm off, elbows 2-9 mm); the segment lengths put it back on the sphere pair.
+        from .constraints import project_bone_lengths
+
+        new_only = filled & ~motion.filled
+        project_bone_lengths(positions, new_only, motion.skeleton)
+    return out.replace(positions=positions, filled=filled)
+
+
+def conditional_positions(
+    positions: Array,
+    names: Sequence[str],
+    prior: Prior,
+    want: NDArray[np.bool_],
+    up: int,
+    max_patterns: int = 32,
+) -> Array:
+    """The prior's placement of the ``want`` samples of ``positions`` (``(F, P, 3)``, NaN
+    where missing; ``want`` is ``(F, P)``), NaN elsewhere.
+
+    In each frame the points the prior knows that are observed and not wanted condition the
+    prior's ridge regression (:meth:`Prior.conditional`), which places the wanted ones. Frames
+    are grouped by which points condition them; patterns seen in few frames (beyond the
+    ``max_patterns`` most frequent) use the largest of those they contain, and frames with fewer
+    than 3 conditioning points get nothing. ``up`` is the vertical axis (:func:`up_axis`).
+    """
+    out = np.full(positions.shape, np.nan)
+    known = [i for i, n in enumerate(names) if n in prior.point_names]
+    targets = [i for i in known if want[:, i].any()]
+    if not targets:
+        return out
+    pidx = {i: prior.point_names.index(names[i]) for i in known}
+    pos = to_z_up(positions, up)
+    obs_mask = np.isfinite(pos[:, known]).all(axis=2) & ~want[:, known]  # (F, K)
+    rows = np.flatnonzero(want[:, targets].any(axis=1))
+    patterns, inverse, counts = np.unique(
+        obs_mask[rows], axis=0, return_inverse=True, return_counts=True
+    )
     inverse = inverse.reshape(-1)
     order = np.argsort(-counts)
     frequent = [int(k) for k in order[:max_patterns] if patterns[k].sum() >= 3]
-    new = out.positions.copy()
-    z_new = to_z_up(new, up)
-    filled = out.filled.copy()
+    z_out = np.full(pos.shape, np.nan)
     for k in range(len(patterns)):
-        frames = np.flatnonzero(inverse == k)
+        frames = rows[inverse == k]
         pat = patterns[k]
         if k not in frequent:
             # the frequent pattern with the most points inside this one
@@ -1202,24 +1241,18 @@ def fill_with_prior(motion: Motion, prior: Prior, *, max_patterns: int = 32) -> 
             if best is None or (patterns[best] & ~pat).any():
                 continue
             pat = patterns[best]
-        obs = [seen[j] for j in np.flatnonzero(pat)]
+        obs = [known[j] for j in np.flatnonzero(pat)]
         if len(obs) < 3:
             continue
         model = prior.conditional([pidx[i] for i in obs])
         got, _ = model.predict(_ordered(pos[frames][:, obs], obs, pidx))
-        for i in never:
-            col = model.predicted.index(pidx[i])
-            z_new[frames, i] = got[:, col]
-            filled[frames, i] = True
-    positions = from_z_up(z_new, up)
-    if motion.skeleton is not None and motion.skeleton.edges:
-        # A regression places a bent limb's middle joint off its segments (measured: knees 35-170
-        # mm off, elbows 2-9 mm); the segment lengths put it back on the sphere pair.
-        from .constraints import project_bone_lengths
-
-        new_only = filled & ~motion.filled
-        project_bone_lengths(positions, new_only, motion.skeleton)
-    return out.replace(positions=positions, filled=filled)
+        for i in targets:
+            if pidx[i] in model.predicted:
+                rows_i = frames[want[frames, i]]
+                sel = want[frames, i]
+                z_out[rows_i, i] = got[sel, model.predicted.index(pidx[i])]
+    out[...] = from_z_up(z_out, up)
+    return out
 
 
 def _ordered(x: Array, obs: list[int], pidx: dict[int, int]) -> Array:

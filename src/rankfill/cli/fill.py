@@ -189,7 +189,8 @@ def fill(
         None,
         "--prior",
         help="A motion-library prior (rankfill prior build): points missing for the whole take "
-        "are placed from it.",
+        "are placed from it, and it fills a gap of a point it knows where the gap's hidden runs "
+        "predict it better than the method, or where the gap is too long to predict.",
         dir_okay=False,
     ),
     report: Path | None = typer.Option(
