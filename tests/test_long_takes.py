@@ -438,26 +438,18 @@ def test_fill_positions_in_place_is_the_copy() -> None:
     assert np.isfinite(copy[0][target]).all()
 
 
-def test_gaps_left_out_reuse_the_unchanged_windows_to_the_bit(
+def test_gaps_left_out_take_the_first_solve_without_solving_again(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    # Gaps predicted above max_error were missing in every window's matrix all along: a window
-    # planned as before gives what a second solve gives, bit for bit; a window whose plan
-    # changed (a left-out gap crossed its edge and had widened it) is solved again.
+    # Gaps predicted above max_error were missing in every window's matrix all along: the final
+    # fill takes the first solve's values at the other gaps, even where a left-out gap crossed
+    # a window edge (its window keeps the context it was widened to), and solves nothing again.
     fill_module = sys.modules["rankfill.fill"]
     pos, rate, _ = build_long_take(3000, 24, 4, None)
     cut_gaps(pos, rate, 4)
     motion = Motion(pos, [f"m{i}" for i in range(pos.shape[1])], rate, units="mm")
-    sizes = {"window_frames": 800, "overlap_frames": 100}
+    how = {"window_frames": 800, "overlap_frames": 100, "constraints": "none"}
     edges = [e for a, b in fill_module._windows(3000, 800, 100) for e in (a, b)]
-    every = fill(motion, max_error=None, **sizes)
-    crossing = [
-        g.predicted_rmse_mm
-        for g in every.fill_report.gaps
-        if g.predicted_rmse_mm is not None and any(g.start < e < g.stop for e in edges)
-    ]
-    assert crossing
-    limit = max(crossing) * 0.999  # that gap (and all above it) left out
     calls = [0]
     solver = fill_module.complete
 
@@ -466,21 +458,22 @@ def test_gaps_left_out_reuse_the_unchanged_windows_to_the_bit(
         return solver(*args, **kwargs)
 
     monkeypatch.setattr(fill_module, "complete", counted)
-    reused = fill(motion, max_error=limit, **sizes)
-    with_reuse = calls[0]
-    solve_values = fill_module._solve_values
-
-    def without_reuse(*args: object, **kwargs: object) -> object:
-        kwargs.pop("earlier", None)
-        return solve_values(*args, **kwargs)
-
-    monkeypatch.setattr(fill_module, "_solve_values", without_reuse)
+    every = fill(motion, max_error=None, **how)
+    all_calls = calls[0]
+    crossing = [
+        g.predicted_rmse_mm
+        for g in every.fill_report.gaps
+        if g.predicted_rmse_mm is not None and any(g.start < e < g.stop for e in edges)
+    ]
+    assert crossing
     calls[0] = 0
-    solved = fill(motion, max_error=limit, **sizes)
-    final = reused.filled & ~motion.filled
-    plans, _ = fill_module._window_plans(pos, np.arange(pos.shape[1]), final, (800, 100))
-    windows = sum(p is not None and p[2].size > 0 for p in plans)
-    assert any(not g.filled for g in reused.fill_report.gaps)
-    assert 0 < calls[0] - with_reuse < windows
-    np.testing.assert_array_equal(reused.positions, solved.positions)
-    np.testing.assert_array_equal(reused.filled, solved.filled)
+    some = fill(motion, max_error=max(crossing) * 0.999, **how)
+    assert calls[0] == all_calls
+    kept = [g for g in some.fill_report.gaps if g.filled and g.method.startswith("auto")]
+    assert kept and any(not g.filled for g in some.fill_report.gaps)
+    for g in kept:
+        block = (slice(g.start, g.stop), g.point_index)
+        np.testing.assert_array_equal(some.positions[block], every.positions[block])
+    left = some.missing & ~motion.missing
+    assert not left.any()
+    assert np.isnan(some.positions[motion.missing & ~some.filled]).all()

@@ -526,14 +526,11 @@ def fill(
         for g in gaps:
             if g.reason is None and g.constrained:
                 movable[g.start : g.stop, g.point_index] = True
-        reuse: Solved | None = None
-        same: WindowOptions | None = None
-        if first is not None and np.array_equal(first.target, target):
-            reuse = first
-        elif first is not None:
-            # A window solved over the same frames sees the same matrix: the same choice.
-            by_frames = _window_choice(first.summaries)
-            same = lambda lo, hi: by_frames.get((lo, hi), {})  # noqa: E731
+        # The first solve's values at the gaps still wanted (gaps are only ever left out since,
+        # and each was missing in every window's matrix all along). A window that was widened
+        # for a gap since left out keeps that context: solving it again without it gave no
+        # better fill and cost a second solve of most of a long take.
+        reuse = None if first is None else first.narrowed(target)
 
         # Filled in place in the output's own copy of the take.
         _, blind, summaries, crep = _fill_positions(
@@ -542,17 +539,11 @@ def fill(
             *fill_args,
             progress,
             movable=movable & target,
-            window_options=same,
             solved=reuse,
-            earlier=None if reuse is not None else first,
             workers=nw,
             overwrite=True,
         )
-        if first is not None and reuse is None:
-            # Those windows' own summaries carry the choice's validation scores.
-            earlier = {tuple(s["frames"]): s for s in first.summaries if "frames" in s}
-            summaries = [earlier.get(tuple(s.get("frames", ())), s) for s in summaries]
-        first = None
+        first = reuse = None
         for alt in list(alt_gaps):
             used = [g for g in alt_gaps[alt] if g.reason is None]
             if not used:
@@ -633,16 +624,20 @@ class Solved:
 
     ``values`` are the blended values at ``target`` (in the order of ``np.nonzero(target)``),
     ``blind`` the samples no window could support, ``summaries`` the solved windows' reports.
-    ``parts`` holds, per window, its plan, its own (unblended) values at the ``target`` samples
-    of its frames and its summary (None: not solved), so that a later solve of fewer samples
-    reuses every window whose plan did not change.
     """
 
     target: NDArray[np.bool_]
     values: NDArray[np.float64]
     blind: NDArray[np.bool_]
     summaries: list[dict[str, Any]]
-    parts: list[tuple[Plan, NDArray[np.float64], dict[str, Any]] | None]
+
+    def narrowed(self, target: NDArray[np.bool_]) -> Solved:
+        """The same solve at ``target``, some of its own samples (its values there)."""
+        if (target & ~self.target).any():
+            raise ValueError("a narrowed solve needs a subset of the solved samples")
+        if np.array_equal(target, self.target):
+            return self
+        return Solved(target.copy(), self.values[target[self.target]], self.blind, self.summaries)
 
 
 def _check_args(
@@ -808,7 +803,6 @@ def _fill_positions(
     movable: NDArray[np.bool_] | None = None,
     window_options: WindowOptions | None = None,
     solved: Solved | None = None,
-    earlier: Solved | None = None,
     workers: int = 1,
     overwrite: bool = False,
 ) -> tuple[NDArray[np.float64], NDArray[np.bool_], list[dict[str, Any]], dict[str, Any]]:
@@ -816,9 +810,8 @@ def _fill_positions(
     place and returned, which saves a copy of the take): solver, then distance constraints.
 
     Only ``movable`` filled samples (default: all of ``target``) are projected. ``solved``: the
-    solver's output for this ``target`` (:func:`_solve_only`), which is then not solved again;
-    ``earlier``: one for more samples, whose unchanged windows are reused. ``workers``: threads
-    for the windows and the projection (the same numbers as one).
+    solver's output for this ``target`` (:func:`_solve_only`), which is then not solved again.
+    ``workers``: threads for the windows and the projection (the same numbers as one).
     Returns the filled positions (NaN where the solver gave nothing), the samples no window
     could support, the solver summaries and the constraints report.
     """
@@ -836,7 +829,6 @@ def _fill_positions(
             sizes,
             progress,
             window_options,
-            earlier=earlier,
             workers=workers,
         )
     else:
@@ -870,20 +862,10 @@ def _solve_only(
     """The solver's values at ``target`` (before the distance constraints), the blind samples
     and the window summaries: what :func:`_fill_positions` takes as ``solved``."""
     summaries: list[dict[str, Any]] = []
-    parts: list[tuple[Plan, NDArray[np.float64], dict[str, Any]] | None] = []
     values, blind = _solve_values(
-        positions,
-        keep,
-        target,
-        method,
-        options,
-        summaries,
-        sizes,
-        progress,
-        parts=parts,
-        workers=workers,
+        positions, keep, target, method, options, summaries, sizes, progress, workers=workers
     )
-    return Solved(target.copy(), values, blind, summaries, parts)
+    return Solved(target.copy(), values, blind, summaries)
 
 
 def _window_choice(summaries: list[dict[str, Any]]) -> dict[tuple[int, int], dict[str, Any]]:
@@ -1126,7 +1108,6 @@ def _solve_into(
     window_options: WindowOptions | None = None,
     *,
     wanted: NDArray[np.bool_] | None = None,
-    earlier: Solved | None = None,
     workers: int = 1,
 ) -> NDArray[np.bool_]:
     """Solve ``positions`` window by window; write the blended ``target`` samples into ``dest``
@@ -1143,7 +1124,6 @@ def _solve_into(
         progress,
         window_options,
         wanted=wanted,
-        earlier=earlier,
         workers=workers,
     )
     dest[target] = values
@@ -1162,8 +1142,6 @@ def _solve_values(
     window_options: WindowOptions | None = None,
     *,
     wanted: NDArray[np.bool_] | None = None,
-    earlier: Solved | None = None,
-    parts: list[tuple[Plan, NDArray[np.float64], dict[str, Any]] | None] | None = None,
     workers: int = 1,
 ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
     """Solve ``positions`` window by window: the blended values at the ``target`` samples.
@@ -1182,12 +1160,6 @@ def _solve_values(
     large for one BLAS thread, which ``complete`` then gives every thread, the windows are
     solved one at a time.
 
-    ``earlier``: a solve (:class:`Solved`, without ``wanted``) of a ``target`` holding this
-    one. A window planned as it was then (the same frames and points) sees the same matrix, so
-    its values are taken from there instead of solving it again (the same bits; a gap left out
-    was missing in its matrix all along). ``parts``, if given, receives each window's plan,
-    values at the target samples of its frames and summary, for a later call's ``earlier``.
-
     Returns
     -------
     values, blind
@@ -1205,8 +1177,6 @@ def _solve_values(
     np.cumsum(target.sum(axis=1), out=cum[1:])
     values = np.zeros((sample_frame.size, 3))
     plans, blind = _window_plans(source, keep, target, sizes, wanted)
-    if earlier is not None and (wanted is not None or (target & ~earlier.target).any()):
-        earlier = None
     if _largest_matrix(plans) > SINGLE_THREAD_ENTRIES:
         workers = 1
 
@@ -1217,10 +1187,6 @@ def _solve_values(
             return None
         (a, b), (lo, hi, pts) = spans[i], plan
         tgt = target[a:b]
-        if earlier is not None and (then := earlier.parts[i]) is not None:
-            was = then[0]
-            if was is not None and was[:2] == (lo, hi) and np.array_equal(was[2], pts):
-                return then[1][tgt[earlier.target[a:b]]], then[2]
         chunk = source[lo:hi] if pts.size == n_points else source[lo:hi, pts, :]
         sub = positions_to_matrix(chunk)
         extra = {} if window_options is None else window_options(lo, hi)
@@ -1246,8 +1212,6 @@ def _solve_values(
             )
             weight[a:b] += w
             plan = plans[i]
-            if parts is not None:
-                parts.append(None if solved is None else (plan, solved[0], solved[1]))
             if plan is not None:
                 if solved is None:
                     own = np.full((cum[b] - cum[a], 3), np.nan)
