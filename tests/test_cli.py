@@ -150,6 +150,22 @@ def test_fill_table_and_report(tmp_path: Path) -> None:
     assert "<script src=" not in html.read_text()
 
 
+def test_fill_table_counts_gaps_filled_without_a_prediction(tmp_path: Path) -> None:
+    # A gap too long for any hidden run to fit in its take: filled, but its error is unknown,
+    # which the summary says rather than quoting only the predicted gaps' worst.
+    motion = data.load_cmu_07_01()
+    j = motion.point_names.index("lhumerus")
+    motion.positions[60:260, j] = np.nan
+    src, out = tmp_path / "long.npz", tmp_path / "f.npz"
+    rankfill.write(motion, src)
+    code, stdout, _ = invoke("fill", src, "-o", out)
+    assert code == 0, stdout
+    row = [line for line in stdout.splitlines() if "without a predicted error" in line]
+    assert len(row) == 1 and row[0].split("│")[2].strip() == "1"
+    code, stdout, _ = invoke("fill", data.SAMPLE_C3D, "-o", tmp_path / "g.npz")
+    assert code == 0 and "without a predicted error" not in stdout
+
+
 def test_fill_gap_report_and_selection_options(tmp_path: Path) -> None:
     from rankfill.cli import fill as cli_fill
     from rankfill.fill import DEFAULT_MAX_EDGE_SECONDS, DEFAULT_MAX_ERROR_MM

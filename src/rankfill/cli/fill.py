@@ -47,10 +47,13 @@ def _fill_table(report: dict[str, Any], method: str) -> Table:
         f"({report['longest_gap_filled_seconds']:.3f} s)",
     )
     table.add_row("samples left missing", str(report["n_unfilled_samples"]))
-    preds = [g["predicted_rmse_mm"] for g in report["gaps"] if g["filled"]]
-    preds = [p for p in preds if p is not None]
+    filled = [g["predicted_rmse_mm"] for g in report["gaps"] if g["filled"]]
+    preds = [p for p in filled if p is not None]
     if preds:
         table.add_row("predicted error, worst gap filled", f"{max(preds):.1f} mm")
+    if len(preds) < len(filled):
+        # Gaps no hidden run fits in (too long for their take): their error is not known.
+        table.add_row("gaps filled without a predicted error", str(len(filled) - len(preds)))
     cons = report.get("constraints") or {}
     if cons.get("n_used"):
         table.add_row(
