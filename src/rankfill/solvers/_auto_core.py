@@ -237,7 +237,13 @@ def make_holdout(
     units = mask.reshape(-1, unit_rows, n_frames)[:, 0, :]
     pad = np.zeros((units.shape[0], 1), dtype=np.int8)
     edges = np.diff(np.hstack([pad, (~units).astype(np.int8), pad]), axis=1)
-    lengths = (np.nonzero(edges.T == -1)[0] - np.nonzero(edges.T == 1)[0]).astype(np.int64)
+    # The frame of each edge, ordered by frame then unit (as np.nonzero of ``edges.T``): 1-D
+    # searches of the flattened array, several times faster than 2-D ones on scattered gaps.
+    across = np.ascontiguousarray(edges.T)
+    n_units = across.shape[1]
+    lengths = (
+        np.flatnonzero(across == -1) // n_units - np.flatnonzero(across == 1) // n_units
+    ).astype(np.int64)
     budget = int(max_fraction * units.sum())
     if lengths.size == 0 or budget < 1 or n_frames < 3:
         return np.zeros_like(mask)
@@ -245,8 +251,9 @@ def make_holdout(
     # a hidden run of ell frames when samples a-1 .. a+ell are observed (flanked like a real
     # gap), i.e. a-1 lies in the first L - ell - 1 samples of a run of L.
     step = np.diff(np.hstack([pad, units.astype(np.int8), pad]), axis=1)
-    run_unit, run_start = np.nonzero(step == 1)
-    run_len = np.nonzero(step == -1)[1] - run_start
+    width = step.shape[1]
+    run_unit, run_start = np.divmod(np.flatnonzero(step == 1), width)
+    run_len = np.flatnonzero(step == -1) % width - run_start
     # Hide runs in the units that have gaps: those are the ones whose fill is judged, and
     # hiding runs in the others would leave every unit with a gap, which a real take does not
     # (local PCA, for one, then loses the complete markers it learns from).
@@ -293,7 +300,7 @@ def make_holdout(
             used[u] += ell
             total += ell
             got += 1
-    hide = np.array([np.frombuffer(row, dtype=np.uint8) for row in hidden], dtype=bool)
+    hide = np.frombuffer(b"".join(hidden), dtype=np.uint8).reshape(units.shape).astype(bool)
     return np.repeat(hide, unit_rows, axis=0) if unit_rows > 1 else hide
 
 
