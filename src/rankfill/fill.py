@@ -364,9 +364,8 @@ def fill(
         if method == "auto":
             # Solve first and let the validation fills average the models this fill chose in
             # the window around them, instead of choosing again (two of the three local-PCA
-            # fits of each solve). The final fill reuses this solve's windows that did not
-            # change since (gaps left out can widen or empty a window) and each re-solved
-            # window's choice where its frames did not change.
+            # fits of each solve). The final fill takes this solve's values at the gaps still
+            # wanted (Solved.narrowed).
             first = _solve_only(
                 motion.positions, target, keep, method, options, (win, ovl), progress, nw
             )
