@@ -72,8 +72,12 @@ def takes(data: Path, n_subjects: int, seconds: float) -> list[tuple[str, rankfi
     return cropped
 
 
-def case_mask(m: rankfill.Motion, seed: int) -> np.ndarray:
-    miss = gaps.marker_gaps(m.n_frames, m.n_points, frame_rate=m.frame_rate, seed=seed)
+def case_mask(
+    m: rankfill.Motion, seed: int, length_s: tuple[float, float] = (0.2, 1.0)
+) -> np.ndarray:
+    miss = gaps.marker_gaps(
+        m.n_frames, m.n_points, frame_rate=m.frame_rate, length_s=length_s, seed=seed
+    )
     rng = np.random.default_rng(seed + 1000)
     p = int(rng.choice(np.flatnonzero(~miss.any(axis=0))))
     ell = int(rng.integers(int(0.1 * m.frame_rate), int(0.5 * m.frame_rate) + 1))
@@ -85,14 +89,14 @@ def case_mask(m: rankfill.Motion, seed: int) -> np.ndarray:
 
 
 def gap_errors(est: np.ndarray, truth: np.ndarray, report: list) -> list[tuple[float, float, str]]:
+    """(predicted, actual, kind) per gap; a gap without a prediction has ``nan`` predicted."""
     rows = []
     for g in report:
-        if g.predicted_rmse_mm is None:
-            continue
         p = g.point_index
         d = est[g.start : g.stop, p] - truth[g.start : g.stop, p]
         actual = float(np.sqrt(np.mean(np.sum(d**2, axis=1))))
-        rows.append((g.predicted_rmse_mm, actual, g.kind))
+        pred = np.nan if g.predicted_rmse_mm is None else g.predicted_rmse_mm
+        rows.append((pred, actual, g.kind))
         if DUMP is not None:
             print(
                 json.dumps(
@@ -101,6 +105,7 @@ def gap_errors(est: np.ndarray, truth: np.ndarray, report: list) -> list[tuple[f
                         "actual": actual,
                         "kind": g.kind,
                         "frames": g.stop - g.start,
+                        "method": g.method,
                         "checks": g.checks_mm,
                     }
                 ),
@@ -123,11 +128,19 @@ def main() -> None:
     ap.add_argument("--no-skeleton", action="store_true")
     ap.add_argument("--rounds", type=int, default=None, help="validation_rounds of fill")
     ap.add_argument("--dump", default=None, help="write one JSON line per gap to this file")
+    ap.add_argument(
+        "--gap-seconds",
+        default="0.2,1.0",
+        help="range of the interior gaps' lengths, e.g. 1.5,3 for gaps longer than most of "
+        "the take's observed stretches",
+    )
     args = ap.parse_args()
     global DUMP
     DUMP = open(args.dump, "w") if args.dump else None
     extra = {} if args.rounds is None else {"validation_rounds": args.rounds}
     modes = args.constraints.split(",")
+    lo_s, hi_s = (float(v) for v in args.gap_seconds.split(","))
+    length_s = (lo_s, hi_s)
     pairs: list[tuple[float, float, str]] = []
     ratios: dict[str, list[float]] = {m: [] for m in modes}
     print(f"{'case':28s} {'auto mm':>8s} " + " ".join(f"{'fill/' + m:>12s}" for m in modes))
@@ -136,7 +149,7 @@ def main() -> None:
             truth = truth.replace(skeleton=None)
         for seed in range(1, args.seeds + 1):
             try:
-                miss = case_mask(truth, seed)
+                miss = case_mask(truth, seed, length_s)
             except rankfill.RankfillError:
                 continue
             gapped = gaps.apply_mask(truth, miss)
@@ -164,6 +177,15 @@ def main() -> None:
             print(f"{name + ' s' + str(seed):28s} {a:8.2f} " + " ".join(cells), flush=True)
     pred = np.array([p for p, _, _ in pairs])
     act = np.array([a for _, a, _ in pairs])
+    none = ~np.isfinite(pred)
+    if none.any():
+        print(
+            f"\ngaps without a prediction: {none.sum()} of {pred.size} "
+            f"(actual RMSE median {np.median(act[none]):.2f} mm, max {act[none].max():.2f} mm); "
+            "the figures below are over the others"
+        )
+    pairs = [row for row, n in zip(pairs, none, strict=True) if not n]
+    pred, act = pred[~none], act[~none]
     within = (act >= 0.5 * pred) & (act <= 2.0 * pred)
     rho = spearmanr(pred, act).statistic
     print(

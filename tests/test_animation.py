@@ -342,14 +342,21 @@ def test_a_prior_replaces_the_fill_of_a_gap_only_where_its_runs_predict_better(
     assert [g.method for g in wrong.fill_report.gaps] == [g.method for g in plain.fill_report.gaps]
     np.testing.assert_array_equal(wrong.positions, plain.positions)
     # A gap too long for any hidden run to fit in the take: no prediction either way, and the
-    # prior's placement is used.
+    # prior's placement is used (by default too: the prior is what is known of it).
     long = take.replace(positions=take.positions.copy())
-    long.positions[60:260, j] = np.nan
+    long.positions[60:300, j] = np.nan
     plain = rankfill.fill(long, max_error=None)
+    placed = rankfill.fill(long, prior=Prior.build([take]))
+    (gap,) = [g for g in placed.fill_report.gaps if g.point_index == j]
+    assert gap.method == "prior" and gap.filled and gap.predicted_rmse_mm is None
+    assert rmse(placed, 60, 300) < 0.5 * rmse(plain, 60, 300)
+    # Longer than every stretch the joint is seen for, but not four times: predicted from
+    # shorter runs, both ways, and the prior chosen on those predictions.
+    long.positions[260:300, j] = take.positions[260:300, j]
     placed = rankfill.fill(long, max_error=None, prior=Prior.build([take]))
     (gap,) = [g for g in placed.fill_report.gaps if g.point_index == j]
-    assert gap.method == "prior" and gap.predicted_rmse_mm is None
-    assert rmse(placed, 60, 260) < 0.5 * rmse(plain, 60, 260)
+    assert gap.method == "prior" and gap.predicted_rmse_mm is not None
+    assert 0 < max(gap.checks_mm) and gap.n_checks >= 1
 
 
 def test_fill_with_a_prior_places_a_joint_missing_for_the_whole_take(

@@ -150,19 +150,27 @@ def test_fill_table_and_report(tmp_path: Path) -> None:
     assert "<script src=" not in html.read_text()
 
 
-def test_fill_table_counts_gaps_filled_without_a_prediction(tmp_path: Path) -> None:
-    # A gap too long for any hidden run to fit in its take: filled, but its error is unknown,
-    # which the summary says rather than quoting only the predicted gaps' worst.
+def test_fill_leaves_unpredictable_gaps_missing_unless_asked(tmp_path: Path) -> None:
+    # A gap longer than four times every stretch its point is seen for: no run can be hidden
+    # like it, so its error is unknown. Left missing by default, with the reason; --fill-all
+    # fills it and the summary counts it rather than quoting only the predicted gaps' worst.
     motion = data.load_cmu_07_01()
     j = motion.point_names.index("lhumerus")
-    motion.positions[60:260, j] = np.nan
-    src, out = tmp_path / "long.npz", tmp_path / "f.npz"
+    motion.positions[60:300, j] = np.nan
+    src = tmp_path / "long.npz"
     rankfill.write(motion, src)
-    code, stdout, _ = invoke("fill", src, "-o", out)
+    code, stdout, _ = invoke("fill", src, "-o", tmp_path / "f.npz", "--json")
+    assert code == 0, stdout
+    (gap,) = [g for g in json.loads(stdout)["gaps"] if g["point"] == "lhumerus"]
+    assert not gap["filled"] and gap["predicted_rmse_mm"] is None
+    assert gap["reason"].startswith("no observed run of this point")
+    assert np.isnan(rankfill.read(tmp_path / "f.npz").positions[60:300, j]).all()
+    code, stdout, _ = invoke("fill", src, "-o", tmp_path / "g.npz", "--fill-all")
     assert code == 0, stdout
     row = [line for line in stdout.splitlines() if "without a predicted error" in line]
     assert len(row) == 1 and row[0].split("│")[2].strip() == "1"
-    code, stdout, _ = invoke("fill", data.SAMPLE_C3D, "-o", tmp_path / "g.npz")
+    assert np.isfinite(rankfill.read(tmp_path / "g.npz").positions[60:300, j]).all()
+    code, stdout, _ = invoke("fill", data.SAMPLE_C3D, "-o", tmp_path / "h.npz")
     assert code == 0 and "without a predicted error" not in stdout
 
 

@@ -118,6 +118,31 @@ def test_learned_pairs_are_the_rigid_ones() -> None:
         assert mad <= min(0.02 * np.median(d), 3.0) + 1e-9
 
 
+def test_a_pair_constant_in_most_frames_only_is_not_rigid() -> None:
+    """The robust spread passes a pair that holds in 85 % of the frames; the stray frames'
+    share rejects it (CMU 16_01's knee to upper back), unless asked to keep it (an edit to
+    repair); a rigid pair with a few spikes (3 %) stays."""
+    rng = np.random.default_rng(1)
+    n = 400
+    base = rng.normal(size=(n, 3)) * 50.0
+    direction = rng.normal(size=(n, 3))
+    direction /= np.linalg.norm(direction, axis=1, keepdims=True)
+    length = np.full(n, 300.0)
+    length[:60] = np.linspace(300.0, 200.0, 60)  # 15 % of the frames: the joint bends
+    spiky = np.full(n, 100.0)
+    spiky[rng.choice(n, 12, replace=False)] += 40.0  # 3 %: spikes
+    pos = np.stack([base, base + length[:, None] * direction, base + spiky[:, None] * direction], 1)
+    seen = np.ones((n, 3), dtype=bool)
+    for c in learn_distances(pos, seen, units="mm"):
+        d = np.linalg.norm(pos[:, c.a] - pos[:, c.b], axis=1)
+        mad = 1.4826 * np.median(np.abs(d - np.median(d)))
+        assert mad < 1e-9  # the robust spread alone would keep all three pairs
+    pairs = {(c.a, c.b) for c in learn_distances(pos, seen, units="mm")}
+    assert (0, 2) in pairs and (0, 1) not in pairs
+    kept = {(c.a, c.b) for c in learn_distances(pos, seen, max_stray_fraction=1.0, units="mm")}
+    assert (0, 1) in kept and (0, 2) in kept
+
+
 def test_auto_refuses_skeleton_edges() -> None:
     """Matrix-level solvers never see a skeleton: fill holds every method to the distances."""
     walk = rankfill.data.load_cmu_07_01(units="mm")

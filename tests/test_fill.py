@@ -416,6 +416,18 @@ def test_validation_of_a_long_take_is_local_to_its_gaps() -> None:
     assert preds[0] is not None and preds[0] == pytest.approx(preds[1], rel=1e-9)
 
 
+def test_runs_shorter_than_the_gap_believe_only_an_exact_model() -> None:
+    """On runs shorter than the gap a model replaces the method only when it reproduced every
+    run exactly (a rigid cluster): winning short runs is no promise on a longer gap."""
+    from rankfill.fill import RIGID_MARGIN, _clearly_better
+
+    variants = {"constrained": ([None], [[10.0, 12.0]]), "rigid": ([None], [[1.0, 2.0]])}
+    assert _clearly_better(variants, "rigid", "constrained", 0, RIGID_MARGIN)
+    assert not _clearly_better(variants, "rigid", "constrained", 0, RIGID_MARGIN, exact_only=True)
+    variants["rigid"] = ([None], [[0.0, 0.01]])
+    assert _clearly_better(variants, "rigid", "constrained", 0, RIGID_MARGIN, exact_only=True)
+
+
 def test_rigid_model_must_win_every_hidden_run_of_the_gap() -> None:
     """A lower geometric mean is not enough: one hidden run where the rigid model is worse
     keeps the method (the looser rule made 14 of 51 peer cases worse)."""

@@ -53,7 +53,7 @@ def test_prediction_is_the_scaled_geometric_mean_of_the_hidden_runs() -> None:
         return {"constrained": truth[hidden] + np.array([3.0, 4.0, 0.0])}
 
     out = predict(missing, [GapShape(1, 200, 220)], fill_hidden, truth, 1000.0, rounds=2)
-    preds, checks = out["constrained"]
+    preds, checks = out.variants["constrained"]
     assert len(checks[0]) >= 2 and np.allclose(checks[0], 5000.0)
     assert preds[0] is not None and abs(preds[0] - ACTIVITY_SCALE * 5000.0) < 1e-6
 
@@ -171,7 +171,7 @@ def test_a_gap_while_the_body_moves_is_predicted_harder_than_its_still_runs() ->
 
     shape = GapShape(1, 200, 220)
     out = predict(missing, [shape], fill_hidden, truth, 1.0, rounds=2)
-    preds, checks = out["constrained"]
+    preds, checks = out.variants["constrained"]
     act = activity(truth, ~missing, 1, 200, 220, 1.0)
     assert act > 100 * ACTIVITY_FLOOR_MM
     expected = ACTIVITY_SCALE * 5.0 * (act / ACTIVITY_FLOOR_MM) ** ACTIVITY_EXPONENT
@@ -196,7 +196,7 @@ def test_a_run_hidden_in_two_rounds_is_one_check() -> None:
 
     out = predict(missing, [GapShape(1, 20, 40)], fill_hidden, truth, 1.0, rounds=2)
     assert placed == [list(range(41, 61))]
-    _, checks = out["constrained"]
+    _, checks = out.variants["constrained"]
     assert checks[0] == [5.0]
 
 
@@ -220,13 +220,49 @@ def test_a_long_take_hides_every_rounds_interior_runs_at_once(
         return {"constrained": truth[hidden] + 1.0}
 
     monkeypatch.setattr(gv, "MERGED_ROUNDS_FRAMES", 3000)
-    _, checks = predict(missing, shapes, fill_hidden, truth, 1.0, rounds=2)["constrained"]
+    _, checks = predict(missing, shapes, fill_hidden, truth, 1.0, rounds=2).variants["constrained"]
     assert len(rounds) == 2
     first, second = ({p for p, _ in r} for r in rounds)
     assert first == {2, 4} and second == {4}  # round 2: the edge gap's mirrored run only
     assert len(checks[0]) == 2 * gv.RUNS_PER_ROUND and len(checks[1]) == 2
     monkeypatch.setattr(gv, "MERGED_ROUNDS_FRAMES", 3001)  # a shorter take: as before
     rounds.clear()
-    _, checks = predict(missing, shapes, fill_hidden, truth, 1.0, rounds=2)["constrained"]
+    _, checks = predict(missing, shapes, fill_hidden, truth, 1.0, rounds=2).variants["constrained"]
     assert {p for p, _ in rounds[1]} == {2, 4}
     assert gv.RUNS_PER_ROUND < len(checks[0]) <= 2 * gv.RUNS_PER_ROUND
+
+
+def test_a_gap_longer_than_every_stretch_of_its_point_gets_shorter_runs() -> None:
+    """Runs of the longest fraction of the gap that fits (and a prediction, where there was
+    none); a gap whose length fits the point's observed stretches keeps its own length, even
+    when other gaps' runs took the room (it then borrows, as before)."""
+    from rankfill.gap_validation import SHORT_RUN_FACTORS, _run_starts
+
+    missing = np.zeros((300, 4), dtype=bool)
+    missing[100:220, 1] = True  # 120 frames; point 1 seen for 100 and 80 frames around it
+    truth = np.zeros((300, 4, 3))
+    shapes = [GapShape(1, 100, 220)]
+
+    def fill_hidden(hidden: np.ndarray) -> dict[str, np.ndarray]:
+        return {"constrained": truth[hidden] + np.array([3.0, 4.0, 0.0])}
+
+    rng = np.random.default_rng(0)
+    _, runs = place_hidden(missing, shapes, 0, rng)
+    assert runs and all(h.stop - h.start == int(120 * SHORT_RUN_FACTORS[0]) for h in runs)
+    assert all(h.stop <= 100 or h.start >= 220 for h in runs)
+    out = predict(missing, shapes, fill_hidden, truth, 1.0, rounds=2)
+    assert out.shortened == [True] and out.variants["constrained"][0][0] is not None
+    # 40 frames fit: the gap's own length, shortened never.
+    missing[:] = False
+    missing[100:140, 1] = True
+    out = predict(missing, [GapShape(1, 100, 140)], fill_hidden, truth, 1.0, rounds=2)
+    assert out.shortened == [False]
+    assert out.variants["constrained"][1][0]
+    # Room taken by other runs is not a reason to shorten.
+    seen = np.ones(300, dtype=bool)
+    free = seen.copy()
+    free[::35] = False  # stretches of 34 frames: a flanked run of 30 fits, 40 does not
+    ell, starts = _run_starts(free, seen, seen, seen, 40)
+    assert ell == 40 and starts.size == 0
+    ell, starts = _run_starts(free, seen, free, seen, 40)
+    assert ell == int(40 * SHORT_RUN_FACTORS[0]) and starts.size > 0

@@ -477,3 +477,31 @@ def test_gaps_left_out_take_the_first_solve_without_solving_again(
     left = some.missing & ~motion.missing
     assert not left.any()
     assert np.isnan(some.positions[motion.missing & ~some.filled]).all()
+
+
+def test_the_projection_holds_filled_samples_to_the_other_models_values() -> None:
+    """``preset`` (another model's fill of a gap, not movable) is in place before the
+    distances are held: the movable point ends at the pair's length from the preset values,
+    not from the method's own fill of that gap (which the projection used to see)."""
+    rng = np.random.default_rng(5)
+    n = 200
+    base = np.cumsum(rng.normal(size=(n, 3)), axis=0) * 5.0
+    direction = rng.normal(size=(n, 3))
+    direction /= np.linalg.norm(direction, axis=1, keepdims=True)
+    other = base + 50.0 * rng.normal(size=3)
+    pos = np.stack([base, base + 100.0 * direction, other], axis=1)
+    truth = pos.copy()
+    target = np.zeros((n, 3), dtype=bool)
+    target[80:120, 0] = target[90:110, 1] = True
+    pos[target] = np.nan
+    dist = [cons.Distance(0, 1, 100.0, 0.0, n, "learned")]
+    keep = np.arange(3)
+    frames = np.arange(80, 120)
+    preset = [(frames, np.zeros(frames.size, dtype=np.intp), truth[80:120, 0])]
+    movable = target.copy()
+    movable[:, 0] = False
+    args = (target, keep, "linear", {}, (800, 100), dist, "mm", None)
+    est, *_ = _fill_positions(pos, *args, movable=movable, preset=preset)
+    np.testing.assert_array_equal(est[80:120, 0], truth[80:120, 0])
+    d = np.linalg.norm(est[90:110, 1] - truth[90:110, 0], axis=1)
+    np.testing.assert_allclose(d, 100.0, atol=1e-6)

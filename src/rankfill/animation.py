@@ -531,7 +531,8 @@ def _rigid_pairs(motion: Motion) -> list[Distance]:
             for (a, b), length in zip(skel.edges, rest, strict=True)
             if np.isfinite(length) and length > 0
         ]
-    return learn_distances(x, everything, units=motion.units)
+    # The edited frames are what breaks the pairs: robust to them, not to be tested on them.
+    return learn_distances(x, everything, max_stray_fraction=1.0, units=motion.units)
 
 
 def _widened(pair: Distance) -> Distance:

@@ -35,6 +35,12 @@ Mask = NDArray[np.bool_]
 #: at most MAX_SPREAD_MM (long pairs across the body vary little relatively, but by centimetres).
 MAX_RELATIVE_SPREAD = 0.005
 MAX_SPREAD_MM = 0.5
+#: ... and at most this fraction of those frames strays from the median by more than
+#: TAIL_SPREADS times the allowed spread: the robust spread alone passes a pair that is
+#: constant in most frames and not in the rest (CMU 16_01's knee to upper back, 0.3 mm in
+#: median and 14 mm at the 95th percentile, 113 mm off in the frames of its gap).
+TAIL_FRACTION = 0.05
+TAIL_SPREADS = 4.0
 #: ... and the two markers are seen together in at least this many frames (and this fraction).
 MIN_FRAMES = 30
 MIN_FRAME_FRACTION = 0.2
@@ -142,6 +148,7 @@ def learn_distances(
     *,
     max_relative_spread: float = MAX_RELATIVE_SPREAD,
     max_spread_mm: float = MAX_SPREAD_MM,
+    max_stray_fraction: float = TAIL_FRACTION,
     units: str = "mm",
 ) -> list[Distance]:
     """Point pairs keeping a near-constant distance over the frames where both are measured.
@@ -156,6 +163,10 @@ def learn_distances(
         A pair is kept when ``1.4826 * MAD(distance) <= max_relative_spread * median``
     max_spread_mm
         ... and ``1.4826 * MAD(distance) <= max_spread_mm`` (converted from mm to ``units``).
+    max_stray_fraction
+        ... and at most this fraction of the frames is farther than :data:`TAIL_SPREADS` times
+        the allowed spread from the median (1 keeps a pair that only some frames break: an
+        edit to repair).
     units
         Length unit of ``positions``.
     """
@@ -180,7 +191,14 @@ def learn_distances(
         d = np.where(both, d, np.nan)
         med = np.nanmedian(d, axis=0)
         spread = 1.4826 * np.nanmedian(np.abs(d - med), axis=0)
-        keep = (med > 0) & (spread <= np.minimum(max_relative_spread * med, max_spread))
+        allowed = np.minimum(max_relative_spread * med, max_spread)
+        with np.errstate(invalid="ignore"):
+            stray = np.abs(d - med) > TAIL_SPREADS * allowed
+        keep = (
+            (med > 0)
+            & (spread <= allowed)
+            & (stray.sum(axis=0) <= max_stray_fraction * both.sum(axis=0))
+        )
         for i in np.flatnonzero(keep):
             out.append(
                 Distance(

@@ -245,8 +245,10 @@ def fill(
         Gaps longer than this many seconds are left missing.
     max_error
         Gaps whose predicted RMS error exceeds this many millimetres are left missing (the
-        default, 50 mm, is justified in ``docs/method.md``); ``None`` fills everything
-        fillable. Applies only when errors are predicted (``validation_rounds > 0``).
+        default, 50 mm, is justified in ``docs/method.md``), and so are gaps whose error
+        cannot be predicted (no observed run of their point can be hidden like them; a gap
+        the ``prior`` fills is kept); ``None`` fills everything fillable. Applies only when
+        errors are predicted (``validation_rounds > 0``).
     max_edge_gap
         Gaps at the start or end of the take (extrapolations, measured on one side only) longer
         than this many seconds, or than a quarter of the take, are left missing; ``None`` fills
@@ -461,7 +463,7 @@ def fill(
             return out
 
         # Hidden runs are taken from measured samples only (not from an earlier fill's).
-        variants = predict(
+        validation = predict(
             miss | motion.filled,
             shape_list,
             fill_hidden,
@@ -470,6 +472,7 @@ def fill(
             rounds=validation_rounds,
             seed=seed,
         )
+        variants = validation.variants
         wins = {
             id(g): [
                 alt
@@ -479,7 +482,12 @@ def fill(
                     _predicted_better(variants, alt, "constrained", index_of[shapes[id(g)]], margin)
                     if alt == "prior"
                     else _clearly_better(
-                        variants, alt, "constrained", index_of[shapes[id(g)]], margin
+                        variants,
+                        alt,
+                        "constrained",
+                        index_of[shapes[id(g)]],
+                        margin,
+                        exact_only=validation.shortened[index_of[shapes[id(g)]]],
                     )
                 )
             ]
@@ -518,6 +526,13 @@ def fill(
                     else "the fill of observed runs like this gap failed"
                 )
                 target[g.start : g.stop, g.point_index] = False
+            elif max_error is not None and pred is None and pick != "prior":
+                # Nothing measured says how good this fill would be: not written by default.
+                g.reason = (
+                    "no observed run of this point could be hidden like this gap to predict "
+                    "its error (max_error=None fills it)"
+                )
+                target[g.start : g.stop, g.point_index] = False
 
     out = motion.replace()
     if target.any():
@@ -530,19 +545,10 @@ def fill(
         # for a gap since left out keeps that context: solving it again without it gave no
         # better fill and cost a second solve of most of a long take.
         reuse = None if first is None else first.narrowed(target)
-
-        # Filled in place in the output's own copy of the take.
-        _, blind, summaries, crep = _fill_positions(
-            out.positions,
-            target,
-            *fill_args,
-            progress,
-            movable=movable & target,
-            solved=reuse,
-            workers=nw,
-            overwrite=True,
-        )
-        first = reuse = None
+        # The other models' values first: the distance projection below must see them where
+        # they will stand (a gap taken by the rigid-body model, left at the method's values
+        # while its neighbours were projected, pulled them toward the method's error).
+        preset = []
         for alt in list(alt_gaps):
             used = [g for g in alt_gaps[alt] if g.reason is None]
             if not used:
@@ -564,10 +570,29 @@ def fill(
             whole = np.bincount(of[~np.isfinite(values).all(axis=1)], minlength=len(used)) == 0
             take = whole[of]
             frames_read, points_read = np.nonzero(read)
-            out.positions[frames_read[take], points_read[take]] = values[take]
+            preset.append((frames_read[take], points_read[take], values[take]))
             del label, read, values, of, take, frames_read, points_read
             dropped = {id(g) for g, ok in zip(used, whole, strict=True) if not ok}
             alt_gaps[alt] = [h for h in alt_gaps[alt] if id(h) not in dropped]
+            for g, ok in zip(used, whole, strict=True):
+                if not ok and learned:
+                    g.constrained = True
+                    movable[g.start : g.stop, g.point_index] = True
+
+        # Filled in place in the output's own copy of the take.
+        _, blind, summaries, crep = _fill_positions(
+            out.positions,
+            target,
+            *fill_args,
+            progress,
+            movable=movable & target,
+            solved=reuse,
+            workers=nw,
+            overwrite=True,
+            preset=preset,
+        )
+        first = reuse = None
+        del preset
         report.solver = summaries
         report.constraints = crep
         bad = target & ~np.isfinite(out.positions).all(axis=2)
@@ -804,9 +829,12 @@ def _fill_positions(
     solved: Solved | None = None,
     workers: int = 1,
     overwrite: bool = False,
+    preset: list[tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.float64]]] | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.bool_], list[dict[str, Any]], dict[str, Any]]:
     """Fill ``target`` of ``positions`` (not modified, unless ``overwrite``: then filled in
     place and returned, which saves a copy of the take): solver, then distance constraints.
+    ``preset``: ``(frames, points, values)`` put in place of the solver's values before the
+    constraints (other models' fills, which the projection holds its movable samples to).
 
     Only ``movable`` filled samples (default: all of ``target``) are projected. ``solved``: the
     solver's output for this ``target`` (:func:`_solve_only`), which is then not solved again.
@@ -833,6 +861,8 @@ def _fill_positions(
     else:
         blind, summaries = solved.blind, solved.summaries
         est[target] = solved.values
+    for frames, points, values in preset or ():
+        est[frames, points] = values
     ok = target & np.isfinite(est).all(axis=2)
     est[target & ~ok] = np.nan
     report: dict[str, Any] = {}
@@ -971,10 +1001,14 @@ def _clearly_better(
     pick: str,
     k: int,
     margin: float,
+    *,
+    exact_only: bool = False,
 ) -> bool:
     """Whether ``challenger`` is clearly better than ``pick`` on gap ``k``'s own runs: on every
     run (at least :data:`RIGID_MIN_CHECKS`, or one reproduced to :data:`EXACT_MM`) by
-    :data:`RUN_MARGIN` or reproduced to :data:`EXACT_MM`, and by ``margin`` in geometric mean."""
+    :data:`RUN_MARGIN` or reproduced to :data:`EXACT_MM`, and by ``margin`` in geometric mean.
+    ``exact_only`` (the gap's runs are shorter than it): only a challenger that reproduced
+    every run to :data:`EXACT_MM` is believed."""
     if challenger not in variants:
         return False
     mine = variants[pick][1][k]
@@ -983,6 +1017,12 @@ def _clearly_better(
         return False
     r, m = np.asarray(other), np.asarray(mine)
     if not (np.isfinite(r).all() and np.isfinite(m).all()):
+        return False
+    # A model that wins on runs shorter than the gap may not on the gap (interpolation over
+    # time, a rigid-body fill from a cluster that deforms: peer case golf swing s0, a marker's
+    # 1.23 s gap, rigid 1.7 and 4.0 mm on its shorter runs, 43.6 mm on the gap against the
+    # method's 19.9); a fill exact on every run is exact at any length.
+    if exact_only and not (r <= EXACT_MM).all():
         return False
     if len(other) < RIGID_MIN_CHECKS and not (r <= EXACT_MM).all():
         return False

@@ -59,6 +59,15 @@ ACTIVITY_FLOOR_MM = 0.01
 #: CMU fingers on the hand). On the 373 gaps of benchmarks/fill_calibration.py, 90 such gaps
 #: went from 19 % to 96 % within 0.5-2x of their actual error.
 EXACT_MM = 0.05
+#: A gap longer than every stretch its point is seen for (a long gap in a short take) gets
+#: hidden runs of the longest of these fractions of its length that fits, at least
+#: MIN_RUN_FRAMES long. The activity correction carries their errors to the gap's length (the
+#: neighbours' departure from a straight line grows with the length): on 165 gaps of 1.5-3 s
+#: (benchmarks/fill_calibration.py --gap-seconds 1.5,3), a further factor of (gap length /
+#: run length) ** 0.25 or 0.5 moved the median actual / predicted from 1.03 to 0.93 and 0.78
+#: and the share within 0.5-2x from 70.7 % to 70.7 % and 67.3 %.
+SHORT_RUN_FACTORS = (0.75, 0.5, 0.35, 0.25)
+MIN_RUN_FRAMES = 3
 #: Errors below this (mm) count as this in a geometric mean of reproduced runs (log of 0).
 ZERO_MM = 1e-15
 #: Gaps pooled as "alike" when one has no hidden run of its own: same kind, length within x2
@@ -86,6 +95,16 @@ class GapShape:
         if self.stop == n_frames:
             return "end"
         return "interior"
+
+
+@dataclass
+class Validation:
+    """What :func:`predict` measured: by variant of the fill, each gap's predicted RMSE (mm, or
+    ``None``) and the errors (mm) of its own hidden runs; and which gaps' own runs are shorter
+    than the gap (:data:`SHORT_RUN_FACTORS`)."""
+
+    variants: dict[str, tuple[list[float | None], list[list[float]]]]
+    shortened: list[bool]
 
 
 @dataclass
@@ -124,6 +143,36 @@ def _interior_starts(obs: Mask, length: int) -> NDArray[np.intp]:
     np.cumsum(obs, out=c[1:])
     ok = c[length + 2 :] - c[: -(length + 2)] == length + 2
     return np.asarray(np.flatnonzero(ok) + 1, dtype=np.intp)
+
+
+def _flanked_starts(free: Mask, seen_others: Mask, length: int) -> NDArray[np.intp]:
+    """Starts of flanked runs of ``length`` frames in ``free`` (:func:`_interior_starts`) with
+    another point seen in every frame of the run."""
+    starts = _interior_starts(free, length)
+    if starts.size:
+        starts = starts[_count_sums(seen_others, starts, length) == length]
+    return starts
+
+
+def _run_starts(
+    free: Mask, seen_others: Mask, observed: Mask, seen_at_all: Mask, length: int
+) -> tuple[int, NDArray[np.intp]]:
+    """The run length for a gap of ``length`` frames and the starts of runs of it in ``free``
+    (:func:`_flanked_starts`): ``length`` itself unless no stretch of the point's
+    ``observed`` samples (``seen_at_all``: another point observed) holds it, then the longest
+    of ``length`` times :data:`SHORT_RUN_FACTORS` that one does (at least
+    :data:`MIN_RUN_FRAMES`). Runs hidden for other gaps that leave no room do not shorten it:
+    the gap then gets no run (and borrows alike gaps' runs, as before)."""
+    starts = _flanked_starts(free, seen_others, length)
+    if starts.size or _flanked_starts(observed, seen_at_all, length).size:
+        return length, starts
+    for factor in SHORT_RUN_FACTORS:
+        ell = int(length * factor)
+        if ell < MIN_RUN_FRAMES:
+            break
+        if _flanked_starts(observed, seen_at_all, ell).size:
+            return ell, _flanked_starts(free, seen_others, ell)
+    return length, starts
 
 
 def validated_sample(
@@ -197,11 +246,11 @@ def place_hidden(
         if kind == "interior":
             if not interior:
                 continue
-            starts = _interior_starts(free, ell)
-            if starts.size == 0:
-                continue
-            ok = _count_sums(seen_others >= 1, starts, ell) == ell
-            starts = starts[ok]
+            # A gap longer than every stretch its point is seen for gets shorter runs (the
+            # activity correction carries their errors to its length).
+            ell, starts = _run_starts(
+                free, seen_others >= 1, obs_rows[p], obs_count - obs_rows[p] >= 1, ell
+            )
             if starts.size == 0:
                 continue
             # Context: about as many other points missing as during the real gap.
@@ -280,9 +329,9 @@ def predict(
     *,
     rounds: int = 2,
     seed: int = 0,
-) -> dict[str, tuple[list[float | None], list[list[float]]]]:
+) -> Validation:
     """Predicted RMSE in mm of each gap in ``shapes``, and the errors (mm) of its own hidden
-    runs, for each variant of the fill.
+    runs, for each variant of the fill (:class:`Validation`).
 
     ``fill_hidden(hidden)`` must return, by variant name (e.g. with and without constraints),
     the positions filled with ``hidden`` also missing *at the hidden samples only*, shape
@@ -298,6 +347,7 @@ def predict(
     observed = ~missing
     by_variant: dict[str, list[list[float]]] = {}
     run_activity: list[list[float]] = [[] for _ in shapes]
+    shortened = [False] * len(shapes)
     measured: set[tuple[int, int, int]] = set()
     # A long take's rounds each fill nearly all of it again (its hidden runs are everywhere):
     # its interior gaps get every round's runs at once in the first, and the later rounds
@@ -324,6 +374,8 @@ def predict(
         # Same order as every variant's errors below.
         for h in runs:
             run_activity[h.gap].append(activity(truth, observed, h.point, h.start, h.stop, to_mm))
+            if h.stop - h.start < shapes[h.gap].stop - shapes[h.gap].start:
+                shortened[h.gap] = True
         # Row of each hidden sample in the variants' (n_hidden, 3) arrays.
         where = np.full(hidden.shape, -1, dtype=np.int64)
         where[hidden] = np.arange(int(hidden.sum()))
@@ -347,7 +399,7 @@ def predict(
         )
         for name, errors in by_variant.items()
     }
-    return out
+    return Validation(out, shortened)
 
 
 def activity(
