@@ -34,7 +34,6 @@ import json
 import os
 import re
 import time
-import warnings
 from collections.abc import Callable, Generator, Sequence
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
@@ -408,15 +407,16 @@ def fill_file(
     from .fill import fill
     from .io import read, write
     from .solvers.linalg import blas_threads
+    from .warning_capture import record_warnings
 
     t0 = time.perf_counter()
     rec = FileRecord(input=str(src), output=str(dst), status="failed")
     # Parallelism comes from the workers, one file each: several BLAS threads per task would
     # only fight over the same cores (and small eigh calls get 10x slower that way).
-    with blas_threads(1), warnings.catch_warnings(record=True) as caught:
-        # A worker's warnings would reach the terminal as Python's two-line traces from another
-        # process: they go in the record, which the CLI prints as one line each.
-        warnings.simplefilter("always")
+    # A worker's warnings would reach the terminal as Python's two-line traces from another
+    # process: they go in the record, which the CLI prints as one line each. Recorded per
+    # thread, not with catch_warnings: a Dask worker runs several tasks on threads of one process.
+    with blas_threads(1), record_warnings() as caught:
         try:
             motion = read(src)
             rec.frames, rec.points = motion.n_frames, motion.n_points

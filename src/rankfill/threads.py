@@ -19,6 +19,7 @@ from concurrent.futures import Future, ThreadPoolExecutor
 from typing import TypeVar, cast
 
 from .errors import InputError
+from .warning_capture import carry_warnings
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -83,6 +84,8 @@ def ordered_map(func: Callable[[T], R], items: Iterable[T], workers: int) -> Ite
         for item in items:
             yield func(item)
         return
+    # The pieces' warnings belong to whoever runs the fill (a batch task records its own).
+    func = carry_warnings(func)
     pending: deque[Future[R]] = deque()
     with ThreadPoolExecutor(max_workers=workers) as pool:
         source = iter(items)
