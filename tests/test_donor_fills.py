@@ -224,7 +224,7 @@ def test_fill_does_not_trust_a_rigid_cluster_missing_a_donor_during_the_gap() ->
     # Validation as the hidden runs saw it: the rigid model clearly better (on this smooth
     # synthetic take local PCA is as good, so its verdict is imposed here).
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(fill_module, "_clearly_better", lambda v, alt, *a: alt == "rigid")
+        mp.setattr(fill_module, "_clearly_better", lambda v, alt, *a, **k: alt == "rigid")
         careful = rankfill.fill(motion, max_error=None, constraints="none")
         mp.setattr(fill_module, "CLUSTER_RATIO", np.inf)
         naive = rankfill.fill(motion, max_error=None, constraints="none")

@@ -494,3 +494,23 @@ def test_a_gap_its_hidden_runs_say_interpolation_fills_gets_pchip(monkeypatch) -
     without = rankfill.fill(motion, max_error=None)
     err_without = np.linalg.norm(without.positions[300:312, 8] - truth[300:312, 8], axis=1)
     assert np.sqrt(np.mean(err**2)) < 0.5 * np.sqrt(np.mean(err_without**2))
+
+
+def test_interpolation_over_time_never_takes_a_long_gap(monkeypatch: pytest.MonkeyPatch) -> None:
+    """PCHIP replaces the method on a gap its runs clearly favour only when the gap lasts at
+    most PCHIP_MAX_SECONDS: across a longer one it guesses what the body did."""
+    import importlib
+
+    fill_module = importlib.import_module("rankfill.fill")
+    walk = rankfill.data.load_cmu_07_01(units="mm")
+    rate = walk.frame_rate
+    j = walk.point_names.index("rtibia")
+    gapped = walk.copy()
+    short = int(0.5 * rate)
+    long = int(fill_module.PCHIP_MAX_SECONDS * rate) + 10
+    gapped.positions[20 : 20 + short, j] = np.nan
+    gapped.positions[150 : 150 + long, j] = np.nan
+    monkeypatch.setattr(fill_module, "_clearly_better", lambda v, alt, *a, **k: alt == "pchip")
+    out = rankfill.fill(gapped, max_error=None)
+    methods = {g.start: g.method for g in out.fill_report.gaps if g.point_index == j}
+    assert methods[20] == "pchip" and methods[150] != "pchip"

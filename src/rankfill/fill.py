@@ -64,6 +64,8 @@ RIGID_MIN_CHECKS = 2
 #: Interpolation over time (PCHIP) replaces the method on a gap under the same rule as the
 #: rigid-body model, with this margin: short gaps of a marker the others cannot explain.
 PCHIP_MARGIN = 0.5
+#: ... and only on gaps of at most this many seconds.
+PCHIP_MAX_SECONDS = 1.0
 #: ... and on every one of those runs its error must be at most this fraction of the method's:
 #: a model that only ties on some runs and wins the mean on a few disasters of the method (a
 #: wrist at 145 mm) lost on 4 of the 5 peer-harness gaps where it replaced the method wrongly.
@@ -74,6 +76,10 @@ RUN_MARGIN = 0.8
 #: on 2 s gaps of single CMU joints left out subject by subject, the method's error was 58.9 mm
 #: on average and the prior's 18.8 (better on 119 of 132; docs/animation.md).
 PRIOR_MARGIN = 0.8
+#: ... and this fraction on a gap predicted from runs shorter than it: the prior places each
+#: frame from the points seen then, so its error does not grow with the gap's length as the
+#: method's does, and runs shorter than the gap understate its advantage.
+PRIOR_SHORTENED_MARGIN = 2.0
 
 #: The rigid-body model replaces the method on a gap only when the cluster it fills the gap from
 #: is as rigid as the one its hidden runs used (which see every donor): spread at most this
@@ -479,7 +485,15 @@ def fill(
                 for alt, margin in alts.items()
                 if "constrained" in variants
                 and (
-                    _predicted_better(variants, alt, "constrained", index_of[shapes[id(g)]], margin)
+                    _predicted_better(
+                        variants,
+                        alt,
+                        "constrained",
+                        index_of[shapes[id(g)]],
+                        PRIOR_SHORTENED_MARGIN
+                        if validation.shortened[index_of[shapes[id(g)]]]
+                        else margin,
+                    )
                     if alt == "prior"
                     else _clearly_better(
                         variants,
@@ -493,6 +507,12 @@ def fill(
             ]
             for g in todo
         }
+        for g in todo:
+            # Interpolation over time across a long gap guesses what the body did meanwhile:
+            # its few hidden runs do not make that safe (CMU 124, an ankle's 2 s gap: PCHIP
+            # 18-19 mm on both runs, 364 mm on the gap, where the method got 62).
+            if g.stop - g.start > PCHIP_MAX_SECONDS * rate:
+                wins[id(g)] = [alt for alt in wins[id(g)] if alt != "pchip"]
         loose = _loose_clusters(motion, [shapes[id(g)] for g in todo if "rigid" in wins[id(g)]])
         for g in todo:
             k = index_of[shapes[id(g)]]
