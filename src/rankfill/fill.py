@@ -78,7 +78,9 @@ RUN_MARGIN = 0.8
 PRIOR_MARGIN = 0.8
 #: ... and this fraction on a gap predicted from runs shorter than it: the prior places each
 #: frame from the points seen then, so its error does not grow with the gap's length as the
-#: method's does, and runs shorter than the gap understate its advantage.
+#: method's does, and runs shorter than the gap understate its advantage (the same 215 gaps,
+#: 0.8 / 1.0 / 1.5 / 2.0: mean 23.5 / 22.3 / 20.9 / 20.1 mm, worse than the method on 10 / 10 /
+#: 11 / 13; docs/animation.md).
 PRIOR_SHORTENED_MARGIN = 2.0
 
 #: The rigid-body model replaces the method on a gap only when the cluster it fills the gap from
@@ -285,8 +287,9 @@ def fill(
         (``FillReport.prior`` says which). It is also one more model for every other gap of a
         point it knows (its pose regression from the points measured in the same frames,
         bridged to the gap's measured ends), used where the gap's predicted error with it is
-        below :data:`PRIOR_MARGIN` times the method's, or where the gap is too long for any
-        hidden run (no prediction either way); the gap's ``method`` is then ``"prior"``.
+        below :data:`PRIOR_MARGIN` times the method's (:data:`PRIOR_SHORTENED_MARGIN` when
+        predicted from runs shorter than the gap), or where no prediction exists either way;
+        the gap's ``method`` is then ``"prior"``.
     window_frames, overlap_frames
         Takes longer than ``window_frames`` are solved in windows that overlap by
         ``overlap_frames`` and are blended linearly, so memory stays bounded.
