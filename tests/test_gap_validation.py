@@ -262,7 +262,7 @@ def test_a_gap_longer_than_every_stretch_of_its_point_gets_shorter_runs() -> Non
     seen = np.ones(300, dtype=bool)
     free = seen.copy()
     free[::35] = False  # stretches of 34 frames: a flanked run of 30 fits, 40 does not
-    ell, starts = _run_starts(free, seen, seen, seen, 40)
+    ell, starts = _run_starts(free, seen, 300, 40)
     assert ell == 40 and starts.size == 0
-    ell, starts = _run_starts(free, seen, free, seen, 40)
+    ell, starts = _run_starts(free, seen, 34, 40)
     assert ell == int(40 * SHORT_RUN_FACTORS[0]) and starts.size > 0

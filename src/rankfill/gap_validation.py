@@ -154,25 +154,27 @@ def _flanked_starts(free: Mask, seen_others: Mask, length: int) -> NDArray[np.in
     return starts
 
 
+def _longest_stretch(mask: Mask) -> int:
+    """The length of the longest run of True in ``mask``."""
+    edges = np.flatnonzero(np.diff(np.concatenate([[False], mask, [False]]).astype(np.int8)))
+    return int((edges[1::2] - edges[::2]).max()) if edges.size else 0
+
+
 def _run_starts(
-    free: Mask, seen_others: Mask, observed: Mask, seen_at_all: Mask, length: int
+    free: Mask, seen_others: Mask, longest: int, length: int
 ) -> tuple[int, NDArray[np.intp]]:
     """The run length for a gap of ``length`` frames and the starts of runs of it in ``free``
-    (:func:`_flanked_starts`): ``length`` itself unless no stretch of the point's
-    ``observed`` samples (``seen_at_all``: another point observed) holds it, then the longest
-    of ``length`` times :data:`SHORT_RUN_FACTORS` that one does (at least
-    :data:`MIN_RUN_FRAMES`). Runs hidden for other gaps that leave no room do not shorten it:
-    the gap then gets no run (and borrows alike gaps' runs, as before)."""
-    starts = _flanked_starts(free, seen_others, length)
-    if starts.size or _flanked_starts(observed, seen_at_all, length).size:
-        return length, starts
-    for factor in SHORT_RUN_FACTORS:
-        ell = int(length * factor)
-        if ell < MIN_RUN_FRAMES:
-            break
-        if _flanked_starts(observed, seen_at_all, ell).size:
-            return ell, _flanked_starts(free, seen_others, ell)
-    return length, starts
+    (:func:`_flanked_starts`): ``length`` itself unless the point's longest observed stretch
+    (``longest`` frames) cannot hold a flanked run of it, then the longest of ``length`` times
+    :data:`SHORT_RUN_FACTORS` that it can (at least :data:`MIN_RUN_FRAMES`). Runs hidden for
+    other gaps that leave no room do not shorten it: the gap then gets no run (and borrows
+    alike gaps' runs, as before)."""
+    ell = length
+    if length + 2 > longest:
+        fits = [int(length * f) for f in SHORT_RUN_FACTORS if int(length * f) + 2 <= longest]
+        if fits and fits[0] >= MIN_RUN_FRAMES:
+            ell = fits[0]
+    return ell, _flanked_starts(free, seen_others, ell)
 
 
 def validated_sample(
@@ -231,6 +233,8 @@ def place_hidden(
     # (a long take has too many frames to count them again for every gap).
     obs_count = obs.sum(axis=1)
     hidden_count = np.zeros(n_frames, dtype=obs_count.dtype)
+    # Each point's longest observed stretch, found when first needed.
+    longest = np.full(n_points, -1, dtype=np.int64)
     order = rng.permutation(len(shapes))
     if active is not None:
         keep = set(active)
@@ -248,9 +252,9 @@ def place_hidden(
                 continue
             # A gap longer than every stretch its point is seen for gets shorter runs (the
             # activity correction carries their errors to its length).
-            ell, starts = _run_starts(
-                free, seen_others >= 1, obs_rows[p], obs_count - obs_rows[p] >= 1, ell
-            )
+            if longest[p] < 0:
+                longest[p] = _longest_stretch(obs_rows[p])
+            ell, starts = _run_starts(free, seen_others >= 1, int(longest[p]), ell)
             if starts.size == 0:
                 continue
             # Context: about as many other points missing as during the real gap.
