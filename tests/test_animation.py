@@ -356,7 +356,7 @@ def test_a_prior_replaces_the_fill_of_a_gap_only_where_its_runs_predict_better(
     placed = rankfill.fill(long, max_error=None, prior=Prior.build([take]))
     (gap,) = [g for g in placed.fill_report.gaps if g.point_index == j]
     assert gap.method == "prior" and gap.predicted_rmse_mm is not None
-    assert 0 < max(gap.checks_mm) and gap.n_checks >= 1
+    assert 0 < max(gap.checks_mm) and gap.n_checks >= 1 and 0 < gap.check_frames < 200
 
 
 def test_fill_with_a_prior_places_a_joint_missing_for_the_whole_take(

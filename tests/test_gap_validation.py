@@ -252,6 +252,7 @@ def test_a_gap_longer_than_every_stretch_of_its_point_gets_shorter_runs() -> Non
     assert all(h.stop <= 100 or h.start >= 220 for h in runs)
     out = predict(missing, shapes, fill_hidden, truth, 1.0, rounds=2)
     assert out.shortened == [True] and out.variants["constrained"][0][0] is not None
+    assert out.run_frames == [int(120 * SHORT_RUN_FACTORS[0])]
     # 40 frames fit: the gap's own length, shortened never.
     missing[:] = False
     missing[100:140, 1] = True

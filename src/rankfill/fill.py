@@ -127,6 +127,9 @@ class GapReport:
     constrained: bool = False  # held to the distance constraints (not when another model took it)
     n_checks: int = 0  # hidden runs of this very gap behind the prediction
     checks_mm: list[float] = field(default_factory=list)  # their errors
+    #: Frames of each of those runs: the gap's own length, or less when no stretch of the
+    #: point's observed samples holds it (the prediction then carries them to the gap's).
+    check_frames: int = 0
     #: 0-based index of the point in the motion: a file may label two points alike.
     point_index: int = -1
 
@@ -147,6 +150,7 @@ class GapReport:
             "constrained": self.constrained,
             "n_checks": self.n_checks,
             "checks_mm": [round(e, 3) if np.isfinite(e) else None for e in self.checks_mm],
+            "check_frames": self.check_frames,
             "filled": self.filled,
             "reason": self.reason,
         }
@@ -541,6 +545,7 @@ def fill(
                 g.predicted_rmse_mm = variants[pick][0][k]
                 g.checks_mm = variants[pick][1][k]
             g.n_checks = len(g.checks_mm)
+            g.check_frames = validation.run_frames[k] if g.n_checks else 0
             pred = g.predicted_rmse_mm
             if max_error is not None and pred is not None and pred > max_error:
                 g.reason = (

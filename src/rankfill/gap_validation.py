@@ -104,6 +104,8 @@ class Validation:
     than the gap (:data:`SHORT_RUN_FACTORS`)."""
 
     variants: dict[str, tuple[list[float | None], list[list[float]]]]
+    #: Length (frames) of each gap's own hidden runs (0: none).
+    run_frames: list[int]
     shortened: list[bool]
 
 
@@ -351,7 +353,7 @@ def predict(
     observed = ~missing
     by_variant: dict[str, list[list[float]]] = {}
     run_activity: list[list[float]] = [[] for _ in shapes]
-    shortened = [False] * len(shapes)
+    run_frames = [0] * len(shapes)
     measured: set[tuple[int, int, int]] = set()
     # A long take's rounds each fill nearly all of it again (its hidden runs are everywhere):
     # its interior gaps get every round's runs at once in the first, and the later rounds
@@ -378,8 +380,7 @@ def predict(
         # Same order as every variant's errors below.
         for h in runs:
             run_activity[h.gap].append(activity(truth, observed, h.point, h.start, h.stop, to_mm))
-            if h.stop - h.start < shapes[h.gap].stop - shapes[h.gap].start:
-                shortened[h.gap] = True
+            run_frames[h.gap] = h.stop - h.start
         # Row of each hidden sample in the variants' (n_hidden, 3) arrays.
         where = np.full(hidden.shape, -1, dtype=np.int64)
         where[hidden] = np.arange(int(hidden.sum()))
@@ -403,7 +404,8 @@ def predict(
         )
         for name, errors in by_variant.items()
     }
-    return Validation(out, shortened)
+    shortened = [0 < f < sh.stop - sh.start for f, sh in zip(run_frames, shapes, strict=True)]
+    return Validation(out, run_frames, shortened)
 
 
 def activity(
