@@ -158,7 +158,9 @@ def fill(
         min=0.0,
     ),
     fill_all: bool = typer.Option(
-        False, "--fill-all", help="Fill everything fillable: no --max-error, no --max-edge-gap."
+        False,
+        "--fill-all",
+        help="Fill everything fillable: no --max-error (gaps without a prediction too), no --max-edge-gap.",
     ),
     points: str | None = typer.Option(
         None, "--points", help="Fill only these points (comma-separated names)."
@@ -207,10 +209,12 @@ def fill(
     """Fill the gaps of a motion file and write the result.
 
     C3D to C3D keeps everything else in the file (analog channels, events, parameters). Every
-    gap gets a predicted error, measured on observed runs of the same marker and length hidden
-    and filled the same way. By default, gaps predicted worse than --max-error, long
-    extrapolations at the ends of the take and unlabelled trajectories stay missing; every gap
-    is listed with its prediction or the reason it was left.
+    gap gets a predicted error, measured on observed runs of the same marker hidden and filled
+    the same way (runs of its length, or shorter when the marker is never seen that long). By
+    default, gaps predicted worse than --max-error, gaps no run can be hidden like (so no
+    error can be predicted), long extrapolations at the ends of the take and unlabelled
+    trajectories stay missing; every gap is listed with its prediction or the reason it was
+    left.
     """
     from .. import io
     from ..fill import fill as fill_motion
