@@ -160,7 +160,8 @@ def fill(
     fill_all: bool = typer.Option(
         False,
         "--fill-all",
-        help="Fill everything fillable: no --max-error (gaps without a prediction too), no --max-edge-gap.",
+        help="Fill everything fillable: no --max-error (gaps without a prediction too), "
+        "no --max-edge-gap.",
     ),
     points: str | None = typer.Option(
         None, "--points", help="Fill only these points (comma-separated names)."
