@@ -106,6 +106,7 @@ def gap_errors(est: np.ndarray, truth: np.ndarray, report: list) -> list[tuple[f
                         "kind": g.kind,
                         "frames": g.stop - g.start,
                         "method": g.method,
+                        "check_frames": g.check_frames,
                         "checks": g.checks_mm,
                     }
                 ),
