@@ -259,3 +259,93 @@ def test_npz_that_is_a_zip_of_other_things(samples: dict[str, Path], tmp_path: P
     with zipfile.ZipFile(buf, "w") as z:
         z.writestr("hello.txt", "not an array")
     _expect_format_error(_variant(samples, ".npz", tmp_path, buf.getvalue()))
+
+
+# ------------------------------------------------- found by fuzzing (docs/benchmark.md)
+def _no_frames_npz(path: Path, n_frames: int, n_points: int) -> Path:
+    np.savez(
+        path,
+        format_version=np.array(1),
+        positions=np.zeros((n_frames, n_points, 3)),
+        point_names=np.array([f"p{i}" for i in range(n_points)], dtype="<U4"),
+        frame_rate=np.array(100.0),
+        units=np.array("mm"),
+    )
+    return path
+
+
+def _header_only(tmp_path: Path, ext: str) -> Path:
+    """A file that is all header: what a capture stopped before its first frame leaves."""
+    path = tmp_path / f"header_only{ext}"
+    if ext == ".csv":
+        path.write_text("# rankfill units=mm frame_rate=100.0\nframe,time,A_X,A_Y,A_Z\n")
+    elif ext == ".trc":
+        path.write_text(
+            "PathFileType\t4\t(X/Y/Z)\tx.trc\n"
+            "DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\n100\t100\t0\t1\tmm\n"
+            "Frame#\tTime\tA\t\t\t\n\t\tX1\tY1\tZ1\t\n\n"
+        )
+    elif ext == ".bvh":
+        path.write_text(
+            "HIERARCHY\nROOT hips\n{\n  OFFSET 0 0 0\n  CHANNELS 3 Xposition Yposition Zposition\n"
+            "  End Site\n  {\n    OFFSET 0 10 0\n  }\n}\nMOTION\nFrames: 0\nFrame Time: 0.01\n"
+        )
+    elif ext == ".npz":
+        _no_frames_npz(path, 0, 2)
+    return path
+
+
+@pytest.mark.parametrize("ext", [".csv", ".trc", ".bvh", ".npz"])
+def test_a_file_without_frames_is_refused(tmp_path: Path, ext: str) -> None:
+    # These gave an empty Motion; `fill` then wrote an empty output (or, to C3D, failed naming
+    # its temporary file). C3D, AMC, QTM and Nexus files without frames were refused already.
+    err = _expect_format_error(_header_only(tmp_path, ext))
+    assert "no frames" in err.message
+
+
+def test_an_npz_without_points_is_refused(tmp_path: Path) -> None:
+    err = _expect_format_error(_no_frames_npz(tmp_path / "nopoints.npz", 5, 0))
+    assert "no points" in err.message
+
+
+def _cli_refuses(tmp_path: Path, path: Path, fragment: str) -> None:
+    from typer.testing import CliRunner
+
+    from rankfill.cli import app
+
+    out = tmp_path / "out" / "filled.c3d"
+    out.parent.mkdir()
+    res = CliRunner().invoke(app, ["fill", str(path), "-o", str(out)])
+    assert res.exit_code == 2, res.output
+    assert not isinstance(res.exception, Exception) or isinstance(res.exception, SystemExit)
+    assert "Traceback" not in res.output
+    errors = [ln for ln in res.output.splitlines() if ln.startswith("error: ")]
+    assert len(errors) == 1 and str(path) in errors[0] and fragment in errors[0], res.output
+    assert not any(out.parent.iterdir())  # nothing written, not even a temporary file
+
+
+@pytest.mark.parametrize(
+    ("name", "fragment"),
+    [("header_only.csv", "no frames"), ("rate.tsv", "FREQUENCY: 1e+09 Hz"), ("dup.trc", "follows")],
+)
+def test_cli_fill_refuses_fuzz_findings_with_one_line(
+    tmp_path: Path, name: str, fragment: str
+) -> None:
+    if name.endswith(".csv"):
+        path = _header_only(tmp_path, ".csv")
+    elif name.endswith(".tsv"):
+        path = tmp_path / name
+        path.write_text(
+            "NO_OF_FRAMES\t2\nNO_OF_MARKERS\t1\nFREQUENCY\t1e9\nMARKER_NAMES\tA\n1\t2\t3\n4\t5\t6\n"
+        )
+    else:
+        path = tmp_path / name
+        path.write_text(
+            "PathFileType\t4\t(X/Y/Z)\tx.trc\n"
+            "DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\n100\t100\t3\t1\tmm\n"
+            "Frame#\tTime\tA\t\t\t\n\t\tX1\tY1\tZ1\t\n\n"
+            "1\t0.00\t1\t2\t3\t\n2\t0.01\t1\t2\t3\t\n2\t0.02\t1\t2\t3\t\n"
+        )
+    before = path.read_bytes()
+    _cli_refuses(tmp_path, path, fragment)
+    assert path.read_bytes() == before

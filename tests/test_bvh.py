@@ -289,3 +289,23 @@ def test_implausible_height_warns_and_keeps_cm() -> None:
     assert bvh.guess_units(1700.0) == ("mm", True)
     assert bvh.guess_units(1e6) == ("cm", False)
     assert bvh.guess_units(float("nan")) == ("cm", False)
+
+
+@pytest.mark.parametrize("frame_time", ["1000000000", "1e-9"])
+def test_frame_time_no_capture_has_names_file_and_line(tmp_path: Path, frame_time: str) -> None:
+    # Fuzzing: such a Frame Time surfaced as Motion's InputError, with neither file nor line.
+    text = _two_joints("Zrotation Xrotation Yrotation").replace("0.04", frame_time)
+    path = _write(tmp_path, text)
+    with pytest.raises(FormatError, match="is outside") as info:
+        rankfill.read(path, units="cm")
+    assert info.value.line == 18 and str(path) in str(info.value)
+
+
+def test_no_frames_is_refused_by_read(tmp_path: Path) -> None:
+    # A hierarchy with "Frames: 0" used to give an empty motion, and `fill` an empty output.
+    text = _two_joints("Zrotation Xrotation Yrotation")
+    text = text[: text.index("Frames:")] + "Frames: 0\nFrame Time: 0.04\n"
+    path = _write(tmp_path, text)
+    with pytest.raises(FormatError, match="no frames") as info:
+        rankfill.read(path, units="cm")
+    assert str(path) in str(info.value)

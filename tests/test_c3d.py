@@ -367,3 +367,35 @@ def test_bad_files(tmp_path: Path) -> None:
     lie = bytearray(good)
     lie[0] = 200  # parameter block past the end
     _bad(tmp_path, bytes(lie))
+
+
+def _with_rates(tmp_path: Path, point_rate: float, header_rate: float) -> Path:
+    """A small C3D written by rankfill, with POINT:RATE and the header rate overwritten."""
+    m = Motion(np.arange(36.0).reshape(4, 3, 3), ["a", "b", "c"], 60.0)
+    path = tmp_path / "rate.c3d"
+    c3d.write(m, path)
+    data = bytearray(path.read_bytes())
+    sixty = struct.pack("<f", 60.0)
+    # The header's rate sits at byte 20; the parameter section's only other 60.0 is POINT:RATE
+    # (the analog rate of a file without analog channels is written as 60.0 too: set both).
+    assert data[20:24] == sixty
+    struct.pack_into("<f", data, 20, header_rate)
+    start = 512
+    while (at := data.find(sixty, start)) != -1 and at < 512 * data[0]:
+        struct.pack_into("<f", data, at, point_rate)
+        start = at + 4
+    path.write_bytes(bytes(data))
+    return path
+
+
+def test_point_rate_no_capture_has_falls_back_to_the_header(tmp_path: Path) -> None:
+    # Fuzzing: POINT:RATE 1e30 was taken as is and failed in Motion without naming the file.
+    assert c3d.read(_with_rates(tmp_path, 1e30, 60.0)).frame_rate == 60.0
+
+
+@pytest.mark.parametrize("rate", [1e30, 1e-30, float("nan")])
+def test_no_usable_rate_names_the_file(tmp_path: Path, rate: float) -> None:
+    path = _with_rates(tmp_path, rate, rate)
+    with pytest.raises(FormatError, match="no usable frame rate") as info:
+        rio.read(path)
+    assert str(path) in str(info.value)

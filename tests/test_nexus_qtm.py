@@ -109,3 +109,65 @@ def test_qtm_without_column_row(tmp_path: Path) -> None:
         rankfill.read(_write(tmp_path, "short.tsv", QTM + rows[: rows.index("\n") + 1]))
     with pytest.raises(FormatError, match="MARKER_NAMES"):
         rankfill.read(_write(tmp_path, "none.tsv", "NO_OF_FRAMES\t1\nFREQUENCY\t100\n1\t2\t3\n"))
+
+
+# ----------------------------------------------------------- damaged files found by fuzzing
+_QTM_FRAMED = QTM + "".join(
+    f"{i + 1}\t{i / 120:.5f}\t1440.857\t2052.804\t474.694\t1501.102\t2073.985\t102.815\n"
+    for i in range(3)
+)
+_NEXUS_ROWS = NEXUS.split("\n")
+_ROW_102 = _NEXUS_ROWS.index("102,0,-391.978,-6180.03,1734.43,,,")
+
+DAMAGED = [
+    # A row cut inside a number (a truncated file): was read with the cut markers missing.
+    (
+        "cut.tsv",
+        _QTM_FRAMED[: _QTM_FRAMED.rindex("\t2073.985")],
+        14,
+        "'right_ankle' has 1 of its 3",
+    ),
+    # Frame numbers repeated or shuffled: rows were taken in file order.
+    ("dup.tsv", _QTM_FRAMED.replace("\n2\t", "\n1\t"), 13, "frame 1 follows frame 1"),
+    ("shuffled.tsv", _QTM_FRAMED.replace("\n2\t", "\n3\t", 1), 13, "frame 3 follows frame 1"),
+    # A rate no capture has: was an InputError from Motion without the file or line.
+    ("rate.tsv", _QTM_FRAMED.replace("FREQUENCY\t120", "FREQUENCY\t1e9"), 4, "FREQUENCY: 1e+09 Hz"),
+    # A blank line inside the data: the frames after it were dropped without a word.
+    (
+        "blank.csv",
+        "\n".join([*_NEXUS_ROWS[: _ROW_102 + 1], "", *_NEXUS_ROWS[_ROW_102 + 1 :]]),
+        _ROW_102 + 2,
+        "blank line inside the Trajectories data",
+    ),
+    # A label lost from the label row: that trajectory's columns were dropped.
+    (
+        "unlabelled.csv",
+        NEXUS.replace(",,Pat:LASI,,,Pat:RASI,,", ",,Pat:LASI,,,,,"),
+        11,
+        "columns 6-8 (X, Y, Z) have no trajectory name",
+    ),
+    # A row cut inside a trajectory: was read with its other coordinates missing.
+    ("cutrow.csv", NEXUS.replace("-378.718,-6189.96,1714.06", "-378.718"), 16, "'Pat:RASI' has 1"),
+    ("nexusrate.csv", NEXUS.replace("Trajectories\n100\n", "Trajectories\n1e9\n"), 10, "1e+09 Hz"),
+]
+
+
+@pytest.mark.parametrize(("name", "text", "line", "fragment"), DAMAGED)
+def test_damaged_exports_are_refused_with_the_line(
+    tmp_path: Path, name: str, text: str, line: int, fragment: str
+) -> None:
+    path = _write(tmp_path, name, text)
+    with pytest.raises(FormatError) as info:
+        rankfill.read(path)
+    assert fragment in info.value.message
+    assert info.value.line == line
+    assert str(path) in str(info.value)
+
+
+def test_undamaged_variants_still_read(tmp_path: Path) -> None:
+    # A trailing blank line and another section after the data are how Nexus ends a section;
+    # a marker with none of x, y, z in a row is a gap.
+    assert rankfill.read(_write(tmp_path, "a.csv", NEXUS + "\n\n")).n_frames == 3
+    gap = _QTM_FRAMED.replace("1501.102\t2073.985\t102.815\n", "\t\t\n", 1)
+    m = rankfill.read(_write(tmp_path, "gap.tsv", gap))
+    assert m.missing.tolist() == [[False, True], [False, False], [False, False]]

@@ -274,6 +274,15 @@ BAD_FILES = [
     (_edit(7, "185\tnan\t1\t2\t3"), 7, "time is missing"),
     (_edit(7, "18.5\t3.067\t1\t2\t3"), 7, "not an integer"),
     (CORTEX[: CORTEX.index("188\t")], 3, "4 but the file has 3 data rows (truncated?)"),
+    # Repeated and shuffled rows (fuzzing found them read in file order, without a word).
+    (_edit(8, "185" + CORTEX.split("\n")[7][3:]), 8, "frame 185 follows frame 185"),
+    (
+        "\n".join([*CORTEX.split("\n")[:7], CORTEX.split("\n")[8], CORTEX.split("\n")[7]])
+        + "\n"
+        + CORTEX.split("\n")[9],
+        8,
+        "frame 187 follows frame 185; frames must be consecutive",
+    ),
     (CORTEX[: CORTEX.index("186\t") + 20], 8, "inside the coordinates of marker 'R.ASIS'"),
 ]
 

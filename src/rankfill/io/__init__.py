@@ -73,7 +73,11 @@ def read(
     Raises
     ------
     FormatError
-        When the file cannot be parsed; names the file and the line or frame.
+        When the file cannot be parsed or holds no frames or no points; names the file and the
+        line or frame.
+    InputError
+        For a missing file, a folder or a device, and for values a reader accepts but a
+        :class:`Motion` does not; the message starts with the file.
     """
     p = Path(path)
     if not p.exists():
@@ -85,10 +89,22 @@ def read(
     convert_to = None
     if "units" in options and not _takes_units(mod):
         convert_to = options.pop("units")  # the file states its units: convert to the asked ones
-    if p.suffix.lower() == ".amc":
-        motion: Motion = mod.read(p, skeleton=skeleton, **options)
-    else:
-        motion = mod.read(p, **options)
+    try:
+        if p.suffix.lower() == ".amc":
+            motion: Motion = mod.read(p, skeleton=skeleton, **options)
+        else:
+            motion = mod.read(p, **options)
+    except InputError as exc:
+        # A check deep in Motion or a helper knows what is wrong but not which file it is.
+        if str(p) in str(exc):
+            raise
+        raise InputError(f"{p}: {exc}") from exc
+    if motion.n_frames == 0 or motion.n_points == 0:
+        # A header with no data (or data with no markers) has nothing to fill; refusing it here
+        # keeps every format and command alike instead of writing empty outputs.
+        what = "frames" if motion.n_frames == 0 else "points"
+        raise FormatError(p, f"the file holds no {what} (a header without data?)")
+    if p.suffix.lower() != ".amc":
         if isinstance(skeleton, Skeleton):
             skeleton.validate(motion.n_points)
             motion.skeleton = skeleton

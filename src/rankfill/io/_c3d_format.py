@@ -24,6 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import FormatError
+from ..motion import MAX_FRAME_RATE, MIN_FRAME_RATE
 
 BLOCK = 512
 PROC_INTEL, PROC_DEC, PROC_MIPS = 84, 85, 86
@@ -355,9 +356,15 @@ def parse(data: bytes, path: Path | None = None) -> RawC3D:
     if not np.isfinite(scale) or scale == 0:
         raise _fail(path, f"POINT:SCALE is {scale!r}; cannot tell integer from float data")
     is_float = scale < 0
-    rate = _positive(param("POINT", "RATE"), hdr.frame_rate)
+    rate = _frame_rate(param("POINT", "RATE"), hdr.frame_rate)
     if rate is None:
-        raise _fail(path, "no valid frame rate (POINT:RATE and the header are both unusable)")
+        p_rate = param("POINT", "RATE")
+        given = p_rate.number() if p_rate is not None else None
+        raise _fail(
+            path,
+            f"no usable frame rate (POINT:RATE {given!r}, header {hdr.frame_rate!r}; a rate is "
+            f"{MIN_FRAME_RATE:g} to {MAX_FRAME_RATE:g} Hz)",
+        )
     hdr.frame_rate = rate
 
     a_used = param("ANALOG", "USED")
@@ -441,6 +448,18 @@ def _native(words: Stored) -> Stored:
     if words.dtype.itemsize == 4:
         return words.astype(np.float32)
     return words.astype(np.float64)
+
+
+def _frame_rate(p: Param | None, header: float) -> float | None:
+    """POINT:RATE when it is a rate a capture can have, else the header's, else None.
+
+    A rate outside :data:`~rankfill.motion.MIN_FRAME_RATE` .. ``MAX_FRAME_RATE`` (a lying
+    parameter, or bytes read with the wrong processor type) is as unusable as a missing one.
+    """
+    for v in (p.number() if p is not None else None, header):
+        if v is not None and np.isfinite(v) and MIN_FRAME_RATE <= v <= MAX_FRAME_RATE:
+            return float(v)
+    return None
 
 
 def _positive(p: Param | None, default: float | None) -> float | None:

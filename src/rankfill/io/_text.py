@@ -8,6 +8,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from ..errors import FormatError, InputError
+from ..motion import MAX_FRAME_RATE, MIN_FRAME_RATE
 
 _NUMBER = re.compile(r"[+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?", re.ASCII)
 _NAN_WORDS = frozenset({"nan", "+nan", "-nan"})
@@ -108,3 +109,74 @@ def parse_numbers(
         label = what if isinstance(what, str) else what[i]
         out.append(parse_number(tok, path, line, label, missing_ok=True))
     return out
+
+
+def check_frame_rate(rate: float, path: Path, what: str, *, line: int | None = None) -> float:
+    """``rate`` (Hz) when it is one a capture can have, else :class:`FormatError` naming ``what``
+    (the field that gave it: ``"DataRate"``, ``"POINT:RATE"``).
+
+    The same bounds as :class:`~rankfill.motion.Motion`, checked here so that the error names
+    the file, the field and the line instead of surfacing from the constructor without them.
+    """
+    if not (math.isfinite(rate) and MIN_FRAME_RATE <= rate <= MAX_FRAME_RATE):
+        raise FormatError(
+            path,
+            f"{what}: {rate:g} Hz is outside {MIN_FRAME_RATE:g} to {MAX_FRAME_RATE:g} Hz",
+            line=line,
+        )
+    return rate
+
+
+def check_frame_numbers(tokens: Sequence[str], lines: Sequence[int], path: Path) -> int:
+    """Parse a frame-number column and return its first number.
+
+    The numbers must be integers, each one more than the last: a repeated, missing or
+    out-of-order frame means rows were duplicated, lost or shuffled, and reading them in file
+    order would silently give the wrong motion.
+
+    Raises
+    ------
+    FormatError
+        Naming the line of the first number that is not an integer or does not follow.
+    """
+    previous: int | None = None
+    first = 0
+    for k, (tok, ln) in enumerate(zip(tokens, lines, strict=True)):
+        value = parse_number(tok, path, ln, "frame number", missing_ok=False)
+        if value != int(value):
+            raise FormatError(path, f"frame number {tok!r} is not an integer", line=ln)
+        frame = int(value)
+        if k == 0:
+            first = frame
+        elif frame != previous + 1:  # type: ignore[operator]
+            raise FormatError(
+                path,
+                f"frame {frame} follows frame {previous}; frames must be consecutive",
+                line=ln,
+            )
+        previous = frame
+    return first
+
+
+def check_triples(tokens: Sequence[str], names: Sequence[str], path: Path, line: int) -> None:
+    """Refuse a row whose fields stop inside a marker's x, y, z or leave some of them empty.
+
+    ``tokens`` are the row's coordinate fields as written (before padding a short row); a
+    marker is missing as a whole, so a partial triple is a damaged row (a cut line, a lost
+    separator), not a gap.
+    """
+    partial = len(tokens) % 3
+    if partial and any(tokens[len(tokens) - partial :]):
+        raise FormatError(
+            path,
+            f"row ends inside the coordinates of marker {names[len(tokens) // 3]!r}",
+            line=line,
+        )
+    for k in range(0, len(tokens) - partial, 3):
+        empty = (not tokens[k], not tokens[k + 1], not tokens[k + 2])
+        if any(empty) and not all(empty):
+            raise FormatError(
+                path,
+                f"marker {names[k // 3]!r} has {3 - sum(empty)} of its 3 coordinates",
+                line=line,
+            )

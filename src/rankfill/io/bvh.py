@@ -37,7 +37,7 @@ from ..limits import check_motion
 from ..motion import Motion, Skeleton
 from ..units import metres_per_unit
 from ._kinematics import axis_rotation
-from ._text import parse_number, read_text
+from ._text import check_frame_rate, parse_number, read_text
 
 _CHANNELS = ("xposition", "yposition", "zposition", "xrotation", "yrotation", "zrotation")
 
@@ -200,6 +200,7 @@ def _parse(text: str, path: Path) -> BvhFile:
     frame_time = parse_number(frame_time_text, path, lineno, "Frame Time", missing_ok=False)
     if frame_time <= 0:
         raise FormatError(path, f"Frame Time must be positive, got {frame_time_text}", line=lineno)
+    check_frame_rate(1.0 / frame_time, path, f"Frame Time {frame_time_text} s", line=lineno)
 
     data = lines.items[lines.pos :]
     if len(data) < n_frames:
@@ -473,6 +474,8 @@ def read(path: str | Path, *, units: str | None = None, frame_rate: float | None
         c.lower().endswith("position") for j in bvh.joints if j.parent >= 0 for c in j.channels
     )
     lengths = [float(np.linalg.norm(bvh.joints[i].offset)) for _, i in edges] if rigid else None
+    if unit_name is None and bvh.n_frames == 0:
+        unit_name = "cm"  # no pose to measure (and nothing to warn about: read refuses it)
     if unit_name is None:
         height = figure_height(positions)
         unit_name, plausible = guess_units(height)

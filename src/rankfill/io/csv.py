@@ -44,7 +44,7 @@ from ..errors import FormatError, InputError
 from ..limits import check_motion
 from ..motion import Motion
 from ..units import metres_per_unit
-from ._text import parse_number, parse_numbers, read_text
+from ._text import check_frame_numbers, parse_number, parse_numbers, read_text
 
 
 @dataclass(frozen=True)
@@ -299,7 +299,7 @@ def read(
 
     first_frame = 0
     if has_frame and frame_text:
-        first_frame = _check_frames(frame_text, row_lines, p)
+        first_frame = check_frame_numbers(frame_text, row_lines, p)
     start_time = 0.0
     time_lines = row_lines if has_time else []
     times = np.array(
@@ -393,23 +393,6 @@ def _parse_header(header: list[str], path: Path, line: int) -> tuple[bool, bool,
         seen.add(bases[0])
         names.append(bases[0])
     return has_frame, has_time, names
-
-
-def _check_frames(frame_text: list[str], lines: list[int], path: Path) -> int:
-    frames = []
-    for tok, ln in zip(frame_text, lines, strict=True):
-        value = parse_number(tok, path, ln, "frame number", missing_ok=False)
-        if value != int(value):
-            raise FormatError(path, f"frame number {tok!r} is not an integer", line=ln)
-        frames.append(int(value))
-    for k in range(1, len(frames)):
-        if frames[k] != frames[k - 1] + 1:
-            raise FormatError(
-                path,
-                f"frame {frames[k]} follows frame {frames[k - 1]}; frames must be consecutive",
-                line=lines[k],
-            )
-    return frames[0]
 
 
 def _resolve_rate(

@@ -14,10 +14,11 @@ A Nexus export holds sections (``Devices``, ``Trajectories``, ``Model Outputs``,
 and a blank line before the next section: the section name, the capture rate (Hz), one row with
 each trajectory's label over its ``X`` column, the column names, one row of units, then one row
 per frame (``Frame`` is the trial's own frame number, ``Sub Frame`` is 0 for trajectories). A
-missing sample is an empty cell. Only the Trajectories section is read (device and model data
-are not marker positions); labels are kept as written (``Subject:LASI`` when Nexus prefixes them).
-Columns other than ``X, Y, Z`` of a trajectory (velocity ``X'``, acceleration ``X''`` exports)
-are skipped.
+missing sample is an empty cell; a trajectory with some but not all of X, Y, Z in a row, an X, Y,
+Z triple with no label, and data rows after a blank line are damaged files (errors). Only the
+Trajectories section is read (device and model data are not marker positions); labels are kept
+as written (``Subject:LASI`` when Nexus prefixes them). Columns other than ``X, Y, Z`` of a
+trajectory (velocity ``X'``, acceleration ``X''`` exports) are skipped.
 
 :func:`is_nexus_csv` tells such a file from rankfill's own wide CSV by content: its first
 non-empty line is a Nexus section name.
@@ -27,7 +28,6 @@ from __future__ import annotations
 
 import csv
 import io
-import math
 from pathlib import Path
 
 import numpy as np
@@ -35,7 +35,7 @@ import numpy as np
 from ..errors import FormatError
 from ..limits import check_motion
 from ..motion import Motion
-from ._text import parse_number, parse_numbers, read_text
+from ._text import check_frame_rate, check_triples, parse_number, parse_numbers, read_text
 from .c3d import _UNITS as UNIT_NAMES
 
 #: Section names a Nexus export starts with (or has) on a line of their own.
@@ -93,6 +93,7 @@ def read(path: str | Path, *, units: str | None = None) -> Motion:
     )
     if not rate > 0:
         raise FormatError(p, f"capture rate {rate:g} Hz is not positive", line=start + 2)
+    check_frame_rate(rate, p, "capture rate", line=start + 2)
     columns = [c.strip() for c in column_row]
     if columns[:2] != ["Frame", "Sub Frame"]:
         raise FormatError(
@@ -114,6 +115,14 @@ def read(path: str | Path, *, units: str | None = None) -> Motion:
         cols.append(j)
     if not names:
         raise FormatError(p, "the Trajectories section names no trajectory", line=start + 3)
+    for j in range(2, len(columns) - 2):
+        # An X, Y, Z triple with no name over it would be dropped without a word.
+        if columns[j : j + 3] == ["X", "Y", "Z"] and j not in cols:
+            raise FormatError(
+                p,
+                f"columns {j + 1}-{j + 3} (X, Y, Z) have no trajectory name above them",
+                line=start + 3,
+            )
     unit = units or (unit_row[cols[0]].strip() if len(unit_row) > cols[0] else "") or "mm"
     key = unit.strip().lower()
     if key not in UNIT_NAMES:
@@ -124,7 +133,8 @@ def read(path: str | Path, *, units: str | None = None) -> Motion:
     for no in range(start + 5, len(lines)):
         line = lines[no]
         if not line.strip().strip(","):
-            break  # a blank line ends the section
+            _check_section_end(lines, no, p)  # a blank line ends the section
+            break
         cells = [c.strip() for c in next(csv.reader([line]))]
         if len(cells) < cols[-1] + 3:
             cells += [""] * (cols[-1] + 3 - len(cells))
@@ -140,13 +150,12 @@ def read(path: str | Path, *, units: str | None = None) -> Motion:
             )
         frames.append(int(frame))
         tokens = [cells[j + k] for j in cols for k in range(3)]
+        check_triples(tokens, names, p, no + 1)
         data.append(parse_numbers(tokens, p, no + 1, what))
     if not data:
         raise FormatError(p, "the Trajectories section has no frames", line=start + 6)
     check_motion(p, len(data), len(names))
     positions = np.array(data, dtype=np.float64).reshape(len(data), len(names), 3)
-    if not math.isfinite(float(rate)):
-        raise FormatError(p, "capture rate is not finite", line=start + 2)
     return Motion(
         positions,
         names,
@@ -155,6 +164,22 @@ def read(path: str | Path, *, units: str | None = None) -> Motion:
         source_path=p,
         first_frame=frames[0],
     )
+
+
+def _check_section_end(lines: list[str], blank: int, path: Path) -> None:
+    """After the blank line that ends the Trajectories section, only another section (or the
+    end of the file) may follow: data rows there mean a blank line inside the data, and reading
+    stopped there would drop every frame after it."""
+    for no in range(blank + 1, len(lines)):
+        if not lines[no].strip().strip(","):
+            continue
+        if _first_cell(lines[no]) not in SECTIONS:
+            raise FormatError(
+                path,
+                "blank line inside the Trajectories data (rows follow it, not a section name)",
+                line=blank + 1,
+            )
+        return
 
 
 __all__ = ["SECTIONS", "is_nexus_csv", "read"]

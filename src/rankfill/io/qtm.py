@@ -17,7 +17,9 @@ A QTM TSV file starts with tab-separated ``KEY<tab>value`` header lines, then th
     1	0.00000	1440.857	2052.804	474.694	1501.102	2073.985	102.815
 
 Read here: ``FREQUENCY`` (Hz), ``MARKER_NAMES`` (as many as ``NO_OF_MARKERS``), ``NO_OF_FRAMES``
-(checked against the rows), optional ``EVENT`` lines and other keys are skipped. The column-name
+(checked against the rows), optional ``EVENT`` lines and other keys are skipped. ``Frame``
+numbers, when exported, must be consecutive; a marker with some but not all of X, Y, Z in a
+row (a cut or damaged row) is an error, one with none of them is missing. The column-name
 row (``Frame``, ``Time``, ``<name> X`` ...) is optional: without it, rows hold either the X, Y,
 Z of every marker, or ``Frame`` and ``Time`` first (told apart by the column count).
 ``<name> Type`` columns, when exported, mark samples ``Gap-filled`` by QTM, which become
@@ -34,7 +36,14 @@ import numpy as np
 from ..errors import FormatError
 from ..limits import check_motion
 from ..motion import Motion
-from ._text import parse_number, parse_numbers, read_text
+from ._text import (
+    check_frame_numbers,
+    check_frame_rate,
+    check_triples,
+    parse_number,
+    parse_numbers,
+    read_text,
+)
 
 _MISSING = frozenset({"null", "nan", "-"})
 
@@ -75,6 +84,7 @@ def read(path: str | Path, *, units: str | None = None) -> Motion:
     rate = parse_number(vals[0] if vals else "", p, line, "FREQUENCY", missing_ok=False)
     if not rate > 0:
         raise FormatError(p, f"FREQUENCY {rate:g} is not positive", line=line)
+    check_frame_rate(rate, p, "FREQUENCY", line=line)
     names = [n for n in header["MARKER_NAMES"][0] if n]
     if not names:
         raise FormatError(p, "MARKER_NAMES lists no marker", line=header["MARKER_NAMES"][1])
@@ -110,7 +120,9 @@ def read(path: str | Path, *, units: str | None = None) -> Motion:
         width = None
     rows: list[list[float]] = []
     gap_filled: list[list[bool]] = []
-    frames: list[int] = []
+    frame_text: list[str] = []
+    frame_lines: list[int] = []
+    what = [f"{m} {a}" for m in names for a in "XYZ"]
     for k in range(no, len(lines)):
         raw = lines[k].rstrip("\r")
         if not raw.strip():
@@ -131,12 +143,15 @@ def read(path: str | Path, *, units: str | None = None) -> Motion:
         if len(cells) < width:
             cells += [""] * (width - len(cells))
         tokens = ["" if cells[j].lower() in _MISSING else cells[j] for c in xyz_cols for j in c]
-        values = parse_numbers(tokens, p, k + 1, [f"{m} {a}" for m in names for a in "XYZ"])
+        # A row cut short (or a lost tab) leaves a marker with some of x, y, z: damaged, not
+        # missing; a marker with none of them is a gap.
+        check_triples(tokens, names, p, k + 1)
+        values = parse_numbers(tokens, p, k + 1, what)
         rows.append(values)
         gap_filled.append([t is not None and cells[t].lower() == "gap-filled" for t in type_cols])
         if frame_col is not None:
-            f = parse_number(cells[frame_col], p, k + 1, "Frame", missing_ok=False)
-            frames.append(int(f))
+            frame_text.append(cells[frame_col])
+            frame_lines.append(k + 1)
     if not rows:
         raise FormatError(p, "no data rows after the header")
     if "NO_OF_FRAMES" in header:
@@ -146,6 +161,7 @@ def read(path: str | Path, *, units: str | None = None) -> Motion:
             raise FormatError(
                 p, f"NO_OF_FRAMES is {count:g} but the file has {len(rows)} data rows", line=line
             )
+    first_frame = check_frame_numbers(frame_text, frame_lines, p) if frame_text else 1
     check_motion(p, len(rows), n)
     pos = np.array(rows, dtype=np.float64).reshape(len(rows), n, 3)
     pos[(pos == 0).all(axis=2)] = np.nan  # QTM writes an unseen marker as 0, 0, 0
@@ -157,7 +173,7 @@ def read(path: str | Path, *, units: str | None = None) -> Motion:
         unit,
         filled=filled,
         source_path=p,
-        first_frame=frames[0] if frames else 1,
+        first_frame=first_frame,
     )
 
 

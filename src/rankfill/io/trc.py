@@ -18,8 +18,9 @@ A missing sample is an empty field (OpenSim's convention); ``NaN`` is read as mi
 row that stops early leaves the markers after it missing. Errors (:class:`FormatError`, naming the
 line): a first line not starting with ``PathFileType``, header keys and values of different
 counts, a marker count or row count that disagrees with ``NumMarkers`` / ``NumFrames``, repeated
-marker names, non-numeric or infinite values, more values than markers, a row that ends inside
-a marker's triple, a marker with some but not all of its three coordinates.
+marker names, frame numbers that are not consecutive (repeated, missing or shuffled rows),
+non-numeric or infinite values, more values than markers, a row that ends inside a marker's
+triple, a marker with some but not all of its three coordinates.
 
 Writing follows OpenSim's ``TRCFileAdapter`` layout above: every field, the last one included,
 is followed by a tab, so a missing last marker still counts as three (empty) fields for
@@ -39,9 +40,16 @@ import numpy as np
 
 from ..errors import FormatError, InputError
 from ..limits import check_motion
-from ..motion import MAX_FRAME_RATE, MIN_FRAME_RATE, Motion
+from ..motion import Motion
 from ..units import conversion_factor
-from ._text import parse_number, parse_numbers, read_text
+from ._text import (
+    check_frame_numbers,
+    check_frame_rate,
+    check_triples,
+    parse_number,
+    parse_numbers,
+    read_text,
+)
 from .csv import (
     TimeBase,
     check_precision,
@@ -161,12 +169,7 @@ def read(path: str | Path, *, units: str | None = None) -> Motion:
         if key not in header:
             raise FormatError(p, f"header key {key} is missing", line=2)
     rate = parse_number(header["DataRate"], p, 3, "DataRate", missing_ok=False)
-    if not MIN_FRAME_RATE <= rate <= MAX_FRAME_RATE:
-        raise FormatError(
-            p,
-            f"DataRate={header['DataRate']} is outside {MIN_FRAME_RATE:g} to {MAX_FRAME_RATE:g} Hz",
-            line=3,
-        )
+    check_frame_rate(rate, p, "DataRate", line=3)
     n_frames = _count(header["NumFrames"], "NumFrames", p)
     n_markers = _count(header["NumMarkers"], "NumMarkers", p)
     if units is not None:
@@ -214,7 +217,7 @@ def read(path: str | Path, *, units: str | None = None) -> Motion:
     # the file really has, and short rows are padded in the array, not in Python lists.
     check_motion(p, len(data_lines), n_markers)
     values_out = np.full((len(data_lines), n_values), np.nan)
-    first_frame: int | None = None
+    frame_text: list[str] = []
     times: list[float] = []
     for row, index in enumerate(data_lines):
         line = lines[index]
@@ -233,33 +236,20 @@ def read(path: str | Path, *, units: str | None = None) -> Motion:
                     line=line_no,
                 )
             vals = vals[:n_values]
-        elif len(vals) < n_values:
-            partial = len(vals) % 3
-            if partial and any(vals[len(vals) - partial :]):
-                marker = names[len(vals) // 3]
-                raise FormatError(
-                    p, f"row ends inside the coordinates of marker {marker!r}", line=line_no
-                )
-            vals = vals[: len(vals) - partial]
-        for k in range(0, len(vals), 3):
-            # A sample is missing as a whole: some but not all of x, y, z empty is a damaged
-            # row (a cut line with OpenSim's trailing tab looks like that), not a gap.
-            empty = (not vals[k], not vals[k + 1], not vals[k + 2])
-            if any(empty) and not all(empty):
-                raise FormatError(
-                    p,
-                    f"marker {names[k // 3]!r} has {3 - sum(empty)} of its 3 coordinates",
-                    line=line_no,
-                )
-        frame = parse_number(fields[0], p, line_no, "frame number", missing_ok=False)
-        if first_frame is None:
-            if frame != int(frame):
-                raise FormatError(p, f"frame number {fields[0]!r} is not an integer", line=line_no)
-            first_frame = int(frame)
+        # A sample is missing as a whole: a row that stops inside a triple, or some but not all
+        # of x, y, z empty, is a damaged row (a cut line with OpenSim's trailing tab looks like
+        # that), not a gap.
+        check_triples(vals, names, p, line_no)
+        vals = vals[: len(vals) - len(vals) % 3]
+        frame_text.append(fields[0])
         times.append(parse_number(fields[1], p, line_no, "time", missing_ok=False))
         if vals:
             values_out[row, : len(vals)] = parse_numbers(vals, p, line_no, what[: len(vals)])
     rows = values_out
+    # Rows are taken in file order; their frame numbers must say that order is the take's.
+    first_frame = (
+        check_frame_numbers(frame_text, [i + 1 for i in data_lines], p) if frame_text else None
+    )
 
     if len(rows) != n_frames:
         raise FormatError(
