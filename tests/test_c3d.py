@@ -399,3 +399,22 @@ def test_no_usable_rate_names_the_file(tmp_path: Path, rate: float) -> None:
     with pytest.raises(FormatError, match="no usable frame rate") as info:
         rio.read(path)
     assert str(path) in str(info.value)
+
+
+def test_scale_signs_that_disagree_are_settled_by_the_data_size(tmp_path: Path) -> None:
+    # Fuzzing: a positive POINT:SCALE in a float file (header scale negative) read the floats'
+    # bytes as 16-bit integers times the scale: 1e30-sized coordinates and no word about it.
+    data = bytearray(SAMPLE_C3D.read_bytes())
+    good = c3d.read(SAMPLE_C3D)
+    header_scale = struct.unpack_from("<f", data, 12)[0]
+    assert header_scale < 0
+    param_block_end = data[0] * 512 + 512 * data[(data[0] - 1) * 512 + 2]
+    at = data.find(struct.pack("<f", header_scale), 512, param_block_end)
+    assert at > 0
+    struct.pack_into("<f", data, at, 1e30)
+    path = tmp_path / "lying_scale.c3d"
+    path.write_bytes(bytes(data))
+    with pytest.warns(UserWarning, match="disagree on integer or float") as record:
+        m = rio.read(path)
+    assert str(path) in str(record[0].message)
+    np.testing.assert_array_equal(m.positions, good.positions)

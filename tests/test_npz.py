@@ -212,3 +212,29 @@ def test_unwritable_names(tmp_path: Path) -> None:
     for names in (["a", "a"], ["a", ""], ["a", "b\x00"]):
         with pytest.raises(InputError):
             npz.write(Motion(np.zeros((1, 2, 3)), names, 1.0), tmp_path / "x.npz")
+
+
+def test_names_that_contradict_positions_are_refused_before_inflating(tmp_path: Path) -> None:
+    # Fuzzing: a 30 kB archive of zeros declaring 20 000 x 60 positions beside 6 names was
+    # inflated (and copied) in full before the names were found wrong.
+    import tracemalloc
+
+    path = tmp_path / "bomb.npz"
+    positions = np.zeros((20_000, 60, 3))
+    np.savez_compressed(
+        path,
+        positions=positions,
+        point_names=np.array([f"p{i}" for i in range(6)]),
+        frame_rate=np.array(100.0),
+        units=np.array("mm"),
+    )
+    assert path.stat().st_size < positions.nbytes // 100
+    tracemalloc.start()
+    try:
+        with pytest.raises(FormatError, match="point_names must be 60 strings") as info:
+            npz.read(path)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert info.value.path == path
+    assert peak < positions.nbytes // 10

@@ -404,11 +404,15 @@ def parse(data: bytes, path: Path | None = None) -> RawC3D:
         raise _fail(path, f"data section start block {data_block} overlaps the header/parameters")
     hdr.data_block = data_block
 
-    word = 4 if is_float else 2
     frame_words = 4 * n_points + ratio * n_channels
-    frame_bytes = frame_words * word
     start = (data_block - 1) * BLOCK
     available = max(0, len(data) - start)
+    if np.isfinite(hdr.scale) and hdr.scale != 0 and (hdr.scale < 0) != is_float:
+        is_float = _float_by_size(is_float, n_frames * frame_words, available, path)
+        if is_float != (scale < 0):
+            scale = hdr.scale
+    word = 4 if is_float else 2
+    frame_bytes = frame_words * word
     if frame_bytes == 0:
         n_frames = n_frames if n_points == 0 else 0
     elif available < n_frames * frame_bytes:
@@ -441,6 +445,32 @@ def parse(data: bytes, path: Path | None = None) -> RawC3D:
     hdr.n_points = n_points
     hdr.scale = float(scale)
     return RawC3D(hdr, groups, proc, is_float, points, analog)
+
+
+def _float_by_size(param_float: bool, words: int, available: int, path: Path | None) -> bool:
+    """Integer or float data, when POINT:SCALE and the header's scale disagree on it.
+
+    The signs of the two scales say integer (positive) or float (negative) data; one of them is
+    damaged. The data section's size tells them apart: float frames take twice the bytes, so a
+    float file read as integers would leave at least a block unused, and an integer file read as
+    floats would run past its end. When the size cannot tell (a take shorter than a block), the
+    parameter wins, as the format says. Either way a warning names the file.
+    """
+    import warnings
+
+    if words * 4 > available:
+        chosen = False
+    elif available - words * 2 >= BLOCK:
+        chosen = True
+    else:
+        chosen = param_float
+    where = f"{path}: " if path is not None else ""
+    warnings.warn(
+        f"{where}POINT:SCALE and the header's scale disagree on integer or float data; read as "
+        f"{'float' if chosen else 'integer'} data, which the data section's size supports",
+        stacklevel=3,
+    )
+    return chosen
 
 
 def _native(words: Stored) -> Stored:

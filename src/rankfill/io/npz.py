@@ -140,7 +140,7 @@ def read(path: str | Path) -> Motion:
         )
     if positions.dtype.kind not in "fiu":
         raise FormatError(p, f"positions must be numbers, not dtype {positions.dtype}")
-    positions = positions.astype(np.float64)
+    positions = positions.astype(np.float64, copy=False)  # Motion makes its own copy
     if np.isinf(positions).any():
         frame = int(np.flatnonzero(np.isinf(positions).any(axis=(1, 2)))[0])
         raise FormatError(p, "positions contain infinite values", frame=frame)
@@ -238,6 +238,7 @@ def _load_all(path: Path) -> dict[str, NDArray[Any]]:
             pos = headers.get("positions", ((), np.dtype(np.float64)))[0]
             if len(pos) == 3 and pos[2] == 3:
                 check_motion(path, pos[0], pos[1])
+                _check_declared_shapes(headers, pos, path)
             check_bytes(path, total, "its arrays, once decompressed,")
             for key, info in members.items():
                 with zf.open(info) as fh:
@@ -253,6 +254,26 @@ def _load_all(path: Path) -> dict[str, NDArray[Any]]:
         reason = str(exc).splitlines()[0][:200] if str(exc) else type(exc).__name__
         raise FormatError(path, f"cannot read the .npz archive ({reason})") from exc
     return out
+
+
+def _check_declared_shapes(
+    headers: dict[str, tuple[tuple[int, ...], np.dtype[Any]]], pos: tuple[int, ...], path: Path
+) -> None:
+    """Refuse names and flags whose declared shapes contradict ``positions``' before inflating it.
+
+    :func:`read` finds the same mismatch after loading; checked on the headers, a small archive
+    that declares a big ``positions`` beside a few names costs nothing to refuse.
+    """
+    if "point_names" in headers and headers["point_names"][0] != (pos[1],):
+        raise FormatError(
+            path,
+            f"point_names must be {pos[1]} strings, got shape {headers['point_names'][0]}",
+        )
+    if "filled" in headers and headers["filled"][0] != (pos[0], pos[1]):
+        raise FormatError(
+            path,
+            f"filled must be bool of shape {(pos[0], pos[1])}, got shape {headers['filled'][0]}",
+        )
 
 
 def _npy_header(fh: Any, path: Path, key: str) -> tuple[tuple[int, ...], np.dtype[Any]]:
