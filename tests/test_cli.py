@@ -398,3 +398,47 @@ def test_html_outputs_must_be_named_html(tmp_path: Path, args: list[str]) -> Non
     code, _, err = invoke(*argv)
     assert code == 2 and "cannot write" in err and ".html" in err
     assert list(tmp_path.iterdir()) == []
+
+
+# A marker name is data from the file: "M2[/x]" made rich raise MarkupError (a traceback, exit 1,
+# from info, gaps and fill), "[bold red]M3[/]" was shown as "M3", and escape sequences in a name
+# reached the terminal raw. Found by fuzzing (docs/benchmark.md).
+HOSTILE_NAMES = ["M2[/bad]", "E\x1b]0;title\x07\x1b[31m", "[bold red]M3[/]", "M0"]
+
+
+def _trc_with_names(path: Path) -> Path:
+    t = np.arange(40) / 40.0
+    pos = np.stack(
+        [
+            np.stack([np.sin(2 * np.pi * (t + k / 5)), np.cos(t) + k, t + 9.0 * k], -1)
+            for k in range(4)
+        ],
+        1,
+    )
+    pos[10:15, :3] = np.nan  # every hostile name has a gap, so every table lists it
+    rankfill.write(rankfill.Motion(pos * 100, HOSTILE_NAMES, 40.0, "mm"), path)
+    return path
+
+
+@pytest.mark.parametrize("command", ["info", "gaps", "fill"])
+def test_marker_names_are_shown_as_written(tmp_path: Path, command: str) -> None:
+    path = _trc_with_names(tmp_path / "take[foo].trc")
+    args = [command, str(path)] + (["-o", str(tmp_path / "out.trc")] if command == "fill" else [])
+    res = CliRunner().invoke(app, args, env={"COLUMNS": "300"})
+    assert res.exit_code == 0, res.output
+    assert res.exception is None
+    assert "M2[/bad]" in res.output and "[bold red]M3[/]" in res.output
+    assert "\x1b" not in res.output and "\x07" not in res.output
+    assert "E\\x1b]0;title\\x07\\x1b[31m" in res.output
+    if command == "info":
+        assert "take[foo].trc" in res.output
+
+
+def test_error_lines_show_control_characters_escaped(tmp_path: Path) -> None:
+    path = _trc_with_names(tmp_path / "take.trc")
+    res = CliRunner().invoke(
+        app, ["fill", str(path), "-o", str(tmp_path / "o.trc"), "--points", "nosuch"]
+    )
+    assert res.exit_code == 2 and "Traceback" not in res.output
+    errors = [ln for ln in res.output.splitlines() if ln.startswith("error: ")]
+    assert len(errors) == 1 and "\x1b" not in errors[0] and "E\\x1b]0;title" in errors[0]

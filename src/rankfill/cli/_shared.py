@@ -11,7 +11,7 @@ import typer
 from rich.progress import Progress
 from rich.text import Text
 
-from .common import err_console
+from .common import err_console, visible
 
 if TYPE_CHECKING:
     from ..motion import Motion
@@ -54,7 +54,7 @@ def read_motion(path: Path, skeleton: Path | None = None, units: str | None = No
             warnings.simplefilter("always")
             motion = io.read(path, skeleton=skeleton, **({} if units is None else {"units": units}))
         for w in caught:  # a reader's warning (e.g. a guessed BVH unit): one line, not a trace
-            err_console.print(Text.assemble(("warning: ", "yellow"), str(w.message)))
+            err_console.print(Text.assemble(("warning: ", "yellow"), visible(str(w.message))))
         return motion
     except (FormatError, OutputError):
         raise
@@ -209,7 +209,12 @@ def warn_not_converged(solves: list[dict[str, Any]]) -> None:
     bad = [s for s in solves if s.get("converged") is False]
     if bad:
         err_console.print(
-            f"[yellow]warning:[/] the solver did not converge ({len(bad)} of {len(solves)} "
-            f"solves): {bad[0].get('message', '')}",
+            Text.assemble(
+                ("warning: ", "yellow"),
+                visible(
+                    f"the solver did not converge ({len(bad)} of {len(solves)} solves): "
+                    f"{bad[0].get('message', '')}"
+                ),
+            ),
             highlight=False,
         )

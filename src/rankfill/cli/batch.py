@@ -10,7 +10,15 @@ from rich.table import Table
 from rich.text import Text
 
 from . import app
-from .common import EXIT_SOME_FAILED, console, err_console, handle_errors, print_json, progress_bar
+from .common import (
+    EXIT_SOME_FAILED,
+    console,
+    err_console,
+    handle_errors,
+    print_json,
+    progress_bar,
+    visible,
+)
 
 if TYPE_CHECKING:
     from ..batch import BatchReport, FileRecord
@@ -103,12 +111,14 @@ def batch_command(
     elif not quiet:
         _summary(report)
     for pattern in report.unmatched_patterns:
-        err_console.print(f"[yellow]warning:[/] no motion files match {pattern!r}")
+        err_console.print(
+            Text.assemble(("warning: ", "yellow"), visible(f"no motion files match {pattern!r}"))
+        )
     for rec in report.files:
         for message in rec.warnings:
             # A reader's message names its file; a fill's may not.
             named = message if rec.input in message else f"{rec.input}: {message}"
-            err_console.print(Text.assemble(("warning: ", "yellow"), named))
+            err_console.print(Text.assemble(("warning: ", "yellow"), visible(named)))
     if report.failed:
         raise typer.Exit(EXIT_SOME_FAILED)
 
@@ -125,5 +135,5 @@ def _summary(report: BatchReport) -> None:
     console.print(table)
     for _file, error in report.failed:
         # The error names the file already.
-        console.print(f"[red]failed:[/] {error}", highlight=False)
+        console.print(Text.assemble(("failed: ", "red"), visible(str(error))), highlight=False)
     console.print(f"report: {Path(report.out_dir) / 'rankfill-batch.json'}", highlight=False)

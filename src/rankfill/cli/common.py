@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import functools
 import json
+import re
 import sys
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -30,9 +31,32 @@ EXIT_BAD_INPUT = 2
 #: Exit status for "ran, but some items failed" (batch).
 EXIT_SOME_FAILED = 1
 
-console = Console()
+# Characters a terminal acts on (ESC starts sequences that recolour, retitle or rewrite the
+# screen); tab and newline are layout. A marker name or path read from a file is shown, not obeyed.
+_CONTROL = re.compile(r"[\x00-\x08\x0b-\x1f\x7f-\x9f]")
+
+
+def visible(text: str) -> str:
+    """``text`` with its control characters written as ``\\xNN`` escapes."""
+    return _CONTROL.sub(lambda m: f"\\x{ord(m.group()):02x}", text)
+
+
+class PlainConsole(Console):
+    """A console that prints text as it is: markup only where a call asks for it
+    (``markup=True``), and control characters made visible.
+
+    Marker names, labels and paths come from the files being read: with markup on by default, a
+    name like ``M2[/x]`` made rich raise (a traceback from ``info``, ``gaps`` and ``fill``) and
+    ``take[foo].trc`` was shown as ``take.trc``; raw escape sequences reached the terminal.
+    """
+
+    def render_str(self, text: str, **kwargs: Any) -> Text:
+        return super().render_str(visible(text), **kwargs)
+
+
+console = PlainConsole(markup=False)
 # Errors must stay on one line whatever the terminal width, so scripts can grep them.
-err_console = Console(stderr=True, soft_wrap=True)
+err_console = PlainConsole(stderr=True, soft_wrap=True, markup=False)
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -48,7 +72,9 @@ def handle_errors(func: F) -> F:
             return func(*args, **kwargs)
         except RankfillError as exc:
             # The message is printed as plain text: a path with "[" must not be read as markup.
-            err_console.print(Text.assemble(("error: ", "bold red"), str(exc)), highlight=False)
+            err_console.print(
+                Text.assemble(("error: ", "bold red"), visible(str(exc))), highlight=False
+            )
             raise typer.Exit(EXIT_BAD_INPUT) from None
         except MemoryError:
             # Inputs over the limit are refused before allocating (rankfill.limits); this is
@@ -66,15 +92,15 @@ def handle_errors(func: F) -> F:
             # An output that cannot be written (read-only folder, full disk) after the work.
             where = f"{_target_of(exc.filename)}: " if exc.filename else ""
             err_console.print(
-                Text.assemble(("error: ", "bold red"), f"{where}{exc.strerror or exc}"),
+                Text.assemble(("error: ", "bold red"), visible(f"{where}{exc.strerror or exc}")),
                 highlight=False,
             )
             raise typer.Exit(EXIT_BAD_INPUT) from None
         except KeyboardInterrupt:
-            err_console.print("[bold red]interrupted[/]")
+            err_console.print("[bold red]interrupted[/]", markup=True)
             raise typer.Exit(130) from None
         except Terminated:
-            err_console.print("[bold red]terminated[/]")
+            err_console.print("[bold red]terminated[/]", markup=True)
             raise typer.Exit(143) from None
 
     return wrapper  # type: ignore[return-value]
@@ -119,7 +145,8 @@ def progress_bar(quiet: bool = False, transient: bool = True) -> Iterator[Progre
     """A rich progress bar on stderr; disabled (but still usable) when ``quiet``."""
     prog = Progress(
         SpinnerColumn(),
-        TextColumn("[progress.description]{task.description}"),
+        # Descriptions hold file names: plain text, not markup.
+        TextColumn("{task.description}", style="progress.description", markup=False),
         BarColumn(),
         MofNCompleteColumn(),
         TimeElapsedColumn(),

@@ -209,6 +209,7 @@ def _print_demo(r: dict[str, Any]) -> None:
         f"({s['longest_gap_filled_seconds']:.2f} s), {s['n_unfilled_samples']} left missing, "
         f"{s['seconds']:.2f} s",
         highlight=False,
+        markup=True,
     )
     t = r["tennis"]
     line = (
@@ -217,7 +218,7 @@ def _print_demo(r: dict[str, Any]) -> None:
     )
     if "pchip_rmse_mm" in t:
         line += f" (pchip interpolation: {t['pchip_rmse_mm']:.2f} mm)"
-    console.print(line, highlight=False)
+    console.print(line, highlight=False, markup=True)
     d = r["denoise"]
     console.print(
         f"[bold]denoising[/] the tennis serve with {d['noise_mm']:g} mm of noise (RMSE per "
@@ -225,6 +226,7 @@ def _print_demo(r: dict[str, Any]) -> None:
         f"mm): auto {d['auto']['rmse_mm']:.2f} mm, zero-lag Butterworth at Winter's cutoff "
         f"{d['butterworth']['rmse_mm']:.2f} mm, GCV quintic spline {d['gcvspl']['rmse_mm']:.2f} mm",
         highlight=False,
+        markup=True,
     )
     e = r["e1"]
     console.print(
@@ -233,6 +235,7 @@ def _print_demo(r: dict[str, Any]) -> None:
         f"{e['n_iter']} iterations, {'converged' if e['converged'] else 'NOT converged'}, "
         f"{e['seconds']:.1f} s",
         highlight=False,
+        markup=True,
     )
     a = r["e1_auto"]
     console.print(
@@ -240,6 +243,7 @@ def _print_demo(r: dict[str, Any]) -> None:
         f"({e['seconds'] / max(a['seconds'], 1e-9):.0f}x faster, "
         f"{e['mse'] / max(a['mse'], 1e-12):.0f}x lower error than SVT)",
         highlight=False,
+        markup=True,
     )
     console.print(
         f"wrote {s['output']}, {s['viewer']}"

@@ -7,10 +7,11 @@ from typing import TYPE_CHECKING
 
 import typer
 from rich.table import Table
+from rich.text import Text
 
 from . import app
 from ._shared import JSON_OPT, READ_HELP, SKELETON_OPT, UNITS_OPT, motion_summary, read_motion
-from .common import console, handle_errors, print_json
+from .common import console, handle_errors, print_json, visible
 
 if TYPE_CHECKING:
     pass
@@ -48,7 +49,8 @@ def info(
         return
     tot = summary["totals"]
     console.print(
-        f"[bold]{file}[/]  {motion.n_points} points, {motion.n_frames} frames "
+        Text(visible(str(file)), style="bold"),
+        f" {motion.n_points} points, {motion.n_frames} frames "
         f"({summary['first_frame']}-{summary['last_frame']}) @ "
         f"{motion.frame_rate:g} Hz = {motion.duration:.2f} s, units {motion.units}"
         + (
@@ -81,7 +83,7 @@ def info(
             table.add_row(f"... {hidden} more (--all)", "", "", "", "")
         table.add_section()
         table.add_row(
-            "[bold]total[/]",
+            Text("total", style="bold"),
             str(tot["n_gaps"]),
             str(tot["missing_samples"]),
             str(tot["longest_gap_frames"]),
