@@ -204,7 +204,18 @@ HUGE = [
 ]
 
 
+#: Marker names a terminal or rich's markup would act on.
+HOSTILE_NAMES = [b"M[/x]", b"[bold red]M[/]", b"E\x1b]0;title\x07\x1b[31m", b"\x9b2J"]
+
+
+def hostile_names(data: bytes, name: bytes, tag: str) -> Cases:
+    """The seed with its marker ``name`` replaced by names that are markup or escapes."""
+    for k, new in enumerate(HOSTILE_NAMES):
+        yield f"{tag}_name{k}", data.replace(name, new, 1)
+
+
 def trc_specific(data: bytes):
+    yield from hostile_names(data, b"M2", "trc")
     lines = data.split(b"\n")
     vals = lines[2].split(b"\t")
     for idx, tag in [
@@ -244,6 +255,7 @@ def trc_specific(data: bytes):
 
 
 def csv_specific(data: bytes):
+    yield from hostile_names(data, b"M2", "csv")
     lines = data.split(b"\n")
     yield "csv_header_only", b"\n".join(lines[:2]) + b"\n"
     yield "csv_comment_only", lines[0] + b"\n"
@@ -267,6 +279,7 @@ def csv_specific(data: bytes):
 
 
 def bvh_specific(data: bytes):
+    yield from hostile_names(data, b"LeftLeg", "bvh")
     yield from sub_key(data, rb"Frames:\s*(\d+)", [*HUGE, b"1", b"11", b"13", b"1e9"], "bvh_frames")
     yield from sub_key(data, rb"Frame Time:\s*([0-9.eE-]+)", HUGE, "bvh_ftime")
     yield from sub_key(
@@ -389,6 +402,7 @@ def amc_specific(data: bytes, asf: bytes):
 
 
 def qtm_specific(data: bytes):
+    yield from hostile_names(data, b"RANK", "qtm")
     for key in [b"NO_OF_FRAMES", b"NO_OF_MARKERS", b"FREQUENCY"]:
         yield from sub_key(data, key + rb"\t([^\n]*)", HUGE, "qtm_" + key.decode())
     yield "qtm_no_names", re.sub(rb"MARKER_NAMES[^\n]*\n", b"", data)
@@ -399,6 +413,7 @@ def qtm_specific(data: bytes):
 
 
 def nexus_specific(data: bytes):
+    yield from hostile_names(data, b"Sub:RASI", "nx")
     lines = data.split(b"\n")
     for v in HUGE:
         L = list(lines)
@@ -821,6 +836,8 @@ def make_cases(args):
         cases.append(("dir", "dir" + ext, ext, None, None))
     if args.only:
         cases = [c for c in cases if c[0].startswith(args.only)]
+    if args.match:
+        cases = [c for c in cases if args.match in c[1]]
     return cases
 
 
@@ -932,12 +949,16 @@ def run_step(step, path, outdir, res_file):
         if res_file.with_suffix(".err").exists()
         else ""
     )
+    out_file = res_file.with_suffix(".out")
+    out = out_file.read_text(errors="replace") if out_file.exists() else ""
     r.update(
         wall=round(wall, 3),
         cpu=round(ru.ru_utime + ru.ru_stime, 3),
         maxrss_mb=round(ru.ru_maxrss / 1024, 1),
         traceback="Traceback" in err,
         stderr=err[-1500:],
+        # What the terminal would obey: escape sequences and bells from the file's strings.
+        raw_control=any(c in err + out for c in "\x1b\x07\x9b"),
     )
     return r
 
@@ -966,6 +987,8 @@ def summarize(results: Path) -> None:
                 why.append(f"exit {x['code']}")
             if x["traceback"]:
                 why.append("traceback")
+            if x.get("raw_control"):
+                why.append("raw control characters printed")
             if x["maxrss_mb"] > 800:
                 why.append(f"RSS {x['maxrss_mb']} MB")
             if x["kind"] == "error" and rec["path"] not in x["msg"] and "walk.asf" not in x["msg"]:
@@ -997,6 +1020,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=1, help="random seed of the mutations")
     ap.add_argument("--no-fill", action="store_true", help="skip `rankfill fill`")
     ap.add_argument("--only", default=None, help="only the cases of this format (c3d, trc, ...)")
+    ap.add_argument("--match", default=None, help="only the cases whose name contains this")
     ap.add_argument("--work", type=Path, default=WORK, help="scratch folder (emptied)")
     ap.add_argument(
         "--shared",
