@@ -418,3 +418,23 @@ def test_scale_signs_that_disagree_are_settled_by_the_data_size(tmp_path: Path) 
         m = rio.read(path)
     assert str(path) in str(record[0].message)
     np.testing.assert_array_equal(m.positions, good.positions)
+
+
+def test_counts_that_use_a_fraction_of_the_data_warn(tmp_path: Path) -> None:
+    # Fuzzing: a header last frame of 1 read 1 frame of the 89 without a word (a POINT:USED of
+    # 1 likewise cut the frames' bytes into one-point frames).
+    data = bytearray(SAMPLE_C3D.read_bytes())
+    struct.pack_into("<H", data, 8, 1)
+    path = tmp_path / "lying_count.c3d"
+    path.write_bytes(bytes(data))
+    with pytest.warns(UserWarning, match="about 88 frames") as record:
+        m = rio.read(path)
+    assert str(path) in str(record[0].message)
+    assert m.n_frames == 1
+
+
+def test_valid_files_leave_less_than_a_block(tmp_path: Path) -> None:
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        for path in (SAMPLE_C3D, TENNIS_C3D, TENNIS_NAN_C3D):
+            c3d.read(path)

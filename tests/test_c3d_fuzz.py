@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import struct
 import tempfile
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -32,7 +33,10 @@ def _check(data: bytes, name: str) -> None:
     path = _DIR / name
     path.write_bytes(data)
     try:
-        m = c3d.read(path)
+        with warnings.catch_warnings():
+            # A lying count or scale may be read with a warning naming the file: also allowed.
+            warnings.simplefilter("ignore", UserWarning)
+            m = c3d.read(path)
     except FormatError as err:
         assert err.path == path
         return

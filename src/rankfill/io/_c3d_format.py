@@ -423,6 +423,7 @@ def parse(data: bytes, path: Path | None = None) -> RawC3D:
             f"({available} data bytes for {n_frames} frames of {frame_bytes} bytes)",
             frame=got,
         )
+    _warn_unused_data(path, n_frames, frame_bytes, available)
     buf = data[start : start + n_frames * frame_bytes]
     words: Stored
     if is_float and proc != PROC_DEC:
@@ -445,6 +446,27 @@ def parse(data: bytes, path: Path | None = None) -> RawC3D:
     hdr.n_points = n_points
     hdr.scale = float(scale)
     return RawC3D(hdr, groups, proc, is_float, points, analog)
+
+
+def _warn_unused_data(path: Path | None, n_frames: int, frame_bytes: int, available: int) -> None:
+    """Warn when the data section holds much more than the counts that size it use.
+
+    A header frame range or point count that lies low reads a part of the data as the whole
+    take (one frame of 89, or the frames' bytes cut into one-point frames) without an error;
+    valid files leave less than a block after their last frame (all 19 shared C3D files do).
+    POINT:FRAMES is no check: two valid files of c3d.org's samples count one frame more there.
+    """
+    import warnings
+
+    where = f"{path}: " if path is not None else ""
+    unused = available - n_frames * frame_bytes
+    if frame_bytes and unused >= max(BLOCK, frame_bytes):
+        warnings.warn(
+            f"{where}the data section holds {unused} bytes (about {unused // frame_bytes} "
+            f"frames) more than {n_frames} frames of {frame_bytes} bytes use: the header's "
+            "frame range or POINT:USED may be wrong",
+            stacklevel=4,
+        )
 
 
 def _float_by_size(param_float: bool, words: int, available: int, path: Path | None) -> bool:
