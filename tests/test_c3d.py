@@ -367,3 +367,74 @@ def test_bad_files(tmp_path: Path) -> None:
     lie = bytearray(good)
     lie[0] = 200  # parameter block past the end
     _bad(tmp_path, bytes(lie))
+
+
+def _with_rates(tmp_path: Path, point_rate: float, header_rate: float) -> Path:
+    """A small C3D written by rankfill, with POINT:RATE and the header rate overwritten."""
+    m = Motion(np.arange(36.0).reshape(4, 3, 3), ["a", "b", "c"], 60.0)
+    path = tmp_path / "rate.c3d"
+    c3d.write(m, path)
+    data = bytearray(path.read_bytes())
+    sixty = struct.pack("<f", 60.0)
+    # The header's rate sits at byte 20; the parameter section's only other 60.0 is POINT:RATE
+    # (the analog rate of a file without analog channels is written as 60.0 too: set both).
+    assert data[20:24] == sixty
+    struct.pack_into("<f", data, 20, header_rate)
+    start = 512
+    while (at := data.find(sixty, start)) != -1 and at < 512 * data[0]:
+        struct.pack_into("<f", data, at, point_rate)
+        start = at + 4
+    path.write_bytes(bytes(data))
+    return path
+
+
+def test_point_rate_no_capture_has_falls_back_to_the_header(tmp_path: Path) -> None:
+    # Fuzzing: POINT:RATE 1e30 was taken as is and failed in Motion without naming the file.
+    assert c3d.read(_with_rates(tmp_path, 1e30, 60.0)).frame_rate == 60.0
+
+
+@pytest.mark.parametrize("rate", [1e30, 1e-30, float("nan")])
+def test_no_usable_rate_names_the_file(tmp_path: Path, rate: float) -> None:
+    path = _with_rates(tmp_path, rate, rate)
+    with pytest.raises(FormatError, match="no usable frame rate") as info:
+        rio.read(path)
+    assert str(path) in str(info.value)
+
+
+def test_scale_signs_that_disagree_are_settled_by_the_data_size(tmp_path: Path) -> None:
+    # Fuzzing: a positive POINT:SCALE in a float file (header scale negative) read the floats'
+    # bytes as 16-bit integers times the scale: 1e30-sized coordinates and no word about it.
+    data = bytearray(SAMPLE_C3D.read_bytes())
+    good = c3d.read(SAMPLE_C3D)
+    header_scale = struct.unpack_from("<f", data, 12)[0]
+    assert header_scale < 0
+    param_block_end = data[0] * 512 + 512 * data[(data[0] - 1) * 512 + 2]
+    at = data.find(struct.pack("<f", header_scale), 512, param_block_end)
+    assert at > 0
+    struct.pack_into("<f", data, at, 1e30)
+    path = tmp_path / "lying_scale.c3d"
+    path.write_bytes(bytes(data))
+    with pytest.warns(UserWarning, match="disagree on integer or float") as record:
+        m = rio.read(path)
+    assert str(path) in str(record[0].message)
+    np.testing.assert_array_equal(m.positions, good.positions)
+
+
+def test_counts_that_use_a_fraction_of_the_data_warn(tmp_path: Path) -> None:
+    # Fuzzing: a header last frame of 1 read 1 frame of the 89 without a word (a POINT:USED of
+    # 1 likewise cut the frames' bytes into one-point frames).
+    data = bytearray(SAMPLE_C3D.read_bytes())
+    struct.pack_into("<H", data, 8, 1)
+    path = tmp_path / "lying_count.c3d"
+    path.write_bytes(bytes(data))
+    with pytest.warns(UserWarning, match="about 88 frames") as record:
+        m = rio.read(path)
+    assert str(path) in str(record[0].message)
+    assert m.n_frames == 1
+
+
+def test_valid_files_leave_less_than_a_block(tmp_path: Path) -> None:
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        for path in (SAMPLE_C3D, TENNIS_C3D, TENNIS_NAN_C3D):
+            c3d.read(path)

@@ -24,6 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import FormatError
+from ..motion import MAX_FRAME_RATE, MIN_FRAME_RATE
 
 BLOCK = 512
 PROC_INTEL, PROC_DEC, PROC_MIPS = 84, 85, 86
@@ -355,9 +356,15 @@ def parse(data: bytes, path: Path | None = None) -> RawC3D:
     if not np.isfinite(scale) or scale == 0:
         raise _fail(path, f"POINT:SCALE is {scale!r}; cannot tell integer from float data")
     is_float = scale < 0
-    rate = _positive(param("POINT", "RATE"), hdr.frame_rate)
+    rate = _frame_rate(param("POINT", "RATE"), hdr.frame_rate)
     if rate is None:
-        raise _fail(path, "no valid frame rate (POINT:RATE and the header are both unusable)")
+        p_rate = param("POINT", "RATE")
+        given = p_rate.number() if p_rate is not None else None
+        raise _fail(
+            path,
+            f"no usable frame rate (POINT:RATE {given!r}, header {hdr.frame_rate!r}; a rate is "
+            f"{MIN_FRAME_RATE:g} to {MAX_FRAME_RATE:g} Hz)",
+        )
     hdr.frame_rate = rate
 
     a_used = param("ANALOG", "USED")
@@ -397,11 +404,15 @@ def parse(data: bytes, path: Path | None = None) -> RawC3D:
         raise _fail(path, f"data section start block {data_block} overlaps the header/parameters")
     hdr.data_block = data_block
 
-    word = 4 if is_float else 2
     frame_words = 4 * n_points + ratio * n_channels
-    frame_bytes = frame_words * word
     start = (data_block - 1) * BLOCK
     available = max(0, len(data) - start)
+    if np.isfinite(hdr.scale) and hdr.scale != 0 and (hdr.scale < 0) != is_float:
+        is_float = _float_by_size(is_float, n_frames * frame_words, available, path)
+        if is_float != (scale < 0):
+            scale = hdr.scale
+    word = 4 if is_float else 2
+    frame_bytes = frame_words * word
     if frame_bytes == 0:
         n_frames = n_frames if n_points == 0 else 0
     elif available < n_frames * frame_bytes:
@@ -412,6 +423,7 @@ def parse(data: bytes, path: Path | None = None) -> RawC3D:
             f"({available} data bytes for {n_frames} frames of {frame_bytes} bytes)",
             frame=got,
         )
+    _warn_unused_data(path, n_frames, frame_bytes, available)
     buf = data[start : start + n_frames * frame_bytes]
     words: Stored
     if is_float and proc != PROC_DEC:
@@ -436,11 +448,70 @@ def parse(data: bytes, path: Path | None = None) -> RawC3D:
     return RawC3D(hdr, groups, proc, is_float, points, analog)
 
 
+def _warn_unused_data(path: Path | None, n_frames: int, frame_bytes: int, available: int) -> None:
+    """Warn when the data section holds much more than the counts that size it use.
+
+    A header frame range or point count that lies low reads a part of the data as the whole
+    take (one frame of 89, or the frames' bytes cut into one-point frames) without an error;
+    valid files leave less than a block after their last frame (all 19 shared C3D files do).
+    POINT:FRAMES is no check: two valid files of c3d.org's samples count one frame more there.
+    """
+    import warnings
+
+    where = f"{path}: " if path is not None else ""
+    unused = available - n_frames * frame_bytes
+    if frame_bytes and unused >= max(BLOCK, frame_bytes):
+        warnings.warn(
+            f"{where}the data section holds {unused} bytes (about {unused // frame_bytes} "
+            f"frames) more than {n_frames} frames of {frame_bytes} bytes use: the header's "
+            "frame range or POINT:USED may be wrong",
+            stacklevel=4,
+        )
+
+
+def _float_by_size(param_float: bool, words: int, available: int, path: Path | None) -> bool:
+    """Integer or float data, when POINT:SCALE and the header's scale disagree on it.
+
+    The signs of the two scales say integer (positive) or float (negative) data; one of them is
+    damaged. The data section's size tells them apart: float frames take twice the bytes, so a
+    float file read as integers would leave at least a block unused, and an integer file read as
+    floats would run past its end. When the size cannot tell (a take shorter than a block), the
+    parameter wins, as the format says. Either way a warning names the file.
+    """
+    import warnings
+
+    if words * 4 > available:
+        chosen = False
+    elif available - words * 2 >= BLOCK:
+        chosen = True
+    else:
+        chosen = param_float
+    where = f"{path}: " if path is not None else ""
+    warnings.warn(
+        f"{where}POINT:SCALE and the header's scale disagree on integer or float data; read as "
+        f"{'float' if chosen else 'integer'} data, which the data section's size supports",
+        stacklevel=3,
+    )
+    return chosen
+
+
 def _native(words: Stored) -> Stored:
     """A native-endian copy of ``words``, float32 when they are 4-byte floats."""
     if words.dtype.itemsize == 4:
         return words.astype(np.float32)
     return words.astype(np.float64)
+
+
+def _frame_rate(p: Param | None, header: float) -> float | None:
+    """POINT:RATE when it is a rate a capture can have, else the header's, else None.
+
+    A rate outside :data:`~rankfill.motion.MIN_FRAME_RATE` .. ``MAX_FRAME_RATE`` (a lying
+    parameter, or bytes read with the wrong processor type) is as unusable as a missing one.
+    """
+    for v in (p.number() if p is not None else None, header):
+        if v is not None and np.isfinite(v) and MIN_FRAME_RATE <= v <= MAX_FRAME_RATE:
+            return float(v)
+    return None
 
 
 def _positive(p: Param | None, default: float | None) -> float | None:
