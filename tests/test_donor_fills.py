@@ -236,3 +236,96 @@ def test_fill_does_not_trust_a_rigid_cluster_missing_a_donor_during_the_gap() ->
         return float(np.sqrt(np.mean(np.sum(d**2, axis=1))))
 
     assert error(careful) < 1.0 < 10.0 < error(naive)
+
+
+# ---------------------------------------------------------------------- segment
+def _flexing_take(n: int = 240, seed: int = 5) -> tuple[np.ndarray, np.ndarray]:
+    """A segment of 4 markers (0 the target) whose marker 3 and the target move with one flex
+    ``s(t)`` in the segment's own frame (a foot whose toes bend: the ankle sits elsewhere
+    against knee, ball and toes), plus two unrelated markers; the segment turns and travels."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n)
+    flex = 25.0 * np.sin(t / 9.0) + 10.0 * np.sin(t / 23.0)
+    local = np.repeat(rng.normal(0, 70, (1, 4, 3)), n, axis=0)
+    local[:, 0] += flex[:, None] * np.array([0.8, -0.3, 0.5])
+    local[:, 3] += flex[:, None] * np.array([-0.2, 0.9, 0.1])
+    rots = Rotation.from_rotvec(np.outer(np.sin(t / 17), [0.4, 1.0, -0.3])).as_matrix()
+    trans = np.stack([t * 6.0, 250 * np.sin(t / 25), 800 + 0 * t], 1)
+    seg = np.einsum("nij,nkj->nki", rots, local) + trans[:, None]
+    other = rng.normal(0, 150, (n, 2, 3)).cumsum(axis=0)
+    return np.concatenate([seg, other], axis=1), flex
+
+
+def test_segment_learns_how_the_point_sits_in_a_flexing_segment() -> None:
+    truth, _ = _flexing_take()
+    pos = truth.copy()
+    pos[100:160, 0] = np.nan  # 60 frames, several flex cycles
+    mat = _matrix(pos)
+    seg = complete(mat, np.isfinite(mat), method="segment")
+    rig = complete(mat, np.isfinite(mat), method="rigid")
+    assert seg.info["clusters_used"]["0:100"] == rig.info["clusters_used"]["0:100"]
+    assert set(seg.info["clusters_used"]["0:100"]) == {1, 2, 3}
+
+    def err(res: rankfill.CompletionResult) -> float:
+        d = _points(res.matrix)[100:160, 0] - truth[100:160, 0]
+        return float(np.sqrt(np.mean(np.sum(d**2, axis=1))))
+
+    # The rigid-body fill holds the flex of the anchors (tens of mm off); the regression on
+    # the cluster's shape follows it, up to the ridge's shrinkage.
+    assert err(rig) > 10.0
+    assert err(seg) < 0.02 * err(rig)
+    # Measured samples are untouched.
+    seen = np.isfinite(mat)
+    assert np.array_equal(seg.matrix[seen], mat[seen])
+    # The point's distances to its donors vary (the flex; by millimetres): a limit below the
+    # largest spread leaves the gap to the caller, one above it fills the same.
+    seen_rows = np.isfinite(pos[:, 0, 0])
+    spread = max(
+        float(np.std(np.linalg.norm(pos[seen_rows, q] - pos[seen_rows, 0], axis=1)))
+        for q in (1, 2, 3)
+    )
+    assert spread > 1.0
+    tight = complete(mat, np.isfinite(mat), method="segment", max_spread=0.5 * spread)
+    assert tight.info["n_loose"] == 1 and tight.info["n_unfilled"] == 3 * 60
+    wide = complete(mat, np.isfinite(mat), method="segment", max_spread=2.0 * spread)
+    assert np.array_equal(wide.matrix, seg.matrix)
+    with pytest.raises(InputError, match="max_spread"):
+        complete(mat, np.isfinite(mat), method="segment", max_spread=-1.0)
+
+
+def test_segment_on_a_rigid_cluster_is_the_rigid_fill() -> None:
+    truth = _rigid_take()
+    pos = truth.copy()
+    pos[40:80, 0] = np.nan
+    pos[:10, 2] = np.nan  # one anchor only
+    mat = _matrix(pos)
+    res = complete(mat, np.isfinite(mat), method="segment")
+    out = _points(res.matrix)
+    np.testing.assert_allclose(out[40:80, 0], truth[40:80, 0], atol=1e-6)
+    np.testing.assert_allclose(out[:10, 2], truth[:10, 2], atol=1e-6)
+    assert solver_spec("segment").options == {
+        "donors",
+        "n_donors",
+        "fallback",
+        "wanted",
+        "max_spread",
+    }
+    with pytest.raises(InputError, match="n_donors"):
+        complete(mat, np.isfinite(mat), method="segment", n_donors=2)
+    # Named donors that cannot make a cluster (and none named for point 2): left NaN.
+    res = complete(mat, np.isfinite(mat), method="segment", donors={0: [1, 2]})
+    assert res.info["n_unfilled"] == 3 * (40 + 10)
+
+
+def test_fill_takes_the_segment_model_where_its_runs_say_so() -> None:
+    """The flexing segment's target, in a take where the method can only interpolate its
+    neighbours: ``fill`` validates the segment model on the gap's own hidden runs and uses it."""
+    truth, _ = _flexing_take(n=600)
+    pos = truth.copy()
+    pos[300:360, 0] = np.nan
+    m = Motion(pos, [f"m{i}" for i in range(pos.shape[1])], 100.0, units="mm")
+    out = rankfill.fill(m)
+    (gap,) = [g for g in out.fill_report.gaps if g.point == "m0"]
+    assert gap.method == "segment"
+    d = out.positions[300:360, 0] - truth[300:360, 0]
+    assert float(np.sqrt(np.mean(np.sum(d**2, axis=1)))) < 1.0

@@ -90,9 +90,18 @@ PRIOR_SHORTENED_MARGIN = 2.0
 CLUSTER_RATIO = 1.5
 CLUSTER_TOLERANCE_MM = 0.01
 
+#: The segment model (:mod:`rankfill.solvers.segment`) only from donors each at a distance from
+#: the point whose standard deviation is at most this (mm; the loose distance tier's bound):
+#: CMU 05_01 (calibration bench), an ankle's 0.8 s gap while the knee was missing too, filled
+#: from the foot, the toes and a clavicle (25 mm): 28 mm off where the method got 4.4 mm, after
+#: two hidden runs of 6-7 mm had chosen it.
+SEGMENT_MAX_SPREAD_MM = 10.0
+#: The models that fill a gap from a cluster of donors (the same cluster for both).
+DONOR_MODELS = ("rigid", "segment")
+
 #: Models that take ``wanted=`` (the samples a caller will read) and fill only the gaps holding
 #: them, each exactly as without it: validation reads a refill at its hidden runs only.
-WANTED_MODELS = frozenset({"rigid"})
+WANTED_MODELS = frozenset({"rigid", "segment"})
 
 #: Unlabelled trajectories: Vicon/Nexus ``*12``, ``Subject:*12``, QTM/Motive ``Unlabeled 12``.
 UNLABELLED = re.compile(r"^(.*:)?\*\d*$|^\s*unlab(el{1,2}ed)?[\s_\-:]*\d*\s*$|^\s*$", re.I)
@@ -394,11 +403,16 @@ def fill(
         context = max(int(VALIDATION_CONTEXT_SECONDS * rate), 2 * longest, 10)
         # The rigid model's hidden runs are filled from the donors of the real gaps (else a run
         # measures whatever cluster is seen there, not the one the gap gets).
-        clusters = gap_clusters(motion.positions, unique, best=False) if "rigid" in alts else []
+        donor_models = [m for m in DONOR_MODELS if m in alts]
+        clusters = gap_clusters(motion.positions, unique, best=False) if donor_models else []
         if clusters:
             # Where a run's own donors are hidden too (another gap's run), the model's choice.
             pinned = _donors_by_point(unique, clusters)
-            alt_options = {"rigid": {"donors": pinned, "fallback": True}}
+            alt_options = {m: {"donors": pinned, "fallback": True} for m in donor_models}
+            if "segment" in alt_options:
+                alt_options["segment"]["max_spread"] = SEGMENT_MAX_SPREAD_MM / conversion_factor(
+                    motion.units, "mm"
+                )
 
         def fill_hidden(hidden: NDArray[np.bool_]) -> dict[str, NDArray[np.float64]]:
             given = motion.positions.copy()
@@ -520,15 +534,20 @@ def fill(
             # 18-19 mm on both runs, 364 mm on the gap, where the method got 62).
             if g.stop - g.start > PCHIP_MAX_SECONDS * rate:
                 wins[id(g)] = [alt for alt in wins[id(g)] if alt != "pchip"]
-        loose = _loose_clusters(motion, [shapes[id(g)] for g in todo if "rigid" in wins[id(g)]])
+        loose = _loose_clusters(
+            motion,
+            [shapes[id(g)] for g in todo if any(m in wins[id(g)] for m in DONOR_MODELS)],
+        )
         for g in todo:
             k = index_of[shapes[id(g)]]
             # The constraints are always kept: dropping them for a gap whose hidden runs did
             # better without them made 16_01 (benchmarks/fill_calibration.py) twice worse.
             pick = "constrained"
             winners = [
-                alt for alt in wins[id(g)] if not (alt == "rigid" and shapes[id(g)] in loose)
+                alt for alt in wins[id(g)] if not (alt in DONOR_MODELS and shapes[id(g)] in loose)
             ]
+            # Several models beat the method: the one whose runs predict the least error.
+            winners.sort(key=lambda alt: _prediction_key(variants, alt, k))
             unknown = "constrained" not in variants or variants["constrained"][0][k] is None
             if not winners and "prior" in alts and unknown:
                 winners = ["prior"]
@@ -971,7 +990,7 @@ def _alternatives(method: str, with_prior: bool = False) -> dict[str, float]:
     for any other method; interpolation over time only for ``auto`` (a user who names a method
     gets it, unless a rigid cluster refills the gap far better); a motion-library prior's
     placement (:func:`_prior_values`) when one is given."""
-    out = {} if method == "rigid" else {"rigid": RIGID_MARGIN}
+    out = {m: RIGID_MARGIN for m in ("rigid", "segment") if m != method}
     if method == "auto":
         out["pchip"] = PCHIP_MARGIN
     if with_prior:
@@ -1056,6 +1075,14 @@ def _clearly_better(
         return False
     ratio = np.exp(np.mean(np.log(np.maximum(r, 1e-6)) - np.log(np.maximum(m, 1e-6))))
     return bool(ratio < margin and ((r < RUN_MARGIN * m) | (r <= EXACT_MM) & (r < m)).all())
+
+
+def _prediction_key(
+    variants: dict[str, tuple[list[float | None], list[list[float]]]], alt: str, k: int
+) -> float:
+    """``alt``'s predicted error for gap ``k`` (inf when it has none), to rank winners by."""
+    pred = variants[alt][0][k] if alt in variants else None
+    return float(pred) if pred is not None and np.isfinite(pred) else np.inf
 
 
 def _predicted_better(

@@ -1,0 +1,173 @@
+"""``segment``: fill a marker in the moving frame of its segment's donors, from how it sits there
+as the segment deforms (a rigid-body fill that learns its cluster's flex from the take).
+
+The rigid-body fill (:mod:`rankfill.solvers.rigid`) holds the point where it was, relative to
+its donors, at the gap's anchors. A cluster is rarely rigid: an ankle among the knee, the ball
+of the foot and the toes moves on its circle about the knee-to-ball axis as the toes flex; skin
+markers slide. Here, for a gap of point ``p`` and a cluster ``C`` of donors seen through it:
+
+1. every frame ``t`` where ``p`` and the cluster are seen is put in the cluster's own frame (the
+   Kabsch rotation ``R_t`` and centroid ``c_t`` taking the cluster at the first anchor onto the
+   cluster at ``t``): the point's local coordinates ``y_t = R_t^T (p_t - c_t)`` and the
+   cluster's shape ``z_t = R_t^T (C_t - c_t)`` (its deformation);
+2. a ridge regression ``y ~ b + W z`` is fitted over those frames on the shape's principal
+   components (at most ``3k - 6`` for ``k`` donors, those holding any variance; none for a rigid
+   cluster, which leaves the rigid-body fill);
+3. across the gap, ``p_t = c_t + R_t (ŷ_t + e_t)``, ``e_t`` the regression's error at the two
+   anchors blended linearly (one anchor at the take's edges), so the fill meets both ends.
+
+On a CMU ankle's 1.3 s gap (peer case a_03_01_s0, knee, ball and toes as donors) the rigid-body
+fill is 8 mm off, local PCA 9.4 mm, this 1.4 mm (``docs/method.md``).
+
+Donors and options are the rigid-body model's (``donors``, ``n_donors``, ``fallback``,
+``wanted``); the same cluster is chosen (:func:`rankfill.solvers.rigid.choose_cluster`).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import InputError
+from . import register
+from ._donors import Array, Gap, Rigidity, as_points, candidates, donor_table, gaps, ramp, to_matrix
+from .result import CompletionResult
+from .rigid import choose_cluster, kabsch
+
+#: Frames the regression of a gap is fitted on, at most (evenly spaced over those seen).
+TRAIN_FRAMES = 2000
+#: Fewer frames than this where the point and its cluster are seen: the rigid-body fill.
+MIN_TRAIN_FRAMES = 20
+#: Ridge penalty per frame on the standardised shape components.
+RIDGE = 1e-3
+#: Shape components whose spread is below this fraction of the cluster's size are noise.
+MIN_COMPONENT = 1e-4
+CLAMP = False
+
+
+def segment_fill(pos: Array, seen: NDArray[np.bool_], gap: Gap, cluster: list[int]) -> Array:
+    """The fill of ``gap`` (module docstring), ``(gap frames, 3)``."""
+    p = gap.point
+    ref = pos[gap.anchors[0], cluster]
+    train = np.flatnonzero(seen[:, p] & seen[:, cluster].all(axis=1))
+    if train.size > TRAIN_FRAMES:
+        train = train[np.linspace(0, train.size - 1, TRAIN_FRAMES).astype(np.intp)]
+    # The anchors are seen, so they are among the frames put in the cluster's frame.
+    frames = np.concatenate([np.arange(gap.start, gap.stop), gap.anchors, train])
+    rot, _, centre = kabsch(ref, pos[frames][:, cluster])
+    local = np.einsum("nji,nj->ni", rot, pos[frames, p] - centre)
+    shape = np.einsum("nji,nkj->nki", rot, pos[frames][:, cluster] - centre[:, None, :])
+    shape = shape.reshape(frames.size, -1)
+    n_gap, n_anchor = gap.stop - gap.start, len(gap.anchors)
+    fit = slice(n_gap + n_anchor, None)
+    design = np.ones((frames.size, 1))
+    if train.size >= MIN_TRAIN_FRAMES:
+        mean = shape[fit].mean(axis=0)
+        _, s, vt = np.linalg.svd(shape[fit] - mean, full_matrices=False)
+        size = float(np.sqrt(np.mean(np.sum((ref - ref.mean(axis=0)) ** 2, axis=1))))
+        spread = s / np.sqrt(train.size)
+        keep = spread > MIN_COMPONENT * max(size, 1e-12)
+        keep[max(0, 3 * len(cluster) - 6) :] = False
+        if keep.any():
+            comp = (shape - mean) @ vt[keep].T / spread[keep]
+            design = np.concatenate([design, comp], axis=1)
+    a = design[fit]
+    penalty = RIDGE * train.size * np.eye(design.shape[1])
+    penalty[0, 0] = 0.0
+    coef = np.linalg.solve(a.T @ a + penalty, a.T @ local[fit])
+    est = design[: n_gap + n_anchor] @ coef
+    err = local[n_gap : n_gap + n_anchor] - est[n_gap:]
+    inside = est[:n_gap]
+    if n_anchor == 2:
+        w = ramp(gap)[:, None]
+        inside = inside + (1 - w) * err[0] + w * err[1]
+    else:
+        inside = inside + err[0]
+    return np.asarray(np.einsum("nij,nj->ni", rot[:n_gap], inside) + centre[:n_gap])
+
+
+@register("segment", options=["donors", "n_donors", "fallback", "wanted", "max_spread"])
+def segment(
+    matrix: Array,
+    mask: NDArray[np.bool_],
+    *,
+    donors: Any = None,
+    n_donors: int = 3,
+    fallback: bool = False,
+    wanted: NDArray[np.bool_] | None = None,
+    max_spread: float | None = None,
+    **_: Any,
+) -> CompletionResult:
+    """Deformable-segment fill from a cluster of >= 3 donor points; see the module docstring.
+
+    The options are :func:`rankfill.solvers.rigid.rigid`'s, and ``max_spread`` (in the
+    matrix's units, default no limit): a gap whose donors include one whose distance to the
+    point varies by more than this (standard deviation over the take) is left NaN. A far
+    donor that does not move with the point's segment (an ankle's gap filled from the foot,
+    the toes and a clavicle while the knee was missing too) makes the regression fit that
+    donor's coordination with the point, which the gap need not share.
+    """
+    if max_spread is not None and not (
+        isinstance(max_spread, int | float | np.floating)
+        and not isinstance(max_spread, bool)
+        and max_spread >= 0
+    ):
+        raise InputError(f"segment: max_spread must be a number >= 0, got {max_spread!r}")
+    if isinstance(n_donors, bool) or not isinstance(n_donors, int | np.integer) or n_donors < 3:
+        raise InputError(f"segment: n_donors must be a whole number >= 3, got {n_donors!r}")
+    if not isinstance(fallback, bool):
+        raise InputError(f"segment: fallback must be True or False, got {fallback!r}")
+    pos, seen = as_points(matrix, mask)
+    wanted_pt = None
+    if wanted is not None:
+        wanted = np.asarray(wanted, dtype=bool)
+        if wanted.shape != matrix.shape:
+            raise InputError(
+                f"segment: wanted must have the matrix's shape {matrix.shape}, got {wanted.shape}"
+            )
+        wanted_pt = np.asarray(wanted.reshape(-1, 3, matrix.shape[1]).any(axis=1).T)
+    table = donor_table(donors, pos.shape[1], "segment")
+    out = pos.copy()
+    used: dict[str, list[int]] = {}
+    n_gaps = loose = 0
+    rigidity = Rigidity(pos, seen)
+    for gap in gaps(seen):
+        n_gaps += 1
+        if wanted_pt is not None and not wanted_pt[gap.start : gap.stop, gap.point].any():
+            continue
+        found = choose_cluster(pos, rigidity, gap, candidates(table, gap, seen), int(n_donors))
+        if found is None and fallback and table is not None:
+            found = choose_cluster(pos, rigidity, gap, candidates(None, gap, seen), int(n_donors))
+        if found is None:
+            continue
+        cluster = found[0]
+        to_point = float(np.max(rigidity.row(gap.point)[cluster]))
+        if max_spread is not None and not to_point <= max_spread:
+            loose += 1
+            continue
+        out[gap.start : gap.stop, gap.point] = segment_fill(pos, seen, gap, cluster)
+        used[f"{gap.point}:{gap.start}"] = cluster
+    filled = np.where(mask, matrix, to_matrix(out))
+    unfilled = int(np.isnan(filled).sum())
+    return CompletionResult(
+        matrix=filled,
+        rank=None,
+        n_iter=0,
+        converged=True,
+        residual=0.0,
+        info={
+            "clusters_used": used,
+            "n_gaps": n_gaps,
+            "n_loose": loose,
+            "n_unfilled": unfilled,
+        },
+        message=f"segment fill: {len(used)} of {n_gaps} gaps from a cluster"
+        + (
+            f"; {unfilled} entries left NaN (no cluster seen over the gap, or one looser "
+            "than max_spread)"
+            if unfilled
+            else ""
+        ),
+    )
