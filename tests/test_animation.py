@@ -321,8 +321,10 @@ def test_a_prior_replaces_the_fill_of_a_gap_only_where_its_runs_predict_better(
     so, with the prior's predicted error); a prior whose left and right elbows are swapped
     predicts badly on the gap's own hidden runs and changes nothing, to the bit."""
     j = take.point_names.index("lhumerus")
+    w = take.point_names.index("lradius")
     gapped = take.replace(positions=take.positions.copy())
-    gapped.positions[130:190, j] = np.nan
+    # The wrist too: with it seen, the segment model places the elbow from its bones exactly.
+    gapped.positions[130:190, [j, w]] = np.nan
     plain = rankfill.fill(gapped, max_error=None)
     good = rankfill.fill(gapped, max_error=None, prior=Prior.build([take]))
     (gap,) = [g for g in good.fill_report.gaps if g.point_index == j]
@@ -336,15 +338,16 @@ def test_a_prior_replaces_the_fill_of_a_gap_only_where_its_runs_predict_better(
     measured = ~gapped.missing
     np.testing.assert_array_equal(good.positions[measured], gapped.positions[measured])
     k = take.point_names.index("rhumerus")
+    v = take.point_names.index("rradius")
     swapped = take.replace(positions=take.positions.copy())
-    swapped.positions[:, [j, k]] = take.positions[:, [k, j]]
+    swapped.positions[:, [j, k, w, v]] = take.positions[:, [k, j, v, w]]
     wrong = rankfill.fill(gapped, max_error=None, prior=Prior.build([swapped]))
     assert [g.method for g in wrong.fill_report.gaps] == [g.method for g in plain.fill_report.gaps]
     np.testing.assert_array_equal(wrong.positions, plain.positions)
     # A gap too long for any hidden run to fit in the take: no prediction either way, and the
     # prior's placement is used (by default too: the prior is what is known of it).
     long = take.replace(positions=take.positions.copy())
-    long.positions[60:300, j] = np.nan
+    long.positions[60:300, [j, w]] = np.nan
     plain = rankfill.fill(long, max_error=None)
     placed = rankfill.fill(long, prior=Prior.build([take]))
     (gap,) = [g for g in placed.fill_report.gaps if g.point_index == j]
@@ -352,7 +355,7 @@ def test_a_prior_replaces_the_fill_of_a_gap_only_where_its_runs_predict_better(
     assert rmse(placed, 60, 300) < 0.5 * rmse(plain, 60, 300)
     # Longer than every stretch the joint is seen for, but not four times: predicted from
     # shorter runs, both ways, and the prior chosen on those predictions.
-    long.positions[260:300, j] = take.positions[260:300, j]
+    long.positions[260:300, [j, w]] = take.positions[260:300, [j, w]]
     placed = rankfill.fill(long, max_error=None, prior=Prior.build([take]))
     (gap,) = [g for g in placed.fill_report.gaps if g.point_index == j]
     assert gap.method == "prior" and gap.predicted_rmse_mm is not None

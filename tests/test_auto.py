@@ -214,3 +214,33 @@ def test_selection_hedges_against_noisy_validation() -> None:
     assert best == pytest.approx(np.sqrt(np.mean((average - truth) ** 2)), abs=1e-6)
     preds["pchip"] = with_rmse(0.9 * INTERPOLATION_MARGIN)  # clearly better: chosen alone
     assert _select(preds, truth, which, 3)[0] == ["pchip"]
+
+
+def test_auto_on_a_motion_matrix_is_the_motion_fill(
+    problem: tuple[np.ndarray, np.ndarray], auto_result: rankfill.CompletionResult
+) -> None:
+    """One path: ``complete(method="auto")`` on a motion's matrix gives what ``rankfill.fill``
+    gives the same Motion with everything filled, and says per gap what filled it."""
+    from rankfill.layout import matrix_to_positions
+
+    truth, obs = problem
+    gapped = np.where(obs, truth, np.nan)
+    motion = rankfill.Motion(
+        matrix_to_positions(gapped), [f"p{i}" for i in range(12)], 100.0, units="mm"
+    )
+    out = rankfill.fill(motion, max_error=None, max_edge_gap=None, include_unlabelled=True)
+    np.testing.assert_array_equal(auto_result.matrix, out.to_matrix())
+    found = auto_result.info
+    assert found["units_used"] == "mm" and found["frame_rate_used"] == 100.0
+    gaps = found["gap_fills"]
+    assert [(g["point"], g["start"], g["stop"]) for g in gaps] == [
+        (g.point_index, g.start, g.stop) for g in out.fill_report.gaps
+    ]
+    assert all(g["predicted_rmse"] is not None and g["predicted_rmse"] >= 0 for g in gaps)
+    # per_gap=False: the validated average of the models alone, which the fill runs inside.
+    plain = complete(gapped, obs, method="auto", per_gap=False)
+    assert "gap_fills" not in plain.info and plain.info["chosen"]
+    with pytest.raises(rankfill.InputError, match="per_gap"):
+        complete(gapped, obs, method="auto", per_gap="yes")
+    with pytest.raises(rankfill.InputError, match="frame_rate"):
+        complete(gapped, obs, method="auto", frame_rate=0)

@@ -40,8 +40,9 @@ def _positions(x: np.ndarray, n_points: int) -> np.ndarray:
 def test_auto_holds_the_distances_of_a_rigid_cluster() -> None:
     truth, gapped = _take()
     x = _matrix(gapped)
-    held = solve(x, np.isfinite(x))
-    free = solve(x, np.isfinite(x), constraints=False)
+    # The validated average alone (per_gap=False): its own projection, which fill replaces.
+    held = solve(x, np.isfinite(x), per_gap=False)
+    free = solve(x, np.isfinite(x), constraints=False, per_gap=False)
     assert held.params["constraints"] is True and free.params["constraints"] is False
     assert held.info["constraints_held"]["n_used"] >= 1
     ph, pf = _positions(held.matrix, 10), _positions(free.matrix, 10)
@@ -67,8 +68,8 @@ def test_fill_applies_its_own_constraints_not_the_solvers() -> None:
     m = rankfill.Motion(gapped, [f"m{i}" for i in range(10)], 120.0, units="mm")
     out = rankfill.fill(m, constraints="none", validation_rounds=0, max_edge_gap=None)
     x = m.to_matrix()
-    free = rankfill.complete(x, method="auto", constraints=False)
-    held = rankfill.complete(x, method="auto")
+    free = rankfill.complete(x, method="auto", constraints=False, per_gap=False)
+    held = rankfill.complete(x, method="auto", per_gap=False)
     gaps = np.isnan(gapped)
     assert np.allclose(out.positions[gaps], _positions(free.matrix, 10)[gaps], atol=1e-9)
     assert not np.allclose(out.positions[gaps], _positions(held.matrix, 10)[gaps], atol=1e-3)
@@ -92,7 +93,7 @@ def test_fill_and_auto_hold_the_same_distances() -> None:
     _, gapped = _take(3)
     m = rankfill.Motion(gapped, [f"m{i}" for i in range(10)], 120.0, units="mm")
     out = rankfill.fill(m, constraints="learned", validation_rounds=0, max_edge_gap=None)
-    held = rankfill.complete(m.to_matrix(), method="auto")
+    held = rankfill.complete(m.to_matrix(), method="auto", per_gap=False)
     gaps = np.isnan(gapped)
     assert out.fill_report.constraints["n_used"] >= 1
     assert np.allclose(out.positions[gaps], _positions(held.matrix, 10)[gaps], atol=1e-6)

@@ -38,7 +38,8 @@ def _take(frames: int = 1500, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
 def test_auto_with_its_own_choice_is_auto() -> None:
     gappy, _ = _take()
     m = positions_to_matrix(gappy)
-    plain = complete(m, np.isfinite(m), method="auto", constraints=False)
+    # What fill runs per window (per_gap=False); told models, auto skips the per-gap fill.
+    plain = complete(m, np.isfinite(m), method="auto", constraints=False, per_gap=False)
     info = plain.summary()["info"]
     assert info.get("chosen_edge"), "the take has edge gaps"
     again = complete(
@@ -68,7 +69,7 @@ def test_final_fill_from_the_first_solve_or_its_choice_is_the_plain_fill() -> No
     gappy, target = _take(3000)
     keep = np.arange(gappy.shape[1])
     sizes = (1200, 200)  # several windows
-    opts: dict[str, Any] = {"constraints": False}
+    opts: dict[str, Any] = {"constraints": False, "per_gap": False}  # what fill passes
 
     def run(t: np.ndarray, **how: Any) -> Any:
         return _fill_positions(gappy, t, keep, "auto", opts, sizes, [], "mm", None, **how)
@@ -144,4 +145,4 @@ def test_fill_with_models_named_by_the_user_validates_those() -> None:
     out = fill(m, max_error=None, validation_rounds=1, models=["pca-0.5"])
     methods = {g.method for g in out.fill_report.gaps if g.filled}
     assert "auto (pca-0.5)" in methods
-    assert methods <= {"auto (pca-0.5)", "rigid", "pchip"}
+    assert methods <= {"auto (pca-0.5)", "rigid", "segment", "pchip"}

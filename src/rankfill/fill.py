@@ -26,6 +26,7 @@ from .motion import Motion, find_gaps
 from .solvers import SINGLE_THREAD_ENTRIES, complete, get_solver, require_kind
 from .solvers.linalg import blas_threads
 from .solvers.rigid import GapCluster, gap_clusters
+from .solvers.segment import segment_clusters
 from .threads import ordered_map, resolve_workers
 from .units import conversion_factor
 
@@ -96,9 +97,6 @@ CLUSTER_TOLERANCE_MM = 0.01
 #: from the foot, the toes and a clavicle (25 mm): 28 mm off where the method got 4.4 mm, after
 #: two hidden runs of 6-7 mm had chosen it.
 SEGMENT_MAX_SPREAD_MM = 10.0
-#: The models that fill a gap from a cluster of donors (the same cluster for both).
-DONOR_MODELS = ("rigid", "segment")
-
 #: Models that take ``wanted=`` (the samples a caller will read) and fill only the gaps holding
 #: them, each exactly as without it: validation reads a refill at its hidden runs only.
 WANTED_MODELS = frozenset({"rigid", "segment"})
@@ -374,7 +372,7 @@ def fill(
     if method == "auto":
         # The distances are held here, at the Motion level (with the skeleton's and per gap,
         # checked on the hidden runs), not once more inside the solver.
-        options = {**options, "constraints": False}
+        options = {**options, "constraints": False, "per_gap": False}
     fill_args = (keep, method, options, (win, ovl), learned, motion.units)
     for g in todo:
         g.constrained = bool(learned)
@@ -403,16 +401,23 @@ def fill(
         context = max(int(VALIDATION_CONTEXT_SECONDS * rate), 2 * longest, 10)
         # The rigid model's hidden runs are filled from the donors of the real gaps (else a run
         # measures whatever cluster is seen there, not the one the gap gets).
-        donor_models = [m for m in DONOR_MODELS if m in alts]
-        clusters = gap_clusters(motion.positions, unique, best=False) if donor_models else []
+        # The same for the segment model, from its own clusters (the donors least varying in
+        # distance to the point).
+        clusters = gap_clusters(motion.positions, unique, best=False) if "rigid" in alts else []
+        seg_clusters = (
+            [GapCluster(d, c, np.inf) for d, c in segment_clusters(motion.positions, unique)]
+            if "segment" in alts
+            else []
+        )
+        # Where a run's own donors are hidden too (another gap's run), the model's choice.
         if clusters:
-            # Where a run's own donors are hidden too (another gap's run), the model's choice.
-            pinned = _donors_by_point(unique, clusters)
-            alt_options = {m: {"donors": pinned, "fallback": True} for m in donor_models}
-            if "segment" in alt_options:
-                alt_options["segment"]["max_spread"] = SEGMENT_MAX_SPREAD_MM / conversion_factor(
-                    motion.units, "mm"
-                )
+            alt_options["rigid"] = {"donors": _donors_by_point(unique, clusters), "fallback": True}
+        if seg_clusters:
+            alt_options["segment"] = {
+                "donors": _donors_by_point(unique, seg_clusters),
+                "fallback": True,
+                "max_spread": SEGMENT_MAX_SPREAD_MM / conversion_factor(motion.units, "mm"),
+            }
 
         def fill_hidden(hidden: NDArray[np.bool_]) -> dict[str, NDArray[np.float64]]:
             given = motion.positions.copy()
@@ -534,18 +539,22 @@ def fill(
             # 18-19 mm on both runs, 364 mm on the gap, where the method got 62).
             if g.stop - g.start > PCHIP_MAX_SECONDS * rate:
                 wins[id(g)] = [alt for alt in wins[id(g)] if alt != "pchip"]
-        loose = _loose_clusters(
-            motion,
-            [shapes[id(g)] for g in todo if any(m in wins[id(g)] for m in DONOR_MODELS)],
-        )
+        # The runs of a point's gaps draw their cluster from the donors of all its gaps: the
+        # tightest of those clusters is what they measured.
+        loose = {
+            "rigid": _loose_clusters(
+                motion,
+                [shapes[id(g)] for g in todo if "rigid" in wins[id(g)]],
+                _tightest(unique, clusters),
+            ),
+            "segment": _looser(unique, seg_clusters, motion.units),
+        }
         for g in todo:
             k = index_of[shapes[id(g)]]
             # The constraints are always kept: dropping them for a gap whose hidden runs did
             # better without them made 16_01 (benchmarks/fill_calibration.py) twice worse.
             pick = "constrained"
-            winners = [
-                alt for alt in wins[id(g)] if not (alt in DONOR_MODELS and shapes[id(g)] in loose)
-            ]
+            winners = [alt for alt in wins[id(g)] if shapes[id(g)] not in loose.get(alt, ())]
             # Several models beat the method: the one whose runs predict the least error.
             winners.sort(key=lambda alt: _prediction_key(variants, alt, k))
             unknown = "constrained" not in variants or variants["constrained"][0][k] is None
@@ -986,10 +995,11 @@ def _local_spans(want: NDArray[np.bool_], context: int) -> list[tuple[int, int]]
 
 
 def _alternatives(method: str, with_prior: bool = False) -> dict[str, float]:
-    """The models that may replace ``method`` on a gap, with their margins: the rigid-body model
-    for any other method; interpolation over time only for ``auto`` (a user who names a method
-    gets it, unless a rigid cluster refills the gap far better); a motion-library prior's
-    placement (:func:`_prior_values`) when one is given."""
+    """The models that may replace ``method`` on a gap, with their margins: the rigid-body and
+    the segment models (:mod:`rankfill.solvers.segment`) for any other method; interpolation
+    over time only for ``auto`` (a user who names a method gets it, unless a cluster of donors
+    refills the gap far better); a motion-library prior's placement (:func:`_prior_values`)
+    when one is given."""
     out = {m: RIGID_MARGIN for m in ("rigid", "segment") if m != method}
     if method == "auto":
         out["pchip"] = PCHIP_MARGIN
@@ -1080,9 +1090,12 @@ def _clearly_better(
 def _prediction_key(
     variants: dict[str, tuple[list[float | None], list[list[float]]]], alt: str, k: int
 ) -> float:
-    """``alt``'s predicted error for gap ``k`` (inf when it has none), to rank winners by."""
+    """``alt``'s predicted error for gap ``k`` (inf when it has none), to rank winners by;
+    predictions below :data:`EXACT_MM` tie (the order of :func:`_alternatives` decides: the
+    rigid-body model before the segment's, whose ridge leaves thousandths of a mm on a cluster
+    rigid to rounding, where the rigid fill is exact)."""
     pred = variants[alt][0][k] if alt in variants else None
-    return float(pred) if pred is not None and np.isfinite(pred) else np.inf
+    return max(float(pred), EXACT_MM) if pred is not None and np.isfinite(pred) else np.inf
 
 
 def _predicted_better(
@@ -1106,19 +1119,55 @@ def _predicted_better(
     )
 
 
-def _loose_clusters(motion: Motion, runs: list[tuple[int, int, int]]) -> set[tuple[int, int, int]]:
-    """The gap runs ``(point, start, stop)`` whose rigid-body cluster is looser than the best the
+def _loose_clusters(
+    motion: Motion,
+    runs: list[tuple[int, int, int]],
+    tightest: dict[int, float] | None = None,
+) -> set[tuple[int, int, int]]:
+    """The gap runs ``(point, start, stop)`` whose donor cluster is looser than the best the
     point has (a donor is missing during the gap): spread above :data:`CLUSTER_RATIO` times
-    that, plus :data:`CLUSTER_TOLERANCE_MM`."""
+    that, plus :data:`CLUSTER_TOLERANCE_MM`. The best is that of the points seen at the gap's
+    anchors, or ``tightest[point]`` when lower: the cluster of another gap of the point, which
+    its hidden runs (filled from the donors of all its gaps) used. CMU 16_01 s1 (peer case): a
+    clavicle's gap inside the upper back's, filled from a cluster without the upper back
+    (9.99 mm, the method 1.38) after runs filled with it."""
     if not runs:
         return set()
     tol = CLUSTER_TOLERANCE_MM / conversion_factor(motion.units, "mm")
     distinct = sorted(set(runs))
     found = gap_clusters(motion.positions, distinct)
+    best = tightest or {}
     return {
         r
         for r, c in zip(distinct, found, strict=True)
-        if c.spread > CLUSTER_RATIO * c.best_spread + tol
+        if c.spread > CLUSTER_RATIO * min(c.best_spread, best.get(r[0], np.inf)) + tol
+    }
+
+
+def _tightest(runs: list[tuple[int, int, int]], clusters: list[GapCluster]) -> dict[int, float]:
+    """Each point's least cluster spread over its gaps ``runs`` (none without ``clusters``)."""
+    out: dict[int, float] = {}
+    if not clusters:
+        return out
+    for (p, _, _), c in zip(runs, clusters, strict=True):
+        out[p] = min(out.get(p, np.inf), c.spread)
+    return out
+
+
+def _looser(
+    runs: list[tuple[int, int, int]], clusters: list[GapCluster], units: str
+) -> set[tuple[int, int, int]]:
+    """The gaps ``runs`` whose segment-model cluster is looser (:data:`CLUSTER_RATIO`,
+    :data:`CLUSTER_TOLERANCE_MM`) than the tightest of their point's gaps, which their hidden
+    runs used."""
+    if not clusters:
+        return set()
+    tol = CLUSTER_TOLERANCE_MM / conversion_factor(units, "mm")
+    best = _tightest(runs, clusters)
+    return {
+        r
+        for r, c in zip(runs, clusters, strict=True)
+        if c.spread > CLUSTER_RATIO * best[r[0]] + tol
     }
 
 

@@ -29,6 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import InputError
+from ..units import conversion_factor
 from . import register, settings_and_findings
 from ._auto_core import edge_runs, is_triplets, make_edge_holdout, make_holdout, pchip_start
 from .linalg import relative_residual
@@ -425,6 +426,96 @@ def _mean_of(arrays: list[Array]) -> Array:
     return total
 
 
+#: Frames per second assumed for a motion's matrix given without one (``frame_rate=``).
+DEFAULT_FRAME_RATE = 100.0
+
+
+def _per_gap(
+    matrix: Array,
+    mask: Mask,
+    params: dict[str, Any],
+    constraints: bool,
+    units: str | None,
+    frame_rate: float | None,
+) -> CompletionResult:
+    """``auto`` on a motion's matrix through :func:`rankfill.fill` (the ``per_gap`` option)."""
+    # Imported here: rankfill.fill and rankfill.motion import the solvers.
+    from ..fill import fill
+    from ..layout import matrix_to_positions, positions_to_matrix
+    from ..motion import Motion
+
+    rate = DEFAULT_FRAME_RATE if frame_rate is None else float(frame_rate)
+    guess = LinearRows(mask)(matrix)
+    unit = units or ("m" if _median_distance(guess) < METRE_GUESS else "mm")
+    del guess
+    positions = matrix_to_positions(np.where(mask, matrix, np.nan))
+    motion = Motion(positions, [f"p{i}" for i in range(positions.shape[1])], rate, units=unit)
+    inner = {k: params[k] for k in ("ranks", "pca_widths", "max_models", "holdout_fraction")}
+    if params["n_folds"] != 2:
+        inner["n_folds"] = params["n_folds"]
+    filled = fill(
+        motion,
+        "auto",
+        max_error=None,
+        max_edge_gap=None,
+        include_unlabelled=True,
+        constraints="auto" if constraints else "none",
+        seed=int(params["seed"]),
+        **inner,
+    )
+    report = filled.fill_report
+    out = positions_to_matrix(filled.positions)
+    if not np.isfinite(out).all():
+        # Points never observed in some window (``fill`` leaves them, with the reason): the
+        # validated average's finite guess there.
+        rest = solve(matrix, mask, per_gap=False, constraints=False, units=unit, **inner)
+        out = np.where(np.isfinite(out), out, rest.matrix)
+    np.copyto(out, matrix, where=mask)
+    windows = [s.get("info", {}) for s in report.solver]
+    # What the first window's validated average chose and scored (a short take has one).
+    for key in (
+        "chosen",
+        "validation_rmse",
+        "validation_rmse_chosen",
+        "n_holdout",
+        "chosen_edge",
+        "validation_rmse_edge",
+        "validation_rmse_edge_chosen",
+    ):
+        if windows and key in windows[0]:
+            params[key] = windows[0][key]
+    params.update(
+        units_used=unit,
+        frame_rate_used=rate,
+        windows=len(windows),
+        gap_fills=[
+            {
+                "point": g.point_index,
+                "start": g.start,
+                "stop": g.stop,
+                "method": g.method,
+                "predicted_rmse": None
+                if g.predicted_rmse_mm is None
+                else g.predicted_rmse_mm / conversion_factor(unit, "mm"),
+            }
+            for g in report.gaps
+        ],
+        constraints_held=report.constraints,
+    )
+    settings, found = settings_and_findings("auto", params)
+    models = sorted({g["method"] for g in params["gap_fills"]})
+    return CompletionResult(
+        matrix=np.ascontiguousarray(out),
+        rank=None,
+        n_iter=1,
+        converged=True,
+        residual=relative_residual(out, matrix, mask),
+        params=settings,
+        info=found,
+        message=f"{len(report.gaps)} gaps filled per gap by {', '.join(models)}",
+    )
+
+
 def _rmse(a: Array, b: Array) -> float:
     return float(np.sqrt(np.mean((a - b) ** 2))) if a.size else float("nan")
 
@@ -444,6 +535,8 @@ def solve(
     units: str | None = None,
     models: tuple[str, ...] | list[str] | None = None,
     edge_models: tuple[str, ...] | list[str] | None = None,
+    per_gap: bool = True,
+    frame_rate: float | None = None,
 ) -> CompletionResult:
     """rankfill's default gap filler: validated low rank + temporal smoothness.
 
@@ -480,6 +573,19 @@ def solve(
         earlier result) instead of choosing them on validation splits; ``edge_models`` (default
         ``models``) for the runs at the start or end of the matrix. :func:`rankfill.fill` passes
         its fill's choice to the fills of its validation, which then skip the splits.
+    per_gap
+        When rows are point triplets missing together (a motion's matrix): fill it as
+        :func:`rankfill.fill` fills a Motion, everything filled (``max_error=None``,
+        ``max_edge_gap=None``, unlabelled points included): the models above, then per gap
+        the rigid-body, segment or PCHIP model where the gap's own hidden runs say it is
+        clearly better, and the learned distances held (``constraints``).
+        ``info["gap_fills"]`` gives each gap's point, frames, model and predicted error (in
+        ``units``). False: the
+        validated average of the models alone (what ``fill`` itself runs per window).
+    frame_rate
+        Frames per second of a motion's matrix, for the per-gap fill's limits in seconds
+        (interpolation over time only on gaps up to 1 s, the context of a hidden run); default
+        100 (``info["frame_rate_used"]``).
 
     Returns
     -------
@@ -517,6 +623,19 @@ def solve(
             matrix.copy(), None, 0, True, 0.0, params=settings, info=found, message="no gaps"
         )
 
+    if not isinstance(per_gap, bool):
+        raise InputError(f"per_gap must be True or False, got {per_gap!r}")
+    if frame_rate is not None and not (
+        isinstance(frame_rate, int | float | np.floating)
+        and not isinstance(frame_rate, bool)
+        and np.isfinite(frame_rate)
+        and frame_rate > 0
+    ):
+        raise InputError(f"frame_rate must be a positive number, got {frame_rate!r}")
+    params["per_gap"] = per_gap
+    params["frame_rate"] = frame_rate
+    if per_gap and triplets and models is None and edge_models is None:
+        return _per_gap(matrix, mask, params, constraints, units, frame_rate)
     interp = LinearRows(mask)
     start = interp(matrix)
     cands = _candidates(start, rank_grid, widths, triplets)

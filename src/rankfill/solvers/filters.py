@@ -643,7 +643,7 @@ def _prefill(matrix: Array, mask: Mask) -> Array:
         return matrix.copy()
     from . import complete
 
-    return np.where(mask, matrix, complete(matrix, mask, method="auto").matrix)
+    return np.where(mask, matrix, complete(matrix, mask, method="auto", per_gap=False).matrix)
 
 
 @register("tsvd-denoise", kind="denoiser", options=["rank", "sigma"])

@@ -74,7 +74,8 @@ def rigid_fill(pos: Array, gap: Gap, cluster: list[int]) -> Array:
     return np.asarray((1 - w) * preds[0] + w * preds[1], dtype=np.float64)
 
 
-def _not_collinear(pos: Array, frame: int, cluster: list[int]) -> bool:
+def not_collinear(pos: Array, frame: int, cluster: list[int]) -> bool:
+    """Whether the points ``cluster`` at ``frame`` span a plane (a frame can be fitted)."""
     pts = pos[frame, cluster]
     s = np.linalg.svd(pts - pts.mean(axis=0), compute_uv=False)
     return bool(s[0] > 0 and s[1] > COLLINEAR * s[0])
@@ -138,7 +139,7 @@ def choose_cluster(
     for t in ranked:
         if not np.isfinite(costs[t]):
             break
-        if _not_collinear(pos, frame, [int(top[ia[t]]), int(top[ib[t]]), int(top[ic[t]])]):
+        if not_collinear(pos, frame, [int(top[ia[t]]), int(top[ib[t]]), int(top[ic[t]])]):
             pick, flat = int(t), False
             break
     cluster = [int(top[ia[pick]]), int(top[ib[pick]]), int(top[ic[pick]])]
@@ -149,7 +150,7 @@ def choose_cluster(
     for q in cluster:
         worst = np.maximum(worst, rigidity.row(q)[pool_a])
     left = [int(i) for i in np.flatnonzero(~np.isin(pool_a, cluster))]
-    while len(cluster) < n_donors or not _not_collinear(pos, frame, cluster):
+    while len(cluster) < n_donors or not not_collinear(pos, frame, cluster):
         if not left:
             return None
         i = min(left, key=lambda j: (worst[j], j))

@@ -19,8 +19,12 @@ markers slide. Here, for a gap of point ``p`` and a cluster ``C`` of donors seen
 On a CMU ankle's 1.3 s gap (peer case a_03_01_s0, knee, ball and toes as donors) the rigid-body
 fill is 8 mm off, local PCA 9.4 mm, this 1.4 mm (``docs/method.md``).
 
-Donors and options are the rigid-body model's (``donors``, ``n_donors``, ``fallback``,
-``wanted``); the same cluster is chosen (:func:`rankfill.solvers.rigid.choose_cluster`).
+Donors: the options are the rigid-body model's (``donors``, ``n_donors``, ``fallback``,
+``wanted``), but the cluster is chosen for this model (:func:`choose_donors`): the donors
+whose distances to the point vary least, whether or not they are rigid with each other (the
+regression follows how they move against each other; the rigid-body fill's cluster, rigid in
+itself, held a CMU ankle from the hip, the knee and the lower back at 343 mm off on a hidden
+run, where knee, ball and toes give 4 mm).
 """
 
 from __future__ import annotations
@@ -34,17 +38,55 @@ from ..errors import InputError
 from . import register
 from ._donors import Array, Gap, Rigidity, as_points, candidates, donor_table, gaps, ramp, to_matrix
 from .result import CompletionResult
-from .rigid import choose_cluster, kabsch
+from .rigid import kabsch, not_collinear
 
 #: Frames the regression of a gap is fitted on, at most (evenly spaced over those seen).
 TRAIN_FRAMES = 2000
 #: Fewer frames than this where the point and its cluster are seen: the rigid-body fill.
 MIN_TRAIN_FRAMES = 20
 #: Ridge penalty per frame on the standardised shape components.
-RIDGE = 1e-3
+RIDGE = 1e-6
 #: Shape components whose spread is below this fraction of the cluster's size are noise.
 MIN_COMPONENT = 1e-4
 CLAMP = False
+
+
+def choose_donors(
+    pos: Array, rigidity: Rigidity, gap: Gap, pool: list[int], n_donors: int
+) -> tuple[list[int], float] | None:
+    """The ``n_donors`` of ``pool`` whose distances to the point vary least (more while they
+    are collinear at the first anchor), and the largest of those spreads; None when no 3 that
+    are not collinear remain."""
+    if len(pool) < 3:
+        return None
+    pool_a = np.asarray(pool, dtype=np.intp)
+    spread = rigidity.row(gap.point)[pool_a]
+    ranked = np.argsort(spread, kind="stable")
+    order = [int(pool_a[i]) for i in ranked if np.isfinite(spread[i])]
+    if len(order) < 3:
+        return None
+    cluster = order[:n_donors]
+    rest = order[n_donors:]
+    while not not_collinear(pos, gap.anchors[0], cluster):
+        if not rest:
+            return None
+        cluster.append(rest.pop(0))
+    return cluster, float(np.max(rigidity.row(gap.point)[cluster]))
+
+
+def segment_clusters(
+    positions: Array, gaps: list[tuple[int, int, int]], n_donors: int = 3
+) -> list[tuple[list[int] | None, float]]:
+    """For each gap ``(point, start, stop)`` of ``positions`` (``(F, P, 3)``, NaN unseen): the
+    donors the model fills it from and their largest spread to the point (None, inf: none)."""
+    seen = np.asarray(~np.isnan(positions).any(axis=2))
+    rigidity = Rigidity(positions, seen)
+    out: list[tuple[list[int] | None, float]] = []
+    for p, a, b in gaps:
+        gap = Gap(p, a, b, seen.shape[0])
+        found = choose_donors(positions, rigidity, gap, candidates(None, gap, seen), n_donors)
+        out.append((None, np.inf) if found is None else found)
+    return out
 
 
 def segment_fill(pos: Array, seen: NDArray[np.bool_], gap: Gap, cluster: list[int]) -> Array:
@@ -137,13 +179,12 @@ def segment(
         n_gaps += 1
         if wanted_pt is not None and not wanted_pt[gap.start : gap.stop, gap.point].any():
             continue
-        found = choose_cluster(pos, rigidity, gap, candidates(table, gap, seen), int(n_donors))
+        found = choose_donors(pos, rigidity, gap, candidates(table, gap, seen), int(n_donors))
         if found is None and fallback and table is not None:
-            found = choose_cluster(pos, rigidity, gap, candidates(None, gap, seen), int(n_donors))
+            found = choose_donors(pos, rigidity, gap, candidates(None, gap, seen), int(n_donors))
         if found is None:
             continue
-        cluster = found[0]
-        to_point = float(np.max(rigidity.row(gap.point)[cluster]))
+        cluster, to_point = found
         if max_spread is not None and not to_point <= max_spread:
             loose += 1
             continue
