@@ -329,3 +329,24 @@ def test_fill_takes_the_segment_model_where_its_runs_say_so() -> None:
     assert gap.method == "segment"
     d = out.positions[300:360, 0] - truth[300:360, 0]
     assert float(np.sqrt(np.mean(np.sum(d**2, axis=1)))) < 1.0
+
+
+def test_a_blend_is_the_mean_of_the_method_and_the_donor_model() -> None:
+    """A noisy take where neither the method nor the rigid-body model is clearly better on the
+    gap's hidden runs, but their mean is better than the method on each: the gap gets the mean
+    of the two fills (without constraints, exactly), and says so."""
+    truth, _ = _flexing_take(n=600, seed=9)
+    pos = truth + np.random.default_rng(9).normal(0, 4.0, truth.shape)
+    pos[300:360, 0] = np.nan
+    m = Motion(pos, [f"m{i}" for i in range(pos.shape[1])], 100.0, units="mm")
+    out = rankfill.fill(m, constraints="none")
+    (gap,) = [g for g in out.fill_report.gaps if g.point == "m0"]
+    assert gap.method.startswith("rigid + auto (") and gap.predicted_rmse_mm is not None
+    own = rankfill.fill(m, constraints="none", validation_rounds=0)
+    mat = m.to_matrix()
+    rig = Motion.from_matrix(complete(mat, np.isfinite(mat), method="rigid").matrix, m)
+    np.testing.assert_allclose(
+        out.positions[300:360, 0],
+        0.5 * (own.positions[300:360, 0] + rig.positions[300:360, 0]),
+        atol=1e-9,
+    )

@@ -91,6 +91,13 @@ PRIOR_SHORTENED_MARGIN = 2.0
 CLUSTER_RATIO = 1.5
 CLUSTER_TOLERANCE_MM = 0.01
 
+#: No model clearly better than the method on a gap (:data:`RIGID_MARGIN`), but the mean of
+#: the method's fill and one of these models' beats the method on every hidden run of the gap
+#: (at least :data:`RIGID_MIN_CHECKS`) and by this in geometric mean: the mean is used. Two
+#: fills that err differently (a cluster's and the other points') average out their errors.
+BLEND_MODELS = ("rigid", "segment")
+BLEND_MARGIN = 0.9
+BLEND_SUFFIX = " blend"
 #: The segment model (:mod:`rankfill.solvers.segment`) only from donors each at a distance from
 #: the point whose standard deviation is at most this (mm; the loose distance tier's bound):
 #: CMU 05_01 (calibration bench), an ankle's 0.8 s gap while the knee was missing too, filled
@@ -405,7 +412,7 @@ def fill(
         # distance to the point).
         clusters = gap_clusters(motion.positions, unique, best=False) if "rigid" in alts else []
         seg_clusters = (
-            [GapCluster(d, c, np.inf) for d, c in segment_clusters(motion.positions, unique)]
+            [GapCluster(d, c, b) for d, c, b in segment_clusters(motion.positions, unique)]
             if "segment" in alts
             else []
         )
@@ -482,6 +489,12 @@ def fill(
                     overwrite=True,
                 )
                 parts.append(("constrained", est[at]))
+                # Each donor model's values averaged with the method's (MocapRecovery's model
+                # averaging, here one pair at a time, measured on the runs like the others).
+                held = dict(parts)
+                for alt in BLEND_MODELS:
+                    if alt in held and method == "auto":
+                        parts.append((alt + BLEND_SUFFIX, 0.5 * (held[alt] + est[at])))
                 return parts
 
             out: dict[str, NDArray[np.float64]] = {}
@@ -541,10 +554,21 @@ def fill(
                 wins[id(g)] = [alt for alt in wins[id(g)] if alt != "pchip"]
         # The runs of a point's gaps draw their cluster from the donors of all its gaps: the
         # tightest of those clusters is what they measured.
+        # (For the rigid model: where it won, or its blend with the method may be taken.)
         loose = {
             "rigid": _loose_clusters(
                 motion,
-                [shapes[id(g)] for g in todo if "rigid" in wins[id(g)]],
+                [
+                    shapes[id(g)]
+                    for g in todo
+                    if "rigid" in wins[id(g)]
+                    or (
+                        method == "auto"
+                        and _blend_better(
+                            variants, "rigid" + BLEND_SUFFIX, "constrained", index_of[shapes[id(g)]]
+                        )
+                    )
+                ],
                 _tightest(unique, clusters),
             ),
             "segment": _looser(unique, seg_clusters, motion.units),
@@ -560,6 +584,19 @@ def fill(
             unknown = "constrained" not in variants or variants["constrained"][0][k] is None
             if not winners and "prior" in alts and unknown:
                 winners = ["prior"]
+            if not winners and method == "auto" and not validation.shortened[k]:
+                # No model clearly better: the mean of the method and a donor model whose runs
+                # it beats, the one predicted best (a method the user named is kept).
+                winners = sorted(
+                    (
+                        alt + BLEND_SUFFIX
+                        for alt in BLEND_MODELS
+                        if alt in alts
+                        and shapes[id(g)] not in loose.get(alt, ())
+                        and _blend_better(variants, alt + BLEND_SUFFIX, "constrained", k)
+                    ),
+                    key=lambda alt: _prediction_key(variants, alt, k),
+                )
             if winners:
                 pick = winners[0]
                 # The prior, when it wins too, where its runs predict less.
@@ -567,7 +604,8 @@ def fill(
                     theirs, mine = variants["prior"][0][k], variants[pick][0][k]
                     if theirs is not None and mine is not None and theirs < mine:
                         pick = "prior"
-                g.constrained = False
+                # A blend keeps the method's share held to the distances.
+                g.constrained = pick.endswith(BLEND_SUFFIX) and bool(learned)
                 alt_gaps.setdefault(pick, []).append(g)
             if pick in variants:
                 g.predicted_rmse_mm = variants[pick][0][k]
@@ -615,23 +653,38 @@ def fill(
             for k, g in enumerate(used):
                 label[g.start : g.stop, g.point_index] = k
             read = label >= 0
+            model = alt.removesuffix(BLEND_SUFFIX)
             if alt == "prior" and prior is not None:
                 values = _prior_values(motion.positions, motion.filled, motion, prior, up, read)
             else:
                 values = _model_values(
-                    motion.positions, target, keep, (win, ovl), alt, read, nw, alt_options.get(alt)
+                    motion.positions,
+                    target,
+                    keep,
+                    (win, ovl),
+                    model,
+                    read,
+                    nw,
+                    alt_options.get(model),
                 )
             of = label[read]
             # A gap the model could not fill (the rigid one: no cluster seen) keeps the method's.
             whole = np.bincount(of[~np.isfinite(values).all(axis=1)], minlength=len(used)) == 0
             take = whole[of]
             frames_read, points_read = np.nonzero(read)
-            preset.append((frames_read[take], points_read[take], values[take]))
+            preset.append(
+                (
+                    frames_read[take],
+                    points_read[take],
+                    values[take],
+                    0.5 if alt.endswith(BLEND_SUFFIX) else 1.0,
+                )
+            )
             del label, read, values, of, take, frames_read, points_read
             dropped = {id(g) for g, ok in zip(used, whole, strict=True) if not ok}
             alt_gaps[alt] = [h for h in alt_gaps[alt] if id(h) not in dropped]
             for g, ok in zip(used, whole, strict=True):
-                if not ok and learned:
+                if (not ok or alt.endswith(BLEND_SUFFIX)) and learned:
                     g.constrained = True
                     movable[g.start : g.stop, g.point_index] = True
 
@@ -671,7 +724,15 @@ def fill(
     for g in gaps:
         g.filled = g.reason is None
         if g.filled:
-            g.method = by_alt.get(id(g)) or _method_label(method, report.solver, g)
+            own = _method_label(method, report.solver, g)
+            alt = by_alt.get(id(g))
+            g.method = (
+                own
+                if alt is None
+                else f"{alt.removesuffix(BLEND_SUFFIX)} + {own}"
+                if alt.endswith(BLEND_SUFFIX)
+                else alt
+            )
     report.gaps = gaps
     report.unfilled = sorted(
         (
@@ -885,12 +946,14 @@ def _fill_positions(
     solved: Solved | None = None,
     workers: int = 1,
     overwrite: bool = False,
-    preset: list[tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.float64]]] | None = None,
+    preset: list[tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.float64], float]]
+    | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.bool_], list[dict[str, Any]], dict[str, Any]]:
     """Fill ``target`` of ``positions`` (not modified, unless ``overwrite``: then filled in
     place and returned, which saves a copy of the take): solver, then distance constraints.
-    ``preset``: ``(frames, points, values)`` put in place of the solver's values before the
-    constraints (other models' fills, which the projection holds its movable samples to).
+    ``preset``: ``(frames, points, values, weight)``: the solver's values there moved to
+    ``weight * values + (1 - weight) * own`` (1: replaced) before the constraints (other
+    models' fills, which the projection holds its movable samples to).
 
     Only ``movable`` filled samples (default: all of ``target``) are projected. ``solved``: the
     solver's output for this ``target`` (:func:`_solve_only`), which is then not solved again.
@@ -917,8 +980,11 @@ def _fill_positions(
     else:
         blind, summaries = solved.blind, solved.summaries
         est[target] = solved.values
-    for frames, points, values in preset or ():
-        est[frames, points] = values
+    for frames, points, values, weight in preset or ():
+        if weight == 1.0:
+            est[frames, points] = values
+        else:
+            est[frames, points] = weight * values + (1.0 - weight) * est[frames, points]
     ok = target & np.isfinite(est).all(axis=2)
     est[target & ~ok] = np.nan
     report: dict[str, Any] = {}
@@ -1087,6 +1153,25 @@ def _clearly_better(
     return bool(ratio < margin and ((r < RUN_MARGIN * m) | (r <= EXACT_MM) & (r < m)).all())
 
 
+def _blend_better(
+    variants: dict[str, tuple[list[float | None], list[list[float]]]],
+    blend: str,
+    pick: str,
+    k: int,
+) -> bool:
+    """Whether the ``blend`` beats ``pick`` on every run of gap ``k`` (at least
+    :data:`RIGID_MIN_CHECKS`) and by :data:`BLEND_MARGIN` in geometric mean."""
+    if blend not in variants or pick not in variants:
+        return False
+    r, m = np.asarray(variants[blend][1][k]), np.asarray(variants[pick][1][k])
+    if r.size < RIGID_MIN_CHECKS or r.size != m.size:
+        return False
+    if not (np.isfinite(r).all() and np.isfinite(m).all()):
+        return False
+    ratio = np.exp(np.mean(np.log(np.maximum(r, 1e-6)) - np.log(np.maximum(m, 1e-6))))
+    return bool(ratio < BLEND_MARGIN and (r < m).all())
+
+
 def _prediction_key(
     variants: dict[str, tuple[list[float | None], list[list[float]]]], alt: str, k: int
 ) -> float:
@@ -1158,8 +1243,9 @@ def _looser(
     runs: list[tuple[int, int, int]], clusters: list[GapCluster], units: str
 ) -> set[tuple[int, int, int]]:
     """The gaps ``runs`` whose segment-model cluster is looser (:data:`CLUSTER_RATIO`,
-    :data:`CLUSTER_TOLERANCE_MM`) than the tightest of their point's gaps, which their hidden
-    runs used."""
+    :data:`CLUSTER_TOLERANCE_MM`) than the best the point has at the gap's anchors, or than
+    the tightest of their point's gaps, which their hidden runs used (as
+    :func:`_loose_clusters` for the rigid-body model)."""
     if not clusters:
         return set()
     tol = CLUSTER_TOLERANCE_MM / conversion_factor(units, "mm")
@@ -1167,7 +1253,7 @@ def _looser(
     return {
         r
         for r, c in zip(runs, clusters, strict=True)
-        if c.spread > CLUSTER_RATIO * best[r[0]] + tol
+        if c.spread > CLUSTER_RATIO * min(best[r[0]], c.best_spread) + tol
     }
 
 

@@ -76,16 +76,28 @@ def choose_donors(
 
 def segment_clusters(
     positions: Array, gaps: list[tuple[int, int, int]], n_donors: int = 3
-) -> list[tuple[list[int] | None, float]]:
+) -> list[tuple[list[int] | None, float, float]]:
     """For each gap ``(point, start, stop)`` of ``positions`` (``(F, P, 3)``, NaN unseen): the
-    donors the model fills it from and their largest spread to the point (None, inf: none)."""
+    donors the model fills it from, their largest spread to the point (None, inf: none), and
+    that spread if every point seen at the gap's anchors were seen through it (a donor missing
+    during the gap makes the cluster looser than the point's best)."""
     seen = np.asarray(~np.isnan(positions).any(axis=2))
     rigidity = Rigidity(positions, seen)
-    out: list[tuple[list[int] | None, float]] = []
+    out: list[tuple[list[int] | None, float, float]] = []
     for p, a, b in gaps:
         gap = Gap(p, a, b, seen.shape[0])
         found = choose_donors(positions, rigidity, gap, candidates(None, gap, seen), n_donors)
-        out.append((None, np.inf) if found is None else found)
+        at_anchors = np.asarray(seen[gap.anchors].all(axis=0))
+        at_anchors[p] = False
+        loose = [int(q) for q in np.flatnonzero(at_anchors)]
+        top = choose_donors(positions, rigidity, gap, loose, n_donors)
+        out.append(
+            (
+                None if found is None else found[0],
+                np.inf if found is None else found[1],
+                np.inf if top is None else top[1],
+            )
+        )
     return out
 
 
