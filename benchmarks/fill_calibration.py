@@ -3,15 +3,17 @@
 On shared CMU ASF/AMC takes (one per subject, in mm) and complete C3D takes, cropped to
 ``--seconds``: 5 markers x 2 gaps of 0.2-1.0 s inside the take plus one gap of 0.1-0.5 s at
 its start or end, ``--seeds`` seeds. Each case is filled by ``rankfill.fill`` with
-``max_error=None`` (everything filled) and by ``complete(method="auto")`` on the matrix; the
-actual RMS Euclidean error of every gap is compared with its ``predicted_rmse_mm``.
+``max_error=None`` (everything filled) and by ``complete(method="auto", per_gap=False)`` on
+the matrix (the validated average of the models alone: ``complete(method="auto")`` on a
+motion's matrix is ``fill`` itself since the ninth round); the actual RMS Euclidean error of
+every gap is compared with its ``predicted_rmse_mm``.
 
     python benchmarks/fill_calibration.py [DATA] [--seconds 10] [--seeds 1] [--subjects 8]
         [--constraints auto,none] [--no-skeleton]
 
 Prints one row per case, then: Spearman(predicted, actual) over all gaps, the share of gaps
 whose actual error lies within 0.5-2x of the prediction, and per constraints mode the median
-ratio of fill's case RMSE to auto's.
+ratio of fill's case RMSE to the validated average's ("auto" in the table).
 """
 
 from __future__ import annotations
@@ -155,7 +157,7 @@ def main() -> None:
                 continue
             gapped = gaps.apply_mask(truth, miss)
             x = gapped.to_matrix()
-            res = rankfill.complete(x, np.isfinite(x), method="auto")
+            res = rankfill.complete(x, np.isfinite(x), method="auto", per_gap=False)
             auto = rankfill.Motion.from_matrix(res.matrix, gapped).positions
             a = rmse(auto, truth.positions, miss)
             cells = []

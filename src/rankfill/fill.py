@@ -24,6 +24,7 @@ from .gap_validation import EXACT_MM, GapShape, predict
 from .layout import matrix_to_positions, positions_to_matrix
 from .motion import Motion, find_gaps
 from .solvers import SINGLE_THREAD_ENTRIES, complete, get_solver, require_kind
+from .solvers._donors import Rigidity
 from .solvers.linalg import blas_threads
 from .solvers.rigid import GapCluster, gap_clusters
 from .solvers.segment import segment_clusters
@@ -410,9 +411,18 @@ def fill(
         # measures whatever cluster is seen there, not the one the gap gets).
         # The same for the segment model, from its own clusters (the donors least varying in
         # distance to the point).
-        clusters = gap_clusters(motion.positions, unique, best=False) if "rigid" in alts else []
+        # One measure of how rigidly the points move together, for both (the costly part).
+        rigidity = Rigidity(motion.positions, ~np.isnan(motion.positions).any(axis=2))
+        clusters = (
+            gap_clusters(motion.positions, unique, best=False, rigidity=rigidity)
+            if "rigid" in alts
+            else []
+        )
         seg_clusters = (
-            [GapCluster(d, c, b) for d, c, b in segment_clusters(motion.positions, unique)]
+            [
+                GapCluster(d, c, b)
+                for d, c, b in segment_clusters(motion.positions, unique, rigidity=rigidity)
+            ]
             if "segment" in alts
             else []
         )
@@ -558,6 +568,7 @@ def fill(
         loose = {
             "rigid": _loose_clusters(
                 motion,
+                rigidity,
                 [
                     shapes[id(g)]
                     for g in todo
@@ -1206,6 +1217,7 @@ def _predicted_better(
 
 def _loose_clusters(
     motion: Motion,
+    rigidity: Rigidity,
     runs: list[tuple[int, int, int]],
     tightest: dict[int, float] | None = None,
 ) -> set[tuple[int, int, int]]:
@@ -1220,7 +1232,7 @@ def _loose_clusters(
         return set()
     tol = CLUSTER_TOLERANCE_MM / conversion_factor(motion.units, "mm")
     distinct = sorted(set(runs))
-    found = gap_clusters(motion.positions, distinct)
+    found = gap_clusters(motion.positions, distinct, rigidity=rigidity)
     best = tightest or {}
     return {
         r

@@ -175,7 +175,11 @@ class GapCluster:
 
 
 def gap_clusters(
-    positions: Array, gaps: list[tuple[int, int, int]], n_donors: int = 3, best: bool = True
+    positions: Array,
+    gaps: list[tuple[int, int, int]],
+    n_donors: int = 3,
+    best: bool = True,
+    rigidity: Rigidity | None = None,
 ) -> list[GapCluster]:
     """For each gap ``(point, start, stop)`` of ``positions`` (``(F, P, 3)``, NaN unseen): the
     cluster the rigid model fills it from, and how rigid it is against the best the point has.
@@ -186,7 +190,8 @@ def gap_clusters(
     upper-back gap), ``spread`` is above ``best_spread`` (``best=False``: not sought, inf).
     """
     seen = np.asarray(~np.isnan(positions).any(axis=2))
-    rigidity = Rigidity(positions, seen)
+    if rigidity is None:
+        rigidity = Rigidity(positions, seen)
     n_frames = seen.shape[0]
     out = []
     for p, a, b in gaps:

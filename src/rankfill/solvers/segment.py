@@ -29,6 +29,7 @@ run, where knee, ball and toes give 4 mm).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -41,7 +42,7 @@ from .result import CompletionResult
 from .rigid import kabsch, not_collinear
 
 #: Frames the regression of a gap is fitted on, at most (evenly spaced over those seen).
-TRAIN_FRAMES = 2000
+TRAIN_FRAMES = 500
 #: Fewer frames than this where the point and its cluster are seen: the rigid-body fill.
 MIN_TRAIN_FRAMES = 20
 #: Ridge penalty per frame on the standardised shape components.
@@ -75,14 +76,19 @@ def choose_donors(
 
 
 def segment_clusters(
-    positions: Array, gaps: list[tuple[int, int, int]], n_donors: int = 3
+    positions: Array,
+    gaps: list[tuple[int, int, int]],
+    n_donors: int = 3,
+    rigidity: Rigidity | None = None,
 ) -> list[tuple[list[int] | None, float, float]]:
     """For each gap ``(point, start, stop)`` of ``positions`` (``(F, P, 3)``, NaN unseen): the
     donors the model fills it from, their largest spread to the point (None, inf: none), and
     that spread if every point seen at the gap's anchors were seen through it (a donor missing
-    during the gap makes the cluster looser than the point's best)."""
+    during the gap makes the cluster looser than the point's best). ``rigidity``: the take's
+    :class:`Rigidity`, when the caller has it."""
     seen = np.asarray(~np.isnan(positions).any(axis=2))
-    rigidity = Rigidity(positions, seen)
+    if rigidity is None:
+        rigidity = Rigidity(positions, seen)
     out: list[tuple[list[int] | None, float, float]] = []
     for p, a, b in gaps:
         gap = Gap(p, a, b, seen.shape[0])
@@ -101,45 +107,84 @@ def segment_clusters(
     return out
 
 
-def segment_fill(pos: Array, seen: NDArray[np.bool_], gap: Gap, cluster: list[int]) -> Array:
-    """The fill of ``gap`` (module docstring), ``(gap frames, 3)``."""
-    p = gap.point
-    ref = pos[gap.anchors[0], cluster]
+@dataclass
+class SegmentFit:
+    """The regression of a point on its cluster's shape (module docstring, steps 1-2), in the
+    frame of the cluster at ``ref``."""
+
+    ref: Array  # (k, 3): the cluster at the first frame fitted on
+    mean: Array  # (3k,): the mean shape
+    basis: Array  # (c, 3k): the shape components kept, each divided by its spread
+    coef: Array  # (1 + c, 3): intercept and weights
+
+
+def fit_segment(pos: Array, seen: NDArray[np.bool_], p: int, cluster: list[int]) -> SegmentFit:
+    """Fit point ``p`` on ``cluster`` over the frames where both are seen (at most
+    :data:`TRAIN_FRAMES`, evenly spaced; at least one: a gap's anchors). Every gap of the point
+    filled from this cluster shares it: the gaps are unseen frames, never fitted on, and a
+    linear fit is the same in any fixed reference frame."""
     train = np.flatnonzero(seen[:, p] & seen[:, cluster].all(axis=1))
     if train.size > TRAIN_FRAMES:
         train = train[np.linspace(0, train.size - 1, TRAIN_FRAMES).astype(np.intp)]
-    # The anchors are seen, so they are among the frames put in the cluster's frame.
-    frames = np.concatenate([np.arange(gap.start, gap.stop), gap.anchors, train])
-    rot, _, centre = kabsch(ref, pos[frames][:, cluster])
-    local = np.einsum("nji,nj->ni", rot, pos[frames, p] - centre)
-    shape = np.einsum("nji,nkj->nki", rot, pos[frames][:, cluster] - centre[:, None, :])
-    shape = shape.reshape(frames.size, -1)
-    n_gap, n_anchor = gap.stop - gap.start, len(gap.anchors)
-    fit = slice(n_gap + n_anchor, None)
-    design = np.ones((frames.size, 1))
+    ref = pos[train[0], cluster]
+    local, shape, _, _ = _in_cluster_frame(pos, train, p, cluster, ref)
+    mean = shape.mean(axis=0)
+    basis = np.zeros((0, shape.shape[1]))
     if train.size >= MIN_TRAIN_FRAMES:
-        mean = shape[fit].mean(axis=0)
-        _, s, vt = np.linalg.svd(shape[fit] - mean, full_matrices=False)
+        _, sv, vt = np.linalg.svd(shape - mean, full_matrices=False)
         size = float(np.sqrt(np.mean(np.sum((ref - ref.mean(axis=0)) ** 2, axis=1))))
-        spread = s / np.sqrt(train.size)
+        spread = sv / np.sqrt(train.size)
         keep = spread > MIN_COMPONENT * max(size, 1e-12)
         keep[max(0, 3 * len(cluster) - 6) :] = False
-        if keep.any():
-            comp = (shape - mean) @ vt[keep].T / spread[keep]
-            design = np.concatenate([design, comp], axis=1)
-    a = design[fit]
+        basis = vt[keep] / spread[keep, None]
+    design = _design(shape, mean, basis)
     penalty = RIDGE * train.size * np.eye(design.shape[1])
     penalty[0, 0] = 0.0
-    coef = np.linalg.solve(a.T @ a + penalty, a.T @ local[fit])
-    est = design[: n_gap + n_anchor] @ coef
-    err = local[n_gap : n_gap + n_anchor] - est[n_gap:]
+    coef = np.linalg.solve(design.T @ design + penalty, design.T @ local)
+    return SegmentFit(ref, mean, basis, coef)
+
+
+def _in_cluster_frame(
+    pos: Array, frames: NDArray[np.intp], p: int, cluster: list[int], ref: Array
+) -> tuple[Array, Array, Array, Array]:
+    """The point's coordinates and the cluster's shape in the cluster's frame at ``frames``,
+    and that frame (rotations, centroids)."""
+    # Only the cluster's and the point's samples (a copy of every point's would cost the most).
+    donors = pos[frames[:, None], np.asarray(cluster)[None, :]]
+    rot, _, centre = kabsch(ref, donors)
+    # R^T (x - c), as row vectors: (x - c) @ R.
+    local = ((pos[frames, p] - centre)[:, None, :] @ rot)[:, 0, :]
+    shape = ((donors - centre[:, None, :]) @ rot).reshape(frames.size, -1)
+    return local, shape, rot, centre
+
+
+def _design(shape: Array, mean: Array, basis: Array) -> Array:
+    return np.concatenate([np.ones((shape.shape[0], 1)), (shape - mean) @ basis.T], axis=1)
+
+
+def segment_fill(
+    pos: Array,
+    seen: NDArray[np.bool_],
+    gap: Gap,
+    cluster: list[int],
+    fit: SegmentFit | None = None,
+) -> Array:
+    """The fill of ``gap`` (module docstring), ``(gap frames, 3)``; ``fit``: the point's
+    :func:`fit_segment` on ``cluster``, when already made."""
+    if fit is None:
+        fit = fit_segment(pos, seen, gap.point, cluster)
+    frames = np.concatenate([np.arange(gap.start, gap.stop), gap.anchors]).astype(np.intp)
+    local, shape, rot, centre = _in_cluster_frame(pos, frames, gap.point, cluster, fit.ref)
+    est = _design(shape, fit.mean, fit.basis) @ fit.coef
+    n_gap = gap.stop - gap.start
+    err = local[n_gap:] - est[n_gap:]
     inside = est[:n_gap]
-    if n_anchor == 2:
+    if len(gap.anchors) == 2:
         w = ramp(gap)[:, None]
         inside = inside + (1 - w) * err[0] + w * err[1]
     else:
         inside = inside + err[0]
-    return np.asarray(np.einsum("nij,nj->ni", rot[:n_gap], inside) + centre[:n_gap])
+    return np.asarray((rot[:n_gap] @ inside[:, :, None])[:, :, 0] + centre[:n_gap])
 
 
 @register("segment", options=["donors", "n_donors", "fallback", "wanted", "max_spread"])
@@ -187,6 +232,7 @@ def segment(
     used: dict[str, list[int]] = {}
     n_gaps = loose = 0
     rigidity = Rigidity(pos, seen)
+    fits: dict[tuple[int, tuple[int, ...]], SegmentFit] = {}
     for gap in gaps(seen):
         n_gaps += 1
         if wanted_pt is not None and not wanted_pt[gap.start : gap.stop, gap.point].any():
@@ -200,7 +246,10 @@ def segment(
         if max_spread is not None and not to_point <= max_spread:
             loose += 1
             continue
-        out[gap.start : gap.stop, gap.point] = segment_fill(pos, seen, gap, cluster)
+        key = (gap.point, tuple(cluster))
+        if key not in fits:
+            fits[key] = fit_segment(pos, seen, gap.point, cluster)
+        out[gap.start : gap.stop, gap.point] = segment_fill(pos, seen, gap, cluster, fits[key])
         used[f"{gap.point}:{gap.start}"] = cluster
     filled = np.where(mask, matrix, to_matrix(out))
     unfilled = int(np.isnan(filled).sum())
