@@ -421,7 +421,9 @@ def fill(
         seg_clusters = (
             [
                 GapCluster(d, c, b)
-                for d, c, b in segment_clusters(motion.positions, unique, rigidity=rigidity)
+                for d, c, b in segment_clusters(
+                    motion.positions, unique, rigidity=rigidity, best=False
+                )
             ]
             if "segment" in alts
             else []
@@ -582,7 +584,26 @@ def fill(
                 ],
                 _tightest(unique, clusters),
             ),
-            "segment": _looser(unique, seg_clusters, motion.units),
+            "segment": _looser(
+                motion,
+                rigidity,
+                unique,
+                seg_clusters,
+                {
+                    shapes[id(g)]
+                    for g in todo
+                    if "segment" in wins[id(g)]
+                    or (
+                        method == "auto"
+                        and _blend_better(
+                            variants,
+                            "segment" + BLEND_SUFFIX,
+                            "constrained",
+                            index_of[shapes[id(g)]],
+                        )
+                    )
+                },
+            ),
         }
         for g in todo:
             k = index_of[shapes[id(g)]]
@@ -1252,20 +1273,27 @@ def _tightest(runs: list[tuple[int, int, int]], clusters: list[GapCluster]) -> d
 
 
 def _looser(
-    runs: list[tuple[int, int, int]], clusters: list[GapCluster], units: str
+    motion: Motion,
+    rigidity: Rigidity,
+    runs: list[tuple[int, int, int]],
+    clusters: list[GapCluster],
+    asked: set[tuple[int, int, int]],
 ) -> set[tuple[int, int, int]]:
-    """The gaps ``runs`` whose segment-model cluster is looser (:data:`CLUSTER_RATIO`,
-    :data:`CLUSTER_TOLERANCE_MM`) than the best the point has at the gap's anchors, or than
-    the tightest of their point's gaps, which their hidden runs used (as
-    :func:`_loose_clusters` for the rigid-body model)."""
-    if not clusters:
+    """The gaps of ``asked`` (some of ``runs``, whose segment-model ``clusters`` these are)
+    whose cluster is looser (:data:`CLUSTER_RATIO`, :data:`CLUSTER_TOLERANCE_MM`) than the
+    best the point has at the gap's anchors, or than the tightest of its point's gaps, which
+    their hidden runs used (as :func:`_loose_clusters` for the rigid-body model)."""
+    if not clusters or not asked:
         return set()
-    tol = CLUSTER_TOLERANCE_MM / conversion_factor(units, "mm")
-    best = _tightest(runs, clusters)
+    tol = CLUSTER_TOLERANCE_MM / conversion_factor(motion.units, "mm")
+    tightest = _tightest(runs, clusters)
+    spread = dict(zip(runs, (c.spread for c in clusters), strict=True))
+    distinct = sorted(asked)
+    found = segment_clusters(motion.positions, distinct, rigidity=rigidity)
     return {
         r
-        for r, c in zip(runs, clusters, strict=True)
-        if c.spread > CLUSTER_RATIO * min(best[r[0]], c.best_spread) + tol
+        for r, (_, _, best) in zip(distinct, found, strict=True)
+        if spread[r] > CLUSTER_RATIO * min(tightest[r[0]], best) + tol
     }
 
 

@@ -80,12 +80,13 @@ def segment_clusters(
     gaps: list[tuple[int, int, int]],
     n_donors: int = 3,
     rigidity: Rigidity | None = None,
+    best: bool = True,
 ) -> list[tuple[list[int] | None, float, float]]:
     """For each gap ``(point, start, stop)`` of ``positions`` (``(F, P, 3)``, NaN unseen): the
     donors the model fills it from, their largest spread to the point (None, inf: none), and
     that spread if every point seen at the gap's anchors were seen through it (a donor missing
-    during the gap makes the cluster looser than the point's best). ``rigidity``: the take's
-    :class:`Rigidity`, when the caller has it."""
+    during the gap makes the cluster looser than the point's best; ``best=False``: not
+    sought, inf). ``rigidity``: the take's :class:`Rigidity`, when the caller has it."""
     seen = np.asarray(~np.isnan(positions).any(axis=2))
     if rigidity is None:
         rigidity = Rigidity(positions, seen)
@@ -93,10 +94,12 @@ def segment_clusters(
     for p, a, b in gaps:
         gap = Gap(p, a, b, seen.shape[0])
         found = choose_donors(positions, rigidity, gap, candidates(None, gap, seen), n_donors)
-        at_anchors = np.asarray(seen[gap.anchors].all(axis=0))
-        at_anchors[p] = False
-        loose = [int(q) for q in np.flatnonzero(at_anchors)]
-        top = choose_donors(positions, rigidity, gap, loose, n_donors)
+        top = None
+        if best:
+            at_anchors = np.asarray(seen[gap.anchors].all(axis=0))
+            at_anchors[p] = False
+            loose = [int(q) for q in np.flatnonzero(at_anchors)]
+            top = choose_donors(positions, rigidity, gap, loose, n_donors)
         out.append(
             (
                 None if found is None else found[0],
