@@ -497,7 +497,7 @@ def test_the_projection_holds_filled_samples_to_the_other_models_values() -> Non
     dist = [cons.Distance(0, 1, 100.0, 0.0, n, "learned")]
     keep = np.arange(3)
     frames = np.arange(80, 120)
-    preset = [(frames, np.zeros(frames.size, dtype=np.intp), truth[80:120, 0])]
+    preset = [(frames, np.zeros(frames.size, dtype=np.intp), truth[80:120, 0], 1.0)]
     movable = target.copy()
     movable[:, 0] = False
     args = (target, keep, "linear", {}, (800, 100), dist, "mm", None)
@@ -505,3 +505,12 @@ def test_the_projection_holds_filled_samples_to_the_other_models_values() -> Non
     np.testing.assert_array_equal(est[80:120, 0], truth[80:120, 0])
     d = np.linalg.norm(est[90:110, 1] - truth[90:110, 0], axis=1)
     np.testing.assert_allclose(d, 100.0, atol=1e-6)
+    # A weight below 1 (a blend): that share of the preset values, the rest the method's own.
+    plain = (target, keep, "linear", {}, (800, 100), [], "mm", None)
+    own, *_ = _fill_positions(pos, *plain)
+    half = [(frames, np.zeros(frames.size, dtype=np.intp), truth[80:120, 0], 0.5)]
+    mixed, *_ = _fill_positions(pos, *plain, preset=half)
+    np.testing.assert_allclose(
+        mixed[80:120, 0], 0.5 * truth[80:120, 0] + 0.5 * own[80:120, 0], atol=1e-12
+    )
+    assert not np.allclose(own[80:120, 0], truth[80:120, 0])

@@ -412,7 +412,7 @@ def fill(
         # The same for the segment model, from its own clusters (the donors least varying in
         # distance to the point).
         # One measure of how rigidly the points move together, for both (the costly part).
-        rigidity = Rigidity(motion.positions, ~np.isnan(motion.positions).any(axis=2))
+        rigidity = Rigidity(motion.positions, np.asarray(~np.isnan(motion.positions).any(axis=2)))
         clusters = (
             gap_clusters(motion.positions, unique, best=False, rigidity=rigidity)
             if "rigid" in alts
@@ -757,13 +757,13 @@ def fill(
         g.filled = g.reason is None
         if g.filled:
             own = _method_label(method, report.solver, g)
-            alt = by_alt.get(id(g))
+            other = by_alt.get(id(g))
             g.method = (
                 own
-                if alt is None
-                else f"{alt.removesuffix(BLEND_SUFFIX)} + {own}"
-                if alt.endswith(BLEND_SUFFIX)
-                else alt
+                if other is None
+                else f"{other.removesuffix(BLEND_SUFFIX)} + {own}"
+                if other.endswith(BLEND_SUFFIX)
+                else other
             )
     report.gaps = gaps
     report.unfilled = sorted(

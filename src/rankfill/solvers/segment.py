@@ -144,7 +144,7 @@ def fit_segment(pos: Array, seen: NDArray[np.bool_], p: int, cluster: list[int])
     penalty = RIDGE * train.size * np.eye(design.shape[1])
     penalty[0, 0] = 0.0
     coef = np.linalg.solve(design.T @ design + penalty, design.T @ local)
-    return SegmentFit(ref, mean, basis, coef)
+    return SegmentFit(ref, mean, basis, np.asarray(coef, dtype=np.float64))
 
 
 def _in_cluster_frame(
