@@ -331,22 +331,34 @@ def test_fill_takes_the_segment_model_where_its_runs_say_so() -> None:
     assert float(np.sqrt(np.mean(np.sum(d**2, axis=1)))) < 1.0
 
 
-def test_a_blend_is_the_mean_of_the_method_and_the_donor_model() -> None:
+def test_a_blend_is_the_mean_of_the_method_and_the_donor_model(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
     """A noisy take where neither the method nor the rigid-body model is clearly better on the
     gap's hidden runs, but their mean is better than the method on each: the gap gets the mean
-    of the two fills (without constraints, exactly), and says so."""
+    of the two fills (without constraints, exactly), and says so. Its cluster flexes by more
+    than the 10 mm a blend's rigid-body half may come from: refused by default, taken with
+    the limit raised."""
+    import importlib
+
+    # The module (``rankfill.fill`` is also the function re-exported by the package).
+    fill_module = importlib.import_module("rankfill.fill")
     truth, _ = _flexing_take(n=600, seed=9)
     pos = truth + np.random.default_rng(9).normal(0, 4.0, truth.shape)
     pos[300:360, 0] = np.nan
     m = Motion(pos, [f"m{i}" for i in range(pos.shape[1])], 100.0, units="mm")
+    (kept,) = [g for g in rankfill.fill(m, constraints="none").fill_report.gaps if g.point == "m0"]
+    assert kept.method.startswith("auto (")
+    monkeypatch.setattr(fill_module, "SEGMENT_MAX_SPREAD_MM", 1e9)
     out = rankfill.fill(m, constraints="none")
     (gap,) = [g for g in out.fill_report.gaps if g.point == "m0"]
-    assert gap.method.startswith("rigid + auto (") and gap.predicted_rmse_mm is not None
+    # With the limit raised the segment model is a candidate too, and its blend wins.
+    assert gap.method.startswith("segment + auto (") and gap.predicted_rmse_mm is not None
     own = rankfill.fill(m, constraints="none", validation_rounds=0)
     mat = m.to_matrix()
-    rig = Motion.from_matrix(complete(mat, np.isfinite(mat), method="rigid").matrix, m)
+    seg = Motion.from_matrix(complete(mat, np.isfinite(mat), method="segment").matrix, m)
     np.testing.assert_allclose(
         out.positions[300:360, 0],
-        0.5 * (own.positions[300:360, 0] + rig.positions[300:360, 0]),
+        0.5 * (own.positions[300:360, 0] + seg.positions[300:360, 0]),
         atol=1e-9,
     )

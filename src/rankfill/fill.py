@@ -566,6 +566,14 @@ def fill(
                 wins[id(g)] = [alt for alt in wins[id(g)] if alt != "pchip"]
         # The runs of a point's gaps draw their cluster from the donors of all its gaps: the
         # tightest of those clusters is what they measured.
+        # A blend is a weaker rule than a clear win: the rigid-body model's half only from a
+        # cluster as tight as the segment model's donors must be (CMU 05_01 s2, calibration
+        # bench: an ankle blended with a fill from the foot, the toes and a clavicle, 28 mm of
+        # spread, 9.5 mm against the method's 4.4, and the knee held to it 13 -> 24 mm).
+        tight = SEGMENT_MAX_SPREAD_MM / conversion_factor(motion.units, "mm")
+        rigid_spread = (
+            {r: c.spread for r, c in zip(unique, clusters, strict=True)} if clusters else {}
+        )
         # (For the rigid model: where it won, or its blend with the method may be taken.)
         loose = {
             "rigid": _loose_clusters(
@@ -625,6 +633,7 @@ def fill(
                         for alt in BLEND_MODELS
                         if alt in alts
                         and shapes[id(g)] not in loose.get(alt, ())
+                        and not (alt == "rigid" and rigid_spread.get(shapes[id(g)], 0.0) > tight)
                         and _blend_better(variants, alt + BLEND_SUFFIX, "constrained", k)
                     ),
                     key=lambda alt: _prediction_key(variants, alt, k),
