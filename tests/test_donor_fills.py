@@ -362,3 +362,52 @@ def test_a_blend_is_the_mean_of_the_method_and_the_donor_model(
         0.5 * (own.positions[300:360, 0] + seg.positions[300:360, 0]),
         atol=1e-9,
     )
+
+
+def test_a_blend_takes_the_share_of_its_variant(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The blend of the test above with only a 75 % share measured: the gap gets exactly 0.75 of
+    the segment model's fill and 0.25 of the method's, and its report names the share."""
+    import importlib
+
+    fill_module = importlib.import_module("rankfill.fill")
+    truth, _ = _flexing_take(n=600, seed=9)
+    pos = truth + np.random.default_rng(9).normal(0, 4.0, truth.shape)
+    pos[300:360, 0] = np.nan
+    m = Motion(pos, [f"m{i}" for i in range(pos.shape[1])], 100.0, units="mm")
+    monkeypatch.setattr(fill_module, "SEGMENT_MAX_SPREAD_MM", 1e9)
+    monkeypatch.setattr(fill_module, "BLEND_WEIGHTS", (0.75,))
+    monkeypatch.setattr(fill_module, "BLEND_UNEVEN_PENALTY", 1.0)
+    out = rankfill.fill(m, constraints="none")
+    (gap,) = [g for g in out.fill_report.gaps if g.point == "m0"]
+    assert gap.method.startswith("segment 75% + auto (")
+    own = rankfill.fill(m, constraints="none", validation_rounds=0)
+    mat = m.to_matrix()
+    seg = Motion.from_matrix(complete(mat, np.isfinite(mat), method="segment").matrix, m)
+    np.testing.assert_allclose(
+        out.positions[300:360, 0],
+        0.75 * seg.positions[300:360, 0] + 0.25 * own.positions[300:360, 0],
+        atol=1e-9,
+    )
+
+
+def test_the_blend_rule_on_its_definition() -> None:
+    """``_blend_better`` on hand-made run errors: every run better by 0.9x in geometric mean;
+    from 4 runs on, one run may be lost, by at most 1.3x."""
+    import importlib
+
+    fm = importlib.import_module("rankfill.fill")
+
+    def better(blend: list[float], method: list[float]) -> bool:
+        variants = {"b": ([None], [blend]), "m": ([None], [method])}
+        return bool(fm._blend_better(variants, "b", "m", 0))
+
+    assert better([1.0, 1.0], [2.0, 2.0])
+    assert not better([1.0], [2.0])  # one run is not enough
+    assert not better([0.5, 2.1, 0.5], [1.0, 2.0, 1.0])  # 3 runs: no loss allowed
+    assert better([0.5, 2.1, 0.5, 0.5], [1.0, 2.0, 1.0, 1.0])  # 4 runs: one small loss
+    assert not better([0.5, 2.7, 0.5, 0.5], [1.0, 2.0, 1.0, 1.0])  # ... by more than 1.3x
+    assert not better([0.5, 2.1, 2.1, 0.5], [1.0, 2.0, 2.0, 1.0])  # two losses
+    assert not better([0.95, 0.95, 0.95, 0.95], [1.0, 1.0, 1.0, 1.0])  # not by 0.9x
+    assert fm._blend_of(fm._blend("rigid", 0.25)) == ("rigid", 0.25)
+    assert fm._blend_of("rigid") is None
+    assert fm._blend_label(fm._blend("segment", 0.5)) == "segment"

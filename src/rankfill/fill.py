@@ -92,13 +92,26 @@ PRIOR_SHORTENED_MARGIN = 2.0
 CLUSTER_RATIO = 1.5
 CLUSTER_TOLERANCE_MM = 0.01
 
-#: No model clearly better than the method on a gap (:data:`RIGID_MARGIN`), but the mean of
-#: the method's fill and one of these models' beats the method on every hidden run of the gap
-#: (at least :data:`RIGID_MIN_CHECKS`) and by this in geometric mean: the mean is used. Two
-#: fills that err differently (a cluster's and the other points') average out their errors.
+#: No model clearly better than the method on a gap (:data:`RIGID_MARGIN`), but a weighted
+#: mean of the method's fill and one of these models' (:data:`BLEND_WEIGHTS`) beats the method
+#: on every hidden run of the gap (at least :data:`RIGID_MIN_CHECKS`) and by this in geometric
+#: mean: that mean is used. Two fills that err differently (a cluster's and the other points')
+#: average out their errors.
 BLEND_MODELS = ("rigid", "segment")
 BLEND_MARGIN = 0.9
 BLEND_SUFFIX = " blend"
+#: ... with this many runs or more, it may lose on one of them, by at most this factor (the
+#: method's runs vary by about 2x within a gap, and one run decided against blends that were
+#: better on the rest: the 51 peer cases' geometric mean of errors 0.970x, median / best peer
+#: 0.738 -> 0.657; docs/method.md, "Tenth round").
+BLEND_ONE_LOSS_RUNS = 4
+BLEND_LOSS_LIMIT = 1.3
+#: The donor model's shares of a blend measured on the runs. A share other than the even one
+#: is taken only where its prediction is below 1 / BLEND_UNEVEN_PENALTY of the best even
+#: blend's: with no penalty, the three shares' winner's curse made 8 of the 51 peer cases worse
+#: (a CMU lower back's 75 % share 2.9 -> 4.2 mm); with 1.25, 5 (by at most 9 %) and 15 better.
+BLEND_WEIGHTS = (0.25, 0.5, 0.75)
+BLEND_UNEVEN_PENALTY = 1.25
 #: The segment model (:mod:`rankfill.solvers.segment`) only from donors each at a distance from
 #: the point whose standard deviation is at most this (mm; the loose distance tier's bound):
 #: CMU 05_01 (calibration bench), an ankle's 0.8 s gap while the knee was missing too, filled
@@ -506,7 +519,10 @@ def fill(
                 held = dict(parts)
                 for alt in BLEND_MODELS:
                     if alt in held and method == "auto":
-                        parts.append((alt + BLEND_SUFFIX, 0.5 * (held[alt] + est[at])))
+                        parts.extend(
+                            (_blend(alt, w), w * held[alt] + (1.0 - w) * est[at])
+                            for w in BLEND_WEIGHTS
+                        )
                 return parts
 
             out: dict[str, NDArray[np.float64]] = {}
@@ -585,8 +601,11 @@ def fill(
                     if "rigid" in wins[id(g)]
                     or (
                         method == "auto"
-                        and _blend_better(
-                            variants, "rigid" + BLEND_SUFFIX, "constrained", index_of[shapes[id(g)]]
+                        and any(
+                            _blend_better(
+                                variants, _blend("rigid", w), "constrained", index_of[shapes[id(g)]]
+                            )
+                            for w in BLEND_WEIGHTS
                         )
                     )
                 ],
@@ -603,11 +622,14 @@ def fill(
                     if "segment" in wins[id(g)]
                     or (
                         method == "auto"
-                        and _blend_better(
-                            variants,
-                            "segment" + BLEND_SUFFIX,
-                            "constrained",
-                            index_of[shapes[id(g)]],
+                        and any(
+                            _blend_better(
+                                variants,
+                                _blend("segment", w),
+                                "constrained",
+                                index_of[shapes[id(g)]],
+                            )
+                            for w in BLEND_WEIGHTS
                         )
                     )
                 },
@@ -629,14 +651,18 @@ def fill(
                 # it beats, the one predicted best (a method the user named is kept).
                 winners = sorted(
                     (
-                        alt + BLEND_SUFFIX
+                        _blend(alt, w)
                         for alt in BLEND_MODELS
+                        for w in BLEND_WEIGHTS
                         if alt in alts
                         and shapes[id(g)] not in loose.get(alt, ())
                         and not (alt == "rigid" and rigid_spread.get(shapes[id(g)], 0.0) > tight)
-                        and _blend_better(variants, alt + BLEND_SUFFIX, "constrained", k)
+                        and _blend_better(variants, _blend(alt, w), "constrained", k)
                     ),
-                    key=lambda alt: _prediction_key(variants, alt, k),
+                    key=lambda alt: (
+                        _prediction_key(variants, alt, k)
+                        * (1.0 if (_blend_of(alt) or ("", 0.5))[1] == 0.5 else BLEND_UNEVEN_PENALTY)
+                    ),
                 )
             if winners:
                 pick = winners[0]
@@ -646,7 +672,7 @@ def fill(
                     if theirs is not None and mine is not None and theirs < mine:
                         pick = "prior"
                 # A blend keeps the method's share held to the distances.
-                g.constrained = pick.endswith(BLEND_SUFFIX) and bool(learned)
+                g.constrained = _blend_of(pick) is not None and bool(learned)
                 alt_gaps.setdefault(pick, []).append(g)
             if pick in variants:
                 g.predicted_rmse_mm = variants[pick][0][k]
@@ -694,7 +720,8 @@ def fill(
             for k, g in enumerate(used):
                 label[g.start : g.stop, g.point_index] = k
             read = label >= 0
-            model = alt.removesuffix(BLEND_SUFFIX)
+            blend = _blend_of(alt)
+            model = alt if blend is None else blend[0]
             if alt == "prior" and prior is not None:
                 values = _prior_values(motion.positions, motion.filled, motion, prior, up, read)
             else:
@@ -718,14 +745,14 @@ def fill(
                     frames_read[take],
                     points_read[take],
                     values[take],
-                    0.5 if alt.endswith(BLEND_SUFFIX) else 1.0,
+                    1.0 if blend is None else blend[1],
                 )
             )
             del label, read, values, of, take, frames_read, points_read
             dropped = {id(g) for g, ok in zip(used, whole, strict=True) if not ok}
             alt_gaps[alt] = [h for h in alt_gaps[alt] if id(h) not in dropped]
             for g, ok in zip(used, whole, strict=True):
-                if (not ok or alt.endswith(BLEND_SUFFIX)) and learned:
+                if (not ok or blend is not None) and learned:
                     g.constrained = True
                     movable[g.start : g.stop, g.point_index] = True
 
@@ -770,8 +797,8 @@ def fill(
             g.method = (
                 own
                 if other is None
-                else f"{other.removesuffix(BLEND_SUFFIX)} + {own}"
-                if other.endswith(BLEND_SUFFIX)
+                else f"{_blend_label(other)} + {own}"
+                if _blend_of(other) is not None
                 else other
             )
     report.gaps = gaps
@@ -1194,14 +1221,35 @@ def _clearly_better(
     return bool(ratio < margin and ((r < RUN_MARGIN * m) | (r <= EXACT_MM) & (r < m)).all())
 
 
+def _blend(model: str, weight: float) -> str:
+    """The name of the validation variant that is ``weight`` of ``model``'s fill and the rest
+    the method's."""
+    return f"{model}{BLEND_SUFFIX} {weight:g}"
+
+
+def _blend_of(name: str) -> tuple[str, float] | None:
+    """``(model, weight)`` of a blend's variant name (:func:`_blend`), None for any other."""
+    model, sep, weight = name.partition(BLEND_SUFFIX + " ")
+    return (model, float(weight)) if sep else None
+
+
+def _blend_label(name: str) -> str:
+    """How a gap's report names a blend's donor model: ``segment`` for the even mean,
+    ``segment 25%`` for another share."""
+    model, weight = _blend_of(name) or (name, 0.5)
+    return model if weight == 0.5 else f"{model} {100 * weight:.0f}%"
+
+
 def _blend_better(
     variants: dict[str, tuple[list[float | None], list[list[float]]]],
     blend: str,
     pick: str,
     k: int,
 ) -> bool:
-    """Whether the ``blend`` beats ``pick`` on every run of gap ``k`` (at least
-    :data:`RIGID_MIN_CHECKS`) and by :data:`BLEND_MARGIN` in geometric mean."""
+    """Whether the ``blend`` beats ``pick`` on gap ``k``'s runs (at least
+    :data:`RIGID_MIN_CHECKS`): on every one, or on all but one when there are
+    :data:`BLEND_ONE_LOSS_RUNS` or more, never worse than :data:`BLEND_LOSS_LIMIT` times
+    ``pick``, and by :data:`BLEND_MARGIN` in geometric mean."""
     if blend not in variants or pick not in variants:
         return False
     r, m = np.asarray(variants[blend][1][k]), np.asarray(variants[pick][1][k])
@@ -1210,7 +1258,9 @@ def _blend_better(
     if not (np.isfinite(r).all() and np.isfinite(m).all()):
         return False
     ratio = np.exp(np.mean(np.log(np.maximum(r, 1e-6)) - np.log(np.maximum(m, 1e-6))))
-    return bool(ratio < BLEND_MARGIN and (r < m).all())
+    losses = int(np.sum(r >= m))
+    allowed = 1 if r.size >= BLEND_ONE_LOSS_RUNS else 0
+    return bool(ratio < BLEND_MARGIN and losses <= allowed and (r <= BLEND_LOSS_LIMIT * m).all())
 
 
 def _prediction_key(
