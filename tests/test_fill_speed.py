@@ -145,11 +145,9 @@ def test_fill_with_models_named_by_the_user_validates_those() -> None:
     out = fill(m, max_error=None, validation_rounds=1, models=["pca-0.5"])
     methods = {g.method for g in out.fill_report.gaps if g.filled}
     assert "auto (pca-0.5)" in methods
-    assert methods <= {
-        "auto (pca-0.5)",
-        "rigid",
-        "segment",
-        "pchip",
-        "rigid + auto (pca-0.5)",
-        "segment + auto (pca-0.5)",
+    blends = {
+        f"{m}{share} + auto (pca-0.5)"
+        for m in ("rigid", "segment")
+        for share in ("", " 25%", " 75%")
     }
+    assert methods <= {"auto (pca-0.5)", "rigid", "segment", "pchip"} | blends

@@ -125,3 +125,41 @@ def test_read_reports_missing_and_unsupported_files(tmp_path) -> None:
     odd.write_text("1 2 3")
     with pytest.raises(rankfill.FormatError, match="cannot read"):
         rankfill.read(odd)
+
+
+def test_an_interrupt_while_a_temporary_file_is_made_comes_once_it_is_covered(
+    tmp_path, monkeypatch
+) -> None:
+    """A SIGTERM that arrives between creating a temporary file and the block that removes it
+    (here: raised from inside ``os.open``) is handed to its handler only after: the write
+    probe's file is gone, and ``atomic_path``'s is removed by its own cleanup."""
+    import os
+    import signal
+
+    from rankfill.io import atomic
+
+    class Stop(BaseException):
+        pass
+
+    def handler(signum, frame):
+        raise Stop
+
+    real_open = os.open
+
+    def open_then_signal(*args, **kwargs):
+        fd = real_open(*args, **kwargs)
+        signal.raise_signal(signal.SIGTERM)
+        return fd
+
+    old = signal.signal(signal.SIGTERM, handler)
+    try:
+        monkeypatch.setattr(atomic.os, "open", open_then_signal)
+        with pytest.raises(Stop):
+            atomic.probe_writable(tmp_path / "out.csv")
+        assert list(tmp_path.iterdir()) == []
+        with pytest.raises(Stop), atomic_path(tmp_path / "out.csv") as tmp:
+            tmp.write_text("never reached")
+        assert list(tmp_path.iterdir()) == []
+    finally:
+        signal.signal(signal.SIGTERM, old)
+    assert signal.getsignal(signal.SIGTERM) is old

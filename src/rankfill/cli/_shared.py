@@ -77,7 +77,7 @@ HTML_EXTENSIONS = (".html", ".htm")
 def check_output(out: Path, inputs: list[Path], writable: tuple[str, ...] | None) -> None:
     """Refuse a bad output before any work: the input itself, an unknown format, no folder."""
     from ..errors import OutputError, UnsupportedFormatError
-    from ..io.atomic import check_not_input
+    from ..io.atomic import check_not_input, probe_writable
 
     check_not_input(out, inputs)
     if writable is not None and out.suffix.lower() not in writable:
@@ -90,27 +90,7 @@ def check_output(out: Path, inputs: list[Path], writable: tuple[str, ...] | None
         raise OutputError(f"{out}: output folder {folder} does not exist")
     if out.is_dir():
         raise OutputError(f"{out}: is a folder; give a file name to write")
-    _check_can_create(out, folder)
-
-
-def _check_can_create(out: Path, folder: Path) -> None:
-    """Create and remove a temporary file where the output will go, so a read-only folder (or
-    file system) is refused before the work rather than after it. Permission bits alone do not
-    tell (root ignores them; a read-only mount keeps them)."""
-    import contextlib
-    import os
-
-    from ..errors import OutputError
-    from ..io.atomic import part_name
-
-    probe = folder / part_name(out)
-    try:
-        fd = os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
-    except OSError as exc:
-        raise OutputError(f"{out}: cannot write in {folder} ({exc.strerror or exc})") from None
-    os.close(fd)
-    with contextlib.suppress(OSError):
-        os.unlink(probe)
+    probe_writable(out)
 
 
 def check_method(method: str, kind: Kind | None = None) -> str:

@@ -8,9 +8,11 @@ import re
 import secrets
 import signal
 import socket
+import threading
 import time
 from collections.abc import Iterable, Iterator
 from pathlib import Path
+from typing import Any
 
 from ..errors import OutputError
 
@@ -123,23 +125,16 @@ def atomic_path(path: str | Path, *, protect: Iterable[str | Path | None] = ()) 
     folder = target.parent if str(target.parent) else Path(".")
     if not folder.is_dir():
         raise OutputError(f"{target}: output folder {folder} does not exist")
-    # Created 0o666 and left to the kernel's umask: the mode a plain open() gives, without
-    # reading the umask (os.umask sets it, which races with files other threads create).
     tmp = folder / part_name(target)
     # A SIGTERM or Ctrl-C between creating the file and entering the block that removes it
-    # would leave it behind: they wait (blocked) until that block is entered.
-    held = _hold_signals()
+    # would leave it behind: it is held until that block is entered. (Blocking the signals in
+    # this thread is not enough: the kernel then hands them to another thread, a BLAS worker,
+    # and Python runs the handler in this one at its next instruction, wherever that falls.)
+    held = _HeldSignals()
     try:
+        _create(tmp, target)
         try:
-            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
-        except OSError as exc:
-            raise OutputError(
-                f"{target}: cannot write in {folder} ({exc.strerror or exc})"
-            ) from None
-        try:
-            os.close(fd)
-            _release_signals(held)
-            held = None
+            held.release()
             yield tmp
             if not tmp.exists() or tmp.stat().st_size == 0:
                 raise OutputError(f"{target}: writer produced no data")
@@ -149,18 +144,66 @@ def atomic_path(path: str | Path, *, protect: Iterable[str | Path | None] = ()) 
                 tmp.unlink()
             raise
     finally:
-        _release_signals(held)
+        held.release()
 
 
-def _hold_signals() -> set[int] | None:
-    """Block SIGTERM and SIGINT in this thread (the previous mask; None where not possible)."""
-    if not hasattr(signal, "pthread_sigmask"):
-        return None
-    return set(signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGTERM, signal.SIGINT}))
+def probe_writable(target: str | Path) -> None:
+    """Create and remove a temporary file beside ``target``, so that a folder (or file system)
+    that refuses it is reported (:class:`OutputError`) before the work rather than after it.
+    Permission bits alone do not tell (root ignores them; a read-only mount keeps them). An
+    interrupt meanwhile comes once the probe is gone."""
+    target = Path(target)
+    tmp = (target.parent if str(target.parent) else Path(".")) / part_name(target)
+    held = _HeldSignals()
+    try:
+        _create(tmp, target)
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+    finally:
+        held.release()
 
 
-def _release_signals(held: set[int] | None) -> None:
-    """Restore the mask :func:`_hold_signals` returned; a signal that came meanwhile is then
-    delivered."""
-    if held is not None:
-        signal.pthread_sigmask(signal.SIG_SETMASK, held)
+def _create(tmp: Path, target: Path) -> None:
+    """Create the empty file ``tmp`` (never an existing one) for ``target``."""
+    # Created 0o666 and left to the kernel's umask: the mode a plain open() gives, without
+    # reading the umask (os.umask sets it, which races with files other threads create).
+    try:
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+    except OSError as exc:
+        raise OutputError(
+            f"{target}: cannot write in {tmp.parent} ({exc.strerror or exc})"
+        ) from None
+    os.close(fd)
+
+
+class _HeldSignals:
+    """SIGTERM and SIGINT noted instead of handled until :meth:`release`, which restores the
+    handlers and hands them what came meanwhile (the handler's exception is raised there).
+
+    Python runs signal handlers in the main thread only, so elsewhere there is nothing to hold.
+    """
+
+    SIGNALS = (signal.SIGTERM, signal.SIGINT)
+
+    def __init__(self) -> None:
+        self.pending: list[int] = []
+        self.saved: dict[int, Any] = {}
+        if threading.current_thread() is threading.main_thread():
+            for sig in self.SIGNALS:
+                self.saved[sig] = signal.getsignal(sig)
+                signal.signal(sig, self._note)
+
+    def _note(self, signum: int, frame: Any) -> None:
+        self.pending.append(signum)
+
+    def release(self) -> None:
+        saved, self.saved = self.saved, {}
+        for sig, handler in saved.items():
+            signal.signal(sig, handler)
+        pending, self.pending = self.pending, []
+        for sig in pending:
+            handler = saved.get(sig)
+            if callable(handler):
+                handler(sig, None)
+            else:  # the default action (or ignored): as if it came now
+                signal.raise_signal(sig)
