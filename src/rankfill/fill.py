@@ -514,8 +514,9 @@ def fill(
                     overwrite=True,
                 )
                 parts.append(("constrained", est[at]))
-                # Each donor model's values averaged with the method's (MocapRecovery's model
-                # averaging, here one pair at a time, measured on the runs like the others).
+                # Each donor model's values averaged with the method's at each share
+                # (MocapRecovery's model averaging, here one pair at a time, measured on the
+                # runs like the others).
                 held = dict(parts)
                 for alt in BLEND_MODELS:
                     if alt in held and method == "auto":
@@ -647,8 +648,9 @@ def fill(
             if not winners and "prior" in alts and unknown:
                 winners = ["prior"]
             if not winners and method == "auto" and not validation.shortened[k]:
-                # No model clearly better: the mean of the method and a donor model whose runs
-                # it beats, the one predicted best (a method the user named is kept).
+                # No model clearly better: a weighted mean of the method and a donor model
+                # whose runs it beats, the one predicted best, an uneven share only by a
+                # margin (a method the user named is kept).
                 winners = sorted(
                     (
                         _blend(alt, w)
