@@ -235,3 +235,33 @@ def test_fewer_markers_keep_the_rest_of_the_file(shared_data: Path, tmp_path: Pa
     amb = m.replace(positions=m.positions[:, [j]], point_names=[twice])
     with pytest.warns(UserWarning, match="points-only"):
         rio.write(amb, tmp_path / "amb.c3d")
+
+
+def test_a_label_used_twice_survives_c3d_and_gets_a_suffix_where_names_are_columns(
+    tmp_path: Path,
+) -> None:
+    """C3D allows a label twice (c3d.org's sample28_dynamic has two ``r should``); TRC, CSV and
+    NPZ find columns by name: there the repeat is written as the first free ``NAME_k``, with a
+    warning naming the file, and every sample is kept."""
+    rng = np.random.default_rng(4)
+    pos = rng.normal(0.0, 100.0, (20, 4, 3))
+    pos[3:6, 2] = np.nan
+    names = ["RKNE", "LKNE", "RKNE", "RKNE_2"]
+    m = Motion(pos, names, 100.0, units="mm")
+    rio.write(m, tmp_path / "dup.c3d")
+    back = rankfill.read(tmp_path / "dup.c3d")
+    assert list(back.point_names) == names
+    assert rio.unique_names(names) == ["RKNE", "LKNE", "RKNE_3", "RKNE_2"]
+    for ext in (".trc", ".csv", ".npz"):
+        out = tmp_path / f"dup{ext}"
+        with pytest.warns(UserWarning, match=r"dup\..*'RKNE' -> 'RKNE_3'"):
+            rio.write(back, out)
+        again = rankfill.read(out).to_units("mm")
+        assert list(again.point_names) == ["RKNE", "LKNE", "RKNE_3", "RKNE_2"]
+        np.testing.assert_allclose(
+            again.positions, back.positions, rtol=0, atol=1e-9, equal_nan=True
+        )
+    # Unique names are written as they are, without a warning.
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        rio.write(m.replace(point_names=["a", "b", "c", "d"]), tmp_path / "plain.trc")

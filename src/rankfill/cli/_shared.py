@@ -44,18 +44,12 @@ def read_motion(path: Path, skeleton: Path | None = None, units: str | None = No
     do not expect at all (random bytes, a truncated binary) may trip a parsing library instead,
     and a user must still get one line that names the file rather than a traceback.
     """
-    import warnings
-
     from .. import io
     from ..errors import FormatError, OutputError, RankfillError
 
     try:
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            motion = io.read(path, skeleton=skeleton, **({} if units is None else {"units": units}))
-        for w in caught:  # a reader's warning (e.g. a guessed BVH unit): one line, not a trace
-            err_console.print(Text.assemble(("warning: ", "yellow"), visible(str(w.message))))
-        return motion
+        with warnings_as_lines():
+            return io.read(path, skeleton=skeleton, **({} if units is None else {"units": units}))
     except (FormatError, OutputError):
         raise
     except RankfillError as exc:
@@ -123,8 +117,21 @@ def output_errors(out: Path) -> Iterator[None]:
 @contextmanager
 def writing(prog: Progress, out: Path) -> Iterator[None]:
     """The progress step that writes ``out``, its errors named after it (:func:`output_errors`)."""
-    with step(prog, f"writing {out.name}"), output_errors(out):
+    with step(prog, f"writing {out.name}"), output_errors(out), warnings_as_lines():
         yield
+
+
+@contextmanager
+def warnings_as_lines() -> Iterator[None]:
+    """The warnings of the block (a reader's guessed unit, a writer's renamed point) printed
+    after it, one ``warning:`` line each, not as Python's traces of the line that warned."""
+    import warnings
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        yield
+    for w in caught:
+        err_console.print(Text.assemble(("warning: ", "yellow"), visible(str(w.message))))
 
 
 @contextmanager

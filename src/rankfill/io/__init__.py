@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib
+import warnings
 from pathlib import Path
 from types import ModuleType
 from typing import Any
@@ -124,6 +125,46 @@ def _takes_units(mod: ModuleType) -> bool:
     return "units" in inspect.signature(mod.read).parameters
 
 
+#: Formats whose columns are found by point name. A C3D file may use a label twice (c3d.org's
+#: sample28_dynamic has two ``r should``, others_Gait two ``RKNE``): written to these, a repeat
+#: gets the first free suffix (``RKNE_2``) and a warning says so, rather than no output at all.
+UNIQUE_NAME_FORMATS = frozenset({".trc", ".csv", ".npz"})
+
+
+def unique_names(names: list[str]) -> list[str]:
+    """``names`` with each repeat of a name renamed ``NAME_2``, ``NAME_3``, ... (the first
+    suffix no other point has); first occurrences keep their names."""
+    taken = set(names)
+    seen: set[str] = set()
+    out = []
+    for name in names:
+        if name in seen:
+            k = 2
+            while f"{name}_{k}" in taken:
+                k += 1
+            name = f"{name}_{k}"
+            taken.add(name)
+        seen.add(name)
+        out.append(name)
+    return out
+
+
+def _with_unique_names(motion: Motion, path: Path) -> Motion:
+    """``motion`` itself when its point names are unique, else a copy with
+    :func:`unique_names` and a warning naming ``path`` and each renamed point."""
+    names = list(motion.point_names)
+    if len(set(names)) == len(names):
+        return motion
+    renamed = unique_names(names)
+    changes = ", ".join(f"{a!r} -> {b!r}" for a, b in zip(names, renamed, strict=True) if a != b)
+    warnings.warn(
+        f"{path}: point names used more than once are written with a suffix "
+        f"({path.suffix.lower()} columns are found by name): {changes}",
+        stacklevel=3,
+    )
+    return motion.replace(point_names=renamed)
+
+
 def write(motion: Motion, path: str | Path, **options: Any) -> Path:
     """Write ``motion`` to ``path`` atomically, choosing the writer from the extension.
 
@@ -140,6 +181,8 @@ def write(motion: Motion, path: str | Path, **options: Any) -> Path:
     p = Path(path)
     mod = _module(_WRITERS, p, "write")
     check_not_input(p, [motion.source_path])
+    if p.suffix.lower() in UNIQUE_NAME_FORMATS:
+        motion = _with_unique_names(motion, p)
     with atomic_path(p, protect=[motion.source_path]) as tmp:
         mod.write(motion, tmp, **options)
     if p.suffix.lower() in SIDE_FILE_FORMATS:
