@@ -349,3 +349,16 @@ def test_cli_fill_refuses_fuzz_findings_with_one_line(
     before = path.read_bytes()
     _cli_refuses(tmp_path, path, fragment)
     assert path.read_bytes() == before
+
+
+def test_a_name_a_format_cannot_hold_is_refused_naming_the_output(tmp_path: Path) -> None:
+    """A writer's own check (a line break in a TRC or CSV name) says which output it refused,
+    and leaves nothing there."""
+    import re
+
+    m = rankfill.Motion(np.zeros((3, 1, 3)), ["a\nb"], 100.0, units="mm")
+    for ext in (".trc", ".csv"):
+        out = tmp_path / f"x{ext}"
+        with pytest.raises(rankfill.InputError, match=re.escape(str(out)) + ": "):
+            rankfill.write(m, out)
+    assert list(tmp_path.iterdir()) == []

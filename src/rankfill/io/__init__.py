@@ -183,8 +183,14 @@ def write(motion: Motion, path: str | Path, **options: Any) -> Path:
     check_not_input(p, [motion.source_path])
     if p.suffix.lower() in UNIQUE_NAME_FORMATS:
         motion = _with_unique_names(motion, p)
-    with atomic_path(p, protect=[motion.source_path]) as tmp:
-        mod.write(motion, tmp, **options)
+    try:
+        with atomic_path(p, protect=[motion.source_path]) as tmp:
+            mod.write(motion, tmp, **options)
+    except InputError as exc:
+        # A writer's check knows what is wrong (a name the format cannot hold), not the file.
+        if str(p) in str(exc):
+            raise
+        raise InputError(f"{p}: {exc}") from exc
     if p.suffix.lower() in SIDE_FILE_FORMATS:
         write_side_file(motion, p)
     return p
