@@ -514,3 +514,42 @@ def test_interpolation_over_time_never_takes_a_long_gap(monkeypatch: pytest.Monk
     out = rankfill.fill(gapped, max_error=None)
     methods = {g.start: g.method for g in out.fill_report.gaps if g.point_index == j}
     assert methods[20] == "pchip" and methods[150] != "pchip"
+
+
+def test_a_gap_prediction_is_tempered_by_the_other_models_fills_of_it(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A gap's predicted error, where its hidden runs predict more than 0.05 mm, is their
+    prediction ``p`` tempered by how far the fills of the gap by the rigid-body, segment,
+    PCHIP and PCA models (each as ``fill(method=..., validation_rounds=0)`` gives it) lie
+    from its own: ``p ** 0.3 * (0.5 * d) ** 0.7``, ``d`` the geometric mean of their RMS
+    distances, the model it was filled by left out."""
+    import importlib
+
+    fm = importlib.import_module("rankfill.fill")
+    m = rankfill.data.load_sample_c3d()
+    out = rankfill.fill(m, max_error=None)
+    monkeypatch.setattr(fm, "DISAGREEMENT_WEIGHT", 0.0)
+    runs = rankfill.fill(m, max_error=None)
+    monkeypatch.undo()
+    refs = {
+        name: rankfill.fill(m, method=name, validation_rounds=0, max_error=None).positions
+        for name in ("rigid", "segment", "pchip", "pca")
+    }
+    checked = 0
+    for g, r in zip(out.fill_report.gaps, runs.fill_report.gaps, strict=True):
+        assert (g.point, g.start, g.method) == (r.point, r.start, r.method)
+        if not g.filled or r.predicted_rmse_mm is None or r.predicted_rmse_mm <= 0.05:
+            assert g.predicted_rmse_mm == r.predicted_rmse_mm
+            continue
+        own = out.positions[g.start : g.stop, g.point_index]
+        dist = []
+        for name, pos in refs.items():
+            theirs = pos[g.start : g.stop, g.point_index]
+            if name != g.method and np.isfinite(theirs).all():
+                dist.append(np.sqrt(np.mean(np.sum((theirs - own) ** 2, axis=1))))
+        spread = float(np.exp(np.mean(np.log(dist))))
+        expected = r.predicted_rmse_mm**0.3 * (0.5 * spread) ** 0.7
+        assert g.predicted_rmse_mm == pytest.approx(expected, rel=1e-9)
+        checked += 1
+    assert checked >= 10

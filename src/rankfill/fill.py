@@ -118,6 +118,22 @@ BLEND_UNEVEN_PENALTY = 1.25
 #: from the foot, the toes and a clavicle (25 mm): 28 mm off where the method got 4.4 mm, after
 #: two hidden runs of 6-7 mm had chosen it.
 SEGMENT_MAX_SPREAD_MM = 10.0
+#: A gap's predicted error from its hidden runs says how well the fill did elsewhere in the
+#: take; how far other models' fills of the gap itself lie from the one it gets says how sure
+#: the fill is there. The prediction is the runs' ``pred ** (1 - w) * (s * d) ** w`` with ``d``
+#: the geometric mean of those distances (RMS over the gap, mm) for these models (the model
+#: the gap gets left out), ``w`` DISAGREEMENT_WEIGHT and ``s`` DISAGREEMENT_SCALE, where the
+#: runs predict more than EXACT_MM. Fitted on the 51 peer cases' gaps and the calibration
+#: bench's (docs/method.md, "Tenth round"; a fit on either gave 0.55-0.75 and 0.5): within
+#: 0.5-2x of the actual error 69.5 -> 76.0 % and 69.5 -> 80.2 %; on the 1.5-3 s gaps, not
+#: fitted on, 65.5 -> 77.0 %, and with two more seeds of masks 68.7 -> 78.0 %.
+DISAGREEMENT_MODELS = ("rigid", "segment", "pchip", "pca")
+DISAGREEMENT_WEIGHT = 0.7
+DISAGREEMENT_SCALE = 0.5
+#: ... on takes shorter than this (frames): the four fills of a long take double its cost (100
+#: markers x 100 000 frames: 33 -> 71 s, peak 1.63 -> 1.86 GB), and there the runs' predictions
+#: are kept.
+TEMPER_MAX_FRAMES = 24_000
 #: Models that take ``wanted=`` (the samples a caller will read) and fill only the gaps holding
 #: them, each exactly as without it: validation reads a refill at its hidden runs only.
 WANTED_MODELS = frozenset({"rigid", "segment"})
@@ -402,6 +418,8 @@ def fill(
     alt_gaps: dict[str, list[GapReport]] = {}
     alt_options: dict[str, dict[str, Any]] = {}
     first: Solved | None = None
+    # Each validated gap's model (a variant's name, "constrained" for the method).
+    picks: dict[int, str] = {}
     if todo and validation_rounds > 0:
         choice: dict[tuple[int, int], dict[str, Any]] = {}
         if method == "auto":
@@ -681,21 +699,7 @@ def fill(
                 g.checks_mm = variants[pick][1][k]
             g.n_checks = len(g.checks_mm)
             g.check_frames = validation.run_frames[k] if g.n_checks else 0
-            pred = g.predicted_rmse_mm
-            if max_error is not None and pred is not None and pred > max_error:
-                g.reason = (
-                    f"predicted error {pred:.3g} mm is above max_error {max_error:g} mm"
-                    if np.isfinite(pred)
-                    else "the fill of observed runs like this gap failed"
-                )
-                target[g.start : g.stop, g.point_index] = False
-            elif max_error is not None and pred is None and pick != "prior":
-                # Nothing measured says how good this fill would be: not written by default.
-                g.reason = (
-                    "no observed run of this point could be hidden like this gap to predict "
-                    "its error (max_error=None fills it)"
-                )
-                target[g.start : g.stop, g.point_index] = False
+            picks[id(g)] = pick
 
     out = motion.replace()
     if target.any():
@@ -789,6 +793,34 @@ def fill(
             target &= ~bad
     elif learned:
         report.constraints = {"mode": constraints, "n_learned": len(learned), "n_used": 0}
+
+    if picks:
+        if method == "auto" and motion.n_frames < TEMPER_MAX_FRAMES:
+            _temper_predictions(
+                motion, out.positions, (target, keep, (win, ovl), learned, nw), todo, picks
+            )
+        # Gaps whose predicted error is too large are left missing (after the fill, since how
+        # far the other models' fills of a gap lie from its own is part of the prediction).
+        for g in todo:
+            pred = g.predicted_rmse_mm
+            if g.reason is not None or max_error is None:
+                continue
+            if pred is not None and pred > max_error:
+                g.reason = (
+                    f"predicted error {pred:.3g} mm is above max_error {max_error:g} mm"
+                    if np.isfinite(pred)
+                    else "the fill of observed runs like this gap failed"
+                )
+            elif pred is None and picks.get(id(g)) != "prior":
+                # Nothing measured says how good this fill would be: not written by default.
+                g.reason = (
+                    "no observed run of this point could be hidden like this gap to predict "
+                    "its error (max_error=None fills it)"
+                )
+            else:
+                continue
+            target[g.start : g.stop, g.point_index] = False
+            out.positions[g.start : g.stop, g.point_index] = np.nan
 
     by_alt = {id(g): alt for alt, those in alt_gaps.items() for g in those}
     for g in gaps:
@@ -1400,6 +1432,72 @@ def _model_values(
         workers=workers,
     )
     return values[read[target]]
+
+
+def _temper_predictions(
+    motion: Motion,
+    filled: NDArray[np.float64],
+    solve: tuple[NDArray[np.bool_], NDArray[np.intp], tuple[int, int], list[cons.Distance], int],
+    gaps: list[GapReport],
+    picks: dict[int, str],
+) -> None:
+    """Temper each gap's predicted error (from its hidden runs) by how far the fills of
+    :data:`DISAGREEMENT_MODELS` lie from ``filled`` on the gap itself (see
+    :data:`DISAGREEMENT_WEIGHT`); in place. Each model fills ``solve``'s target (with its
+    ``keep``, window sizes, distances and workers) as ``fill`` with that method would; the
+    model a gap was filled by is left out of its own. Predictions at or below
+    :data:`~rankfill.gap_validation.EXACT_MM`, and the prior's, stay as they are."""
+    target, keep, sizes, distances, workers = solve
+    todo = [
+        g
+        for g in gaps
+        if g.reason is None
+        and g.predicted_rmse_mm is not None
+        and g.predicted_rmse_mm > EXACT_MM
+        and picks.get(id(g), "prior") != "prior"
+    ]
+    if not todo:
+        return
+    read = np.zeros_like(target)
+    for g in todo:
+        read[g.start : g.stop, g.point_index] = True
+    at = np.cumsum(read.ravel()).reshape(read.shape) - 1  # each read sample's row
+    references = {}
+    for m in DISAGREEMENT_MODELS:
+        est, _, _, _ = _fill_positions(
+            motion.positions,
+            target,
+            keep,
+            m,
+            {},
+            sizes,
+            distances,
+            motion.units,
+            None,
+            workers=workers,
+        )
+        references[m] = est[read]
+        del est
+    to_mm = conversion_factor(motion.units, "mm")
+    for g in todo:
+        rows = at[g.start : g.stop, g.point_index]
+        chosen = filled[g.start : g.stop, g.point_index]
+        pick = picks[id(g)]
+        dis = [
+            float(np.sqrt(np.mean(np.sum((v[rows] - chosen) ** 2, axis=1))))
+            for m, v in references.items()
+            if m != pick and np.isfinite(v[rows]).all()
+        ]
+        if not dis or not np.isfinite(chosen).all():
+            continue
+        spread = float(np.exp(np.mean(np.log(np.maximum(dis, 1e-9))))) * to_mm
+        pred = float(g.predicted_rmse_mm)  # type: ignore[arg-type]
+        g.predicted_rmse_mm = float(
+            np.exp(
+                (1.0 - DISAGREEMENT_WEIGHT) * np.log(pred)
+                + DISAGREEMENT_WEIGHT * np.log(DISAGREEMENT_SCALE * max(spread, 1e-9))
+            )
+        )
 
 
 def _method_label(method: str, summaries: list[dict[str, Any]], gap: GapReport) -> str:
