@@ -553,3 +553,30 @@ def test_a_gap_prediction_is_tempered_by_the_other_models_fills_of_it(
         assert g.predicted_rmse_mm == pytest.approx(expected, rel=1e-9)
         checked += 1
     assert checked >= 10
+
+
+def test_fill_tells_a_solver_that_takes_units_those_of_the_motion(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The PCA's distance weights are in mm (200 mm): a take in metres must reach it with
+    ``units="m"`` (it got the default "mm", and filled the bundled Vicon trial 420 mm off the
+    same take in mm); a solver without the option gets none; a caller's own value is kept."""
+    import importlib
+
+    fm = importlib.import_module("rankfill.fill")
+    seen: list[tuple[str, object]] = []
+    real = fm.complete
+
+    def spy(matrix, mask, method, **opts):  # type: ignore[no-untyped-def]
+        seen.append((method, opts.get("units", "-")))
+        return real(matrix, mask, method=method, **opts)
+
+    monkeypatch.setattr(fm, "complete", spy)
+    m = load_sample_c3d().to_units("m")
+    for method in ("pca", "linear"):
+        seen.clear()
+        rankfill.fill(m, method=method, validation_rounds=0, max_error=None)
+        assert seen and {u for _, u in seen} == {"m" if method == "pca" else "-"}
+    seen.clear()
+    rankfill.fill(m, method="pca", validation_rounds=0, max_error=None, units="mm")
+    assert {u for _, u in seen} == {"mm"}

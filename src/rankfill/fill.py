@@ -23,7 +23,7 @@ from .errors import InputError
 from .gap_validation import EXACT_MM, GapShape, predict
 from .layout import matrix_to_positions, positions_to_matrix
 from .motion import Motion, find_gaps
-from .solvers import SINGLE_THREAD_ENTRIES, complete, get_solver, require_kind
+from .solvers import SINGLE_THREAD_ENTRIES, complete, get_solver, require_kind, solver_spec
 from .solvers._donors import Rigidity
 from .solvers.linalg import blas_threads
 from .solvers.rigid import GapCluster, gap_clusters
@@ -359,6 +359,7 @@ def fill(
     """
     get_solver(method)
     require_kind(method, "completion")
+    options = _with_units(method, options, motion.units)
     t0 = time.perf_counter()
     _check_args(max_gap, max_error, max_edge_gap, constraints, validation_rounds)
     nw = resolve_workers(workers)
@@ -1434,6 +1435,15 @@ def _model_values(
     return values[read[target]]
 
 
+def _with_units(method: str, options: dict[str, Any], units: str) -> dict[str, Any]:
+    """``options`` with the motion's ``units`` for a solver that takes them and was not told:
+    the PCA's distance weights are 200 mm, which a take in metres read as 200 m (its fill of
+    the bundled Vicon trial 420 mm off the same take in mm)."""
+    if "units" in solver_spec(method).options and "units" not in options:
+        return {**options, "units": units}
+    return options
+
+
 def _temper_predictions(
     motion: Motion,
     filled: NDArray[np.float64],
@@ -1469,7 +1479,7 @@ def _temper_predictions(
             target,
             keep,
             m,
-            {},
+            _with_units(m, {}, motion.units),
             sizes,
             distances,
             motion.units,
