@@ -153,8 +153,10 @@ class GapReport:
 
     ``start``/``stop`` are 0-based array indices (``stop`` exclusive); ``first_frame`` and
     ``last_frame`` are the file's own frame numbers of its first and last missing frame.
-    ``predicted_rmse_mm`` is the RMS Euclidean error (mm) measured on observed runs of the same
-    point and length hidden and filled the same way (``None`` when not predicted).
+    ``predicted_rmse_mm`` is the expected RMS Euclidean error (mm): from observed runs of the
+    same point and length hidden and filled the same way (``checks_mm``), tempered by how far
+    other models' fills of the gap lie from its own (:data:`DISAGREEMENT_WEIGHT`); ``None``
+    when not predicted.
     """
 
     point: str
