@@ -411,3 +411,53 @@ def test_the_blend_rule_on_its_definition() -> None:
     assert fm._blend_of(fm._blend("rigid", 0.25)) == ("rigid", 0.25)
     assert fm._blend_of("rigid") is None
     assert fm._blend_label(fm._blend("segment", 0.5)) == "segment"
+
+
+def test_the_consensus_and_its_rules_on_their_definitions() -> None:
+    """The consensus is the mean of the method's values and the coordinate-wise median of them
+    and the other models' (a model without a value left out); it is validated like a blend
+    but must win every run by 0.9x; and a gap overlapping in time a gap of a point it keeps a
+    learned distance to is coupled (no consensus there)."""
+    import importlib
+
+    from rankfill.constraints import Distance
+
+    fm = importlib.import_module("rankfill.fill")
+    rng = np.random.default_rng(2)
+    own, a, b, c = (rng.normal(size=(7, 3)) for _ in range(4))
+    b[2] = np.nan
+    got = fm._consensus(own, [a, b, c])
+    for i in range(7):
+        rows = [own[i], a[i], c[i]] if i == 2 else [own[i], a[i], b[i], c[i]]
+        np.testing.assert_allclose(got[i], 0.5 * own[i] + 0.5 * np.median(rows, axis=0))
+
+    def better(cons_runs: list[float], method: list[float]) -> bool:
+        return bool(
+            fm._consensus_better(
+                {fm.CONSENSUS: ([None], [cons_runs]), "m": ([None], [method])}, "m", 0
+            )
+        )
+
+    assert better([0.5, 0.5], [1.0, 1.0])
+    assert not better([0.5, 1.1, 0.5, 0.5], [1.0, 1.0, 1.0, 1.0])  # no lost run, unlike a blend
+    assert not better([0.95, 0.95], [1.0, 1.0])
+
+    def gap(p: int, start: int, stop: int) -> fm.GapReport:
+        return fm.GapReport(
+            point=f"p{p}",
+            start=start,
+            stop=stop,
+            first_frame=start,
+            last_frame=stop - 1,
+            seconds=(stop - start) / 100,
+            method="",
+            predicted_rmse_mm=None,
+            filled=False,
+            point_index=p,
+        )
+
+    gaps = [gap(0, 10, 20), gap(1, 15, 30), gap(2, 0, 12), gap(3, 40, 50)]
+    coupled = fm._coupled(
+        [Distance(0, 1, 100.0, 1.0, 50, "learned"), Distance(2, 3, 80.0, 1.0, 50, "learned")], gaps
+    )
+    assert [coupled(g) for g in gaps] == [True, True, False, False]

@@ -150,4 +150,5 @@ def test_fill_with_models_named_by_the_user_validates_those() -> None:
         for m in ("rigid", "segment")
         for share in ("", " 25%", " 75%")
     }
+    blends.add("consensus + auto (pca-0.5)")
     assert methods <= {"auto (pca-0.5)", "rigid", "segment", "pchip"} | blends

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import re
 import time
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
@@ -112,6 +113,16 @@ BLEND_LOSS_LIMIT = 1.3
 #: (a CMU lower back's 75 % share 2.9 -> 4.2 mm); with 1.25, 5 (by at most 9 %) and 15 better.
 BLEND_WEIGHTS = (0.25, 0.5, 0.75)
 BLEND_UNEVEN_PENALTY = 1.25
+#: A consensus (:func:`_consensus`): the mean of the method's fill and the coordinate-wise
+#: median of it and these models' fills, validated on the runs like a blend but only where it
+#: beats the method on every run by CONSENSUS_MARGIN in geometric mean, and not on a gap that
+#: overlaps in time a gap of a point it keeps a learned distance to (CMU 05_01 s2: an ankle's
+#: consensus 4.4 -> 8.5 mm, and the knee's gap held to it 13.1 -> 20.0 mm, where the ankle's
+#: runs, with the knee seen, had said better). Peer cases: worst / best peer 1.69 -> 1.22 (a
+#: golf club marker's gap, 62.8 -> 31.7 mm), errors 0.983x; calibration bench 1.001x.
+CONSENSUS = "consensus"
+CONSENSUS_MODELS = ("rigid", "segment", "pchip")
+CONSENSUS_MARGIN = 0.9
 #: The segment model (:mod:`rankfill.solvers.segment`) only from donors each at a distance from
 #: the point whose standard deviation is at most this (mm; the loose distance tier's bound):
 #: CMU 05_01 (calibration bench), an ankle's 0.8 s gap while the knee was missing too, filled
@@ -545,6 +556,13 @@ def fill(
                             (_blend(alt, w), w * held[alt] + (1.0 - w) * est[at])
                             for w in BLEND_WEIGHTS
                         )
+                if method == "auto":
+                    parts.append(
+                        (
+                            CONSENSUS,
+                            _consensus(est[at], [held[m] for m in CONSENSUS_MODELS if m in held]),
+                        )
+                    )
                 return parts
 
             out: dict[str, NDArray[np.float64]] = {}
@@ -657,6 +675,7 @@ def fill(
                 },
             ),
         }
+        coupled = _coupled(learned, todo)
         for g in todo:
             k = index_of[shapes[id(g)]]
             # The constraints are always kept: dropping them for a gap whose hidden runs did
@@ -672,16 +691,23 @@ def fill(
                 # No model clearly better: a weighted mean of the method and a donor model
                 # whose runs it beats, the one predicted best, an uneven share only by a
                 # margin (a method the user named is kept).
+                candidates = [
+                    _blend(alt, w)
+                    for alt in BLEND_MODELS
+                    for w in BLEND_WEIGHTS
+                    if alt in alts
+                    and shapes[id(g)] not in loose.get(alt, ())
+                    and not (alt == "rigid" and rigid_spread.get(shapes[id(g)], 0.0) > tight)
+                    and _blend_better(variants, _blend(alt, w), "constrained", k)
+                ]
+                if (
+                    first is not None
+                    and not coupled(g)
+                    and _consensus_better(variants, "constrained", k)
+                ):
+                    candidates.append(CONSENSUS)
                 winners = sorted(
-                    (
-                        _blend(alt, w)
-                        for alt in BLEND_MODELS
-                        for w in BLEND_WEIGHTS
-                        if alt in alts
-                        and shapes[id(g)] not in loose.get(alt, ())
-                        and not (alt == "rigid" and rigid_spread.get(shapes[id(g)], 0.0) > tight)
-                        and _blend_better(variants, _blend(alt, w), "constrained", k)
-                    ),
+                    candidates,
                     key=lambda alt: (
                         _prediction_key(variants, alt, k)
                         * (1.0 if (_blend_of(alt) or ("", 0.5))[1] == 0.5 else BLEND_UNEVEN_PENALTY)
@@ -695,7 +721,7 @@ def fill(
                     if theirs is not None and mine is not None and theirs < mine:
                         pick = "prior"
                 # A blend keeps the method's share held to the distances.
-                g.constrained = _blend_of(pick) is not None and bool(learned)
+                g.constrained = (_blend_of(pick) is not None or pick == CONSENSUS) and bool(learned)
                 alt_gaps.setdefault(pick, []).append(g)
             if pick in variants:
                 g.predicted_rmse_mm = variants[pick][0][k]
@@ -733,6 +759,24 @@ def fill(
             model = alt if blend is None else blend[0]
             if alt == "prior" and prior is not None:
                 values = _prior_values(motion.positions, motion.filled, motion, prior, up, read)
+            elif alt == CONSENSUS and first is not None:
+                values = _consensus(
+                    first.values[read[first.target]],
+                    [
+                        _model_values(
+                            motion.positions,
+                            target,
+                            keep,
+                            (win, ovl),
+                            m,
+                            read,
+                            nw,
+                            alt_options.get(m),
+                        )
+                        for m in CONSENSUS_MODELS
+                        if m in alts
+                    ],
+                )
             else:
                 values = _model_values(
                     motion.positions,
@@ -761,7 +805,7 @@ def fill(
             dropped = {id(g) for g, ok in zip(used, whole, strict=True) if not ok}
             alt_gaps[alt] = [h for h in alt_gaps[alt] if id(h) not in dropped]
             for g, ok in zip(used, whole, strict=True):
-                if (not ok or blend is not None) and learned:
+                if (not ok or blend is not None or alt == CONSENSUS) and learned:
                     g.constrained = True
                     movable[g.start : g.stop, g.point_index] = True
 
@@ -835,7 +879,7 @@ def fill(
                 own
                 if other is None
                 else f"{_blend_label(other)} + {own}"
-                if _blend_of(other) is not None
+                if _blend_of(other) is not None or other == CONSENSUS
                 else other
             )
     report.gaps = gaps
@@ -1268,6 +1312,53 @@ def _blend_of(name: str) -> tuple[str, float] | None:
     """``(model, weight)`` of a blend's variant name (:func:`_blend`), None for any other."""
     model, sep, weight = name.partition(BLEND_SUFFIX + " ")
     return (model, float(weight)) if sep else None
+
+
+def _coupled(distances: list[cons.Distance], gaps: list[GapReport]) -> Callable[[GapReport], bool]:
+    """Whether a gap overlaps in time a gap of a point it keeps one of ``distances`` to (the
+    projection then holds each fill to the other's)."""
+    partners: dict[int, set[int]] = {}
+    for d in distances:
+        partners.setdefault(d.a, set()).add(d.b)
+        partners.setdefault(d.b, set()).add(d.a)
+    by_point: dict[int, list[GapReport]] = {}
+    for h in gaps:
+        by_point.setdefault(h.point_index, []).append(h)
+
+    def coupled(g: GapReport) -> bool:
+        return any(
+            h.start < g.stop and g.start < h.stop
+            for q in partners.get(g.point_index, ())
+            for h in by_point.get(q, ())
+        )
+
+    return coupled
+
+
+def _consensus(own: NDArray[np.float64], others: list[NDArray[np.float64]]) -> NDArray[np.float64]:
+    """The mean of ``own`` (the method's values, ``(n, 3)``) and the coordinate-wise median of
+    it and ``others`` (other models' values at the same samples; NaN where one gave none)."""
+    stack = np.stack([own, *others])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # a sample no other model filled
+        median = np.nanmedian(stack, axis=0)
+    return 0.5 * own + 0.5 * np.where(np.isfinite(median), median, own)
+
+
+def _consensus_better(
+    variants: dict[str, tuple[list[float | None], list[list[float]]]], pick: str, k: int
+) -> bool:
+    """Whether :data:`CONSENSUS` beats ``pick`` on every run of gap ``k`` (at least
+    :data:`RIGID_MIN_CHECKS`) and by :data:`CONSENSUS_MARGIN` in geometric mean."""
+    if CONSENSUS not in variants or pick not in variants:
+        return False
+    r, m = np.asarray(variants[CONSENSUS][1][k]), np.asarray(variants[pick][1][k])
+    if r.size < RIGID_MIN_CHECKS or r.size != m.size:
+        return False
+    if not (np.isfinite(r).all() and np.isfinite(m).all()):
+        return False
+    ratio = np.exp(np.mean(np.log(np.maximum(r, 1e-6)) - np.log(np.maximum(m, 1e-6))))
+    return bool(ratio < CONSENSUS_MARGIN and (r < m).all())
 
 
 def _blend_label(name: str) -> str:
