@@ -520,10 +520,10 @@ def test_a_gap_prediction_is_tempered_by_the_other_models_fills_of_it(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     """A gap's predicted error, where its hidden runs predict more than 0.05 mm, is their
-    prediction ``p`` tempered by how far the fills of the gap by the rigid-body, segment,
-    PCHIP and PCA models (each as ``fill(method=..., validation_rounds=0)`` gives it) lie
-    from its own: ``p ** 0.3 * (0.5 * d) ** 0.7``, ``d`` the geometric mean of their RMS
-    distances, the model it was filled by left out."""
+    prediction ``p`` tempered by how far the fills of the gap by the rigid-body, segment and
+    PCA models (each as ``fill(method=..., validation_rounds=0)`` gives it) lie from its own:
+    ``p ** 0.3 * (0.7 * d) ** 0.7``, ``d`` the geometric mean of their RMS distances, the
+    model it was filled by left out."""
     import importlib
 
     fm = importlib.import_module("rankfill.fill")
@@ -534,7 +534,7 @@ def test_a_gap_prediction_is_tempered_by_the_other_models_fills_of_it(
     monkeypatch.undo()
     refs = {
         name: rankfill.fill(m, method=name, validation_rounds=0, max_error=None).positions
-        for name in ("rigid", "segment", "pchip", "pca")
+        for name in ("rigid", "segment", "pca")
     }
     checked = 0
     for g, r in zip(out.fill_report.gaps, runs.fill_report.gaps, strict=True):
@@ -549,7 +549,7 @@ def test_a_gap_prediction_is_tempered_by_the_other_models_fills_of_it(
             if name != g.method and np.isfinite(theirs).all():
                 dist.append(np.sqrt(np.mean(np.sum((theirs - own) ** 2, axis=1))))
         spread = float(np.exp(np.mean(np.log(dist))))
-        expected = r.predicted_rmse_mm**0.3 * (0.5 * spread) ** 0.7
+        expected = r.predicted_rmse_mm**0.3 * (0.7 * spread) ** 0.7
         assert g.predicted_rmse_mm == pytest.approx(expected, rel=1e-9)
         checked += 1
     assert checked >= 10

@@ -134,16 +134,17 @@ SEGMENT_MAX_SPREAD_MM = 10.0
 #: the fill is there. The prediction is the runs' ``pred ** (1 - w) * (s * d) ** w`` with ``d``
 #: the geometric mean of those distances (RMS over the gap, mm) for these models (the model
 #: the gap gets left out), ``w`` DISAGREEMENT_WEIGHT and ``s`` DISAGREEMENT_SCALE, where the
-#: runs predict more than EXACT_MM. Fitted on the 51 peer cases' gaps and the calibration
-#: bench's (docs/method.md, "Tenth round"; a fit on either gave 0.55-0.75 and 0.5): within
-#: 0.5-2x of the actual error 69.5 -> 76.0 % and 69.5 -> 80.2 %; on the 1.5-3 s gaps, not
-#: fitted on, 65.5 -> 77.0 %, and with two more seeds of masks 68.7 -> 78.0 %.
-DISAGREEMENT_MODELS = ("rigid", "segment", "pchip", "pca")
+#: runs predict more than EXACT_MM. Chosen on the 51 peer cases' gaps, the calibration bench's
+#: and its 1.5-3 s gaps (docs/method.md, "Tenth round"): within 0.5-2x of the actual error
+#: 69.5 -> 79.5 %, 69.5 -> 81.6 % and 65.5 -> 77.6 %; with all 13 CMU subjects and two more
+#: seeds of masks, not used to choose, 68.7 -> 79.3 %. PCHIP as a fourth model: 75.7, 79.9,
+#: 77.0 and 78.2 %.
+DISAGREEMENT_MODELS = ("rigid", "segment", "pca")
 DISAGREEMENT_WEIGHT = 0.7
-DISAGREEMENT_SCALE = 0.5
-#: ... on takes shorter than this (frames): the four fills of a long take double its cost (100
-#: markers x 100 000 frames: 33 -> 71 s, peak 1.63 -> 1.86 GB), and there the runs' predictions
-#: are kept.
+DISAGREEMENT_SCALE = 0.7
+#: ... on takes shorter than this (frames): the extra fills of a long take double its cost
+#: (100 markers x 100 000 frames, with four of them: 33 -> 71 s, peak 1.63 -> 1.86 GB), and
+#: there the runs' predictions are kept.
 TEMPER_MAX_FRAMES = 24_000
 #: Models that take ``wanted=`` (the samples a caller will read) and fill only the gaps holding
 #: them, each exactly as without it: validation reads a refill at its hidden runs only.
