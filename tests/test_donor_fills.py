@@ -225,9 +225,10 @@ def test_fill_does_not_trust_a_rigid_cluster_missing_a_donor_during_the_gap() ->
     # synthetic take local PCA is as good, so its verdict is imposed here).
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(fill_module, "_clearly_better", lambda v, alt, *a, **k: alt == "rigid")
-        careful = rankfill.fill(motion, max_error=None, constraints="none")
+        # (The first pass's choice: the second one refills the gap with its partner's fill.)
+        careful = rankfill.fill(motion, max_error=None, constraints="none", second_pass=False)
         mp.setattr(fill_module, "CLUSTER_RATIO", np.inf)
-        naive = rankfill.fill(motion, max_error=None, constraints="none")
+        naive = rankfill.fill(motion, max_error=None, constraints="none", second_pass=False)
     assert method_of_gap(naive) == "rigid"
     assert method_of_gap(careful) != "rigid"
 

@@ -528,9 +528,10 @@ def test_a_gap_prediction_is_tempered_by_the_other_models_fills_of_it(
 
     fm = importlib.import_module("rankfill.fill")
     m = rankfill.data.load_sample_c3d()
-    out = rankfill.fill(m, max_error=None)
+    # (The first pass's predictions: the second one's are tested on their own below.)
+    out = rankfill.fill(m, max_error=None, second_pass=False)
     monkeypatch.setattr(fm, "DISAGREEMENT_WEIGHT", 0.0)
-    runs = rankfill.fill(m, max_error=None)
+    runs = rankfill.fill(m, max_error=None, second_pass=False)
     monkeypatch.undo()
     refs = {
         name: rankfill.fill(m, method=name, validation_rounds=0, max_error=None).positions
@@ -580,3 +581,58 @@ def test_fill_tells_a_solver_that_takes_units_those_of_the_motion(
     seen.clear()
     rankfill.fill(m, method="pca", validation_rounds=0, max_error=None, units="mm")
     assert {u for _, u in seen} == {"mm"}
+
+
+def test_the_second_pass_refills_overlapping_gaps_with_the_others_at_their_first_fill() -> None:
+    """Its definition through the public API: a gap that another point's gap overlaps in time
+    is filled again (``fill(second_pass=False)`` of the take with every other gap at its first
+    fill, as measured samples); where that predicts less error than the first fill, the gap
+    takes the mean of the two fills (the second alone below half the first's prediction), and
+    its prediction is the second's with 0.2 of the overlapping gaps' predictions added in
+    quadrature, at most the first's. Gaps that overlap no other point's are left alone."""
+    serve = load_tennis_serve()[0].to_units("mm")
+    whole = ~np.isnan(serve.positions[100:500]).any(axis=(0, 2))
+    names = [n for n, ok in zip(serve.point_names, whole, strict=True) if ok]
+    pos = serve.positions[100:500][:, whole].copy()  # no gaps but those cut here
+    cuts = {"Derrick:LKNE": (150, 230), "Derrick:LTHI": (180, 262), "Derrick:RELB": (20, 60)}
+    for name, (a, b) in cuts.items():
+        pos[a:b, names.index(name)] = np.nan
+    m = rankfill.Motion(pos, names, serve.frame_rate, units="mm")
+    first = rankfill.fill(m, max_error=None, second_pass=False)
+    out = rankfill.fill(m, max_error=None)
+    by = {g.point: g for g in first.fill_report.gaps if g.filled}
+    changed = 0
+    for g in out.fill_report.gaps:
+        if not g.filled:
+            continue
+        p, rows = g.point_index, slice(g.start, g.stop)
+        g1 = by[g.point]
+        if g.point == "Derrick:RELB":
+            np.testing.assert_array_equal(out.positions[rows, p], first.positions[rows, p])
+            assert g.predicted_rmse_mm == g1.predicted_rmse_mm and g.method == g1.method
+            continue
+        given = first.positions.copy()
+        given[rows, p] = np.nan
+        again = rankfill.fill(
+            m.replace(positions=given), max_error=None, max_edge_gap=None, second_pass=False
+        )
+        (g2,) = [h for h in again.fill_report.gaps if h.point_index == p]
+        p1, p2 = g1.predicted_rmse_mm, g2.predicted_rmse_mm
+        assert p1 is not None and p2 is not None
+        one, two = first.positions[rows, p], again.positions[rows, p]
+        if not p2 < p1:
+            np.testing.assert_array_equal(out.positions[rows, p], one)
+            continue
+        expected = two if p2 < 0.5 * p1 else 0.5 * (one + two)
+        np.testing.assert_allclose(out.positions[rows, p], expected, rtol=0, atol=1e-9)
+        other = by["Derrick:LTHI" if g.point == "Derrick:LKNE" else "Derrick:LKNE"]
+        assert other.predicted_rmse_mm is not None
+        pred = min(p1, float(np.hypot(p2, 0.2 * other.predicted_rmse_mm)))
+        assert g.predicted_rmse_mm == pytest.approx(pred, rel=1e-12)
+        assert "second pass" in g.method
+        changed += 1
+    assert changed >= 1
+    # Every sample the first pass filled is filled, measured samples unchanged.
+    assert np.array_equal(np.isnan(out.positions), np.isnan(first.positions))
+    seen = ~np.isnan(pos)
+    np.testing.assert_array_equal(out.positions[seen], pos[seen])

@@ -151,4 +151,8 @@ def test_fill_with_models_named_by_the_user_validates_those() -> None:
         for share in ("", " 25%", " 75%")
     }
     blends.add("consensus + auto (pca-0.5)")
-    assert methods <= {"auto (pca-0.5)", "rigid", "segment", "pchip"} | blends
+    first = {"auto (pca-0.5)", "rigid", "segment", "pchip"} | blends
+    # The second pass's labels name the same fills.
+    assert methods <= first | {f"{x} + second pass" for x in first} | {
+        f"second pass: {x}" for x in first
+    }

@@ -146,6 +146,19 @@ DISAGREEMENT_SCALE = 0.7
 #: (100 markers x 100 000 frames, with four of them: 33 -> 71 s, peak 1.63 -> 1.86 GB), and
 #: there the runs' predictions are kept.
 TEMPER_MAX_FRAMES = 24_000
+#: The second pass (MocapRecovery's "recursive filling", here for all gaps at once): a gap that
+#: overlaps another point's gap in time is filled again with every other gap at its first
+#: fill, which then informs it as measured samples would (a marker whose neighbours are
+#: missing with it is otherwise filled from the far ones: peer case Dance with the real
+#: occlusions of 03_rolling, a 2 s gap 49.9 mm off, 19.1 mm with the second pass). Where the
+#: second fill's predicted error is lower, the gap takes the mean of the two fills, or the second
+#: alone where it is below SECOND_PASS_REPLACE times the first's. Measured on 136 peer cases
+#: (docs/method.md, "Eleventh round"); on takes shorter than TEMPER_MAX_FRAMES.
+SECOND_PASS_REPLACE = 0.5
+#: A second fill's runs take the other gaps' first fills for measurements; its prediction is
+#: then given this share of their predicted errors (RMS over the frames they overlap it) in
+#: quadrature, and at most the first fill's (docs/method.md, "Eleventh round").
+SECOND_PASS_NEIGHBOURS = 0.2
 #: Models that take ``wanted=`` (the samples a caller will read) and fill only the gaps holding
 #: them, each exactly as without it: validation reads a refill at its hidden runs only.
 WANTED_MODELS = frozenset({"rigid", "segment"})
@@ -300,6 +313,7 @@ def fill(
     overlap_frames: int | None = None,
     progress: ProgressCallback | None = None,
     workers: int | None = None,
+    second_pass: bool = True,
     **options: Any,
 ) -> Motion:
     """Fill the gaps of a motion, each with its predicted error.
@@ -362,6 +376,12 @@ def fill(
         same result as with 1, to the last bit. Default: the cores available, at most 2
         (:data:`rankfill.threads.MAX_DEFAULT_WORKERS`); each thread holds one window's solve in
         memory.
+    second_pass
+        With ``method="auto"`` and error prediction, on takes shorter than
+        :data:`TEMPER_MAX_FRAMES`: fill again each gap that another point's gap overlaps in
+        time, with the other gaps at their first fill, and keep the mean of the two fills (or
+        the second) where the second predicts less error (:data:`SECOND_PASS_REPLACE`); the
+        gap's ``method`` then says ``second pass``. About twice the time of one pass.
     **options
         Passed to the solver.
 
@@ -371,6 +391,56 @@ def fill(
         A new motion; ``filled`` marks the samples this call produced and ``fill_report`` is a
         :class:`FillReport` whose ``gaps`` lists every gap, filled or not (with the reason).
     """
+    return _fill(
+        motion,
+        method,
+        max_gap=max_gap,
+        max_error=max_error,
+        max_edge_gap=max_edge_gap,
+        points=points,
+        exclude=exclude,
+        frames=frames,
+        include_unlabelled=include_unlabelled,
+        constraints=constraints,
+        validation_rounds=validation_rounds,
+        seed=seed,
+        prior=prior,
+        window_frames=window_frames,
+        overlap_frames=overlap_frames,
+        progress=progress,
+        workers=workers,
+        second_pass=second_pass,
+        only=None,
+        options=options,
+    )
+
+
+def _fill(
+    motion: Motion,
+    method: str,
+    *,
+    max_gap: float | None,
+    max_error: float | None,
+    max_edge_gap: float | None,
+    points: Sequence[str] | None,
+    exclude: Sequence[str] | None,
+    frames: tuple[int, int] | None,
+    include_unlabelled: bool,
+    constraints: str,
+    validation_rounds: int,
+    seed: int,
+    prior: Prior | None,
+    window_frames: int | None,
+    overlap_frames: int | None,
+    progress: ProgressCallback | None,
+    workers: int | None,
+    second_pass: bool,
+    only: NDArray[np.bool_] | None,
+    options: dict[str, Any],
+) -> Motion:
+    """:func:`fill`, with its second pass (:func:`_second_pass`) or without, and restricted to
+    the gaps that start at an ``only`` sample (the second pass's own calls; the other gaps are
+    left as they are, with a reason)."""
     get_solver(method)
     require_kind(method, "completion")
     options = _with_units(method, options, motion.units)
@@ -415,6 +485,10 @@ def fill(
     gaps, shapes = _plan_gaps(
         motion, miss, skip, in_range, never, empty, max_gap, max_edge_gap, method
     )
+    if only is not None:
+        for g in gaps:
+            if g.reason is None and not only[g.start, g.point_index]:
+                g.reason = "not refilled in this pass"
     todo = [g for g in gaps if g.reason is None]
     target = np.zeros_like(miss)
     for g in todo:
@@ -842,10 +916,40 @@ def fill(
     elif learned:
         report.constraints = {"mode": constraints, "n_learned": len(learned), "n_used": 0}
 
+    refilled: dict[int, tuple[str, str]] = {}
     if picks:
         if method == "auto" and motion.n_frames < TEMPER_MAX_FRAMES:
             _temper_predictions(
                 motion, out.positions, (target, keep, (win, ovl), learned, nw), todo, picks
+            )
+        if second_pass and method == "auto" and motion.n_frames < TEMPER_MAX_FRAMES:
+            refilled = _second_pass(
+                motion,
+                out.positions,
+                todo,
+                picks,
+                lambda m, batch: _fill(
+                    m,
+                    method,
+                    max_gap=None,
+                    max_error=None,
+                    max_edge_gap=None,
+                    points=None,
+                    exclude=None,
+                    frames=None,
+                    include_unlabelled=True,
+                    constraints=constraints,
+                    validation_rounds=validation_rounds,
+                    seed=seed,
+                    prior=None,
+                    window_frames=window_frames,
+                    overlap_frames=overlap_frames,
+                    progress=None,
+                    workers=nw,
+                    second_pass=False,
+                    only=batch,
+                    options=options,
+                ),
             )
         # Gaps whose predicted error is too large are left missing (after the fill, since how
         # far the other models' fills of a gap lie from its own is part of the prediction).
@@ -883,6 +987,11 @@ def fill(
                 if _blend_of(other) is not None or other == CONSENSUS
                 else other
             )
+            if id(g) in refilled:
+                how, second = refilled[id(g)]
+                g.method = (
+                    f"{g.method} + second pass" if how == "mean" else f"second pass: {second}"
+                )
     report.gaps = gaps
     report.unfilled = sorted(
         (
@@ -1602,6 +1711,84 @@ def _temper_predictions(
                 + DISAGREEMENT_WEIGHT * np.log(DISAGREEMENT_SCALE * max(spread, 1e-9))
             )
         )
+
+
+def _second_pass(
+    motion: Motion,
+    positions: NDArray[np.float64],
+    todo: list[GapReport],
+    picks: dict[int, str],
+    refill: Callable[[Motion, NDArray[np.bool_]], Motion],
+) -> dict[int, tuple[str, str]]:
+    """Fill again, in ``positions``, each gap of ``todo`` that another point's gap overlaps in
+    time, with every other gap at its first fill (``positions``) given as filled samples;
+    ``refill(motion, only)`` fills the gaps starting at the ``only`` samples. Gaps that do not
+    overlap in time are refilled in one call. A gap whose second fill predicts less error takes
+    the mean of its two fills (the geometric mean of the predictions), or the second fill (and
+    its prediction) where that is below :data:`SECOND_PASS_REPLACE` times the first's. Returns
+    what was done to each gap changed: ``("mean" | "second", the second fill's method)``."""
+    busy = np.zeros(motion.missing.shape, dtype=bool)
+    for g in todo:
+        busy[g.start : g.stop, g.point_index] = True
+    chosen = []
+    for g in todo:
+        pred = g.predicted_rmse_mm
+        if pred is None or not np.isfinite(pred) or picks.get(id(g)) == "prior":
+            continue
+        others = busy[g.start : g.stop].copy()
+        others[:, g.point_index] = False
+        if others.any():
+            chosen.append(g)
+    batches: list[list[GapReport]] = []
+    for g in sorted(chosen, key=lambda g: (g.start, g.point_index)):
+        for batch in batches:
+            if all(
+                h.point_index != g.point_index and (h.stop <= g.start or g.stop <= h.start)
+                for h in batch
+            ):
+                batch.append(g)
+                break
+        else:
+            batches.append([g])
+    first = positions.copy()
+    preds = [(g, g.predicted_rmse_mm) for g in todo]
+    done: dict[int, tuple[str, str]] = {}
+    for batch in batches:
+        given = first.copy()
+        only = np.zeros_like(busy)
+        for g in batch:
+            given[g.start : g.stop, g.point_index] = np.nan
+            only[g.start, g.point_index] = True
+        seen = ~np.isnan(given).any(axis=2)
+        again = refill(motion.replace(positions=given, filled=motion.filled & seen), only)
+        assert again.fill_report is not None
+        second = {(h.point_index, h.start): h for h in again.fill_report.gaps if h.filled}
+        for g in batch:
+            h = second.get((g.point_index, g.start))
+            p1 = g.predicted_rmse_mm
+            p2 = None if h is None else h.predicted_rmse_mm
+            if h is None or p1 is None or p2 is None or not p2 < p1:
+                continue
+            rows, p = slice(g.start, g.stop), g.point_index
+            if p2 < SECOND_PASS_REPLACE * p1:
+                positions[rows, p] = again.positions[rows, p]
+                done[id(g)] = ("second", h.method)
+            else:
+                positions[rows, p] = 0.5 * (first[rows, p] + again.positions[rows, p])
+                done[id(g)] = ("mean", h.method)
+            # What the other gaps' fills, taken as measured, bring to it.
+            overlap = [
+                (min(g.stop, o.stop) - max(g.start, o.start), pred)
+                for o, pred in preds
+                if o.point_index != p
+                and pred is not None
+                and np.isfinite(pred)
+                and min(g.stop, o.stop) > max(g.start, o.start)
+            ]
+            frames = sum(n for n, _ in overlap)
+            theirs = np.sqrt(sum(n * q * q for n, q in overlap) / frames) if frames else 0.0
+            g.predicted_rmse_mm = float(min(p1, np.hypot(p2, SECOND_PASS_NEIGHBOURS * theirs)))
+    return done
 
 
 def _method_label(method: str, summaries: list[dict[str, Any]], gap: GapReport) -> str:
