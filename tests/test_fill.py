@@ -587,9 +587,10 @@ def test_the_second_pass_refills_overlapping_gaps_with_the_others_at_their_first
     """Its definition through the public API: a gap that another point's gap overlaps in time
     is filled again (``fill(second_pass=False)`` of the take with every other gap at its first
     fill, as measured samples); where that predicts less error than the first fill, the gap
-    takes the mean of the two fills (the second alone below half the first's prediction), and
-    its prediction is the second's with 0.2 of the overlapping gaps' predictions added in
-    quadrature, at most the first's. Gaps that overlap no other point's are left alone."""
+    takes the mean of the two fills and keeps its prediction, or, where the second predicts
+    less than half the first's, the second fill, predicted as its runs with 0.5 of the
+    overlapping gap's prediction added in quadrature, at most the first's. Gaps that overlap
+    no other point's are left alone."""
     serve = load_tennis_serve()[0].to_units("mm")
     whole = ~np.isnan(serve.positions[100:500]).any(axis=(0, 2))
     names = [n for n, ok in zip(serve.point_names, whole, strict=True) if ok]
@@ -627,7 +628,7 @@ def test_the_second_pass_refills_overlapping_gaps_with_the_others_at_their_first
         np.testing.assert_allclose(out.positions[rows, p], expected, rtol=0, atol=1e-9)
         other = by["Derrick:LTHI" if g.point == "Derrick:LKNE" else "Derrick:LKNE"]
         assert other.predicted_rmse_mm is not None
-        pred = min(p1, float(np.hypot(p2, 0.2 * other.predicted_rmse_mm)))
+        pred = p1 if p2 >= 0.5 * p1 else min(p1, float(np.hypot(p2, 0.5 * other.predicted_rmse_mm)))
         assert g.predicted_rmse_mm == pytest.approx(pred, rel=1e-12)
         assert "second pass" in g.method
         changed += 1

@@ -155,10 +155,12 @@ TEMPER_MAX_FRAMES = 24_000
 #: alone where it is below SECOND_PASS_REPLACE times the first's. Measured on 136 peer cases
 #: (docs/method.md, "Eleventh round"); on takes shorter than TEMPER_MAX_FRAMES.
 SECOND_PASS_REPLACE = 0.5
-#: A second fill's runs take the other gaps' first fills for measurements; its prediction is
-#: then given this share of their predicted errors (RMS over the frames they overlap it) in
-#: quadrature, and at most the first fill's (docs/method.md, "Eleventh round").
-SECOND_PASS_NEIGHBOURS = 0.2
+#: A second fill's runs take the other gaps' first fills for measurements: a gap that takes it
+#: alone is predicted its runs' error with this share of theirs (RMS over the frames they
+#: overlap it) in quadrature, at most the first fill's prediction; a gap that takes the mean
+#: keeps the first fill's (the errors of the mean spread about it as widely: docs/method.md,
+#: "Eleventh round").
+SECOND_PASS_NEIGHBOURS = 0.5
 #: Models that take ``wanted=`` (the samples a caller will read) and fill only the gaps holding
 #: them, each exactly as without it: validation reads a refill at its hidden runs only.
 WANTED_MODELS = frozenset({"rigid", "segment"})
@@ -1723,9 +1725,10 @@ def _second_pass(
     """Fill again, in ``positions``, each gap of ``todo`` that another point's gap overlaps in
     time, with every other gap at its first fill (``positions``) given as filled samples;
     ``refill(motion, only)`` fills the gaps starting at the ``only`` samples. Gaps that do not
-    overlap in time are refilled in one call. A gap whose second fill predicts less error takes
-    the mean of its two fills (the geometric mean of the predictions), or the second fill (and
-    its prediction) where that is below :data:`SECOND_PASS_REPLACE` times the first's. Returns
+    overlap in time (and are of different points) are refilled in one call. A gap whose second
+    fill predicts less error takes the mean of its two fills (and keeps its prediction), or the
+    second fill where that is below :data:`SECOND_PASS_REPLACE` times the first's (see
+    :data:`SECOND_PASS_NEIGHBOURS` for its prediction). Returns
     what was done to each gap changed: ``("mean" | "second", the second fill's method)``."""
     busy = np.zeros(motion.missing.shape, dtype=bool)
     for g in todo:
@@ -1787,7 +1790,8 @@ def _second_pass(
             ]
             frames = sum(n for n, _ in overlap)
             theirs = np.sqrt(sum(n * q * q for n, q in overlap) / frames) if frames else 0.0
-            g.predicted_rmse_mm = float(min(p1, np.hypot(p2, SECOND_PASS_NEIGHBOURS * theirs)))
+            if done[id(g)][0] == "second":
+                g.predicted_rmse_mm = float(min(p1, np.hypot(p2, SECOND_PASS_NEIGHBOURS * theirs)))
     return done
 
 
