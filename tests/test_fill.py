@@ -637,3 +637,29 @@ def test_the_second_pass_refills_overlapping_gaps_with_the_others_at_their_first
     assert np.array_equal(np.isnan(out.positions), np.isnan(first.positions))
     seen = ~np.isnan(pos)
     np.testing.assert_array_equal(out.positions[seen], pos[seen])
+
+
+def test_the_second_pass_is_skipped_above_its_budget_and_says_so(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Its refill calls are bounded (calls x frames x points): above the bound the fill is the
+    first pass's, bit for bit, and the report says why; below it, what it did."""
+    import importlib
+
+    fm = importlib.import_module("rankfill.fill")
+    serve = load_tennis_serve()[0].to_units("mm")
+    pos = serve.positions[:300].copy()
+    pos[100:160, 5] = np.nan
+    pos[120:180, 6] = np.nan
+    m = rankfill.Motion(pos, list(serve.point_names), serve.frame_rate, units="mm")
+    ran = rankfill.fill(m, max_error=None).fill_report
+    assert ran is not None and ran.second_pass["gaps"] >= 2 and "skipped" not in ran.second_pass
+    assert ran.as_dict()["second_pass"] == ran.second_pass
+    monkeypatch.setattr(fm, "SECOND_PASS_MAX_SAMPLES", 0)
+    out = rankfill.fill(m, max_error=None)
+    plain = rankfill.fill(m, max_error=None, second_pass=False)
+    np.testing.assert_array_equal(out.positions, plain.positions)
+    assert (
+        out.fill_report is not None and "above 0 samples" in out.fill_report.second_pass["skipped"]
+    )
+    assert [g.method for g in out.fill_report.gaps] == [g.method for g in plain.fill_report.gaps]

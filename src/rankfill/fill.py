@@ -155,6 +155,10 @@ TEMPER_MAX_FRAMES = 24_000
 #: alone where it is below SECOND_PASS_REPLACE times the first's. Measured on 136 peer cases
 #: (docs/method.md, "Eleventh round"); on takes shorter than TEMPER_MAX_FRAMES.
 SECOND_PASS_REPLACE = 0.5
+#: ... and only while its refill calls hold at most this many samples in all (calls x frames x
+#: points: the 136 peer cases need at most 1.1 million; a 100-point, 20 000-frame take's dozens
+#: of calls took 407 s against the first pass's 16).
+SECOND_PASS_MAX_SAMPLES = 1_500_000
 #: A second fill's runs take the other gaps' first fills for measurements: a gap that takes it
 #: alone is predicted its runs' error with this share of theirs (RMS over the frames they
 #: overlap it) in quadrature, at most the first fill's prediction; a gap that takes the mean
@@ -262,6 +266,9 @@ class FillReport:
     solver: list[dict[str, Any]] = field(default_factory=list)
     #: Points missing for the whole take that a motion-library prior placed, and their samples.
     prior: dict[str, Any] = field(default_factory=dict)
+    #: What the second pass did (:func:`fill`'s ``second_pass``): gaps refilled, gaps changed,
+    #: refill calls, or why it was not run.
+    second_pass: dict[str, Any] = field(default_factory=dict)
     seconds: float = 0.0
 
     def as_dict(self) -> dict[str, Any]:
@@ -287,6 +294,7 @@ class FillReport:
             "gaps": [g.as_dict() for g in self.gaps],
             "constraints": self.constraints,
             "settings": self.settings,
+            "second_pass": self.second_pass,
             "solver": self.solver,
             "prior": self.prior,
             "seconds": self.seconds,
@@ -925,7 +933,7 @@ def _fill(
                 motion, out.positions, (target, keep, (win, ovl), learned, nw), todo, picks
             )
         if second_pass and method == "auto" and motion.n_frames < TEMPER_MAX_FRAMES:
-            refilled = _second_pass(
+            refilled, report.second_pass = _second_pass(
                 motion,
                 out.positions,
                 todo,
@@ -1721,15 +1729,16 @@ def _second_pass(
     todo: list[GapReport],
     picks: dict[int, str],
     refill: Callable[[Motion, NDArray[np.bool_]], Motion],
-) -> dict[int, tuple[str, str]]:
+) -> tuple[dict[int, tuple[str, str]], dict[str, Any]]:
     """Fill again, in ``positions``, each gap of ``todo`` that another point's gap overlaps in
     time, with every other gap at its first fill (``positions``) given as filled samples;
     ``refill(motion, only)`` fills the gaps starting at the ``only`` samples. Gaps that do not
     overlap in time (and are of different points) are refilled in one call. A gap whose second
     fill predicts less error takes the mean of its two fills (and keeps its prediction), or the
     second fill where that is below :data:`SECOND_PASS_REPLACE` times the first's (see
-    :data:`SECOND_PASS_NEIGHBOURS` for its prediction). Returns
-    what was done to each gap changed: ``("mean" | "second", the second fill's method)``."""
+    :data:`SECOND_PASS_NEIGHBOURS` for its prediction). Not run when the calls would hold more
+    than :data:`SECOND_PASS_MAX_SAMPLES` samples. Returns what was done to each gap changed
+    (``("mean" | "second", the second fill's method)``) and a summary for the report."""
     busy = np.zeros(motion.missing.shape, dtype=bool)
     for g in todo:
         busy[g.start : g.stop, g.point_index] = True
@@ -1753,6 +1762,14 @@ def _second_pass(
                 break
         else:
             batches.append([g])
+    info: dict[str, Any] = {"gaps": len(chosen), "calls": len(batches), "changed": 0}
+    samples = len(batches) * motion.n_frames * motion.n_points
+    if samples > SECOND_PASS_MAX_SAMPLES:
+        info["skipped"] = (
+            f"{len(batches)} refills of {motion.n_frames} frames x {motion.n_points} points is"
+            f" above {SECOND_PASS_MAX_SAMPLES} samples"
+        )
+        return {}, info
     first = positions.copy()
     preds = [(g, g.predicted_rmse_mm) for g in todo]
     done: dict[int, tuple[str, str]] = {}
@@ -1792,7 +1809,8 @@ def _second_pass(
             theirs = np.sqrt(sum(n * q * q for n, q in overlap) / frames) if frames else 0.0
             if done[id(g)][0] == "second":
                 g.predicted_rmse_mm = float(min(p1, np.hypot(p2, SECOND_PASS_NEIGHBOURS * theirs)))
-    return done
+    info["changed"] = len(done)
+    return done, info
 
 
 def _method_label(method: str, summaries: list[dict[str, Any]], gap: GapReport) -> str:
