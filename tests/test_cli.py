@@ -174,6 +174,26 @@ def test_fill_leaves_unpredictable_gaps_missing_unless_asked(tmp_path: Path) -> 
     assert code == 0 and "without a predicted error" not in stdout
 
 
+def test_fill_second_pass_flag_reaches_the_fill(tmp_path: Path) -> None:
+    """``--no-second-pass`` gives what ``fill(second_pass=False)`` gives; by default the JSON
+    says what the second pass did (two overlapping gaps of neighbouring markers)."""
+    serve = data.load_tennis_serve()[0].to_units("mm")
+    motion = serve.replace(positions=serve.positions[:300].copy())
+    motion.positions[100:160, 5] = np.nan
+    motion.positions[120:180, 6] = np.nan
+    src = tmp_path / "two.npz"
+    rankfill.write(motion, src)
+    code, stdout, _ = invoke("fill", src, "-o", tmp_path / "a.npz", "--json")
+    assert code == 0, stdout
+    done = json.loads(stdout)["second_pass"]
+    assert done["gaps"] >= 2 and done["calls"] >= 2  # (the take has a gap of its own too)
+    code, stdout, _ = invoke("fill", src, "-o", tmp_path / "b.npz", "--json", "--no-second-pass")
+    assert code == 0, stdout
+    assert json.loads(stdout)["second_pass"] == {}
+    plain = rankfill.fill(rankfill.read(src), second_pass=False)
+    np.testing.assert_array_equal(rankfill.read(tmp_path / "b.npz").positions, plain.positions)
+
+
 def test_fill_gap_report_and_selection_options(tmp_path: Path) -> None:
     from rankfill.cli import fill as cli_fill
     from rankfill.fill import DEFAULT_MAX_EDGE_SECONDS, DEFAULT_MAX_ERROR_MM

@@ -183,6 +183,12 @@ def fill(
         help="Distances filled samples are held to: auto (learned from the take + skeleton), "
         "learned, skeleton or none.",
     ),
+    second_pass: bool = typer.Option(
+        True,
+        "--second-pass/--no-second-pass",
+        help="Fill again each gap another point's gap overlaps, with the others at their first "
+        "fill, where that predicts less error (auto; about twice the time).",
+    ),
     plan: Path | None = typer.Option(
         None,
         "--plan",
@@ -266,6 +272,7 @@ def fill(
                     constraints=constraints,
                     prior=library,
                     progress=on_progress,
+                    second_pass=second_pass,
                 )
         with writing(prog, output):
             io.write(filled, output)
