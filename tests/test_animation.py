@@ -152,14 +152,34 @@ def test_fill_with_prior_whole_point(split: tuple[Prior, rankfill.Motion]) -> No
 
 
 def test_parse_pins(take: rankfill.Motion) -> None:
-    pins = parse_pins("lhand:10-20+30,head:*,root", take)
+    f = take.first_frame  # ranges are the file's own frame numbers
+    pins = parse_pins(f"lhand:{f + 10}-{f + 20}+{f + 30},head:*,root", take)
     li, hi, ri = (take.point_names.index(n) for n in ("lhand", "head", "root"))
     assert pins[:, hi].all() and pins[:, ri].all()
     assert pins[10:21, li].all() and pins[30, li] and pins[:, li].sum() == 12
     assert pins.sum() == 12 + 2 * take.n_frames
-    for bad in ("lhand:20-10", "lhand:x", f"lhand:0-{take.n_frames}", "nose:*"):
+    last = f + take.n_frames - 1
+    for bad in (
+        "lhand:20-10",
+        "lhand:x",
+        f"lhand:{f - 1}-{f + 5}",
+        f"lhand:{f}-{last + 1}",
+        "nose:*",
+    ):
         with pytest.raises(InputError):
             parse_pins(bad, take)
+
+
+def test_parse_pins_splits_vicon_names_at_their_last_colon() -> None:
+    m = rankfill.Motion(
+        np.zeros((20, 3, 3)), ["Male:LFWT", "Male:RFWT", "C7"], 100.0, first_frame=101
+    )
+    f = m.first_frame
+    pins = parse_pins(f"Male:LFWT:{f + 2}-{f + 4},Male:RFWT,C7:{f}", m)
+    assert pins[:, 0].tolist() == [2 <= t <= 4 for t in range(20)]
+    assert pins[:, 1].all() and pins[:, 2].tolist() == [t == 0 for t in range(20)]
+    with pytest.raises(InputError, match="reversed"):
+        parse_pins(f"C7:{f + 5}-{f + 1}", m)
 
 
 def _rms(x: np.ndarray, truth: rankfill.Motion, where: np.ndarray | None = None) -> float:
@@ -271,7 +291,7 @@ def test_cli_prior_sketch_repair(take: rankfill.Motion, tmp_path: Path) -> None:
     kept = [full.point_names.index(n) for n in KEEP]
     np.testing.assert_allclose(full.positions[:, kept], take.positions[:, kept], atol=1e-9)
     rep = tmp_path / "rep.npz"
-    res = runner.invoke(app, ["repair", amc, "--pin", "lhand:0-50,head:*", "-o", str(rep), "-q"])
+    res = runner.invoke(app, ["repair", amc, "--pin", "lhand:1-50,head:*", "-o", str(rep), "-q"])
     assert res.exit_code == 0, res.output
     pins_file = tmp_path / "pins.npy"
     np.save(pins_file, np.zeros((take.n_frames, take.n_points), dtype=bool))

@@ -129,7 +129,7 @@ def test_fill_max_gap_leaves_long_gaps_and_lists_them(tmp_path: Path) -> None:
     motion = rankfill.read(data.SAMPLE_C3D)
     long_gaps = [g for g in rankfill.GapTable.of(motion).gaps if g.length > 0.3 * 50]
     assert long_gaps, "the sample must have gaps longer than 0.3 s for this test"
-    listed = {(g["point"], g["start_frame"], g["stop_frame"]) for g in rep["unfilled"]}
+    listed = {(g["point"], g["start"], g["stop"]) for g in rep["unfilled"]}
     for g in long_gaps:
         assert (motion.point_names[g.point], g.start, g.stop) in listed
     result = rankfill.read(out)

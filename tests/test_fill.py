@@ -41,7 +41,7 @@ def test_unfillable_samples_stay_missing_with_reasons() -> None:
     assert np.isnan(out.positions[100:110]).all()
     assert np.isfinite(out.positions[200:230, 4]).all()
     np.testing.assert_array_equal(motion.positions, before)  # the input is not touched
-    reasons = {(g.point, g.start_frame, g.stop_frame): g.reason for g in rep.unfilled}
+    reasons = {(g.point, g.start, g.stop): g.reason for g in rep.unfilled}
     assert reasons[("p2", 0, 400)] == "point never observed in the take"
     for p in (0, 1, 3, 4, 5):
         assert "no point is observed" in reasons[(f"p{p}", 100, 110)]
@@ -61,7 +61,7 @@ def test_max_gap_leaves_long_gaps_and_reports_them() -> None:
     rep = out.fill_report
     assert np.isfinite(out.positions[50:62, 1]).all()
     assert np.isnan(out.positions[300:420, 1]).all()
-    assert [(g.point, g.start_frame, g.stop_frame) for g in rep.unfilled] == [("p1", 300, 420)]
+    assert [(g.point, g.start, g.stop) for g in rep.unfilled] == [("p1", 300, 420)]
     assert "longer than max_gap" in rep.unfilled[0].reason
     assert rep.longest_gap_filled_frames == 12
     assert rep.longest_gap_filled_seconds == pytest.approx(0.1)

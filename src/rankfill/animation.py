@@ -401,13 +401,19 @@ def validity(motion: Motion, *, rank: int | None = None, smooth_seconds: float =
 def parse_pins(spec: str, motion: Motion) -> NDArray[np.bool_]:
     """Pins from a text spec: ``NAME:RANGES`` items joined by commas.
 
-    ``RANGES`` is ``*`` (every frame) or ``A-B`` / ``A`` frame numbers (array frames, 0-based,
-    inclusive ranges) joined by ``+``; e.g. ``lhand:100-200,head:*,rfoot:0-10+50``. A bare
-    ``NAME`` pins every frame.
+    ``RANGES`` is ``*`` (every frame) or ``A-B`` / ``A`` frame numbers (the file's own
+    numbering, ``motion.first_frame`` for its first frame, as ``rankfill fill --frames``;
+    inclusive ranges) joined by ``+``; e.g. ``lhand:100-200,head:*,rfoot:1-10+50``. A bare
+    ``NAME`` pins every frame. A name holding ``:`` (Vicon's ``Subject:Marker``) is split at its
+    last ``:``, e.g. ``Male:LFWT:300-360``.
     """
     pins = np.zeros((motion.n_frames, motion.n_points), dtype=bool)
+    first, last = motion.first_frame, motion.first_frame + motion.n_frames - 1
+    names = set(motion.point_names)
     for item in [s.strip() for s in spec.split(",") if s.strip()]:
-        name, _, ranges = item.partition(":")
+        name, _, ranges = (item, "", "") if item in names else item.rpartition(":")
+        if not name:
+            name, ranges = ranges, ""
         (idx,) = _point_index(motion, [name.strip()])
         ranges = ranges.strip() or "*"
         for part in ranges.split("+"):
@@ -421,11 +427,13 @@ def parse_pins(spec: str, motion: Motion) -> NDArray[np.bool_]:
                 hi = int(b) if b else lo
             except ValueError:
                 raise InputError(f"pin range {part!r} in {item!r} is not A-B, A or *") from None
-            if lo < 0 or hi < lo or hi >= motion.n_frames:
+            if hi < lo:
+                raise InputError(f"pin range {part!r} for {name!r} is reversed ({lo} > {hi})")
+            if lo < first or hi > last:
                 raise InputError(
-                    f"pin range {part!r} for {name!r} is outside frames 0-{motion.n_frames - 1}"
+                    f"pin range {part!r} for {name!r} is outside the take's frames {first}-{last}"
                 )
-            pins[lo : hi + 1, idx] = True
+            pins[lo - first : hi - first + 1, idx] = True
     return pins
 
 

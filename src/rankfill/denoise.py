@@ -112,22 +112,30 @@ def _matrix_values(value: ArrayLike, motion: Motion, what: str) -> NDArray[np.fl
     raise InputError(f"{what} must be a number or have shape {per_sample}, got {v.shape}")
 
 
-def check_sigma_hat(sigma_hat: ArrayLike, matrix: ArrayLike, units: str | None = None) -> None:
-    """Refuse a ``sigma_hat`` that cannot be a noise level of this data (negative, or wider
-    than :data:`MAX_SIGMA_HAT_SPREAD` of the data's spread)."""
+def check_sigma_hat(
+    sigma_hat: ArrayLike, matrix: ArrayLike, units: str | None = None, *, name: str = "sigma_hat"
+) -> None:
+    """Refuse a ``sigma_hat`` (or, with ``name``, another noise level such as ``sigma``) that
+    cannot be a noise level of this data (negative, or wider than
+    :data:`MAX_SIGMA_HAT_SPREAD` of the data's spread)."""
     eps = np.asarray(sigma_hat, dtype=np.float64)
     if not np.isfinite(eps).all() or (eps < 0).any():
-        raise InputError("sigma_hat must be finite and >= 0")
+        raise InputError(f"{name} must be finite and >= 0")
     m = np.asarray(matrix, dtype=np.float64)
     vals = m[np.isfinite(m)]
     spread = float(np.std(vals)) if vals.size else 0.0
     top = float(eps.max()) if eps.size else 0.0
     if spread > 0 and top > MAX_SIGMA_HAT_SPREAD * spread:
         unit = f" {units}" if units else ""
-        raise InputError(
-            f"sigma_hat {top:g}{unit} is larger than {MAX_SIGMA_HAT_SPREAD:g} x the data's spread "
-            f"({spread:.3g}{unit}): it cannot be a noise level of this data (wrong units?); "
+        effect = (
             "svt-box would shrink the motion towards zero"
+            if name == "sigma_hat"
+            else "a denoiser told so would move every point by about that much"
+        )
+        raise InputError(
+            f"{name} {top:g}{unit} is larger than {MAX_SIGMA_HAT_SPREAD:g} x the data's spread "
+            f"({spread:.3g}{unit}): it cannot be a noise level of this data (wrong units?); "
+            + effect
         )
 
 
@@ -258,6 +266,13 @@ def denoise(
             raise InputError(f"method {method!r} takes no noise level (sigma / sigma_mm)")
         if not level > 0:
             raise InputError(f"the noise level must be > 0, got {level!r}")
+        given = "sigma" if sigma_mm is None else "sigma_mm"
+        check_sigma_hat(
+            level if sigma_mm is None else sigma_mm,
+            matrix if sigma_mm is None else matrix * conversion_factor(motion.units, "mm"),
+            motion.units if sigma_mm is None else "mm",
+            name=given,
+        )
         opts["sigma"] = float(level)
     if name == "svt-box":
         return _svt_box(motion, matrix, observed, sigma_hat, confident, opts, t0)

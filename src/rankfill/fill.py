@@ -235,19 +235,35 @@ class GapReport:
 
 @dataclass
 class UnfilledGap:
-    """A run of missing samples of one point that was deliberately left missing."""
+    """A run of missing samples of one point that was deliberately left missing.
+
+    ``start``/``stop`` are 0-based array indices (``stop`` exclusive), as in
+    :class:`GapReport`; ``first_frame`` and ``last_frame`` are the file's own frame numbers of
+    its first and last missing frame."""
 
     point: str
-    start_frame: int
-    stop_frame: int  # exclusive
+    start: int
+    stop: int  # exclusive
     reason: str
     #: 0-based index of the point in the motion: a file may label two points alike.
     point_index: int = -1
+    first_frame: int = 0
+    last_frame: int = 0
 
     @property
     def n_frames(self) -> int:
         """Length of the gap in frames."""
-        return self.stop_frame - self.start_frame
+        return self.stop - self.start
+
+    @property
+    def start_frame(self) -> int:
+        """Deprecated name of :attr:`start` (a 0-based index, not the file's numbering)."""
+        return self.start
+
+    @property
+    def stop_frame(self) -> int:
+        """Deprecated name of :attr:`stop`."""
+        return self.stop
 
 
 @dataclass
@@ -285,8 +301,10 @@ class FillReport:
                 {
                     "point": g.point,
                     "point_index": g.point_index,
-                    "start_frame": g.start_frame,
-                    "stop_frame": g.stop_frame,
+                    "start": g.start,
+                    "stop": g.stop,
+                    "first_frame": g.first_frame,
+                    "last_frame": g.last_frame,
                     "reason": g.reason,
                 }
                 for g in self.unfilled
@@ -459,17 +477,32 @@ def _fill(
     nw = resolve_workers(workers)
     placed: dict[str, Any] = {}
     up = 2
+    skip = _point_choice(motion, points, exclude, include_unlabelled)
+    in_range = _frame_range(motion, frames)
+    placed_mask = np.zeros(motion.missing.shape, dtype=bool)
     if prior is not None:
         from .prior import fill_with_prior, up_axis
 
+        if not set(motion.point_names) & set(prior.point_names):
+            raise InputError(
+                f"the prior knows none of this take's {motion.n_points} points (prior: "
+                f"{', '.join(prior.point_names[:4])}, ...; take: "
+                f"{', '.join(motion.point_names[:4])}, ...): a prior of another skeleton or "
+                "marker set"
+            )
         up = up_axis(motion)
-
-        before = motion.filled
-        motion = fill_with_prior(motion, prior)
-        new = motion.filled & ~before
+        # Only the points and frames asked for are placed.
+        with_prior = fill_with_prior(motion, prior)
+        placed_mask = with_prior.filled & ~motion.filled
+        placed_mask[:, sorted(skip)] = False
+        placed_mask[~in_range] = False
+        if placed_mask.any():
+            positions = motion.positions.copy()
+            positions[placed_mask] = with_prior.positions[placed_mask]
+            motion = motion.replace(positions=positions, filled=motion.filled | placed_mask)
         placed = {
-            "points": [motion.point_names[p] for p in np.flatnonzero(new.any(axis=0))],
-            "n_samples": int(new.sum()),
+            "points": [motion.point_names[p] for p in np.flatnonzero(placed_mask.any(axis=0))],
+            "n_samples": int(placed_mask.sum()),
         }
     win, ovl = _window_sizes(window_frames, overlap_frames)
     miss = motion.missing
@@ -487,8 +520,6 @@ def _fill(
         "validation_rounds": validation_rounds,
         "seed": seed,
     }
-    skip = _point_choice(motion, points, exclude, include_unlabelled)
-    in_range = _frame_range(motion, frames)
     never = np.asarray(miss.all(axis=0))
     empty = np.asarray(miss.all(axis=1))
 
@@ -1002,23 +1033,54 @@ def _fill(
                 g.method = (
                     f"{g.method} + second pass" if how == "mean" else f"second pass: {second}"
                 )
+    gaps.extend(_prior_gaps(motion, placed_mask))
     report.gaps = gaps
     report.unfilled = sorted(
         (
-            UnfilledGap(g.point, g.start, g.stop, g.reason, g.point_index)
+            UnfilledGap(
+                g.point, g.start, g.stop, g.reason, g.point_index, g.first_frame, g.last_frame
+            )
             for g in gaps
             if g.reason is not None
         ),
-        key=lambda u: (u.point, u.point_index, u.start_frame),
+        key=lambda u: (u.point, u.point_index, u.start),
     )
-    report.n_filled_samples = int(target.sum())
-    report.filled_points = [motion.point_names[p] for p in np.flatnonzero(target.any(axis=0))]
+    report.n_filled_samples = int(target.sum() + placed_mask.sum())
+    report.filled_points = [
+        motion.point_names[p] for p in np.flatnonzero((target | placed_mask).any(axis=0))
+    ]
     longest = max((g.stop - g.start for g in gaps if g.filled), default=0)
     report.longest_gap_filled_frames = int(longest)
     report.longest_gap_filled_seconds = longest / rate
     report.seconds = time.perf_counter() - t0
     out.filled = motion.filled | target
     out.fill_report = report
+    return out
+
+
+def _prior_gaps(motion: Motion, placed: NDArray[np.bool_]) -> list[GapReport]:
+    """One filled gap (method ``"prior"``, kind ``"whole"``, no prediction) per run of frames
+    where a motion-library prior placed a point the take never observes."""
+    out = []
+    for p in np.flatnonzero(placed.any(axis=0)):
+        col = np.concatenate([[False], placed[:, p], [False]])
+        edges = np.flatnonzero(col[1:] != col[:-1])
+        for a, b in zip(edges[::2], edges[1::2], strict=True):
+            out.append(
+                GapReport(
+                    point=motion.point_names[p],
+                    start=int(a),
+                    stop=int(b),
+                    first_frame=motion.first_frame + int(a),
+                    last_frame=motion.first_frame + int(b) - 1,
+                    seconds=(int(b) - int(a)) / motion.frame_rate,
+                    method="prior",
+                    predicted_rmse_mm=None,
+                    filled=True,
+                    kind="whole",
+                    point_index=int(p),
+                )
+            )
     return out
 
 
@@ -1078,8 +1140,13 @@ def _point_choice(
 ) -> dict[int, str]:
     """Points not to fill, with the reason."""
     names = motion.point_names
-    where = {n: i for i, n in enumerate(names)}
+    # A label a file holds twice names both of its points.
+    where: dict[str, list[int]] = {}
+    for i, n in enumerate(names):
+        where.setdefault(n, []).append(i)
     for label, given in (("points", points), ("exclude", exclude)):
+        if given is not None and not list(given):
+            raise InputError(f"{label}: no point names given (an empty list)")
         unknown = [n for n in (given or []) if n not in where]
         if unknown:
             raise InputError(
@@ -1088,12 +1155,13 @@ def _point_choice(
             )
     skip: dict[int, str] = {}
     if points is not None:
-        chosen = {where[n] for n in points}
+        chosen = {i for n in points for i in where[n]}
         skip.update(
             {i: "not among the points asked for" for i in range(len(names)) if i not in chosen}
         )
     for n in exclude or []:
-        skip[where[n]] = "excluded"
+        for i in where[n]:
+            skip[i] = "excluded"
     if not include_unlabelled:
         asked = set(points or [])
         for i, n in enumerate(names):
@@ -1153,6 +1221,8 @@ def _plan_gaps(
         gaps.append(g)
         return g
 
+    # Frames where no point is seen are no part of an extrapolation, nor of the take's length.
+    content = int((~empty).sum()) or n
     for p in range(motion.n_points):
         if never[p]:
             entry(p, 0, n, "whole", "point never observed in the take")
@@ -1163,16 +1233,8 @@ def _plan_gaps(
             reason = skip.get(p)
             if reason is None and max_gap is not None and length > max_gap * rate + 1e-9:
                 reason = f"gap of {length / rate:.3g} s is longer than max_gap {max_gap:g} s"
-            if (
-                reason is None
-                and kind != "interior"
-                and max_edge_gap is not None
-                and (length > max_edge_gap * rate + 1e-9 or length > MAX_EDGE_FRACTION * n)
-            ):
-                reason = (
-                    f"extrapolation of {length / rate:.3g} s at the {kind} of the take (longer "
-                    f"than max_edge_gap {max_edge_gap:g} s or a quarter of the take)"
-                )
+            if reason is None and kind != "interior" and max_edge_gap is not None:
+                reason = _edge_reason(kind, int((~empty[a:b]).sum()), content, rate, max_edge_gap)
             for lo, hi in find_gaps(empty[a:b]):
                 entry(p, a + lo, a + hi, kind, "no point is observed in these frames")
             for lo, hi in find_gaps(~empty[a:b] & ~in_range[a:b]):
@@ -1183,6 +1245,24 @@ def _plan_gaps(
                     shapes[id(g)] = (p, a, b)
     gaps.sort(key=lambda g: (g.point_index, g.start))
     return gaps, shapes
+
+
+def _edge_reason(
+    kind: str, frames: int, content: int, rate: float, max_edge_gap: float
+) -> str | None:
+    """Why an extrapolation of ``frames`` (those where some point is seen) at the ``kind``
+    end of a take of ``content`` such frames is not made by default, or None."""
+    if frames > max_edge_gap * rate + 1e-9:
+        return (
+            f"extrapolation of {frames / rate:.3g} s at the {kind} of the take is longer than "
+            f"max_edge_gap {max_edge_gap:g} s"
+        )
+    if frames > MAX_EDGE_FRACTION * content:
+        return (
+            f"extrapolation of {frames / rate:.3g} s at the {kind} of the take is longer than "
+            f"{MAX_EDGE_FRACTION:g} of the take's {content / rate:.3g} s"
+        )
+    return None
 
 
 def _constraints_for(

@@ -182,8 +182,10 @@ def load_pins(spec: str, motion: Any) -> Any:
     epilog="Examples:\n\n"
     "  rankfill repair edited.c3d -o repaired.c3d --pin lhand:100-200,head:*\n\n"
     "  rankfill repair edited.amc -o repaired.npz --pin pins.npy --prior walk.prior\n\n"
-    "SPEC: NAME:RANGES items joined by commas; RANGES is * (every frame) or A-B / A array"
-    " frames (0-based, inclusive) joined by +, e.g. lhand:100-200+250,head:*. FILE: a boolean"
+    "SPEC: NAME:RANGES items joined by commas; RANGES is * (every frame) or A-B / A frame"
+    " numbers (the file's own, as fill --frames; inclusive) joined by +, e.g."
+    " lhand:100-200+250,head:*; a name with ':' is split at its last ':' (Male:LFWT:300-360)."
+    " FILE: a boolean"
     " frames x points mask (.npy, .npz, or .csv with 1/0 columns and an optional header of"
     " point names), true = pinned.",
 )

@@ -60,6 +60,15 @@ def _fill_table(report: dict[str, Any], method: str) -> Table:
             "distance constraints",
             f"{cons['n_used']} used ({cons['n_learned']} learned, {cons['n_skeleton']} skeleton)",
         )
+    passed = report.get("second_pass") or {}
+    if passed.get("skipped"):
+        table.add_row("second pass", f"skipped: {passed['skipped']}")
+    elif passed.get("gaps"):
+        table.add_row(
+            "second pass",
+            f"{passed.get('changed', 0)} of {passed['gaps']} gaps changed"
+            f" ({passed.get('calls', 0)} refills)",
+        )
     table.add_row("method", method)
     table.add_row("seconds", f"{report['seconds']:.2f}")
     return table

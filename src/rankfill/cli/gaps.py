@@ -52,9 +52,7 @@ def predicted_errors(motion: Motion, rows: list[dict[str, Any]]) -> bool:
         get = g.get if isinstance(g, dict) else lambda k, g=g: getattr(g, k, None)
         value = get("predicted_rmse_mm")
         point = get("point")
-        start = get("start_frame")
-        if start is None:
-            start = get("start")
+        start = get("start")
         if value is not None and point is not None and start is not None:
             name = point if isinstance(point, str) else motion.point_names[int(point)]
             found[(name, int(start))] = float(value)

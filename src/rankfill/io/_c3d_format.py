@@ -24,6 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import FormatError
+from ..limits import check_motion
 from ..motion import MAX_FRAME_RATE, MIN_FRAME_RATE
 
 BLOCK = 512
@@ -424,6 +425,7 @@ def parse(data: bytes, path: Path | None = None) -> RawC3D:
             frame=got,
         )
     _warn_unused_data(path, n_frames, frame_bytes, available)
+    check_motion(path, n_frames, n_points)
     buf = data[start : start + n_frames * frame_bytes]
     words: Stored
     if is_float and proc != PROC_DEC:
