@@ -269,7 +269,7 @@ def test_repair_edit_refuses_what_it_cannot_judge(take: rankfill.Motion) -> None
     # independent random walks: no skeleton and no pair of near-constant distance
     walk = np.cumsum(np.random.default_rng(0).standard_normal((200, 5, 3)), axis=0)
     loose = rankfill.Motion(walk, [f"p{i}" for i in range(5)], 100.0, "mm")
-    with pytest.raises(InputError, match="near-constant"):
+    with pytest.raises(InputError, match="keeps its distance within"):
         rankfill.repair_edit(loose, np.zeros((200, 5), dtype=bool))
     holed = take.copy()
     holed.positions[5, 3] = np.nan

@@ -86,3 +86,28 @@ def test_garbage(blob: bytes, magic: bool) -> None:
     if magic and len(data) > 1:
         data[0], data[1] = 2, 0x50
     _check(bytes(data), "garbage.c3d")
+
+
+def test_a_header_frame_range_that_lies_low_loses_no_frame(tmp_path: Path) -> None:
+    # 15 frames of 2 points (less than a block of data): a header saying frames 1-10 used to
+    # read 10 frames silently; POINT:FRAMES and the data section say 15.
+    rng = np.random.default_rng(0)
+    m = Motion(rng.normal(500.0, 50.0, (15, 2, 3)), ["A", "B"], 100.0, "mm")
+    good = tmp_path / "good.c3d"
+    c3d.write(m, good)
+    data = bytearray(good.read_bytes())
+    first = struct.unpack_from("<H", data, 6)[0]
+    struct.pack_into("<H", data, 8, first + 9)  # header's last frame
+    lying = tmp_path / "lying.c3d"
+    lying.write_bytes(bytes(data))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        back = c3d.read(lying)
+    assert back.n_frames == 15
+    np.testing.assert_allclose(back.positions, m.positions, rtol=1e-6)
+    assert any("POINT:FRAMES" in str(w.message) for w in caught)
+    # A valid file is read as it is, with no such warning.
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        assert c3d.read(good).n_frames == 15
+    assert not caught

@@ -194,6 +194,27 @@ def test_project_lengths_is_the_nearest_frame_with_those_lengths() -> None:
         assert np.abs(p[f].ravel() / scale - ref.x).max() < 1e-4
 
 
+def test_project_lengths_of_a_big_skeleton_is_the_dense_solve_made_sparse(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # A random tree of 300 bones (above SPARSE_BONES): the sparse per-frame systems give the
+    # dense solve's projection.
+    import rankfill.solvers._lengths as lengths_mod
+
+    rng = np.random.default_rng(8)
+    n = 301
+    edges = np.array([(int(rng.integers(0, i)), i) for i in range(1, n)])
+    pos = rng.normal(0, 100.0, (6, n, 3))
+    lengths = np.linalg.norm(pos[0, edges[:, 0]] - pos[0, edges[:, 1]], axis=1)
+    noisy = _matrix(pos + rng.normal(0, 3.0, pos.shape))
+    assert len(edges) > lengths_mod.SPARSE_BONES
+    sparse = project_lengths(noisy, edges, lengths)
+    monkeypatch.setattr(lengths_mod, "SPARSE_BONES", 10**6)
+    dense = project_lengths(noisy, edges, lengths)
+    assert not np.array_equal(sparse, noisy)
+    np.testing.assert_allclose(sparse, dense, atol=1e-8 * np.abs(dense).max())
+
+
 def test_rigid_edges_keeps_bones_and_drops_what_stretches() -> None:
     pos, edges, lengths = _chain(200, seed=6)
     stretched = pos.copy()

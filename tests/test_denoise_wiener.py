@@ -203,3 +203,16 @@ def test_weights_per_cluster_lower_the_default_denoisers_error_on_mixed_segments
             assert (res.info["mix_clusters"] > 1) == per_cluster
         monkeypatch.undo()
         assert errs[True] < 0.997 * errs[False], errs
+
+
+def test_pca_wiener_with_fewer_frames_than_rows_is_the_full_basis_filter() -> None:
+    # 60 rows, 12 frames: the pilot spans 12 directions; the other 48 carry zero gain, so the
+    # filter in the pilot's span alone must equal the filter in a full orthonormal basis.
+    rng = np.random.default_rng(3)
+    pilot = rng.normal(size=(60, 12))
+    y = pilot + rng.normal(size=pilot.shape)
+    _, vec = np.linalg.eigh(pilot @ pilot.T)
+    full = vec[:, ::-1]
+    reference = full @ windowed_wiener(full.T @ y, full.T @ pilot, window=4, shifts=2)
+    got = pca_wiener(y, pilot, window=4, shifts=2)
+    np.testing.assert_allclose(got, reference, atol=1e-8)

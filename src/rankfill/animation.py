@@ -28,6 +28,7 @@ from scipy.ndimage import gaussian_filter1d
 
 from .constraints import (
     ITERATIONS,
+    MAX_SPREAD_MM,
     Distance,
     learn_distances,
     project_bone_lengths,
@@ -501,7 +502,8 @@ def repair_edit(
     if not pairs:
         raise InputError(
             "nothing tells what the edit broke: the motion has no skeleton and no point pair "
-            "keeps a near-constant distance (give a skeleton, e.g. --skeleton for AMC)"
+            f"keeps its distance within {MAX_SPREAD_MM:g} mm over the take (skin markers "
+            "slide; give a skeleton, e.g. --skeleton for AMC, or a take with rigid clusters)"
         )
     before = validity(edited, rank=rank)
     r = REPAIR_RANK if rank is None else int(rank)

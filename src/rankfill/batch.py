@@ -269,6 +269,7 @@ def plan(patterns: Sequence[str], out_dir: str | Path) -> tuple[list[tuple[Path,
     out = Path(out_dir).resolve()
     pairs: list[tuple[Path, Path]] = []
     seen: set[Path] = set()
+    inside_out = 0
     unmatched: list[str] = []
     for pattern in patterns:
         literal = Path(pattern)
@@ -292,7 +293,10 @@ def plan(patterns: Sequence[str], out_dir: str | Path) -> tuple[list[tuple[Path,
             if src.suffix.lower() not in READABLE_EXTENSIONS:
                 continue
             real = src.resolve()
-            if real in seen or real.is_relative_to(out):
+            if real.is_relative_to(out):
+                inside_out += 1
+                continue
+            if real in seen:
                 continue
             seen.add(real)
             norm = Path(os.path.normpath(src))
@@ -304,7 +308,15 @@ def plan(patterns: Sequence[str], out_dir: str | Path) -> tuple[list[tuple[Path,
         if len(pairs) == n_before:
             unmatched.append(pattern)
     if not pairs:
-        raise InputError(f"no motion files match {' '.join(repr(p) for p in patterns)}")
+        raise InputError(
+            f"no motion files match {' '.join(repr(p) for p in patterns)}"
+            + (
+                f" outside the output folder {out_dir} ({inside_out} inside it are never inputs:"
+                " choose another output folder)"
+                if inside_out
+                else ""
+            )
+        )
     return pairs, unmatched
 
 

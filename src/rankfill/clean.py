@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import itertools
 import time
+import warnings
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -425,7 +426,9 @@ def rigid_neighbours(motion: Motion, k: int = RIGID_NEIGHBOURS) -> list[list[int
     sub = pos[::step]
     d = np.linalg.norm(sub[:, :, None, :] - sub[:, None, :, :], axis=3)  # (f, P, P)
     seen = np.isfinite(d).mean(axis=0)
-    with np.errstate(all="ignore"):
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        # A pair never seen together is an all-NaN slice (spread inf below), not news.
+        warnings.simplefilter("ignore", RuntimeWarning)
         # nanpercentile is several times slower; most takes have no gap in the sample
         pct = np.percentile if seen.min() == 1.0 else np.nanpercentile
         q75, q25 = pct(d, [75, 25], axis=0)

@@ -23,6 +23,7 @@ Without ``confident`` every entry may be noisy.
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -278,7 +279,15 @@ def denoise(
         return _svt_box(motion, matrix, observed, sigma_hat, confident, opts, t0)
     if sigma_hat is not None or confident is not None:
         raise InputError(f"sigma_hat and confident apply to 'svt-box', not {method!r}")
-    result = complete(matrix, observed, method=name, **opts)
+    try:
+        result = complete(matrix, observed, method=name, **opts)
+    except np.linalg.LinAlgError as exc:
+        # Finite but astronomically large values (1e300) overflow the decompositions.
+        big = float(np.nanmax(np.abs(matrix))) if observed.any() else 0.0
+        raise InputError(
+            f"{method} could not decompose this motion ({exc}; largest |value| {big:.3g}"
+            f" {motion.units}): are the coordinates real positions?"
+        ) from None
     values = np.where(observed, result.matrix, np.nan)
     _refuse_collapse(values, matrix, observed, method)
     out = Motion.from_matrix(values, motion)
@@ -322,12 +331,15 @@ def _report(
     diff = (after.positions - before.positions)[both]
     dist = np.linalg.norm(diff, axis=1)
     per_row = noise_level(before.to_matrix())
-    per_point = np.sqrt(np.nanmean(per_row.reshape(-1, 3) ** 2, axis=1))
-    used = (
-        level
-        if level is not None
-        else result.info.get("sigma_median", float(np.nanmedian(per_point)))
-    )
+    with warnings.catch_warnings():
+        # Points too short to estimate a noise level give NaN, said as "not estimated".
+        warnings.simplefilter("ignore", RuntimeWarning)
+        per_point = np.sqrt(np.nanmean(per_row.reshape(-1, 3) ** 2, axis=1))
+        used = (
+            level
+            if level is not None
+            else result.info.get("sigma_median", float(np.nanmedian(per_point)))
+        )
     guarded = [before.point_names[int(i)] for i in result.info.get("guarded_groups", [])]
     rms = float(np.sqrt(np.mean(diff**2))) if diff.size else 0.0
     return DenoiseReport(

@@ -1177,7 +1177,9 @@ def _frame_range(motion: Motion, frames: tuple[int, int] | None) -> NDArray[np.b
         return inside
     first, last = int(frames[0]), int(frames[1])
     lo, hi = first - motion.first_frame, last - motion.first_frame + 1
-    if first > last or hi <= 0 or lo >= n:
+    if first > last:
+        raise InputError(f"frames {first}:{last} are reversed (FIRST:LAST, FIRST <= LAST)")
+    if hi <= 0 or lo >= n:
         f0, f1 = motion.first_frame, motion.first_frame + n - 1
         raise InputError(f"frames {first}:{last} are not within the take's frames {f0}:{f1}")
     inside[:] = False

@@ -36,13 +36,15 @@ from typing import Any, TypeVar, cast
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .errors import FormatError, InputError
+from .errors import FormatError, InputError, OutputError
 from .motion import Motion, Skeleton
 
 Array = NDArray[np.float64]
 F = TypeVar("F", bound=Callable[..., Any])
 
 FORMAT = "rankfill-prior"
+#: What a prior file may be called: it is an NPZ (arrays and JSON metadata, no pickle).
+PRIOR_EXTENSIONS = (".prior", ".npz")
 VERSION = 1
 #: Frames kept in a prior at most; longer libraries are subsampled evenly in time.
 MAX_FRAMES = 40000
@@ -885,6 +887,11 @@ class Prior:
             "frame_rate": self.frame_rate,
         }
         out = Path(path)
+        if out.suffix.lower() not in PRIOR_EXTENSIONS:
+            raise OutputError(
+                f"{out}: a prior is written as {' or '.join(PRIOR_EXTENSIONS)}, not"
+                f" '{out.suffix or 'no extension'}'"
+            )
         with atomic_path(out) as tmp, open(tmp, "wb") as fh:
             np.savez(
                 fh,
@@ -913,8 +920,10 @@ class Prior:
                 arrays = {k: z[k] for k in z.files}
         except FileNotFoundError:
             raise
-        except Exception as exc:  # zipfile/pickle/ValueError on anything that is not our NPZ
-            raise FormatError(p, f"not a rankfill prior (cannot read as NPZ: {exc})") from None
+        except Exception:  # zipfile/pickle/ValueError on anything that is not our NPZ
+            raise FormatError(
+                p, "not a rankfill prior (not an NPZ file; write one with rankfill prior build)"
+            ) from None
         need = ("meta", "frames", "take_start", "reference", "components", "singular_values")
         missing = [k for k in need if k not in arrays]
         if missing:

@@ -33,7 +33,8 @@ UNITS_OPT = typer.Option(
     None,
     "--units",
     help="Length unit of the input's numbers, for files that do not say (BVH, CSV without its "
-    "comment line): mm, cm, m, in, asf. For C3D, converts to it.",
+    "comment line): mm, cm, m, in, asf. A C3D says its unit: it is converted to this one for the"
+    " work and for text outputs, and a C3D output keeps the input's unit.",
 )
 
 
@@ -68,12 +69,21 @@ def read_motion(path: Path, skeleton: Path | None = None, units: str | None = No
 HTML_EXTENSIONS = (".html", ".htm")
 
 
-def check_output(out: Path, inputs: list[Path], writable: tuple[str, ...] | None) -> None:
-    """Refuse a bad output before any work: the input itself, an unknown format, no folder."""
+def check_output(
+    out: Path,
+    inputs: list[Path],
+    writable: tuple[str, ...] | None,
+    outputs: tuple[Path, ...] = (),
+) -> None:
+    """Refuse a bad output before any work: the input itself, another output of the same
+    command, an unknown format, no folder."""
     from ..errors import OutputError, UnsupportedFormatError
-    from ..io.atomic import check_not_input, probe_writable
+    from ..io.atomic import check_not_input, probe_writable, same_file
 
     check_not_input(out, inputs)
+    for other in outputs:
+        if same_file(out, other):
+            raise OutputError(f"{out}: is also the output file (-o); give the report another name")
     if writable is not None and out.suffix.lower() not in writable:
         raise UnsupportedFormatError(
             out,

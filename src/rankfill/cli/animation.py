@@ -80,10 +80,10 @@ def prior_build(
     quiet: bool = QUIET_OPT,
 ) -> None:
     """Learn a pose prior from a library of takes and write it as one portable file."""
-    from ..prior import Prior
+    from ..prior import PRIOR_EXTENSIONS, Prior
 
     paths = _expand(files)
-    check_output(output, list(paths), None)
+    check_output(output, list(paths), PRIOR_EXTENSIONS)
     t0 = time.perf_counter()
     with progress_bar(quiet=quiet or as_json) as prog:
         with step(prog, f"reading {len(paths)} takes", total=len(paths)) as task:

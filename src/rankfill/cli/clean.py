@@ -85,7 +85,7 @@ def clean(
     check_method(fill_method, "completion")
     check_output(output, [file], io.WRITABLE_EXTENSIONS)
     if report_html is not None:
-        check_output(report_html, [file, output], HTML_EXTENSIONS)
+        check_output(report_html, [file], HTML_EXTENSIONS, (output,))
     t0 = time.perf_counter()
     with progress_bar(quiet=quiet or as_json) as prog:
         with step(prog, f"reading {file.name}"):

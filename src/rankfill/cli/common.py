@@ -69,11 +69,13 @@ def handle_errors(func: F) -> F:
     def wrapper(*args: Any, **kwargs: Any) -> Any:
         _terminate_as_interrupt()
         try:
-            return func(*args, **kwargs)
+            with _warnings_as_lines():
+                return func(*args, **kwargs)
         except RankfillError as exc:
             # The message is printed as plain text: a path with "[" must not be read as markup.
             err_console.print(
-                Text.assemble(("error: ", "bold red"), visible(str(exc))), highlight=False
+                Text.assemble(("error: ", "bold red"), visible(_targets_named(str(exc)))),
+                highlight=False,
             )
             raise typer.Exit(EXIT_BAD_INPUT) from None
         except MemoryError:
@@ -104,6 +106,46 @@ def handle_errors(func: F) -> F:
             raise typer.Exit(143) from None
 
     return wrapper  # type: ignore[return-value]
+
+
+@contextmanager
+def _warnings_as_lines() -> Iterator[None]:
+    """A command's warnings as ``warning:`` lines once it ends, each message once, and the
+    numeric libraries' (overflow, an empty slice: values far from a motion's scale) as one
+    line; never Python's trace of the source line that warned."""
+    import warnings
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("default")
+        try:
+            yield
+        finally:
+            said: dict[str, None] = {}
+            numeric: dict[str, None] = {}
+            for w in caught:
+                text = str(w.message)
+                if issubclass(w.category, RuntimeWarning):  # rankfill's own are UserWarnings
+                    numeric[text] = None
+                else:
+                    said[text] = None
+            for text in said:
+                err_console.print(Text.assemble(("warning: ", "yellow"), visible(text)))
+            if numeric:
+                err_console.print(
+                    Text.assemble(
+                        ("warning: ", "yellow"),
+                        visible(
+                            "numerical warnings in the computation ("
+                            + "; ".join(list(numeric)[:3])
+                            + "): are the input's values real positions?"
+                        ),
+                    )
+                )
+
+
+def _targets_named(message: str) -> str:
+    """``message`` with each writer's temporary file replaced by the output it stands for."""
+    return re.sub(r"(^|[/\\\s])\.([^/\\\s]+?)\.\w+\.part\b", r"\1\2", message)
 
 
 def _target_of(filename: Any) -> str:

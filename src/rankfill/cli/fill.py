@@ -246,7 +246,7 @@ def fill(
             )
         plan_rows = read_plan(plan)
     if report is not None:
-        check_output(report, [file, output], HTML_EXTENSIONS)
+        check_output(report, [file], HTML_EXTENSIONS, (output,))
     method_used = check_method(method, "completion")
     t0 = time.perf_counter()
     with progress_bar(quiet=quiet or as_json) as prog:

@@ -414,6 +414,34 @@ def parse(data: bytes, path: Path | None = None) -> RawC3D:
             scale = hdr.scale
     word = 4 if is_float else 2
     frame_bytes = frame_words * word
+    # The counts disagree (header points vs POINT:USED, header frames vs POINT:FRAMES) and the
+    # one used leaves data unread (or too little) where the other reads all of it, the rest of
+    # the last block being zeros (padding).
+    alternatives = []
+    if p_used is not None and 0 < hdr.n_points != n_points:
+        alternatives.append((hdr.n_points, n_frames, "the header's point count"))
+    if pf is not None and 0 < pf != n_frames:
+        alternatives.append((n_points, pf, "POINT:FRAMES"))
+    used = n_frames * frame_bytes
+    if frame_bytes and (used > available or available - used >= frame_bytes):
+        for pts, frs, which in alternatives:
+            fb = (4 * pts + ratio * n_channels) * word
+            need = frs * fb
+            if not (0 < need <= available and available - need < BLOCK):
+                continue
+            if any(data[start + need : start + available]):
+                continue  # not padding after the alternative's last frame
+            if need > used and not any(data[start + used : start + need]):
+                continue  # what the alternative reads more is padding too
+            import warnings
+
+            warnings.warn(
+                f"{path}: {frs} frames of {pts} points read ({which}), which fill the data "
+                f"section, not {n_frames} frames of {n_points} points",
+                stacklevel=3,
+            )
+            n_points, n_frames, frame_words, frame_bytes = pts, frs, fb // word, fb
+            break
     if frame_bytes == 0:
         n_frames = n_frames if n_points == 0 else 0
     elif available < n_frames * frame_bytes:

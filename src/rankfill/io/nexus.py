@@ -127,6 +127,22 @@ def read(path: str | Path, *, units: str | None = None) -> Motion:
     key = unit.strip().lower()
     if key not in UNIT_NAMES:
         raise FormatError(p, f"unit {unit!r} is not a length unit rankfill knows", line=start + 5)
+    if units is None:
+        # One unit for the whole motion: a column in another would be read in the wrong one.
+        others = {
+            unit_row[j + k].strip()
+            for j in cols
+            for k in range(3)
+            if j + k < len(unit_row) and unit_row[j + k].strip()
+        } - {unit.strip()}
+        if others:
+            raise FormatError(
+                p,
+                f"columns in {', '.join(sorted(map(repr, others)))} beside {unit!r}: one unit"
+                " for every trajectory is expected",
+                line=start + 5,
+            )
+    width = max(len(columns), cols[-1] + 3)
     data: list[list[float]] = []
     frames: list[int] = []
     what = [f"{n} {a}" for n in names for a in "XYZ"]
@@ -138,6 +154,10 @@ def read(path: str | Path, *, units: str | None = None) -> Motion:
         cells = [c.strip() for c in next(csv.reader([line]))]
         if len(cells) < cols[-1] + 3:
             cells += [""] * (cols[-1] + 3 - len(cells))
+        elif any(cells[width:]):
+            raise FormatError(
+                p, f"{len(cells)} values in this row, more than its {width} columns", line=no + 1
+            )
         frame = parse_number(cells[0], p, no + 1, "Frame", missing_ok=False)
         sub = parse_number(cells[1], p, no + 1, "Sub Frame", missing_ok=False)
         if frame != int(frame) or sub != 0:

@@ -88,6 +88,10 @@ def read(path: str | Path, *, units: str | None = None) -> Motion:
     names = [n for n in header["MARKER_NAMES"][0] if n]
     if not names:
         raise FormatError(p, "MARKER_NAMES lists no marker", line=header["MARKER_NAMES"][1])
+    twice = next((m for k, m in enumerate(names) if m in names[:k]), None)
+    if twice is not None:
+        # Columns are found by name: a second marker of that name would get the first's data.
+        raise FormatError(p, f"marker name {twice!r} appears twice", line=header["MARKER_NAMES"][1])
     if "NO_OF_MARKERS" in header:
         vals, line = header["NO_OF_MARKERS"]
         count = parse_number(vals[0] if vals else "", p, line, "NO_OF_MARKERS", missing_ok=False)
@@ -142,6 +146,10 @@ def read(path: str | Path, *, units: str | None = None) -> Motion:
                 )
         if len(cells) < width:
             cells += [""] * (width - len(cells))
+        elif any(cells[width:]):
+            raise FormatError(
+                p, f"{len(cells)} values in this row, more than its {width} columns", line=k + 1
+            )
         tokens = ["" if cells[j].lower() in _MISSING else cells[j] for c in xyz_cols for j in c]
         # A row cut short (or a lost tab) leaves a marker with some of x, y, z: damaged, not
         # missing; a marker with none of them is a gap.

@@ -28,6 +28,10 @@ PROJECTION_STEPS = 8
 #: A projected frame is accepted when every bone is within this share of the longest bone's
 #: length of its target.
 CONVERGED = 1e-6
+#: Above this many bones the per-frame systems are solved as the sparse matrices they are (two
+#: bones couple only where they share a joint): dense, a 5000-bone skeleton took 40 s and
+#: gigabytes for two frames.
+SPARSE_BONES = 200
 
 
 def _positions(matrix: Array) -> Array:
@@ -89,12 +93,30 @@ def project_lengths(
     n_rows, n_frames = matrix.shape
     x = _positions(matrix).copy()  # (F, P, 3)
     a, b = edges[:, 0], edges[:, 1]
-    n_edges = len(edges)
-    incidence = np.zeros((n_edges, n_rows // 3))
+    target = np.asarray(lengths, dtype=np.float64) ** 2
+    if len(edges) > SPARSE_BONES:
+        x = _sparse_steps(x, a, b, target, steps)
+    else:
+        x = _dense_steps(x, a, b, target, steps)
+    # A frame the steps did not bring onto the lengths (degenerate bones: an end on top of the
+    # other) keeps its estimate rather than a half-way point.
+    d = x[:, a] - x[:, b]
+    miss = np.abs(np.sqrt(np.einsum("fbk,fbk->fb", d, d)) - np.sqrt(target)).max(axis=1)
+    bad = ~(miss <= CONVERGED * float(np.max(np.sqrt(target))))
+    x[bad] = _positions(matrix)[bad]
+    return np.ascontiguousarray(x.transpose(1, 2, 0).reshape(n_rows, n_frames))
+
+
+def _dense_steps(
+    x: Array, a: NDArray[np.intp], b: NDArray[np.intp], target: Array, steps: int
+) -> Array:
+    """:func:`project_lengths`'s Gauss-Newton steps with the bones' coupling as dense matrices."""
+    n_points = x.shape[1]
+    n_edges = len(a)
+    incidence = np.zeros((n_edges, n_points))
     incidence[np.arange(n_edges), a] = 1.0
     incidence[np.arange(n_edges), b] = -1.0
     shared = incidence @ incidence.T  # +-1 where two bones share a joint, 2 on the diagonal
-    target = np.asarray(lengths, dtype=np.float64) ** 2
     ridge = 1e-12 * float(np.max(target)) * np.eye(n_edges)
     y = x.copy()
     for _ in range(steps):
@@ -110,13 +132,43 @@ def project_lengths(
         mu = np.linalg.solve(jjt, c[:, :, None])[:, :, 0]  # (F, B)
         step = np.tensordot(mu[:, :, None] * d, incidence, axes=([1], [0]))  # (F, 3, P)
         x = y - 2.0 * step.transpose(0, 2, 1)
-    # A frame the steps did not bring onto the lengths (degenerate bones: an end on top of the
-    # other) keeps its estimate rather than a half-way point.
-    d = x[:, a] - x[:, b]
-    miss = np.abs(np.sqrt(np.einsum("fbk,fbk->fb", d, d)) - np.sqrt(target)).max(axis=1)
-    bad = ~(miss <= CONVERGED * float(np.max(np.sqrt(target))))
-    x[bad] = _positions(matrix)[bad]
-    return np.ascontiguousarray(x.transpose(1, 2, 0).reshape(n_rows, n_frames))
+    return x
+
+
+def _sparse_steps(
+    x: Array, a: NDArray[np.intp], b: NDArray[np.intp], target: Array, steps: int
+) -> Array:
+    """The same steps as :func:`_dense_steps`, ``J J^T`` of each frame a sparse matrix."""
+    from scipy.sparse import coo_matrix, csc_matrix
+    from scipy.sparse.linalg import spsolve
+
+    n_points = x.shape[1]
+    n_edges = len(a)
+    e = np.arange(n_edges)
+    inc = coo_matrix(
+        (np.r_[np.ones(n_edges), -np.ones(n_edges)], (np.r_[e, e], np.r_[a, b])),
+        shape=(n_edges, n_points),
+    ).tocsr()
+    shared = (inc @ inc.T).tocoo()
+    rows, cols, sign = shared.row, shared.col, shared.data
+    ridge = np.where(rows == cols, 1e-12 * float(np.max(target)), 0.0)
+    y = x.copy()
+    for _ in range(steps):
+        d = x[:, a] - x[:, b]
+        off = y - x
+        c = np.einsum("fbk,fbk->fb", d, d) - target
+        c += 2.0 * np.einsum("fbk,fbk->fb", d, off[:, a] - off[:, b])
+        vals = 4.0 * np.einsum("fpk,fpk->fp", d[:, rows], d[:, cols]) * sign + ridge
+        mu = np.empty_like(c)
+        for f in range(x.shape[0]):
+            jjt = csc_matrix((vals[f], (rows, cols)), shape=(n_edges, n_edges))
+            mu[f] = spsolve(jjt, c[f])
+        w = mu[:, :, None] * d  # (F, B, 3)
+        step = np.zeros_like(x)
+        np.add.at(step, (slice(None), a), w)
+        np.subtract.at(step, (slice(None), b), w)
+        x = y - 2.0 * step
+    return x
 
 
 __all__ = ["CONVERGED", "PROJECTION_STEPS", "RIGID_SPREAD", "project_lengths", "rigid_edges"]

@@ -79,7 +79,15 @@ def windowed_wiener(
 
 def _directions(pilot: Array) -> Array:
     """All principal directions of the pilot's rows (an orthonormal basis of the rows' space,
-    strongest first), from the eigenvectors of ``pilot pilot^T`` (batched over leading axes)."""
+    strongest first), from the eigenvectors of ``pilot pilot^T`` (batched over leading axes).
+
+    With fewer frames than rows only the pilot's own span (its left singular vectors): in the
+    other directions the pilot is zero and so is every Wiener gain, and a full basis of 6000
+    rows for a 2-frame take cost a minute and gigabytes."""
+    rows, cols = pilot.shape[-2:]
+    if cols < rows:
+        u, _, _ = np.linalg.svd(pilot, full_matrices=False)
+        return np.asarray(u, dtype=np.float64)
     gram = pilot @ np.swapaxes(pilot, -1, -2)
     _, vec = np.linalg.eigh(gram)
     return np.asarray(vec[..., ::-1], dtype=np.float64)
