@@ -6,6 +6,7 @@ from __future__ import annotations
 import io
 import shutil
 import struct
+import warnings
 import zipfile
 from collections.abc import Callable
 from pathlib import Path
@@ -221,12 +222,16 @@ def test_c3d_header_lies_about_sizes(samples: dict[str, Path], lie: str, tmp_pat
     else:
         good[0] = 250
     path = _variant(samples, ".c3d", tmp_path, bytes(good), lie)
-    if lie in ("n_points", "data_start"):
-        # These header words repeat POINT:USED / POINT:DATA_START; a reader may trust the
-        # parameter section (as ezc3d and btk do), but then it must read the true data, not
+    if lie in ("n_points", "data_start", "last_frame"):
+        # These header words repeat POINT:USED / POINT:DATA_START / POINT:FRAMES; a reader may
+        # trust the parameter section (as ezc3d and btk do; rankfill for the frames only when
+        # they fill the data section exactly), but then it must read the true data, not
         # garbage from a wrong offset.
         try:
-            motion = rankfill.read(path)
+            with warnings.catch_warnings():
+                # Reading by the parameter's count is said with a warning naming the file.
+                warnings.simplefilter("ignore", UserWarning)
+                motion = rankfill.read(path)
         except FormatError as err:
             assert path.name in str(err)
         else:

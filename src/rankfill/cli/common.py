@@ -23,7 +23,7 @@ from rich.progress import (
 )
 from rich.text import Text
 
-from ..errors import RankfillError
+from ..errors import InputError, RankfillError
 from ..jsonable import json_default
 
 #: Exit status for bad input or usage (typer/click also use 2 for usage errors).
@@ -72,10 +72,14 @@ def handle_errors(func: F) -> F:
             with _warnings_as_lines():
                 return func(*args, **kwargs)
         except RankfillError as exc:
+            message = _targets_named(str(exc))
+            given = kwargs.get("file")
+            if given is not None and isinstance(exc, InputError) and str(given) not in message:
+                # What went wrong with the one input a command was given: say which it was.
+                message = f"{given}: {message}"
             # The message is printed as plain text: a path with "[" must not be read as markup.
             err_console.print(
-                Text.assemble(("error: ", "bold red"), visible(_targets_named(str(exc)))),
-                highlight=False,
+                Text.assemble(("error: ", "bold red"), visible(message)), highlight=False
             )
             raise typer.Exit(EXIT_BAD_INPUT) from None
         except MemoryError:

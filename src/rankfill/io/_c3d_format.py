@@ -448,8 +448,8 @@ def parse(data: bytes, path: Path | None = None) -> RawC3D:
         got = available // frame_bytes
         raise _fail(
             path,
-            f"file ends inside frame {got + 1} of {n_frames} "
-            f"({available} data bytes for {n_frames} frames of {frame_bytes} bytes)",
+            f"the file ends in this frame (0-based): {got} whole frames of the {n_frames}"
+            f" declared are there ({available} data bytes, frames of {frame_bytes} bytes)",
             frame=got,
         )
     _warn_unused_data(path, n_frames, frame_bytes, available)

@@ -7,6 +7,8 @@ import re
 from collections.abc import Sequence
 from pathlib import Path
 
+import numpy as np
+
 from ..errors import FormatError, InputError
 from ..motion import MAX_FRAME_RATE, MIN_FRAME_RATE
 
@@ -156,6 +158,30 @@ def check_frame_numbers(tokens: Sequence[str], lines: Sequence[int], path: Path)
             )
         previous = frame
     return first
+
+
+def check_times(
+    times: Sequence[float], rate: float, path: Path, lines: Sequence[int], what: str
+) -> None:
+    """Warn when a time column disagrees with the frame rate a reader takes the rows at: a time
+    more than half a frame from ``times[0] + k / rate`` (a row out of order, a dropped frame, a
+    wrong rate). The rows are read in order at ``rate`` either way; the times are not used."""
+    import warnings
+
+    t = np.asarray(times, dtype=np.float64)
+    if t.size < 2:
+        return
+    expect = t[0] + np.arange(t.size) / rate
+    off = np.flatnonzero(
+        ~(np.abs(t - expect) <= 0.5 / rate + 1e-9 * np.maximum(1.0, np.abs(expect)))
+    )
+    if off.size:
+        k = int(off[0])
+        warnings.warn(
+            f"{path}:{lines[k]}: time {t[k]:.6g} s, where {what} {rate:g} Hz puts this row at "
+            f"{expect[k]:.6g} s; the rows are read in file order at {rate:g} Hz",
+            stacklevel=3,
+        )
 
 
 def check_triples(tokens: Sequence[str], names: Sequence[str], path: Path, line: int) -> None:

@@ -45,6 +45,7 @@ from ..units import conversion_factor
 from ._text import (
     check_frame_numbers,
     check_frame_rate,
+    check_times,
     check_triples,
     parse_number,
     parse_numbers,
@@ -258,6 +259,7 @@ def read(path: str | Path, *, units: str | None = None) -> Motion:
             + (" (truncated?)" if len(rows) < n_frames else ""),
             line=3,
         )
+    check_times(times, rate, p, [i + 1 for i in data_lines], "DataRate")
     source = TrcSource(
         first_frame=1 if first_frame is None else first_frame,
         start_time=times[0] if times else 0.0,
