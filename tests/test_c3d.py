@@ -363,7 +363,14 @@ def test_bad_files(tmp_path: Path) -> None:
     assert err.frame is not None and 0 < err.frame < 89
     lie = bytearray(good)
     struct.pack_into("<H", lie, 8, 60000)  # last frame far past the data
-    assert _bad(tmp_path, bytes(lie)).frame == 89
+    # POINT:FRAMES (89) fills the data section: read by it, with a warning.
+    (tmp_path / "lie.c3d").write_bytes(bytes(lie))
+    with pytest.warns(UserWarning, match="POINT:FRAMES"):
+        assert rio.read(tmp_path / "lie.c3d").n_frames == 89
+    struct.pack_into("<H", lie, 8, 60000)
+    struct.pack_into("<H", lie, 6, 1)
+    cut = bytes(lie[: len(lie) - 5000])  # and with the data cut short: neither count fits
+    assert _bad(tmp_path, cut).frame is not None
     lie = bytearray(good)
     lie[0] = 200  # parameter block past the end
     _bad(tmp_path, bytes(lie))
@@ -422,15 +429,16 @@ def test_scale_signs_that_disagree_are_settled_by_the_data_size(tmp_path: Path) 
 
 def test_counts_that_use_a_fraction_of_the_data_warn(tmp_path: Path) -> None:
     # Fuzzing: a header last frame of 1 read 1 frame of the 89 without a word (a POINT:USED of
-    # 1 likewise cut the frames' bytes into one-point frames).
+    # 1 likewise cut the frames' bytes into one-point frames), then with a warning.
     data = bytearray(SAMPLE_C3D.read_bytes())
     struct.pack_into("<H", data, 8, 1)
     path = tmp_path / "lying_count.c3d"
     path.write_bytes(bytes(data))
-    with pytest.warns(UserWarning, match="about 88 frames") as record:
+    # Now POINT:FRAMES, which fills the data section, is what is read, with a warning.
+    with pytest.warns(UserWarning, match="POINT:FRAMES") as record:
         m = rio.read(path)
     assert str(path) in str(record[0].message)
-    assert m.n_frames == 1
+    assert m.n_frames == 89
 
 
 def test_valid_files_leave_less_than_a_block(tmp_path: Path) -> None:

@@ -8,6 +8,7 @@ import re
 import sys
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from pathlib import Path
 from typing import Any, TypeVar
 
 import typer
@@ -74,7 +75,12 @@ def handle_errors(func: F) -> F:
         except RankfillError as exc:
             message = _targets_named(str(exc))
             given = kwargs.get("file")
-            if given is not None and isinstance(exc, InputError) and str(given) not in message:
+            if (
+                given is not None
+                and isinstance(exc, InputError)
+                and str(given) not in message
+                and Path(str(given)).is_file()
+            ):
                 # What went wrong with the one input a command was given: say which it was.
                 message = f"{given}: {message}"
             # The message is printed as plain text: a path with "[" must not be read as markup.
