@@ -163,11 +163,11 @@ def _sparse_steps(
         for f in range(x.shape[0]):
             jjt = csc_matrix((vals[f], (rows, cols)), shape=(n_edges, n_edges))
             mu[f] = spsolve(jjt, c[f])
-        w = mu[:, :, None] * d  # (F, B, 3)
-        step = np.zeros_like(x)
-        np.add.at(step, (slice(None), a), w)
-        np.subtract.at(step, (slice(None), b), w)
-        x = y - 2.0 * step
+        w = np.swapaxes(mu[:, :, None] * d, 0, 1)  # (B, F, 3)
+        step = np.zeros((n_points,) + x.shape[:1] + x.shape[2:])  # (P, F, 3)
+        np.add.at(step, a, w)
+        np.subtract.at(step, b, w)
+        x = y - 2.0 * np.swapaxes(step, 0, 1)
     return x
 
 
