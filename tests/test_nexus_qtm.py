@@ -171,3 +171,54 @@ def test_undamaged_variants_still_read(tmp_path: Path) -> None:
     gap = _QTM_FRAMED.replace("1501.102\t2073.985\t102.815\n", "\t\t\n", 1)
     m = rankfill.read(_write(tmp_path, "gap.tsv", gap))
     assert m.missing.tolist() == [[False, True], [False, False], [False, False]]
+
+
+_QTM_OK = (
+    "NO_OF_FRAMES\t4\nNO_OF_MARKERS\t2\nFREQUENCY\t100\nMARKER_NAMES\tA\tB\n"
+    "Frame\tTime\tA X\tA Y\tA Z\tB X\tB Y\tB Z\n"
+)
+_QTM_ROWS = ["1\t0.00\t1\t2\t3\t4\t5\t6", "2\t0.01\t2\t2\t3\t4\t6\t6", "3\t0.02\t3\t2\t3\t4\t7\t6"]
+
+
+def test_qtm_damaged_layouts_are_refused_or_warned(tmp_path: Path) -> None:
+    rows = _QTM_ROWS + ["4\t0.03\t4\t2\t3\t4\t8\t6"]
+    good = _write(tmp_path, "ok.tsv", _QTM_OK + "\n".join(rows) + "\n")
+    assert rankfill.read(good).n_frames == 4
+    # Two markers of one name: columns are found by name, so the first's data would be lost.
+    twice = _write(
+        tmp_path, "twice.tsv", (_QTM_OK + "\n".join(rows) + "\n").replace("B\n", "A\n", 1)
+    )
+    with pytest.raises(FormatError, match="'A' appears twice"):
+        rankfill.read(twice)
+    # Values past the last column are not dropped without a word.
+    long = _write(
+        tmp_path,
+        "long.tsv",
+        _QTM_OK + "\n".join(rows[:2] + [rows[2] + "\t9\t9"]) + "\n" + rows[3] + "\n",
+    )
+    with pytest.raises(FormatError, match="more than its 8 columns") as err:
+        rankfill.read(long)
+    assert err.value.line == 8  # 4 header lines, the column row, then the third data row
+    # A time column that disagrees with FREQUENCY is said (the rows are read in order).
+    shuffled = _write(
+        tmp_path, "times.tsv", _QTM_OK + "\n".join(rows).replace("0.02", "0.09") + "\n"
+    )
+    with pytest.warns(UserWarning, match="time 0.09 s, where FREQUENCY 100 Hz"):
+        rankfill.read(shuffled)
+
+
+def test_nexus_long_rows_and_mixed_units_are_refused(tmp_path: Path) -> None:
+    head = "Trajectories\n100\n,,S:A,,,S:B,,\nFrame,Sub Frame,X,Y,Z,X,Y,Z\n"
+    rows = "1,0,1,2,3,4,5,6\n2,0,2,2,3,4,6,6\n"
+    assert (
+        rankfill.read(_write(tmp_path, "ok.csv", head + ",,mm,mm,mm,mm,mm,mm\n" + rows)).n_frames
+        == 2
+    )
+    long = _write(
+        tmp_path, "long.csv", head + ",,mm,mm,mm,mm,mm,mm\n" + rows + "3,0,3,2,3,4,7,6,9,9\n"
+    )
+    with pytest.raises(FormatError, match="more than its 8 columns"):
+        rankfill.read(long)
+    mixed = _write(tmp_path, "mixed.csv", head + ",,m,m,m,mm,mm,mm\n" + rows)
+    with pytest.raises(FormatError, match="one unit"):
+        rankfill.read(mixed)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -341,3 +342,21 @@ def test_a_subnormal_frame_rate_is_a_format_error(tmp_path) -> None:
     with pytest.raises(FormatError) as err:
         rankfill.read(p)
     assert err.value.line == 3 and "DataRate" in err.value.message
+
+
+def test_a_time_column_that_disagrees_with_the_data_rate_is_said(tmp_path: Path) -> None:
+    m = rankfill.Motion(np.arange(18.0).reshape(3, 2, 3) + 100.0, ["A", "B"], 100.0, "mm")
+    path = tmp_path / "t.trc"
+    rankfill.write(m, path)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a file rankfill writes is consistent
+        rankfill.read(path)
+    text = path.read_text().splitlines()
+    i = next(k for k, line in enumerate(text) if line.split("\t")[0] == "3")
+    fields = text[i].split("\t")
+    fields[1] = "7.0"  # 7 s where DataRate 100 Hz puts frame 3 at 0.02 s
+    text[i] = "\t".join(fields)
+    path.write_text("\n".join(text) + "\n")
+    with pytest.warns(UserWarning, match="time 7 s, where DataRate 100 Hz"):
+        back = rankfill.read(path)
+    np.testing.assert_allclose(back.positions, m.positions)

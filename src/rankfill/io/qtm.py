@@ -39,6 +39,7 @@ from ..motion import Motion
 from ._text import (
     check_frame_numbers,
     check_frame_rate,
+    check_times,
     check_triples,
     parse_number,
     parse_numbers,
@@ -105,6 +106,7 @@ def read(path: str | Path, *, units: str | None = None) -> Motion:
     xyz_cols = [(3 * k, 3 * k + 1, 3 * k + 2) for k in range(n)]
     type_cols: list[int | None] = [None] * n
     frame_col: int | None = None
+    time_col: int | None = None
     first_cells = lines[no].split("\t") if no < len(lines) else []
     head = first_cells[0].strip() if first_cells else ""
     if head in ("Frame", "Time") or head.endswith(" X"):
@@ -118,6 +120,7 @@ def read(path: str | Path, *, units: str | None = None) -> Motion:
             ) from None
         type_cols = [where.get(f"{m} Type") for m in names]
         frame_col = where.get("Frame")
+        time_col = where.get("Time")
         no += 1
         width = len(columns)
     else:
@@ -126,6 +129,8 @@ def read(path: str | Path, *, units: str | None = None) -> Motion:
     gap_filled: list[list[bool]] = []
     frame_text: list[str] = []
     frame_lines: list[int] = []
+    times: list[float] = []
+    time_lines: list[int] = []
     what = [f"{m} {a}" for m in names for a in "XYZ"]
     for k in range(no, len(lines)):
         raw = lines[k].rstrip("\r")
@@ -137,7 +142,7 @@ def read(path: str | Path, *, units: str | None = None) -> Motion:
             width = len(cells)
             if width == 3 * n + 2:
                 xyz_cols = [(c + 2, c + 3, c + 4) for c, _, _ in xyz_cols]
-                frame_col = 0
+                frame_col, time_col = 0, 1
             elif width != 3 * n:
                 raise FormatError(
                     p,
@@ -160,6 +165,9 @@ def read(path: str | Path, *, units: str | None = None) -> Motion:
         if frame_col is not None:
             frame_text.append(cells[frame_col])
             frame_lines.append(k + 1)
+        if time_col is not None:
+            times.append(parse_number(cells[time_col], p, k + 1, "Time", missing_ok=False))
+            time_lines.append(k + 1)
     if not rows:
         raise FormatError(p, "no data rows after the header")
     if "NO_OF_FRAMES" in header:
@@ -170,6 +178,7 @@ def read(path: str | Path, *, units: str | None = None) -> Motion:
                 p, f"NO_OF_FRAMES is {count:g} but the file has {len(rows)} data rows", line=line
             )
     first_frame = check_frame_numbers(frame_text, frame_lines, p) if frame_text else 1
+    check_times(times, rate, p, time_lines, "FREQUENCY")
     check_motion(p, len(rows), n)
     pos = np.array(rows, dtype=np.float64).reshape(len(rows), n, 3)
     pos[(pos == 0).all(axis=2)] = np.nan  # QTM writes an unseen marker as 0, 0, 0
