@@ -181,7 +181,7 @@ _QTM_ROWS = ["1\t0.00\t1\t2\t3\t4\t5\t6", "2\t0.01\t2\t2\t3\t4\t6\t6", "3\t0.02\
 
 
 def test_qtm_damaged_layouts_are_refused_or_warned(tmp_path: Path) -> None:
-    rows = _QTM_ROWS + ["4\t0.03\t4\t2\t3\t4\t8\t6"]
+    rows = [*_QTM_ROWS, "4\t0.03\t4\t2\t3\t4\t8\t6"]
     good = _write(tmp_path, "ok.tsv", _QTM_OK + "\n".join(rows) + "\n")
     assert rankfill.read(good).n_frames == 4
     # Two markers of one name: columns are found by name, so the first's data would be lost.
@@ -194,7 +194,7 @@ def test_qtm_damaged_layouts_are_refused_or_warned(tmp_path: Path) -> None:
     long = _write(
         tmp_path,
         "long.tsv",
-        _QTM_OK + "\n".join(rows[:2] + [rows[2] + "\t9\t9"]) + "\n" + rows[3] + "\n",
+        _QTM_OK + "\n".join([*rows[:2], rows[2] + "\t9\t9"]) + "\n" + rows[3] + "\n",
     )
     with pytest.raises(FormatError, match="more than its 8 columns") as err:
         rankfill.read(long)

@@ -164,7 +164,7 @@ def _sparse_steps(
             jjt = csc_matrix((vals[f], (rows, cols)), shape=(n_edges, n_edges))
             mu[f] = spsolve(jjt, c[f])
         w = np.swapaxes(mu[:, :, None] * d, 0, 1)  # (B, F, 3)
-        step = np.zeros((n_points,) + x.shape[:1] + x.shape[2:])  # (P, F, 3)
+        step = np.zeros((n_points, *x.shape[:1], *x.shape[2:]))  # (P, F, 3)
         np.add.at(step, a, w)
         np.subtract.at(step, b, w)
         x = y - 2.0 * np.swapaxes(step, 0, 1)
