@@ -393,7 +393,10 @@ def parse(data: bytes, path: Path | None = None) -> RawC3D:
         # The header's 16-bit frame numbers overflow for long takes; the parameter knows.
         n_frames = pf
     if long_frames is not None and (long_frames.number() or 0) > 65535:
-        n_frames = int(long_frames.number() or 0)
+        declared = float(long_frames.number() or 0)
+        if not np.isfinite(declared) or declared != int(declared):
+            raise _fail(path, f"POINT:LONG_FRAMES is {declared!r}, not a frame count")
+        n_frames = int(declared)
     if n_frames < 0:
         raise _fail(path, f"header frame range {hdr.first_frame}-{hdr.last_frame} is reversed")
 
