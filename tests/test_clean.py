@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -87,3 +89,25 @@ def test_gaps_stay_gaps_and_denoise_option(walk: rankfill.Motion) -> None:
     assert out.report.denoise is not None and out.report.denoise["method"] == "auto"
     with pytest.raises(InputError):
         rankfill.clean(walk.to_matrix())  # type: ignore[arg-type]
+
+
+def test_rigid_neighbours_by_blocks_of_points_is_the_all_pairs_ranking(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import sys
+
+    clean_mod = sys.modules["rankfill.clean"]
+    m = rankfill.read(rankfill.data.TENNIS_NAN_C3D).select_frames(0, 400)
+    sub = m.positions[:: max(1, m.n_frames // 500)]
+    d = np.linalg.norm(sub[:, :, None, :] - sub[:, None, :, :], axis=3)
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        q75, q25 = np.nanpercentile(d, [75, 25], axis=0)
+    spread = np.where(np.isfinite(d).mean(axis=0) >= 0.5, q75 - q25, np.inf)
+    np.fill_diagonal(spread, np.inf)
+    reference = [
+        [int(q) for q in np.argsort(row)[: clean_mod.RIGID_NEIGHBOURS] if np.isfinite(row[q])]
+        for row in spread
+    ]
+    monkeypatch.setattr(clean_mod, "NEIGHBOUR_CHUNK", 1)  # one point's row at a time
+    assert clean_mod.rigid_neighbours(m) == reference

@@ -63,6 +63,8 @@ MAX_SPIKE_FRAMES = 5
 SPIKE_FILL_ROUNDS = 0
 #: Rigid neighbours whose offsets a spike's offset is compared with.
 RIGID_NEIGHBOURS = 3
+#: Distances computed at a time (frames x points x points) when ranking rigid neighbours.
+NEIGHBOUR_CHUNK = 4_000_000
 #: A swap contradicted by its neighbours' distances by less than this share of the two
 #: markers' distance is still repaired.
 SWAP_NEIGHBOUR_TOLERANCE = 0.25
@@ -424,15 +426,21 @@ def rigid_neighbours(motion: Motion, k: int = RIGID_NEIGHBOURS) -> list[list[int
     n_frames, n_points = pos.shape[:2]
     step = max(1, n_frames // 500)
     sub = pos[::step]
-    d = np.linalg.norm(sub[:, :, None, :] - sub[:, None, :, :], axis=3)  # (f, P, P)
-    seen = np.isfinite(d).mean(axis=0)
-    with np.errstate(all="ignore"), warnings.catch_warnings():
-        # A pair never seen together is an all-NaN slice (spread inf below), not news.
-        warnings.simplefilter("ignore", RuntimeWarning)
-        # nanpercentile is several times slower; most takes have no gap in the sample
-        pct = np.percentile if seen.min() == 1.0 else np.nanpercentile
-        q75, q25 = pct(d, [75, 25], axis=0)
-    spread = np.where(seen >= 0.5, q75 - q25, np.inf)
+    spread = np.full((n_points, n_points), np.inf)
+    # Rows of points at a time: all pairs at once held (frames, P, P, 3), 3.9 GB for CMU
+    # 05_13's 330 markers.
+    rows = max(1, NEIGHBOUR_CHUNK // max(1, sub.shape[0] * n_points))
+    for first in range(0, n_points, rows):
+        block = sub[:, first : first + rows]
+        d = np.linalg.norm(block[:, :, None, :] - sub[:, None, :, :], axis=3)  # (f, rows, P)
+        seen = np.isfinite(d).mean(axis=0)
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            # A pair never seen together is an all-NaN slice (spread inf below), not news.
+            warnings.simplefilter("ignore", RuntimeWarning)
+            # nanpercentile is several times slower; most takes have no gap in the sample
+            pct = np.percentile if seen.min() == 1.0 else np.nanpercentile
+            q75, q25 = pct(d, [75, 25], axis=0)
+        spread[first : first + rows] = np.where(seen >= 0.5, q75 - q25, np.inf)
     np.fill_diagonal(spread, np.inf)
     out = []
     for p in range(n_points):
