@@ -289,6 +289,7 @@ def plan(patterns: Sequence[str], out_dir: str | Path) -> tuple[list[tuple[Path,
         else:
             raise InputError(f"{literal}: no such file")
         n_before = len(pairs)
+        already = 0
         for src in found:
             if src.suffix.lower() not in READABLE_EXTENSIONS:
                 continue
@@ -297,6 +298,7 @@ def plan(patterns: Sequence[str], out_dir: str | Path) -> tuple[list[tuple[Path,
                 inside_out += 1
                 continue
             if real in seen:
+                already += 1  # an earlier pattern's file: matched, not new
                 continue
             seen.add(real)
             norm = Path(os.path.normpath(src))
@@ -305,7 +307,7 @@ def plan(patterns: Sequence[str], out_dir: str | Path) -> tuple[list[tuple[Path,
                 rel = Path(src.name)
             dst = Path(out_dir) / rel.with_suffix(output_extension(src.suffix))
             pairs.append((src, dst))
-        if len(pairs) == n_before:
+        if len(pairs) == n_before and not already:
             unmatched.append(pattern)
     if not pairs:
         raise InputError(
