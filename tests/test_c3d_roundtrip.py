@@ -229,12 +229,43 @@ def test_fewer_markers_keep_the_rest_of_the_file(shared_data: Path, tmp_path: Pa
     assert _same(back.positions, m.positions[:, idx], 1e-3)
     labels = [s.strip() for s in b["parameters"]["POINT"]["LABELS"]["value"]]
     assert labels[:3] == names and len(labels) == b["data"]["points"].shape[1]
-    # A repeated label cannot be told apart: that motion is written points-only, with a warning.
+    # A repeated label is told apart by the data: the point is the file's marker of that label
+    # whose stored coordinates it holds (the second one here), with its own fourth words.
     twice = next(n for n in m.point_names if m.point_names.count(n) > 1)
-    j = m.point_names.index(twice)
+    j = [k for k, n in enumerate(m.point_names) if n == twice][1]
     amb = m.replace(positions=m.positions[:, [j]], point_names=[twice])
-    with pytest.warns(UserWarning, match="points-only"):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the whole file is written, not points-only
         rio.write(amb, tmp_path / "amb.c3d")
+    got = rio.read(tmp_path / "amb.c3d")
+    assert got.point_names == [twice] and _same(got.positions, m.positions[:, [j]], 1e-3)
+    src = m.source
+    np.testing.assert_array_equal(
+        got.source.raw.points[:, got.source.point_index[0], 3],
+        src.raw.points[:, src.point_index[j], 3],
+    )
+
+
+def test_reordered_markers_keep_their_own_residuals(tmp_path: Path) -> None:
+    # Sorting or reversing the points used to write each marker's residual and camera words
+    # on the marker now at its old index (others_Gait-like labels used twice included).
+    m = rio.read(SAMPLE_C3D)
+    order = list(range(m.n_points))[::-1]
+    rev = m.replace(
+        positions=m.positions[:, order],
+        point_names=[m.point_names[i] for i in order],
+        filled=m.filled[:, order],
+    )
+    rio.write(rev, tmp_path / "rev.c3d")
+    back = rio.read(tmp_path / "rev.c3d")
+    assert back.point_names == rev.point_names
+    np.testing.assert_array_equal(back.filled, rev.filled)
+    src = m.source
+    for k, i in enumerate(order):
+        np.testing.assert_array_equal(
+            back.source.raw.points[:, back.source.point_index[k], 3],
+            src.raw.points[:, src.point_index[i], 3],
+        )
 
 
 def test_a_label_used_twice_survives_c3d_and_gets_a_suffix_where_names_are_columns(

@@ -354,9 +354,14 @@ def write(motion: Motion, path: str | Path, **options: Any) -> None:
     if (
         src is not None
         and src.n_frames == motion.n_frames
-        and len(src.point_index) != motion.n_points
+        and (
+            len(src.point_index) != motion.n_points
+            or motion.point_names != [src.labels[int(i)] for i in src.point_index]
+        )
     ):
-        src = _subset(src, motion.point_names) or src
+        # Fewer markers, or the same reordered: each keeps its own residual and camera bits
+        # (a name the source lacks, or holds twice, cannot be matched: then by position).
+        src = _subset(src, motion.point_names, motion.to_units(src.units).positions) or src
     if src is not None and (
         src.n_frames != motion.n_frames or len(src.point_index) != motion.n_points
     ):
@@ -383,18 +388,32 @@ def write(motion: Motion, path: str | Path, **options: Any) -> None:
     Path(path).write_bytes(data)
 
 
-def _subset(src: C3DSource, names: list[str]) -> C3DSource | None:
+def _subset(
+    src: C3DSource, names: list[str], positions: NDArray[np.float64] | None = None
+) -> C3DSource | None:
     """The source with only the markers ``names`` (in that order) and every model output, so
-    that a motion reduced to some of its markers is still written with the file's analog data
-    and parameters; None when a name is not one of the source's markers."""
+    that a motion reduced to some of its markers, or reordered, is still written with the
+    file's analog data and parameters and each marker's own fourth words; None when a name is
+    not one of the source's markers (or is used more often than the file has it)."""
     labels = src.labels
-    marker_labels = [labels[int(i)] for i in src.point_index]
-    where = {labels[int(i)]: int(i) for i in src.point_index}
-    # A name that labels two markers (some files repeat labels) cannot say which one is meant.
-    if not all(marker_labels.count(n) == 1 for n in names):
-        return None
+    # A label some files give two markers: its k-th use in ``names`` is its k-th in the file.
+    where: dict[str, list[int]] = {}
+    for i in src.point_index:
+        where.setdefault(labels[int(i)], []).append(int(i))
+    chosen: list[int] = []
+    for k, n in enumerate(names):
+        free = [i for i in where.get(n, []) if i not in chosen]
+        if not free:
+            return None
+        if len(free) > 1:
+            if positions is None:
+                return None
+            # Which of the file's markers of that label this point is: the one whose stored
+            # coordinates its measured samples are.
+            free.sort(key=lambda i, k=k: _mismatch(positions[:, k], src, i))
+        chosen.append(free[0])
     rest = [i for i in range(src.raw.points.shape[1]) if i not in set(src.point_index.tolist())]
-    keep = [where[n] for n in names] + rest
+    keep = chosen + rest
     raw = copy.deepcopy(src.raw)
     raw.points = raw.points[:, keep].copy()
     point = raw.groups["POINT"]
@@ -406,6 +425,18 @@ def _subset(src: C3DSource, names: list[str]) -> C3DSource | None:
             "DESCRIPTIONS", point.id, [texts[i] for i in keep] or [""], description=desc.description
         )
     return C3DSource(raw, np.arange(len(names), dtype=np.int64), src.units, src.residuals_known)
+
+
+def _mismatch(values: NDArray[np.float64], src: C3DSource, index: int) -> float:
+    """Mean distance between a point's coordinates (in the source's units) and the stored ones
+    of the file's marker ``index``, over the samples both hold (inf when none)."""
+    stored = src.raw.points[:, index, :3]
+    both = (
+        np.isfinite(values).all(axis=1) & ~invalid_mask(src.raw.points[:, index : index + 1])[:, 0]
+    )
+    if not both.any():
+        return float("inf")
+    return float(np.mean(np.linalg.norm(values[both] - stored[both], axis=1)))
 
 
 def _fourth_words(
