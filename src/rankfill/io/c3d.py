@@ -410,7 +410,8 @@ def _subset(
                 return None
             # Which of the file's markers of that label this point is: the one whose stored
             # coordinates its measured samples are.
-            free.sort(key=lambda i, k=k: _mismatch(positions[:, k], src, i))
+            mine = positions[:, k]
+            free.sort(key=lambda i: _mismatch(mine, src, i))
         chosen.append(free[0])
     rest = [i for i in range(src.raw.points.shape[1]) if i not in set(src.point_index.tolist())]
     keep = chosen + rest
