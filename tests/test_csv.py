@@ -103,8 +103,9 @@ def test_comment_line_gives_units_and_exact_rate(tmp_path: Path) -> None:
     )
     m = rcsv.read(_write_text(tmp_path, text))
     assert (m.units, m.frame_rate) == ("m", 59.94)
-    # Options beat the comment line.
-    m = rcsv.read(_write_text(tmp_path, text), units="cm", frame_rate=60)
+    # Options beat the comment line; relabelling a stated unit is said (no silent 100x).
+    with pytest.warns(UserWarning, match="comment line says m; the numbers are read as cm"):
+        m = rcsv.read(_write_text(tmp_path, text), units="cm", frame_rate=60)
     assert (m.units, m.frame_rate) == ("cm", 60.0)
 
 

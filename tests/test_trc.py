@@ -306,8 +306,12 @@ def test_binary_file_is_a_format_error(tmp_path: Path) -> None:
 
 
 def test_units_override(tmp_path: Path) -> None:
-    m = trc.read(_write_text(tmp_path, CORTEX), units="m")
+    with pytest.warns(UserWarning, match="header says mm; the numbers are read as m"):
+        m = trc.read(_write_text(tmp_path, CORTEX), units="m")
     assert m.units == "m"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the header's own unit: nothing to say
+        assert trc.read(_write_text(tmp_path, CORTEX), units="mm").units == "mm"
 
 
 def test_real_c3d_converts_and_reads_back(tmp_path: Path) -> None:

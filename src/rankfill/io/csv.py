@@ -89,6 +89,21 @@ def time_base(motion: Motion, default_first_frame: int) -> TimeBase:
     return TimeBase(motion.first_frame or default_first_frame, 0.0)
 
 
+def warn_overridden_units(path: Path, stated: str | None, given: str, where: str) -> None:
+    """Warn when ``units=`` relabels numbers whose unit the file states otherwise: the values
+    are read as ``given`` (not converted), which is right only for a file that states its unit
+    wrongly."""
+    import warnings
+
+    if stated is not None and metres_per_unit(stated) != metres_per_unit(given):
+        warnings.warn(
+            f"{path}: {where} says {stated}; the numbers are read as {given}, as units= asks,"
+            " without converting them (to convert, read without units= and use"
+            " Motion.to_units)",
+            stacklevel=3,
+        )
+
+
 def check_units(
     units: str, path: Path | None, line: int | None, *, where: str, allow_asf: bool = False
 ) -> str:
@@ -313,13 +328,12 @@ def read(
         start_time = float(times[0])
 
     rate = _resolve_rate(rate_option, meta, times, time_text, row_lines, p)
-    if units is not None:
-        unit = units.strip().lower()
-    elif "units" in meta:
+    stated = None
+    if "units" in meta:
         value, line_no = meta["units"]
-        unit = check_units(value, p, line_no, where="the rankfill comment line", allow_asf=True)
-    else:
-        unit = "mm"
+        stated = check_units(value, p, line_no, where="the rankfill comment line", allow_asf=True)
+    unit = units.strip().lower() if units is not None else stated or "mm"
+    warn_overridden_units(p, stated, unit, "its comment line")
 
     flat = np.stack(rows) if rows else np.empty((0, 3 * len(names)))
     del rows

@@ -55,6 +55,7 @@ from .csv import (
     TimeBase,
     check_precision,
     check_units,
+    warn_overridden_units,
     format_value,
     time_base,
     utf8_encodable,
@@ -173,12 +174,11 @@ def read(path: str | Path, *, units: str | None = None) -> Motion:
     check_frame_rate(rate, p, "DataRate", line=3)
     n_frames = _count(header["NumFrames"], "NumFrames", p)
     n_markers = _count(header["NumMarkers"], "NumMarkers", p)
-    if units is not None:
-        unit = units.strip().lower()
-    elif "Units" in header:
-        unit = check_units(header["Units"], p, 3, where="the TRC header")
-    else:
-        unit = "mm"
+    stated = (
+        check_units(header["Units"], p, 3, where="the TRC header") if "Units" in header else None
+    )
+    unit = units.strip().lower() if units is not None else stated or "mm"
+    warn_overridden_units(p, stated, unit, "its header")
 
     labels = [f for f in _fields(lines[3]) if f]
     if (
