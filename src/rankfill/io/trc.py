@@ -55,10 +55,10 @@ from .csv import (
     TimeBase,
     check_precision,
     check_units,
-    warn_overridden_units,
     format_value,
     time_base,
     utf8_encodable,
+    warn_overridden_units,
 )
 
 #: Header keys of line 2, in OpenSim's order.
