@@ -111,3 +111,17 @@ def test_rigid_neighbours_by_blocks_of_points_is_the_all_pairs_ranking(
     ]
     monkeypatch.setattr(clean_mod, "NEIGHBOUR_CHUNK", 1)  # one point's row at a time
     assert clean_mod.rigid_neighbours(m) == reference
+
+
+def test_a_swap_repaired_takes_its_samples_filled_flags_with_it() -> None:
+    m = rankfill.read(data.TENNIS_C3D).select_frames(100, 500)
+    a, b = m.point_names.index("Derrick:RANK"), m.point_names.index("Derrick:RHEE")
+    pos, flags = m.positions.copy(), m.filled.copy()
+    pos[200:220, [a, b]] = pos[200:220, [b, a]]
+    flags[:] = False
+    flags[200:220, a] = True  # these samples (RHEE's, labelled RANK) were interpolated
+    bad = m.replace(positions=pos, filled=flags)
+    out = rankfill.clean(bad, spikes=False)
+    assert any(e.kind == "swap" for e in out.report.events)
+    np.testing.assert_allclose(out.positions[200:220, [a, b]], m.positions[200:220, [a, b]])
+    assert out.filled[200:220, b].all() and not out.filled[200:220, a].any()

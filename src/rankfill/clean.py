@@ -707,6 +707,7 @@ def clean(
     t0 = time.perf_counter()
     report = CleanReport()
     pos = motion.positions.copy()
+    flags = motion.filled.copy()
     names = motion.point_names
     to_mm = conversion_factor(motion.units, "mm")
     f0 = motion.first_frame
@@ -714,7 +715,9 @@ def clean(
         for pa, pb, a, b, jump in detect_swaps(
             motion, max_distance_mm=swap_distance_mm, max_seconds=max_swap_seconds
         ):
+            # A sample's "filled" flag belongs to the sample: it goes back with it.
             pos[a:b, [pa, pb]] = pos[a:b, [pb, pa]]
+            flags[a:b, [pa, pb]] = flags[a:b, [pb, pa]]
             report.swapped_samples += 2 * (b - a)
             report.events.append(
                 CleanEvent(
@@ -726,7 +729,7 @@ def clean(
                     "labels swapped back",
                 )
             )
-    work = motion.replace(positions=pos)
+    work = motion.replace(positions=pos, filled=flags)
     spike_mask = np.zeros(motion.missing.shape, dtype=bool)
     if spikes:
         neighbours = rigid_neighbours(work)
@@ -743,12 +746,13 @@ def clean(
                 )
             )
         pos[spike_mask] = np.nan
+        flags &= ~spike_mask
         report.spike_samples = int(spike_mask.sum())
-        work = motion.replace(positions=pos)
+        work = motion.replace(positions=pos, filled=flags)
     out = work
     if fill and spike_mask.any():
         keep_pos, keep = _fill_spikes(work, spike_mask, fill_method)
-        out = work.replace(positions=keep_pos, filled=motion.filled | keep)
+        out = work.replace(positions=keep_pos, filled=flags | keep)
         report.filled_samples = int(keep.sum())
         report.fill = {"method": fill_method, "filled_samples": int(keep.sum())}
     if denoise:
