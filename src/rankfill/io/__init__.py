@@ -183,14 +183,24 @@ def write(motion: Motion, path: str | Path, **options: Any) -> Path:
     check_not_input(p, [motion.source_path])
     if p.suffix.lower() in UNIQUE_NAME_FORMATS:
         motion = _with_unique_names(motion, p)
+    from ..warning_capture import record_warnings
+
+    caught: list[warnings.WarningMessage] = []
+    part = ""
     try:
-        with atomic_path(p, protect=[motion.source_path]) as tmp:
+        with atomic_path(p, protect=[motion.source_path]) as tmp, record_warnings() as caught:
+            part = str(tmp)
             mod.write(motion, tmp, **options)
     except InputError as exc:
         # A writer's check knows what is wrong (a name the format cannot hold), not the file.
         if str(p) in str(exc):
             raise
         raise InputError(f"{p}: {exc}") from exc
+    finally:
+        # A writer warns about the temporary file it was given; the user named the output.
+        for w in caught:
+            text = str(w.message)
+            warnings.warn(text.replace(part, str(p)) if part else text, w.category, stacklevel=2)
     if p.suffix.lower() in SIDE_FILE_FORMATS:
         write_side_file(motion, p)
     return p

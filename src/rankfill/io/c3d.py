@@ -372,6 +372,12 @@ def write(motion: Motion, path: str | Path, **options: Any) -> None:
             stacklevel=2,
         )
         src = None
+    if motion.first_frame < 0:
+        warnings.warn(
+            f"{path}: C3D frame numbers start at 0 or more; frames {motion.first_frame}.. are"
+            f" written as {1 if src is None else 0}.. (the file's numbering is lost)",
+            stacklevel=2,
+        )
     raw = _from_source(motion, src) if src is not None else _plain(motion)
     _set_provenance(raw, motion)
     if not raw.is_float and integer_words(raw) is None:
