@@ -189,7 +189,7 @@ def test_fill_second_pass_flag_reaches_the_fill(tmp_path: Path) -> None:
     assert done["gaps"] >= 2 and done["calls"] >= 2  # (the take has a gap of its own too)
     code, stdout, _ = invoke("fill", src, "-o", tmp_path / "b.npz", "--json", "--no-second-pass")
     assert code == 0, stdout
-    assert json.loads(stdout)["second_pass"] == {}
+    assert json.loads(stdout)["second_pass"] == {"skipped": "second_pass=False"}
     plain = rankfill.fill(rankfill.read(src), second_pass=False)
     np.testing.assert_array_equal(rankfill.read(tmp_path / "b.npz").positions, plain.positions)
 

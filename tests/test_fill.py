@@ -663,3 +663,29 @@ def test_the_second_pass_is_skipped_above_its_budget_and_says_so(
         out.fill_report is not None and "above 0 samples" in out.fill_report.second_pass["skipped"]
     )
     assert [g.method for g in out.fill_report.gaps] == [g.method for g in plain.fill_report.gaps]
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [
+        {"max_gap": "1"},
+        {"max_error": "50"},
+        {"seed": None},
+        {"seed": 1.5},
+        {"frames": 5},
+        {"points": "C7"},
+        {"validation_rounds": "1"},
+    ],
+)
+def test_fill_refuses_keyword_values_it_cannot_use_by_name(bad: dict[str, object]) -> None:
+    m = load_sample_c3d()
+    with pytest.raises(InputError, match=next(iter(bad))):
+        rankfill.fill(m, **bad)  # type: ignore[arg-type]
+
+
+def test_second_pass_says_why_it_did_not_run() -> None:
+    m = load_sample_c3d()
+    assert rankfill.fill(m, second_pass=False).fill_report.second_pass == {
+        "skipped": "second_pass=False"
+    }
+    assert "pchip" in rankfill.fill(m, method="pchip").fill_report.second_pass["skipped"]

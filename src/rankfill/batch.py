@@ -666,7 +666,7 @@ def batch(
 def _check_options(method: str, options: dict[str, Any]) -> None:
     """Refuse, before any worker starts, options :func:`rankfill.fill` or the method would
     refuse on every file, and values that cannot travel to a worker."""
-    from .fill import fill
+    from .fill import check_fill_arguments, fill
     from .solvers import check_options
 
     try:
@@ -680,6 +680,7 @@ def _check_options(method: str, options: dict[str, Any]) -> None:
     if "progress" in options:
         raise InputError("progress is the batch's own argument, not a fill option")
     check_options(method, [k for k in options if k not in fill_level])
+    check_fill_arguments(**{k: v for k, v in options.items() if k in fill_level})
 
 
 _Job = tuple[int, tuple[Any, ...]]

@@ -9,6 +9,7 @@ predicted error (:mod:`rankfill.gap_validation`).
 
 from __future__ import annotations
 
+import numbers
 import re
 import time
 import warnings
@@ -473,7 +474,17 @@ def _fill(
     require_kind(method, "completion")
     options = _with_units(method, options, motion.units)
     t0 = time.perf_counter()
-    _check_args(max_gap, max_error, max_edge_gap, constraints, validation_rounds)
+    check_fill_arguments(
+        max_gap=max_gap,
+        max_error=max_error,
+        max_edge_gap=max_edge_gap,
+        constraints=constraints,
+        validation_rounds=validation_rounds,
+        seed=seed,
+        frames=frames,
+        points=points,
+        exclude=exclude,
+    )
     nw = resolve_workers(workers)
     placed: dict[str, Any] = {}
     up = 2
@@ -958,6 +969,16 @@ def _fill(
         report.constraints = {"mode": constraints, "n_learned": len(learned), "n_used": 0}
 
     refilled: dict[int, tuple[str, str]] = {}
+    if not second_pass:
+        report.second_pass = {"skipped": "second_pass=False"}
+    elif method != "auto":
+        report.second_pass = {"skipped": f"method {method!r} (the second pass is auto's)"}
+    elif motion.n_frames >= TEMPER_MAX_FRAMES:
+        report.second_pass = {
+            "skipped": f"{motion.n_frames} frames (it runs below {TEMPER_MAX_FRAMES})"
+        }
+    elif not picks:
+        report.second_pass = {"skipped": "no gap was validated (nothing to compare a refill to)"}
     if picks:
         if method == "auto" and motion.n_frames < TEMPER_MAX_FRAMES:
             _temper_predictions(
@@ -1034,6 +1055,7 @@ def _fill(
                     f"{g.method} + second pass" if how == "mean" else f"second pass: {second}"
                 )
     gaps.extend(_prior_gaps(motion, placed_mask))
+    gaps.sort(key=lambda g: (g.point_index, g.start))
     report.gaps = gaps
     report.unfilled = sorted(
         (
@@ -1112,24 +1134,50 @@ class Solved:
         return Solved(target.copy(), self.values[target[self.target]], self.blind, self.summaries)
 
 
-def _check_args(
-    max_gap: float | None,
-    max_error: float | None,
-    max_edge_gap: float | None,
-    constraints: str,
-    rounds: int,
-) -> None:
-    for name, value in (("max_gap", max_gap), ("max_edge_gap", max_edge_gap)):
-        if value is not None and not value >= 0:
-            raise InputError(f"{name} must be >= 0 seconds, got {value}")
-    if max_error is not None and not max_error > 0:
-        raise InputError(f"max_error must be > 0 mm (or None), got {max_error}")
-    if constraints not in CONSTRAINT_MODES:
+def _is_number(value: object) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
+
+
+def check_fill_arguments(**kwargs: Any) -> None:
+    """Refuse, by name, values of :func:`fill`'s keywords that it cannot use (a number given
+    as text, a fractional seed, a bare string for ``points``), before any work (also
+    :func:`rankfill.batch`'s check of its options)."""
+    for name in ("max_gap", "max_edge_gap"):
+        value = kwargs.get(name)
+        if value is not None and not (_is_number(value) and value >= 0):
+            raise InputError(f"{name} must be a number >= 0 seconds (or None), got {value!r}")
+    value = kwargs.get("max_error")
+    if value is not None and not (_is_number(value) and value > 0):
+        raise InputError(f"max_error must be a number > 0 mm (or None), got {value!r}")
+    if "constraints" in kwargs and kwargs["constraints"] not in CONSTRAINT_MODES:
         raise InputError(
-            f"constraints must be one of {', '.join(CONSTRAINT_MODES)}, got {constraints!r}"
+            f"constraints must be one of {', '.join(CONSTRAINT_MODES)}, got"
+            f" {kwargs['constraints']!r}"
         )
-    if int(rounds) != rounds or rounds < 0:
-        raise InputError(f"validation_rounds must be an integer >= 0, got {rounds}")
+    for name in ("validation_rounds", "seed"):
+        if name not in kwargs:
+            continue
+        value = kwargs[name]
+        if not (isinstance(value, numbers.Integral) and not isinstance(value, bool)):
+            raise InputError(f"{name} must be an integer, got {value!r}")
+        if name == "validation_rounds" and value < 0:
+            raise InputError(f"validation_rounds must be an integer >= 0, got {value}")
+    frames = kwargs.get("frames")
+    if frames is not None and not (
+        isinstance(frames, Sequence)
+        and not isinstance(frames, str)
+        and len(frames) == 2
+        and all(isinstance(f, numbers.Integral) and not isinstance(f, bool) for f in frames)
+    ):
+        raise InputError(f"frames must be (first, last) file frame numbers, got {frames!r}")
+    for name in ("points", "exclude"):
+        names = kwargs.get(name)
+        if names is not None and (
+            isinstance(names, str)
+            or not isinstance(names, Sequence)
+            or not all(isinstance(n, str) for n in names)
+        ):
+            raise InputError(f"{name} must be a list of point names, got {names!r}")
 
 
 def _point_choice(

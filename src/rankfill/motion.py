@@ -211,10 +211,18 @@ class Motion:
         if n_points != like.n_points:
             raise InputError(f"matrix has {n_points} points, the template motion {like.n_points}")
         positions = matrix_to_positions(mat)
-        fill_mask = like.filled if filled is None else np.asarray(filled, dtype=bool)
-        if fill_mask.shape != positions.shape[:2]:
+        if filled is not None:
+            fill_mask = np.asarray(filled, dtype=bool)
+            if fill_mask.shape != positions.shape[:2]:
+                raise InputError(
+                    f"filled must be (n_frames, n_points) = {positions.shape[:2]}, got shape"
+                    f" {fill_mask.shape}"
+                )
+            return like.replace(positions=positions, filled=fill_mask)
+        if like.filled.shape != positions.shape[:2]:
+            # Another number of frames than the template's: its flags do not apply.
             return like.replace(positions=positions, filled=None)
-        return like.replace(positions=positions, filled=fill_mask)
+        return like.replace(positions=positions, filled=like.filled)
 
     # ------------------------------------------------------------------ copies
     def replace(self, **changes: Any) -> Motion:

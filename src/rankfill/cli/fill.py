@@ -61,7 +61,7 @@ def _fill_table(report: dict[str, Any], method: str) -> Table:
             f"{cons['n_used']} used ({cons['n_learned']} learned, {cons['n_skeleton']} skeleton)",
         )
     passed = report.get("second_pass") or {}
-    if passed.get("skipped"):
+    if passed.get("skipped") and method == "auto" and passed["skipped"] != "second_pass=False":
         table.add_row("second pass", f"skipped: {passed['skipped']}")
     elif passed.get("gaps"):
         table.add_row(
