@@ -163,3 +163,26 @@ def test_an_interrupt_while_a_temporary_file_is_made_comes_once_it_is_covered(
     finally:
         signal.signal(signal.SIGTERM, old)
     assert signal.getsignal(signal.SIGTERM) is old
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [
+        {"frame_rate": "fast"},
+        {"frame_rate": None},
+        {"units": None},
+        {"skeleton": [(0, 1)]},
+        {"point_names": "ab"},
+        {"first_frame": 1.7},
+        {"positions": np.zeros((4, 2, 3)) + 1j},
+    ],
+)
+def test_motion_refuses_values_of_the_wrong_kind(bad: dict[str, object]) -> None:
+    args: dict[str, object] = {
+        "positions": np.zeros((4, 2, 3)),
+        "point_names": ["a", "b"],
+        "frame_rate": 100.0,
+    }
+    args.update(bad)
+    with pytest.raises(InputError):
+        Motion(**args)  # type: ignore[arg-type]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy as _copy
+import numbers
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -106,14 +107,24 @@ class Motion:
         source_path: str | Path | None = None,
         first_frame: int | None = None,
     ) -> None:
-        pos = np.array(positions, dtype=np.float64, copy=True)
+        if np.iscomplexobj(positions):
+            raise InputError("positions must be real numbers, got complex values")
+        try:
+            pos = np.array(positions, dtype=np.float64, copy=True)
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"positions must be numbers: {exc}") from None
         if pos.ndim != 3 or pos.shape[2] != 3:
             raise InputError(f"positions must be (n_frames, n_points, 3), got shape {pos.shape}")
         if np.isinf(pos).any():
             raise InputError("positions contain infinite values; use NaN for missing samples")
+        if isinstance(point_names, str):
+            # A string is a sequence of letters: "ab" would name two points "a" and "b".
+            raise InputError(f"point_names must be a list of names, got the string {point_names!r}")
         names = [str(n) for n in point_names]
         if len(names) != pos.shape[1]:
             raise InputError(f"{len(names)} point names for {pos.shape[1]} points")
+        if isinstance(frame_rate, bool) or not isinstance(frame_rate, numbers.Real):
+            raise InputError(f"frame_rate must be a positive number of Hz, got {frame_rate!r}")
         rate = float(frame_rate)
         if not np.isfinite(rate) or rate <= 0:
             raise InputError(f"frame_rate must be a positive number of Hz, got {frame_rate!r}")
@@ -123,8 +134,15 @@ class Motion:
             raise InputError(
                 f"frame_rate {rate:g} Hz is outside {MIN_FRAME_RATE:g} to {MAX_FRAME_RATE:g} Hz"
             )
+        if not isinstance(units, str):
+            raise InputError(f"units must be a unit name such as 'mm', got {units!r}")
         conversion_factor(units, "m")  # validates the unit name
         if skeleton is not None:
+            if not isinstance(skeleton, Skeleton):
+                raise InputError(
+                    f"skeleton must be a rankfill.Skeleton (e.g. Skeleton(edges=...)), got"
+                    f" {type(skeleton).__name__}"
+                )
             skeleton.validate(pos.shape[1])
         if filled is None:
             fill_mask = np.zeros(pos.shape[:2], dtype=bool)
@@ -144,6 +162,8 @@ class Motion:
         self.source_path: Path | None = None if source_path is None else Path(source_path)
         if first_frame is None:  # a source that records a numbering (a text time base) gives it
             first_frame = getattr(source, "first_frame", 0)
+        if isinstance(first_frame, bool) or not isinstance(first_frame, numbers.Integral):
+            raise InputError(f"first_frame must be an integer frame number, got {first_frame!r}")
         self.first_frame: int = int(first_frame)
         #: Set by :func:`rankfill.fill`: what was filled, how, and what was left missing and why.
         self.fill_report: Any = None
