@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 import rankfill
-from rankfill import FormatError, data
+from rankfill import FormatError, InputError, data
 
 EXTS = (".amc", ".c3d", ".bvh", ".trc", ".csv", ".npz")
 BVH_SAMPLE = "bvh/lawrennd_mocap/11_01.bvh"
@@ -367,3 +367,12 @@ def test_a_name_a_format_cannot_hold_is_refused_naming_the_output(tmp_path: Path
         with pytest.raises(rankfill.InputError, match=re.escape(str(out)) + ": "):
             rankfill.write(m, out)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_unknown_reader_and_writer_options_are_refused_by_name(tmp_path: Path) -> None:
+    m = rankfill.read(rankfill.data.SAMPLE_C3D)
+    with pytest.raises(InputError, match="takes no option 'foo'"):
+        rankfill.read(rankfill.data.SAMPLE_C3D, foo=1)
+    with pytest.raises(InputError, match="takes no option 'foo'"):
+        rankfill.write(m, tmp_path / "x.trc", foo=1)
+    assert not (tmp_path / "x.trc").exists()

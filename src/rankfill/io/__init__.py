@@ -90,6 +90,7 @@ def read(
     convert_to = None
     if "units" in options and not _takes_units(mod):
         convert_to = options.pop("units")  # the file states its units: convert to the asked ones
+    _check_options(mod.read, options, p, "reader")
     try:
         if p.suffix.lower() == ".amc":
             motion: Motion = mod.read(p, skeleton=skeleton, **options)
@@ -117,6 +118,27 @@ def read(
     if convert_to is not None and convert_to != motion.units:
         motion = motion.to_units(convert_to)
     return motion
+
+
+def _check_options(func: Any, options: dict[str, Any], path: Path, role: str) -> None:
+    """Refuse, by name, options the format's reader or writer does not take."""
+    import inspect
+
+    params = inspect.signature(func).parameters
+    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
+        return  # the function checks its own (the C3D writer)
+    taken = [
+        n
+        for n, p in params.items()
+        if p.kind in (inspect.Parameter.KEYWORD_ONLY, inspect.Parameter.POSITIONAL_OR_KEYWORD)
+        and n not in ("path", "motion", "skeleton")
+    ]
+    unknown = sorted(set(options) - set(taken))
+    if unknown:
+        raise InputError(
+            f"{path}: the {path.suffix.lower() or 'format'} {role} takes no option"
+            f" {', '.join(map(repr, unknown))} (it takes: {', '.join(taken) or 'none'})"
+        )
 
 
 def _takes_units(mod: ModuleType) -> bool:
@@ -185,6 +207,7 @@ def write(motion: Motion, path: str | Path, **options: Any) -> Path:
         motion = _with_unique_names(motion, p)
     from ..warning_capture import record_warnings
 
+    _check_options(mod.write, options, p, "writer")
     caught: list[warnings.WarningMessage] = []
     part = ""
     try:
