@@ -376,3 +376,23 @@ def test_unknown_reader_and_writer_options_are_refused_by_name(tmp_path: Path) -
     with pytest.raises(InputError, match="takes no option 'foo'"):
         rankfill.write(m, tmp_path / "x.trc", foo=1)
     assert not (tmp_path / "x.trc").exists()
+
+
+def test_api_values_of_the_wrong_kind_are_input_errors(tmp_path: Path) -> None:
+    from rankfill.prior import Prior
+
+    x = np.random.default_rng(0).normal(size=(6, 20))
+    with pytest.raises(InputError, match="mask must be boolean"):
+        rankfill.complete(x, np.full(x.shape, 0.5), method="pchip")
+    with pytest.raises(InputError, match="numbers"):
+        rankfill.complete([["a"]], [[True]])
+    m = rankfill.read(data.SAMPLE_C3D)
+    with pytest.raises(InputError, match="sigma_mm must be a number"):
+        rankfill.denoise(m, sigma_mm="1")  # type: ignore[arg-type]
+    with pytest.raises(InputError, match="takes Motions"):
+        Prior.build([m.positions])  # type: ignore[list-item]
+    with pytest.raises(InputError, match="no such file"):
+        Prior.load(tmp_path / "missing.prior")
+    walk = rankfill.read(data.CMU_07_01_AMC)
+    with pytest.raises(InputError, match="nope"):
+        rankfill.complete_from(walk, ["root", "nope"], Prior.build([walk]))

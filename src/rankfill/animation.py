@@ -194,10 +194,14 @@ def complete_from(
         The prior's points in the prior's order, the kept ones bit-for-bit as given, the others
         produced (flagged in ``filled``).
     """
+    if isinstance(keep, str):
+        raise InputError(f"keep must be a list of joint names, got the string {keep!r}")
     keep = list(dict.fromkeys(keep))
+    src = _point_index(motion, keep)  # an unknown name is named first
     if len(keep) < 2:
         raise InputError("keep at least 2 joints (e.g. root,head,lhand,rhand,lfoot,rfoot)")
-    src = _point_index(motion, keep)
+    if smooth_seconds < 0:
+        raise InputError(f"smooth_seconds must be >= 0, got {smooth_seconds}")
     pk = prior.indices(keep)
     given = motion.positions[:, src]
     if not np.isfinite(given).all():

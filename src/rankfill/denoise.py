@@ -22,6 +22,7 @@ Without ``confident`` every entry may be noisy.
 
 from __future__ import annotations
 
+import numbers
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -253,6 +254,9 @@ def denoise(
         )
     if sigma is not None and sigma_mm is not None:
         raise InputError("give the noise level once: sigma (the motion's units) or sigma_mm")
+    for label, value in (("sigma", sigma), ("sigma_mm", sigma_mm)):
+        if value is not None and (isinstance(value, bool) or not isinstance(value, numbers.Real)):
+            raise InputError(f"{label} must be a number, got {value!r}")
     level = sigma if sigma_mm is None else sigma_mm * conversion_factor("mm", motion.units)
     matrix = motion.to_matrix()
     observed = np.isfinite(matrix)

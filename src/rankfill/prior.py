@@ -582,6 +582,11 @@ class Prior:
         motions = list(motions)
         if not motions:
             raise InputError("Prior.build needs at least one motion")
+        odd = next((m for m in motions if not isinstance(m, Motion)), None)
+        if odd is not None:
+            raise InputError(
+                f"Prior.build takes Motions (rankfill.read), got a {type(odd).__name__}"
+            )
         names = [n for n in motions[0].point_names if all(n in m.point_names for m in motions)]
         if len(set(names)) != len(names):
             raise InputError("the takes' point names are not unique")
@@ -919,7 +924,7 @@ class Prior:
             with np.load(p, allow_pickle=False) as z:
                 arrays = {k: z[k] for k in z.files}
         except FileNotFoundError:
-            raise
+            raise InputError(f"{p}: no such file") from None
         except Exception:  # zipfile/pickle/ValueError on anything that is not our NPZ
             raise FormatError(
                 p, "not a rankfill prior (not an NPZ file; write one with rankfill prior build)"

@@ -186,7 +186,10 @@ def validate(
     """
     # C order: solvers index flat copies of the matrix, and a transposed input (the natural
     # ``positions.reshape(F, -1).T``) must give what its contiguous copy gives.
-    m = np.array(matrix, dtype=np.float64, order="C", copy=True)
+    try:
+        m = np.array(matrix, dtype=np.float64, order="C", copy=True)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"matrix must hold numbers: {exc}") from None
     if m.ndim != 2:
         raise InputError(f"matrix must be 2-D, got shape {m.shape}")
     if m.size == 0:
@@ -194,7 +197,13 @@ def validate(
     if mask is None:
         obs = np.isfinite(m)
     else:
-        obs = np.array(mask, dtype=bool, order="C", copy=True)
+        given = np.asarray(mask)
+        if given.dtype != bool and not (
+            np.issubdtype(given.dtype, np.number) and np.isin(given, (0, 1)).all()
+        ):
+            # 0.5 or 2 would be "observed" to numpy; a mask says observed or not.
+            raise InputError("mask must be boolean (True where observed), or of 0s and 1s")
+        obs = np.array(given, dtype=bool, order="C", copy=True)
         if obs.shape != m.shape:
             raise InputError(f"mask shape {obs.shape} differs from matrix shape {m.shape}")
     bad = obs & ~np.isfinite(m)
