@@ -18,7 +18,8 @@ from ..motion import Motion, find_gaps
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-OBSERVED_COLOURS = ("#1f77b4", "#2ca02c", "#9467bd")
+#: x, y, z of the observed samples (z not purple: that is "interpolated in the file").
+OBSERVED_COLOURS = ("#1f77b4", "#2ca02c", "#495057")
 FILLED_COLOUR = "#e8590c"
 GAP_SHADE = (0.47, 0.47, 0.47, 0.22)
 FILLED_SHADE = (0.91, 0.35, 0.05, 0.18)

@@ -32,9 +32,10 @@ from numpy.typing import NDArray
 from ..errors import InputError
 from ..io.atomic import atomic_path
 from ..motion import Motion, find_gaps
+from .plots import FILLED_COLOUR
+from .plots import OBSERVED_COLOURS as AXIS_COLOURS
 
-OBSERVED_COLOUR = "#1f77b4"
-FILLED_COLOUR = "#e8590c"
+OBSERVED_COLOUR = AXIS_COLOURS[0]
 #: Samples the input file itself marks as interpolated (not filled by rankfill).
 INTERPOLATED_COLOUR = "#9c36b5"
 BONE_COLOUR = "#7f7f7f"
@@ -52,7 +53,6 @@ TABLE_ROWS = 500
 
 #: Values of :func:`sample_status`.
 MISSING, OBSERVED, FILLED, INTERPOLATED = 0, 1, 2, 3
-AXIS_COLOURS = ("#1f77b4", "#2ca02c", "#9467bd")
 
 
 # ---------------------------------------------------------------------- geometry helpers
