@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import numbers
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -48,8 +50,8 @@ def solve(
         Observed entries unchanged. ``residual`` is the rank-r model's relative misfit on the
         observed entries; ``history`` the relative change per iteration.
     """
-    if int(rank) < 1:
-        raise InputError(f"rank must be >= 1, got {rank}")
+    if isinstance(rank, bool) or not isinstance(rank, numbers.Integral) or rank < 1:
+        raise InputError(f"rank must be an integer >= 1, got {rank!r}")
     rank = int(min(rank, min(matrix.shape)))
     if center is None:
         center = is_triplets(matrix.shape[0])
