@@ -222,3 +222,10 @@ def test_nexus_long_rows_and_mixed_units_are_refused(tmp_path: Path) -> None:
     mixed = _write(tmp_path, "mixed.csv", head + ",,m,m,m,mm,mm,mm\n" + rows)
     with pytest.raises(FormatError, match="one unit"):
         rankfill.read(mixed)
+    twice = _write(
+        tmp_path,
+        "twice.csv",
+        head + ",,mm,mm,mm,mm,mm,mm\n" + rows + "\n" + head + ",,mm,mm,mm,mm,mm,mm\n" + rows,
+    )
+    with pytest.raises(FormatError, match="second 'Trajectories'"):
+        rankfill.read(twice)

@@ -79,7 +79,13 @@ def read(path: str | Path, *, units: str | None = None) -> Motion:
     """
     p = Path(path)
     lines = read_text(p).split("\n")
-    start = next((i for i, ln in enumerate(lines) if _first_cell(ln) == "Trajectories"), None)
+    starts = [i for i, ln in enumerate(lines) if _first_cell(ln) == "Trajectories"]
+    if len(starts) > 1:
+        # Two exports pasted together (or two subjects' trials): which one is the take?
+        raise FormatError(
+            p, "a second 'Trajectories' section (one take per file)", line=starts[1] + 1
+        )
+    start = starts[0] if starts else None
     if start is None:
         raise FormatError(p, "no 'Trajectories' section (is this a Nexus CSV export?)")
     if start + 4 >= len(lines):
