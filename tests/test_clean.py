@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -125,3 +126,44 @@ def test_a_swap_repaired_takes_its_samples_filled_flags_with_it() -> None:
     assert any(e.kind == "swap" for e in out.report.events)
     np.testing.assert_allclose(out.positions[200:220, [a, b]], m.positions[200:220, [a, b]])
     assert out.filled[200:220, b].all() and not out.filled[200:220, a].any()
+
+
+def _amc_with_rest_pose(tmp_path: Path) -> Path:
+    """The bundled 07_01 with a frame 0 of zero joint angles before it (the root where it is
+    at frame 1): the ASF rest pose, as CMU's BVH conversions put it before the motion."""
+    lines = Path(data.CMU_07_01_AMC).read_text().splitlines()
+    start, stop = lines.index("1"), lines.index("2")
+    rest = []
+    for line in lines[start + 1 : stop]:
+        name, *values = line.split()
+        keep = 3 if name == "root" else 0
+        rest.append(" ".join([name, *values[:keep], *["0"] * (len(values) - keep)]))
+    path = tmp_path / "07_01_rest.amc"
+    path.write_text("\n".join([*lines[:start], "0", *rest, *lines[start:]]) + "\n")
+    return path
+
+
+def test_a_reference_pose_before_the_motion_is_left_alone_and_hides_no_spike(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import sys
+
+    clean_mod = sys.modules["rankfill.clean"]
+    posed = rankfill.read(_amc_with_rest_pose(tmp_path), skeleton=data.CMU_07_ASF)
+    plain = rankfill.read(data.CMU_07_01_AMC, skeleton=data.CMU_07_ASF)
+    assert posed.first_frame == 0 and plain.first_frame == 1
+    assert clean_mod.reference_frames(posed) == (1, 0)
+    assert clean_mod.reference_frames(plain) == (0, 0)
+    out, ref = rankfill.clean(posed), rankfill.clean(plain)
+    assert out.report.reference_frames == [0] and ref.report.reference_frames == []
+    # The motion's events in the same file frames as without the pose; the pose untouched.
+    assert [e.as_dict() for e in out.report.events] == [e.as_dict() for e in ref.report.events]
+    assert np.array_equal(out.positions[0], posed.positions[0])
+    assert np.allclose(out.positions[1:], ref.positions, atol=1e-9)
+    # At the end of a take as well (the pose after the motion).
+    tail = posed.replace(positions=posed.positions[::-1].copy(), source=None)
+    assert clean_mod.reference_frames(tail) == (0, 1)
+    # Taken as motion, the pose's jump made the first frame of the motion a spike on 11 joints.
+    monkeypatch.setattr(clean_mod, "REFERENCE_STEP_FACTOR", np.inf)
+    spoiled = rankfill.clean(posed).report.events
+    assert sum(e.first_frame == 1 for e in spoiled) >= 5

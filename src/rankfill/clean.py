@@ -79,6 +79,12 @@ SWAP_BOTH_JUMP = 0.25
 MAX_SWAP_PASSES = 4
 #: Longest swap repaired (seconds).
 DEFAULT_MAX_SWAP_SECONDS = 2.5
+#: At most this many frames at either end of a take can be a reference pose (CMU's BVH
+#: conversions start with one T-pose frame, 640-720 mm from the first frame of motion).
+MAX_REFERENCE_FRAMES = 5
+#: A reference pose is a step between two frames that most points make at this many times their
+#: median step (and by more than the spike threshold): no movement does that, whole-body.
+REFERENCE_STEP_FACTOR = 20.0
 
 
 @dataclass
@@ -121,6 +127,9 @@ class CleanReport:
     fill: dict[str, Any] | None = None
     denoise: dict[str, Any] | None = None
     seconds: float = 0.0
+    #: Frames (the file's numbering) at the start or end that hold a reference pose (a T-pose
+    #: before the motion, :func:`reference_frames`): left as they are, not searched.
+    reference_frames: list[int] = field(default_factory=list)
 
     @property
     def n_spikes(self) -> int:
@@ -144,6 +153,7 @@ class CleanReport:
             "fill": self.fill,
             "denoise": self.denoise,
             "seconds": self.seconds,
+            "reference_frames": self.reference_frames,
         }
 
 
@@ -651,6 +661,40 @@ def _fill_spikes(work: Motion, spikes: Mask, method: str) -> tuple[Array, Mask]:
     return pos, done
 
 
+# ---------------------------------------------------------------------- reference poses
+def reference_frames(motion: Motion, *, threshold_mm: float = DEFAULT_SPIKE_MM) -> tuple[int, int]:
+    """How many frames at the start and at the end of ``motion`` are a reference pose, not
+    motion: ``(lead, trail)``, each at most :data:`MAX_REFERENCE_FRAMES`.
+
+    A reference pose (the T-pose that CMU's BVH conversions put before the motion) is separated
+    from the motion by a step that more than half of the points seen on both sides make, at
+    :data:`REFERENCE_STEP_FACTOR` times their median step and by more than ``threshold_mm``.
+    Taken as motion, its jump spoils the running medians the detectors measure steps against,
+    and the first frames of the real motion look like spikes.
+    """
+    pos = motion.positions
+    n = pos.shape[0]
+    if n < 4 * MAX_REFERENCE_FRAMES + 2:
+        return 0, 0
+    with np.errstate(invalid="ignore"):
+        steps = np.linalg.norm(np.diff(pos, axis=0), axis=2)  # (n - 1, points)
+        typical = np.nanmedian(steps, axis=0) if np.isfinite(steps).any() else None
+    if typical is None:
+        return 0, 0
+    floor = threshold_mm * conversion_factor("mm", motion.units)
+    level = np.maximum(REFERENCE_STEP_FACTOR * np.nan_to_num(typical, nan=np.inf), floor)
+
+    def cut(i: int) -> bool:
+        seen = np.isfinite(steps[i])
+        if seen.sum() < 3:
+            return False
+        return bool(np.mean(steps[i][seen] > level[seen]) > 0.5)
+
+    lead = max((i + 1 for i in range(MAX_REFERENCE_FRAMES) if cut(i)), default=0)
+    trail = max((i + 1 for i in range(MAX_REFERENCE_FRAMES) if cut(n - 2 - i)), default=0)
+    return lead, trail
+
+
 # ---------------------------------------------------------------------- clean
 def clean(
     motion: Motion,
@@ -706,6 +750,17 @@ def clean(
         raise InputError("rankfill.clean takes a Motion")
     t0 = time.perf_counter()
     report = CleanReport()
+    n = motion.n_frames
+    lead, trail = reference_frames(motion, threshold_mm=spike_mm)
+    report.reference_frames = [motion.first_frame + t for t in [*range(lead), *range(n - trail, n)]]
+    full = motion
+    if lead or trail:  # the detectors and the fill see the motion alone
+        motion = full.replace(
+            positions=full.positions[lead : n - trail],
+            filled=full.filled[lead : n - trail],
+            source=None,
+            first_frame=full.first_frame + lead,
+        )
     pos = motion.positions.copy()
     flags = motion.filled.copy()
     names = motion.point_names
@@ -755,6 +810,10 @@ def clean(
         out = work.replace(positions=keep_pos, filled=flags | keep)
         report.filled_samples = int(keep.sum())
         report.fill = {"method": fill_method, "filled_samples": int(keep.sum())}
+    if lead or trail:
+        all_pos, all_flags = full.positions.copy(), full.filled.copy()
+        all_pos[lead : n - trail], all_flags[lead : n - trail] = out.positions, out.filled
+        out = full.replace(positions=all_pos, filled=all_flags)
     if denoise:
         from .denoise import denoise as denoise_motion
 
@@ -773,6 +832,7 @@ __all__ = [
     "clean",
     "detect_spikes",
     "detect_swaps",
+    "reference_frames",
     "relative_jumps",
     "rigid_neighbours",
     "spike_sizes",

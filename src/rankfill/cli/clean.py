@@ -132,6 +132,12 @@ def clean(
     table.add_row("spikes removed", f"{rep['n_spikes']} ({rep['spike_samples']} samples)")
     table.add_row("spike samples filled", str(rep["filled_samples"]))
     table.add_row("swaps repaired", f"{rep['n_swaps']} ({rep['swapped_samples']} samples)")
+    if rep["reference_frames"]:
+        frames = rep["reference_frames"]
+        table.add_row(
+            "reference pose, left as it is",
+            f"frame {frames[0]}" if len(frames) == 1 else f"frames {', '.join(map(str, frames))}",
+        )
     if rep["denoise"] is not None:
         table.add_row("denoised: noise level (mm)", f"{rep['denoise']['noise_level_mm']:.3g}")
     table.add_row("seconds", f"{out['seconds']:.2f}")
