@@ -98,6 +98,28 @@ def test_denoise_auto_on_a_motion_estimates_the_noise_and_helps() -> None:
     assert rep.rms_change_mm <= 2.0 * rep.noise_level_mm * 1.2
 
 
+def test_the_report_keeps_each_points_noise_level_and_the_guards_bound() -> None:
+    truth, noisy = _noisy_tennis(1.0, seed=2)
+    names = list(noisy.point_names)
+    names[5] = names[2]  # a label used twice (c3d.org's sample28 has four such)
+    pos = noisy.positions.copy()
+    pos[:, 5] = truth.positions[:, 5]  # a point without noise beside its namesake with 1 mm
+    twice = noisy.replace(positions=pos, point_names=names)
+    out = rankfill.denoise(twice)
+    levels = out.report.noise_level_per_point
+    to_mm = rankfill.units.conversion_factor(twice.units, "mm")
+    assert set(levels) == set(rankfill.io.unique_names(names)) and f"{names[2]}_2" in levels
+    assert levels[names[2]] * to_mm == pytest.approx(1.0, rel=0.2)
+    assert levels[f"{names[2]}_2"] < 0.5 * levels[names[2]]
+    # The guard's bound: each point's RMS change over its coordinates (per coordinate, as the
+    # levels), within twice the level the denoiser used for it.
+    change = out.positions - twice.positions
+    rms = np.sqrt(np.nanmean(change**2, axis=(0, 2)))
+    used = np.array(out.report.solver["info"].get("point_sigma", []))
+    assert used.shape == (twice.n_points,)
+    assert (rms <= 2.0 * used * (1 + 1e-9)).all()
+
+
 def test_denoise_keeps_gaps_as_gaps() -> None:
     _, noisy = _noisy_tennis(1.0, seed=1)
     pos = noisy.positions.copy()

@@ -4,7 +4,7 @@ for matrices (a :class:`CompletionResult`).
 ``denoise(motion)`` runs rankfill's default denoiser (``method="auto"``, the registered
 ``lowrank-smooth``): the noise level is estimated from the data, the motion is smoothed in time
 along its principal components across points and shrunk band by band of frequencies, a
-skeleton's bones keep their length, and no point moves by more than twice its noise level;
+skeleton's bones keep their length, and no point's RMS change exceeds twice its noise level;
 gaps stay gaps. The baselines a biomechanist uses are methods too (``butterworth`` with
 Winter's cutoff, ``gcvspl``, ``savgol``, ``tsvd-denoise``), as is the paper's ``svt-box``.
 
@@ -49,7 +49,14 @@ MAX_SIGMA_HAT_SPREAD = 0.5
 class DenoiseReport:
     """What :func:`denoise` did to a motion (``motion.report`` of its result).
 
-    Lengths are in the motion's ``units``; ``*_mm`` fields in millimetres.
+    Lengths are in the motion's ``units``; ``*_mm`` fields in millimetres. ``noise_level`` is
+    the median over coordinates of the estimated (or given) noise standard deviation;
+    ``noise_level_per_point`` the RMS of each point's three coordinates' estimates, keyed by
+    name (a name the motion uses twice: the repeats as ``NAME_2``, ... as the text writers name
+    them). ``rms_change`` is per coordinate (as the noise levels) over the samples observed
+    before and after; ``max_change`` the largest 3-D distance a sample moved, in memory (a C3D
+    written with integer storage rounds it again to its scale). ``guarded_points`` are the
+    points whose RMS change the guard pulled back to twice their noise level.
     """
 
     method: str
@@ -327,6 +334,7 @@ def _report(
     level: float | None,
     t0: float,
 ) -> DenoiseReport:
+    from .io import unique_names
     from .solvers.filters import noise_level
 
     units = before.units
@@ -344,7 +352,13 @@ def _report(
             if level is not None
             else result.info.get("sigma_median", float(np.nanmedian(per_point)))
         )
-    guarded = [before.point_names[int(i)] for i in result.info.get("guarded_groups", [])]
+    if len(result.info.get("point_sigma", ())) == before.n_points:
+        # The levels the guard held each point to (the estimates, floored for a point whose
+        # own is 0): the report says what the denoiser used.
+        used_levels = np.asarray(result.info["point_sigma"], dtype=np.float64)
+        per_point = np.where(np.isfinite(per_point), used_levels, np.nan)
+    names = unique_names(before.point_names)  # a name used twice is two points
+    guarded = [names[int(i)] for i in result.info.get("guarded_groups", [])]
     rms = float(np.sqrt(np.mean(diff**2))) if diff.size else 0.0
     return DenoiseReport(
         method=method,
@@ -352,9 +366,7 @@ def _report(
         noise_level=None if used is None or not np.isfinite(used) else float(used),
         noise_level_mm=None if used is None or not np.isfinite(used) else float(used) * to_mm,
         noise_level_per_point={
-            n: float(v)
-            for n, v in zip(before.point_names, per_point, strict=True)
-            if np.isfinite(v)
+            n: float(v) for n, v in zip(names, per_point, strict=True) if np.isfinite(v)
         },
         rms_change=rms,
         rms_change_mm=rms * to_mm,

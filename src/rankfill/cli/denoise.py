@@ -146,8 +146,8 @@ def _mask_from_csv(path: Path, motion: Motion) -> NDArray[np.bool_]:
     "  rankfill denoise noisy.c3d -o clean.c3d --sigma-mm 2    # a known noise level\n\n"
     "  rankfill denoise noisy.c3d -o clean.c3d --method svt-box --sigma-hat 6 "
     "--confident clean_samples.npy\n\n"
-    "Methods: auto (default; low rank across points and smoothness in time, guarded: no point"
-    " moves by more than twice its noise level, gaps stay gaps), butterworth, gcvspl, savgol,"
+    "Methods: auto (default; low rank across points and smoothness in time, guarded: no point's"
+    " RMS change exceeds twice its noise level, gaps stay gaps), butterworth, gcvspl, savgol,"
     " tsvd-denoise, svt-box (the paper's). MASKFILE (svt-box): a boolean frames x points array"
     " of samples known to be clean (kept exactly): .npy, .npz (array 'confident'), or .csv with"
     " one row per frame and one 1/0 column per point (an optional header row of point names).",

@@ -737,6 +737,18 @@ def _whittaker_fixed(rows: Array, lams: Array, orders: Array) -> Array:
     return out
 
 
+def _group_size(n_rows: int) -> int:
+    """Rows per point: 3 when the rows are triplets, else 1 (a plain matrix)."""
+    return 3 if n_rows >= 3 and n_rows % 3 == 0 else 1
+
+
+def guard_levels(sigma_rows: Array) -> Array:
+    """The noise level of each point (row triplet; each row when rows are not triplets) that
+    :func:`guard_change` holds its change to: the RMS of its rows' levels."""
+    size = _group_size(sigma_rows.shape[0])
+    return np.asarray(np.sqrt(np.mean(sigma_rows.reshape(-1, size) ** 2, axis=1)))
+
+
 def guard_change(
     estimate: Array, matrix: Array, mask: Mask, sigma_rows: Array, guard: float
 ) -> tuple[Array, NDArray[np.intp]]:
@@ -751,12 +763,12 @@ def guard_change(
         The guarded estimate and the indices of the groups that were pulled back.
     """
     n_rows = matrix.shape[0]
-    size = 3 if n_rows >= 3 and n_rows % 3 == 0 else 1
+    size = _group_size(n_rows)
     groups = n_rows // size
     change = np.where(mask, estimate - matrix, 0.0).reshape(groups, size, -1)
     count = np.maximum(mask.reshape(groups, size, -1).sum(axis=(1, 2)), 1)
     rms = np.sqrt((change**2).sum(axis=(1, 2)) / count)
-    allowed = guard * np.sqrt(np.mean(sigma_rows.reshape(groups, size) ** 2, axis=1))
+    allowed = guard * guard_levels(sigma_rows)
     pulled = np.flatnonzero(rms > allowed)
     scale = np.ones(groups)
     scale[pulled] = allowed[pulled] / rms[pulled]
@@ -1006,6 +1018,7 @@ def lowrank_smooth(
         "effective_rank": float(np.sum(edf) / n_frames),
         "components_kept": int(np.count_nonzero(kept > 0.5)),
         "guarded_groups": pulled.tolist(),
+        "point_sigma": guard_levels(full_sig).tolist(),
         "bands": bool(bands),
         "local": bool(local),
         "wiener": bool(wiener and bands),
