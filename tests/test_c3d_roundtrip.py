@@ -296,3 +296,22 @@ def test_a_label_used_twice_survives_c3d_and_gets_a_suffix_where_names_are_colum
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         rio.write(m.replace(point_names=["a", "b", "c", "d"]), tmp_path / "plain.trc")
+
+
+def test_a_points_only_file_is_read_alike_by_both_libraries(tmp_path: Path) -> None:
+    # A motion from another format gets a points-only C3D. Its header said 0 analog samples per
+    # frame beside ANALOG:RATE = the frame rate, and py-c3d refused every such file.
+    walk = rankfill.read(rankfill.data.CMU_07_01_AMC)
+    out = rio.write(walk, tmp_path / "walk.c3d")
+    assert struct.unpack_from("<H", out.read_bytes(), 18)[0] == 1  # header word 10
+    pts, ana, labels, first = _pyc3d(out)
+    assert labels == walk.point_names and first == walk.first_frame and ana.size == 0
+    back = rankfill.read(out)
+    assert np.allclose(pts[..., :3], back.positions, rtol=0, atol=0)
+    assert _same(_ezc3d_points(out), back.positions, 0.0)
+    # A file's own word 10 comes back as it was when it has no analog channel to count.
+    for src, word in ((rankfill.data.TENNIS_NAN_C3D, 0), (rankfill.data.TENNIS_C3D, None)):
+        stated = struct.unpack_from("<H", Path(src).read_bytes(), 18)[0]
+        again = rio.write(rankfill.read(src), tmp_path / f"again_{Path(src).name}")
+        assert struct.unpack_from("<H", again.read_bytes(), 18)[0] == stated
+        assert word is None or stated == word

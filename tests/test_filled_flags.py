@@ -39,6 +39,23 @@ def test_filled_flags_round_trip(tmp_path: Path, filled: rankfill.Motion, ext: s
     assert back.first_frame == filled.first_frame
 
 
+@pytest.mark.parametrize("ext", [".trc", ".csv"])
+@pytest.mark.parametrize("stated", [True, False])
+def test_flags_of_a_motion_numbered_from_0_land_on_their_frames(
+    tmp_path: Path, filled: rankfill.Motion, ext: str, stated: bool
+) -> None:
+    # A C3D whose header counts from 0 states its numbering: every output keeps it. A motion
+    # that states none (a BVH, a Motion built in Python) is numbered by the format's custom
+    # (TRC from 1, CSV from 0); its side file follows the rows either way, and a filled first
+    # frame is read back (it was refused as "outside 1-...": the flags were one frame early).
+    flags = filled.filled.copy()
+    flags[0, ~filled.missing[0]] = True
+    m = filled.replace(filled=flags, first_frame=0, **({} if stated else {"source": None}))
+    back = rankfill.read(rankfill.write(m, tmp_path / f"zero{ext}"))
+    assert back.first_frame == (0 if stated or ext == ".csv" else 1)
+    assert np.array_equal(back.filled, flags & ~filled.missing)
+
+
 def test_side_file_follows_a_crop(tmp_path: Path, filled: rankfill.Motion) -> None:
     crop = filled.select_frames(20, 70)
     back = rankfill.read(rankfill.write(crop, tmp_path / "crop.trc"))

@@ -12,6 +12,7 @@ from ..errors import FormatError, InputError, UnsupportedFormatError
 from ..limits import check_regular_file
 from ..motion import Motion, Skeleton
 from .atomic import atomic_path, check_not_input
+from .csv import time_base
 from .filled_flags import SIDE_FILE_FORMATS, apply_side_file, write_side_file
 
 #: extension (lower case) -> module name under rankfill.io
@@ -225,7 +226,7 @@ def write(motion: Motion, path: str | Path, **options: Any) -> Path:
             text = str(w.message)
             warnings.warn(text.replace(part, str(p)) if part else text, w.category, stacklevel=2)
     if p.suffix.lower() in SIDE_FILE_FORMATS:
-        write_side_file(motion, p)
+        write_side_file(motion, p, time_base(motion, mod.DEFAULT_FIRST_FRAME).first_frame)
     return p
 
 

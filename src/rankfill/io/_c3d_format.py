@@ -167,6 +167,9 @@ class Header:
     event_times: list[float] = field(default_factory=list)
     event_display: list[int] = field(default_factory=list)
     event_labels: list[bytes] = field(default_factory=list)
+    #: Header word 10 as the file stated it (None for a file made here): with no analog
+    #: channel it counts nothing, and a rewrite gives it back as it was.
+    ratio_word: int | None = None
 
 
 #: The stored point and analog numbers (:class:`RawC3D`).
@@ -235,6 +238,7 @@ def parse_header(data: bytes, path: Path | None) -> tuple[Header, int]:
         data_block=w[8],
         analog_ratio=w[9],
         frame_rate=rate,
+        ratio_word=w[9],
     )
     # Events (words 150-198): kept so a rewrite gives them back.
     key = struct.unpack(e + "H", data[298:300])[0]
@@ -688,6 +692,17 @@ def encode(raw: RawC3D) -> bytearray:
     )
     params = section()
 
+    # Header word 10 is the analog samples per frame even without channels: readers check it
+    # against ANALOG:RATE / POINT:RATE (py-c3d refused files that said 0 beside a rate).
+    ratio_word = n_ratio
+    if n_channels == 0 and hdr.ratio_word is not None:
+        ratio_word = hdr.ratio_word
+    elif n_channels == 0:
+        a_rate = raw.groups["ANALOG"].params.get("RATE") if "ANALOG" in raw.groups else None
+        value = a_rate.number() if a_rate is not None else None
+        ratio_word = 1
+        if value is not None and np.isfinite(value) and value >= 0:
+            ratio_word = min(round(value / hdr.frame_rate), 65535)
     header = bytearray(BLOCK)
     # Some writers (Kinetics Toolkit) number frames from 0: the count, not the number, matters.
     first = max(0, min(hdr.first_frame, 65535))
@@ -705,7 +720,7 @@ def encode(raw: RawC3D) -> bytearray:
         min(hdr.max_gap, 65535),
         scale,
         min(data_block, 65535),
-        n_ratio,
+        min(ratio_word, 65535),
         hdr.frame_rate,
     )
     if hdr.event_times:

@@ -70,7 +70,7 @@ import warnings
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -128,6 +128,9 @@ _UNITS = {
 class C3DSource:
     """What :func:`write` needs to give back the rest of a C3D file (``Motion.source``).
 
+    ``numbered``: the file states its frame numbers (a header counting from 0 is kept as 0 by
+    the text writers, see :func:`rankfill.io.csv.time_base`).
+
     Attributes
     ----------
     raw
@@ -145,6 +148,7 @@ class C3DSource:
     point_index: NDArray[np.int64]
     units: str
     residuals_known: bool
+    numbered: ClassVar[bool] = True
 
     @property
     def n_frames(self) -> int:

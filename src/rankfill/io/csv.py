@@ -71,12 +71,18 @@ class TimeBase:
         return self
 
 
+#: Number of a motion's first row when it states none (a BVH): the writers of numbered rows
+#: and the filled-flags side file beside them use one numbering.
+DEFAULT_FIRST_FRAME = 0
+
+
 def time_base(motion: Motion, default_first_frame: int) -> TimeBase:
     """Frame number and time of the motion's frame 0, for a writer of numbered rows.
 
-    ``motion.first_frame`` gives the number (the format's default when it is 0 and the motion
-    has no time base, e.g. a BVH); a time base from the source file gives the time, shifted by
-    as many frames as the motion was cropped by.
+    ``motion.first_frame`` gives the number (the format's default when it is 0 and the motion's
+    source states no numbering, e.g. a BVH; a C3D whose header counts from 0 keeps 0); a time
+    base from the source file gives the time, shifted by as many frames as the motion was
+    cropped by.
     """
     src = motion.source
     if isinstance(src, TimeBase) and math.isfinite(src.start_time):
@@ -86,7 +92,9 @@ def time_base(motion: Motion, default_first_frame: int) -> TimeBase:
             first_frame=motion.first_frame,
             start_time=src.start_time + shift / motion.frame_rate,
         )
-    return TimeBase(motion.first_frame or default_first_frame, 0.0)
+    if motion.first_frame or getattr(src, "numbered", False):
+        return TimeBase(motion.first_frame, 0.0)
+    return TimeBase(default_first_frame, 0.0)
 
 
 def warn_overridden_units(path: Path, stated: str | None, given: str, where: str) -> None:
@@ -481,7 +489,7 @@ def write(
     _check_delimiter(delimiter)
     names = [n.strip() for n in motion.point_names]
     _check_names(names)
-    base = time_base(motion, 0)
+    base = time_base(motion, DEFAULT_FIRST_FRAME)
     out = io.StringIO(newline="")
     if comment:
         unit = motion.units.strip().lower()

@@ -42,8 +42,15 @@ def side_path(path: str | Path) -> Path:
     return p.with_name(p.name + SUFFIX)
 
 
-def write_side_file(motion: Motion, path: str | Path) -> Path | None:
-    """Write (atomically) or remove the side file of the output ``path``; returns it if written."""
+def write_side_file(
+    motion: Motion, path: str | Path, first_frame: int | None = None
+) -> Path | None:
+    """Write (atomically) or remove the side file of the output ``path``; returns it if written.
+
+    ``first_frame``: the number the output gave the motion's first row (default
+    ``motion.first_frame``), so that the flags are read back onto the frames they belong to.
+    """
+    f0 = motion.first_frame if first_frame is None else first_frame
     side = side_path(path)
     filled = motion.filled & ~motion.missing
     if not filled.any():
@@ -56,7 +63,7 @@ def write_side_file(motion: Motion, path: str | Path) -> Path | None:
         if any(c in name for c in "\t\r\n"):
             raise OutputError(f"{side}: point name {name!r} contains a tab or line break")
         for a, b in find_gaps(filled[:, p]):
-            lines.append(f"{name}\t{motion.first_frame + a}\t{motion.first_frame + b - 1}")
+            lines.append(f"{name}\t{f0 + a}\t{f0 + b - 1}")
     with atomic_path(side, protect=[motion.source_path]) as tmp:
         tmp.write_text("\n".join(lines) + "\n", encoding="utf-8")
     return side

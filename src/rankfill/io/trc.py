@@ -62,6 +62,9 @@ from .csv import (
 )
 
 #: Header keys of line 2, in OpenSim's order.
+#: A motion that states no frame numbers (a BVH) is numbered from 1, TRC's custom.
+DEFAULT_FIRST_FRAME = 1
+
 KEYS = (
     "DataRate",
     "CameraRate",
@@ -318,7 +321,7 @@ def write(
 
     positions = motion.positions * conversion_factor(motion.units, target_units)
     n_frames, n_markers = motion.n_frames, motion.n_points
-    base = time_base(motion, 1)
+    base = time_base(motion, DEFAULT_FIRST_FRAME)
     rate_text = repr(float(motion.frame_rate))
     src = motion.source
     keep = isinstance(src, TrcSource) and src.n_frames == n_frames
