@@ -165,6 +165,11 @@ def test_fill_leaves_unpredictable_gaps_missing_unless_asked(tmp_path: Path) -> 
     assert not gap["filled"] and gap["predicted_rmse_mm"] is None
     assert gap["reason"].startswith("no observed run of this point")
     assert np.isnan(rankfill.read(tmp_path / "f.npz").positions[60:300, j]).all()
+    # The printed table names this command's options, not the library's keywords.
+    for extra, says in (((), "--fill-all fills it"), (("--max-gap", "0.1"), "--max-gap 0.1 s")):
+        run = python_m("fill", src, "-o", tmp_path / "f2.npz", *extra)
+        assert run.returncode == 0 and says in run.stdout, run.stdout
+        assert "max_error" not in run.stdout and "max_gap" not in run.stdout
     code, stdout, _ = invoke("fill", src, "-o", tmp_path / "g.npz", "--fill-all")
     assert code == 0, stdout
     row = [line for line in stdout.splitlines() if "without a predicted error" in line]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import time
 from pathlib import Path
 from typing import Any
@@ -74,6 +75,24 @@ def _fill_table(report: dict[str, Any], method: str) -> Table:
     return table
 
 
+#: The fill's keywords as this command's options, for the reasons the library gives (longest
+#: first: ``max_error=None`` before ``max_error``).
+_OPTIONS = (
+    ("max_error=None", "--fill-all"),
+    ("max_error", "--max-error"),
+    ("max_edge_gap", "--max-edge-gap"),
+    ("max_gap", "--max-gap"),
+    ("include_unlabelled", "--include-unlabelled"),
+)
+
+
+def as_options(reason: str) -> str:
+    """A reason of :func:`rankfill.fill` with its keyword names as this command's options."""
+    for keyword, option in _OPTIONS:
+        reason = re.sub(rf"(?<![\w-]){re.escape(keyword)}(?![\w=])", option, reason)
+    return reason
+
+
 def _gap_table(gaps: list[dict[str, Any]], limit: int = 20) -> Table:
     """Gaps left missing first, then the filled ones by predicted error, worst first."""
     # Gaps of points the user did not ask for are summed up, one row per reason.
@@ -97,13 +116,15 @@ def _gap_table(gaps: list[dict[str, Any]], limit: int = 20) -> Table:
             f"{g['seconds']:.2f}",
             "-" if pred is None else f"{pred:.1f}",
             "yes" if g["filled"] else "no",
-            g["method"] if g["filled"] else str(g["reason"]),
+            g["method"] if g["filled"] else as_options(str(g["reason"])),
         )
     if len(order) > limit:
         table.add_row(f"... and {len(order) - limit} more (--json lists all)", "", "", "", "", "")
     for reason, group in skipped.items():
         n_points = len({g["point"] for g in group})
-        table.add_row(f"{len(group)} gaps of {n_points} points", "", "", "", "no", reason)
+        table.add_row(
+            f"{len(group)} gaps of {n_points} points", "", "", "", "no", as_options(reason)
+        )
     return table
 
 
