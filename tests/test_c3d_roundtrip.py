@@ -315,3 +315,15 @@ def test_a_points_only_file_is_read_alike_by_both_libraries(tmp_path: Path) -> N
         again = rio.write(rankfill.read(src), tmp_path / f"again_{Path(src).name}")
         assert struct.unpack_from("<H", again.read_bytes(), 18)[0] == stated
         assert word is None or stated == word
+
+
+@pytest.mark.parametrize("ext", [".trc", ".csv", ".npz"])
+def test_what_a_text_format_cannot_hold_is_named(tmp_path: Path, ext: str) -> None:
+    gait = rankfill.read(SAMPLE_C3D)
+    with pytest.warns(UserWarning, match="holds the points only") as caught:
+        rio.write(gait, tmp_path / f"gait{ext}")
+    (text,) = [str(w.message) for w in caught if "points only" in str(w.message)]
+    assert "16 analog channels" in text and "2 force plates" in text and "9 events" in text
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a motion holding all its file has nothing to name
+        rio.write(rankfill.read(rankfill.data.TENNIS_C3D), tmp_path / f"serve{ext}")

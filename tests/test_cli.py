@@ -23,6 +23,10 @@ from rankfill import data
 from rankfill.cli import app
 from rankfill.cli.denoise import load_mask
 
+#: The bundled gait trial's analog channels, events and force plates stay behind in text formats
+#: (rankfill.io.write warns; tests/test_c3d_roundtrip.py checks the warning).
+pytestmark = pytest.mark.filterwarnings("ignore:.*holds the points only:UserWarning")
+
 runner = CliRunner()
 
 

@@ -16,6 +16,10 @@ from rankfill.errors import FormatError, InputError
 from rankfill.io import csv as rcsv
 from rankfill.motion import Motion
 
+#: The bundled gait trial's analog channels, events and force plates stay behind in text formats
+#: (rankfill.io.write warns; tests/test_c3d_roundtrip.py checks the warning).
+pytestmark = pytest.mark.filterwarnings("ignore:.*holds the points only:UserWarning")
+
 
 def _write_text(tmp_path: Path, text: str, name: str = "m.csv") -> Path:
     path = tmp_path / name

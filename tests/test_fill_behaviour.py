@@ -164,3 +164,29 @@ def test_points_labelled_alike_are_filled_each_as_itself() -> None:
     assert both.fill_report.as_dict()["unfilled"][0]["point_index"] == 3
     err = np.linalg.norm(out.positions[300:340, 7] - base.positions[300:340, 7], axis=1)
     assert err.max() < 50.0
+
+
+def test_a_filled_file_filled_again_is_a_fixed_point() -> None:
+    # Samples an earlier fill produced are not measurements: filling the result again fills
+    # nothing more (a gap refused as too uncertain stays refused, though the neighbours it
+    # is predicted from are filled now) and gives every earlier fill back as it was.
+    gait = rankfill.read(data.SAMPLE_C3D)
+    first = rankfill.fill(gait, max_error=3.0)
+    left = {(u.point_index, u.start, u.stop) for u in first.fill_report.unfilled}
+    assert left and first.fill_report.n_filled_samples > 0
+    again = rankfill.fill(first, max_error=3.0)
+    rep = again.fill_report
+    assert rep.n_filled_samples == 0 and not any(g.filled for g in rep.gaps)
+    assert {(u.point_index, u.start, u.stop) for u in rep.unfilled} == left
+    assert np.array_equal(again.positions, first.positions, equal_nan=True)
+    assert np.array_equal(again.filled, first.filled)
+    assert rep.settings["earlier_filled_samples"] == int((first.filled & ~first.missing).sum())
+    # The same fills as from the measured samples alone, where the input marks some filled.
+    measured = gait.replace(
+        positions=np.where(gait.filled[..., None], np.nan, gait.positions),
+        filled=np.zeros_like(gait.filled),
+    )
+    plain = rankfill.fill(measured, max_error=3.0)
+    new = first.filled & gait.missing
+    assert np.array_equal(new, plain.filled & gait.missing)
+    assert np.allclose(first.positions[new], plain.positions[new])

@@ -12,6 +12,10 @@ from rankfill.data import SAMPLE_C3D
 from rankfill.errors import FormatError
 from rankfill.io.filled_flags import side_path
 
+#: The bundled gait trial's analog channels, events and force plates stay behind in text formats
+#: (rankfill.io.write warns; tests/test_c3d_roundtrip.py checks the warning).
+pytestmark = pytest.mark.filterwarnings("ignore:.*holds the points only:UserWarning")
+
 
 @pytest.fixture(scope="module")
 def filled() -> rankfill.Motion:

@@ -17,6 +17,10 @@ from rankfill.cli import app
 from rankfill.data import SAMPLE_C3D
 from rankfill.motion import describe_gaps
 
+#: The bundled gait trial's analog channels, events and force plates stay behind in text formats
+#: (rankfill.io.write warns; tests/test_c3d_roundtrip.py checks the warning).
+pytestmark = pytest.mark.filterwarnings("ignore:.*holds the points only:UserWarning")
+
 runner = CliRunner()
 
 

@@ -20,6 +20,10 @@ from rankfill.io import npz
 from rankfill.io.csv import TimeBase
 from rankfill.motion import Motion, Skeleton
 
+#: The bundled gait trial's analog channels, events and force plates stay behind in text formats
+#: (rankfill.io.write warns; tests/test_c3d_roundtrip.py checks the warning).
+pytestmark = pytest.mark.filterwarnings("ignore:.*holds the points only:UserWarning")
+
 
 @st.composite
 def motions(draw: st.DrawFn) -> Motion:

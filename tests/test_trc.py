@@ -17,6 +17,10 @@ from rankfill.errors import FormatError, InputError
 from rankfill.io import trc
 from rankfill.motion import Motion
 
+#: The bundled gait trial's analog channels, events and force plates stay behind in text formats
+#: (rankfill.io.write warns; tests/test_c3d_roundtrip.py checks the warning).
+pytestmark = pytest.mark.filterwarnings("ignore:.*holds the points only:UserWarning")
+
 # A file in the style Motion Analysis Cortex / OpenSim's examples use: a padded header, names
 # followed by three tabs and a trailing tab, a blank line before the data, frames counted from
 # 185, trailing tabs on the rows, an occluded marker as empty fields and a row cut short.

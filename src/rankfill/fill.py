@@ -419,7 +419,46 @@ def fill(
     Motion
         A new motion; ``filled`` marks the samples this call produced and ``fill_report`` is a
         :class:`FillReport` whose ``gaps`` lists every gap, filled or not (with the reason).
+
+    Notes
+    -----
+    Samples the input already marks as filled (an earlier fill, rankfill's or another tool's)
+    are not taken as measurements: the gaps are filled, and their errors predicted, from the
+    measured samples alone, so that filling a filled file again gives the same fills and
+    leaves missing what was left missing. Those samples are given back as they were, except
+    in a run of missing and filled samples together, which is filled again as one gap.
     """
+    earlier = motion.filled & ~motion.missing if isinstance(motion, Motion) else None
+    if earlier is not None and earlier.any():
+        bare = motion.replace(
+            positions=np.where(earlier[..., None], np.nan, motion.positions),
+            filled=np.zeros_like(earlier),
+        )
+        return _with_earlier_fills(
+            fill(
+                bare,
+                method,
+                max_gap=max_gap,
+                max_error=max_error,
+                max_edge_gap=max_edge_gap,
+                points=points,
+                exclude=exclude,
+                frames=frames,
+                include_unlabelled=include_unlabelled,
+                constraints=constraints,
+                validation_rounds=validation_rounds,
+                seed=seed,
+                prior=prior,
+                window_frames=window_frames,
+                overlap_frames=overlap_frames,
+                progress=progress,
+                workers=workers,
+                second_pass=second_pass,
+                **options,
+            ),
+            motion,
+            earlier,
+        )
     return _fill(
         motion,
         method,
@@ -1078,6 +1117,40 @@ def _fill(
     out.filled = motion.filled | target
     out.fill_report = report
     return out
+
+
+def _with_earlier_fills(out: Motion, motion: Motion, earlier: NDArray[np.bool_]) -> Motion:
+    """``out``, the fill of ``motion`` without its ``earlier`` filled samples, with those given
+    back where nothing new was filled in their run, and its report about the new fills only."""
+    missing = motion.missing
+    report = out.fill_report
+    assert isinstance(report, FillReport)
+
+    def new(g: GapReport | UnfilledGap) -> bool:
+        return bool(missing[g.start : g.stop, g.point_index].any())
+
+    # A run that held missing samples was filled (or left) as one gap; the others get their
+    # earlier fills back.
+    redone = np.zeros_like(earlier)
+    for g in report.gaps:
+        if g.filled and new(g):
+            redone[g.start : g.stop, g.point_index] = True
+    back = earlier & ~redone
+    pos = out.positions.copy()
+    pos[back] = motion.positions[back]
+    result = out.replace(positions=pos, filled=out.filled | back)
+    report.gaps = [g for g in report.gaps if new(g)]
+    report.unfilled = [u for u in report.unfilled if new(u)]
+    fresh = result.filled & missing
+    report.n_filled_samples = int(fresh.sum())
+    report.filled_points = [motion.point_names[p] for p in np.flatnonzero(fresh.any(axis=0))]
+    longest = max((g.stop - g.start for g in report.gaps if g.filled), default=0)
+    report.longest_gap_filled_frames = int(longest)
+    report.longest_gap_filled_seconds = longest / motion.frame_rate
+    report.settings["earlier_filled_samples"] = int(earlier.sum())
+    report.settings["earlier_filled_refilled"] = int((earlier & redone).sum())
+    result.fill_report = report
+    return result
 
 
 def _prior_gaps(motion: Motion, placed: NDArray[np.bool_]) -> list[GapReport]:

@@ -22,6 +22,10 @@ from rankfill.errors import FormatError
 from rankfill.limits import BYTES_PER_SAMPLE, format_bytes, motion_bytes
 from rankfill.motion import GapTable, find_gaps
 
+#: The bundled gait trial's analog channels, events and force plates stay behind in text formats
+#: (rankfill.io.write warns; tests/test_c3d_roundtrip.py checks the warning).
+pytestmark = pytest.mark.filterwarnings("ignore:.*holds the points only:UserWarning")
+
 MB = 1024 * 1024
 
 

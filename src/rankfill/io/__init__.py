@@ -209,6 +209,13 @@ def write(motion: Motion, path: str | Path, **options: Any) -> Path:
     from ..warning_capture import record_warnings
 
     _check_options(mod.write, options, p, "writer")
+    left = getattr(motion.source, "only_in_c3d", None)
+    if p.suffix.lower() != ".c3d" and callable(left) and left():
+        warnings.warn(
+            f"{p}: {p.suffix.lstrip('.').upper()} holds the points only; the C3D's "
+            f"{', '.join(left())} are not written (a .c3d output keeps them)",
+            stacklevel=2,
+        )
     caught: list[warnings.WarningMessage] = []
     part = ""
     try:

@@ -57,9 +57,11 @@ Writing
     are copied as stored (their ``ANALOG:SCALE``/``OFFSET`` kept), all
     parameter groups, header events and the other points (model outputs) are given back. A
     motion reduced to some of its markers (same frames, names each labelling one marker of the
-    source) keeps all of that too, with only those markers. A motion not read from C3D (or
-    whose frames or markers no longer match its source) is written as a plain points-only
-    file, with a warning.
+    source) keeps all of that too, with only those markers. A motion not read from C3D is
+    written as a plain points-only file; so is one whose frames or markers no longer match its
+    source, with a warning. Written to TRC, CSV or NPZ, a motion read from C3D keeps its points
+    only, and :func:`rankfill.io.write` warns about what is left behind
+    (:meth:`C3DSource.only_in_c3d`).
 """
 
 from __future__ import annotations
@@ -89,6 +91,7 @@ from ._c3d_format import (
     make_param,
     parse,
 )
+from .csv import time_base
 
 #: POINT parameters (Vicon convention) listing the labels of points that are model outputs.
 MODEL_OUTPUT_PARAMS = ("ANGLES", "FORCES", "MOMENTS", "POWERS", "SCALARS", "REACTIONS")
@@ -165,6 +168,27 @@ class C3DSource:
         """Analog channels as stored, ``(n_frames * ratio, channels)`` (no scale applied)."""
         a = self.raw.analog
         return a.reshape(a.shape[0] * a.shape[1], a.shape[2])
+
+    def only_in_c3d(self) -> list[str]:
+        """What of the file a points-only format (TRC, CSV, NPZ) cannot hold, in words
+        ("16 analog channels", "9 events", "2 force plates", "80 other points (model
+        outputs)"); empty when the motion is all the file holds."""
+        out = []
+        channels = int(self.raw.analog.shape[2]) if self.raw.analog.ndim == 3 else 0
+        if channels:
+            out.append(f"{channels} analog channel{'s' * (channels != 1)}")
+        used = self.raw.param("EVENT", "USED")
+        events = max(len(self.raw.header.event_times), int((used.unsigned() or 0) if used else 0))
+        if events:
+            out.append(f"{events} event{'s' * (events != 1)}")
+        plates = self.raw.param("FORCE_PLATFORM", "USED")
+        n_plates = int((plates.unsigned() or 0) if plates else 0)
+        if n_plates:
+            out.append(f"{n_plates} force plate{'s' * (n_plates != 1)}")
+        others = int(self.raw.points.shape[1]) - len(self.point_index)
+        if others > 0:
+            out.append(f"{others} other point{'s' * (others != 1)} (model outputs)")
+        return out
 
     def select_frames(self, start: int, stop: int) -> C3DSource:
         """The same file cropped to frames ``start:stop`` (``0 <= start <= stop``).
@@ -541,6 +565,10 @@ def _plain(motion: Motion) -> RawC3D:
     points = np.empty((n_frames, n_points, 4))
     points[..., :3] = np.where(missing[..., None], 0.0, pos)
     points[..., 3] = _fourth_words(m, None, None)
+    # A numbering the motion states (a TRC or CSV counting from 0) is kept; one that states
+    # none (a BVH) counts from 1, as C3D files do; below 0 C3D cannot go.
+    stated = time_base(m, 1).first_frame
+    first = stated if stated >= 0 else 1
     point = Group(1, "POINT", "3-D point parameters")
     analog = Group(2, "ANALOG", "Analog data parameters")
     point.params["USED"] = make_param("USED", 1, n_points)
@@ -555,8 +583,8 @@ def _plain(motion: Motion) -> RawC3D:
         param_block=2,
         n_points=n_points,
         analog_per_frame=0,
-        first_frame=max(1, m.first_frame),
-        last_frame=max(1, m.first_frame) + n_frames - 1,
+        first_frame=first,
+        last_frame=first + n_frames - 1,
         max_gap=0,
         scale=scale,
         data_block=0,
