@@ -170,6 +170,9 @@ class Header:
     #: Header word 10 as the file stated it (None for a file made here): with no analog
     #: channel it counts nothing, and a rewrite gives it back as it was.
     ratio_word: int | None = None
+    #: The whole header block of an Intel file: the words rankfill does not use (a label
+    #: range key, reserved words, unused event slots) are written back as they were.
+    block: bytes | None = field(default=None, repr=False)
 
 
 #: The stored point and analog numbers (:class:`RawC3D`).
@@ -248,6 +251,8 @@ def parse_header(data: bytes, path: Path | None) -> tuple[Header, int]:
         hdr.event_times = [float(v) for v in _floats(data[304 : 304 + 4 * n_events], proc)]
         hdr.event_display = list(data[376 : 376 + n_events])
         hdr.event_labels = [data[396 + 4 * i : 400 + 4 * i] for i in range(n_events)]
+    if proc == PROC_INTEL:
+        hdr.block = bytes(data[:BLOCK])
     return hdr, proc
 
 
@@ -279,7 +284,7 @@ def parse_parameters(
             if body + 1 > end:
                 raise _fail(path, f"group {name!r} is cut off by the end of the file")
             dlen = data[body]
-            desc = _text(data[body + 1 : body + 1 + dlen]).strip()
+            desc = _text(data[body + 1 : body + 1 + dlen])  # as stored: written back so
             grp = by_id.get(-gid)
             if grp is None:
                 by_id[-gid] = Group(-gid, name, desc, name_len < 0)
@@ -311,7 +316,7 @@ def parse_parameters(
             else:
                 values = _floats(raw, proc)
             dlen = data[dend]
-            desc = _text(data[dend + 1 : dend + 1 + dlen]).strip()
+            desc = _text(data[dend + 1 : dend + 1 + dlen])
             param = Param(name, gid, ptype, dims, values, desc, name_len < 0)
             grp = by_id.get(gid)
             if grp is None:
@@ -561,8 +566,23 @@ def _positive(p: Param | None, default: float | None) -> float | None:
 
 
 # --------------------------------------------------------------------------- encoding
-def make_param(name: str, group_id: int, values: object, *, description: str = "") -> Param:
-    """A parameter from Python values: ``str``/list of ``str`` (char), int(s) or float(s)."""
+def set_param(group: Group, name: str, values: object, *, description: str = "") -> Param:
+    """Set ``group``'s parameter ``name`` to ``values`` (:func:`make_param`); one the group had
+    keeps its description, lock flag and stored name (only its values are the writer's)."""
+    old = group.params.get(name.upper())
+    width = old.dims[0] if old is not None and old.type == -1 and len(old.dims) == 2 else 0
+    new = make_param(name, group.id, values, description=description, width=width)
+    if old is not None:
+        new.name, new.description, new.locked = old.name, old.description, old.locked
+    group.params[name.upper()] = new
+    return new
+
+
+def make_param(
+    name: str, group_id: int, values: object, *, description: str = "", width: int = 0
+) -> Param:
+    """A parameter from Python values: ``str``/list of ``str`` (char), int(s) or float(s); a
+    list of ``str`` is padded to the longest, or to ``width`` when that is longer."""
     if isinstance(values, str):
         raw = _encode_text(values)
         return Param(
@@ -575,7 +595,7 @@ def make_param(name: str, group_id: int, values: object, *, description: str = "
         )
     if isinstance(values, list) and values and all(isinstance(v, str) for v in values):
         enc = [_encode_text(v) for v in values]
-        width = max(1, *(len(v) for v in enc))
+        width = max(1, width, *(len(v) for v in enc))
         raw = b"".join(v.ljust(width, b" ") for v in enc)
         return Param(
             name,
@@ -657,20 +677,18 @@ def encode(raw: RawC3D) -> bytearray:
     n_ratio, n_channels = raw.analog.shape[1:]
     hdr = raw.header
     point = raw.groups["POINT"]
-    point.params["USED"] = make_param("USED", point.id, n_points, description="Number of points")
-    point.params["FRAMES"] = make_param(
+    set_param(point, "USED", n_points, description="Number of points")
+    set_param(
+        point,
         "FRAMES",
-        point.id,
         n_frames if n_frames <= 65535 else float(n_frames),
         description="Number of frames",
     )
-    point.params["SCALE"] = make_param("SCALE", point.id, scale, description="3D scale factor")
-    point.params["RATE"] = make_param(
-        "RATE", point.id, float(hdr.frame_rate), description="3D frame rate"
-    )
+    set_param(point, "SCALE", scale, description="3D scale factor")
+    set_param(point, "RATE", float(hdr.frame_rate), description="3D frame rate")
     # DATA_START depends on the parameter section's size, which it is part of: a placeholder of
     # the same size first, then the real value.
-    point.params["DATA_START"] = make_param("DATA_START", point.id, 0)
+    set_param(point, "DATA_START", 0, description="Data start block")
 
     def section() -> bytes:
         out = bytearray()
@@ -687,9 +705,7 @@ def encode(raw: RawC3D) -> bytearray:
         raise ValueError("parameter section would exceed 255 blocks")
     data_block = 2 + n_blocks
     data_start = data_block if data_block <= 32767 else data_block - 65536
-    point.params["DATA_START"] = make_param(
-        "DATA_START", point.id, data_start, description="Data start block"
-    )
+    set_param(point, "DATA_START", data_start, description="Data start block")
     params = section()
 
     # Header word 10 is the analog samples per frame even without channels: readers check it
@@ -703,7 +719,7 @@ def encode(raw: RawC3D) -> bytearray:
         ratio_word = 1
         if value is not None and np.isfinite(value) and value >= 0:
             ratio_word = min(round(value / hdr.frame_rate), 65535)
-    header = bytearray(BLOCK)
+    header = bytearray(hdr.block) if hdr.block is not None else bytearray(BLOCK)
     # Some writers (Kinetics Toolkit) number frames from 0: the count, not the number, matters.
     first = max(0, min(hdr.first_frame, 65535))
     last = first + n_frames - 1

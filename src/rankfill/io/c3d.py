@@ -90,6 +90,7 @@ from ._c3d_format import (
     integer_words,
     make_param,
     parse,
+    set_param,
 )
 from .csv import time_base
 
@@ -544,13 +545,14 @@ def _merged_labels(src: C3DSource, motion: Motion) -> list[str]:
 
 
 def _set_labels(point: Group, labels: list[str]) -> None:
-    for key in [k for k in point.params if k == "LABELS" or k.startswith("LABELS")]:
+    keys = [
+        "LABELS" if j == 0 else f"LABELS{j // 255 + 1}" for j in range(0, max(1, len(labels)), 255)
+    ]
+    for key in [k for k in point.params if k.startswith("LABELS") and k not in keys]:
         if key == "LABELS" or key[6:].isdigit():
             del point.params[key]
-    for j in range(0, max(1, len(labels)), 255):
-        key = "LABELS" if j == 0 else f"LABELS{j // 255 + 1}"
-        chunk = labels[j : j + 255] or [""]
-        point.params[key] = make_param(key, point.id, chunk, description="Point labels")
+    for n, key in enumerate(keys):
+        set_param(point, key, labels[255 * n : 255 * (n + 1)] or [""], description="Point labels")
 
 
 def _plain(motion: Motion) -> RawC3D:
