@@ -190,3 +190,13 @@ def test_a_filled_file_filled_again_is_a_fixed_point() -> None:
     new = first.filled & gait.missing
     assert np.array_equal(new, plain.filled & gait.missing)
     assert np.allclose(first.positions[new], plain.positions[new])
+    # A point marked filled wherever it is present (a C3D's virtual points, residual 0 in
+    # every frame) is a point the file made that way: taken as measured, as unmarked.
+    j = int(np.flatnonzero(~gait.missing.any(axis=0))[0])
+    made = gait.filled.copy()
+    made[:, j] = True
+    virtual = rankfill.fill(gait.replace(filled=made), max_error=3.0)
+    assert np.array_equal(virtual.positions, first.positions, equal_nan=True)
+    assert virtual.fill_report.settings.get("earlier_filled_samples", 0) == int(
+        (gait.filled & ~gait.missing).sum()
+    )

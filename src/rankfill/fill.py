@@ -426,9 +426,12 @@ def fill(
     are not taken as measurements: the gaps are filled, and their errors predicted, from the
     measured samples alone, so that filling a filled file again gives the same fills and
     leaves missing what was left missing. Those samples are given back as they were, except
-    in a run of missing and filled samples together, which is filled again as one gap.
+    in a run of missing and filled samples together, which is filled again as one gap. A point
+    marked filled wherever it is present (a C3D's virtual or model points, residual 0 in every
+    frame) is taken as measured: its marks say how the file made it, not that gaps were
+    filled.
     """
-    earlier = motion.filled & ~motion.missing if isinstance(motion, Motion) else None
+    earlier = _earlier_fills(motion) if isinstance(motion, Motion) else None
     if earlier is not None and earlier.any():
         bare = motion.replace(
             positions=np.where(earlier[..., None], np.nan, motion.positions),
@@ -1117,6 +1120,14 @@ def _fill(
     out.filled = motion.filled | target
     out.fill_report = report
     return out
+
+
+def _earlier_fills(motion: Motion) -> NDArray[np.bool_]:
+    """Samples an earlier fill produced: marked filled, of points that are also measured (a
+    point marked filled in every frame it is present is made that way, see :func:`fill`)."""
+    flagged = motion.filled & ~motion.missing
+    made = flagged.sum(axis=0) == (~motion.missing).sum(axis=0)
+    return np.asarray(flagged & ~made[None, :])
 
 
 def _with_earlier_fills(out: Motion, motion: Motion, earlier: NDArray[np.bool_]) -> Motion:
