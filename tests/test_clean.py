@@ -167,3 +167,27 @@ def test_a_reference_pose_before_the_motion_is_left_alone_and_hides_no_spike(
     monkeypatch.setattr(clean_mod, "REFERENCE_STEP_FACTOR", np.inf)
     spoiled = rankfill.clean(posed).report.events
     assert sum(e.first_frame == 1 for e in spoiled) >= 5
+
+
+def test_a_spike_its_fill_does_not_confirm_is_left_as_it_was(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import sys
+
+    clean_mod = sys.modules["rankfill.clean"]
+    # The serve's impact (frame 382, the wrist at 10 m/s at 50 Hz): RWRA's steps look like a
+    # spike, but its distances to the wrist bar and the hand hold, and the fill from the rest of
+    # the body puts it where it was. (The bar's glitch is RWRB's, a frame later.)
+    serve = rankfill.read(data.TENNIS_C3D)
+    p = serve.point_names.index("Derrick:RWRA")
+    t = 382 - serve.first_frame
+    assert detect_spikes(serve)[t, p]
+    out = rankfill.clean(serve)
+    assert not any(e.points == ["Derrick:RWRA"] for e in out.report.events)
+    assert out.report.unconfirmed_spikes >= 1
+    assert np.array_equal(out.positions[t, p], serve.positions[t, p]) and not out.filled[t, p]
+    # Without the confirmation the impact frame was "repaired" (injected spikes, whose fills
+    # land far from them, stay confirmed: the tests above).
+    monkeypatch.setattr(clean_mod, "SPIKE_CONFIRM", 0.0)
+    every = rankfill.clean(serve)
+    assert any(e.points == ["Derrick:RWRA"] and e.first_frame == 382 for e in every.report.events)

@@ -57,10 +57,11 @@ LOCAL_SCALE_FRAMES = 31
 RELATIVE_MARGIN = 16
 #: Longest spike in frames; a longer excursion is not a spike (and is left alone).
 MAX_SPIKE_FRAMES = 5
-#: Validation rounds of the fill of the spikes' samples (:func:`rankfill.fill`): one round
-#: brought the repaired spikes' RMSE from 1.15 to 0.99 of the known-gap reference's on CMU
-#: 02_05 but cost 60 % more time on a 40 x 10 000-frame take (docs/denoise.md).
-SPIKE_FILL_ROUNDS = 0
+#: Validation rounds of the fill of the spikes' samples (:func:`rankfill.fill`'s default):
+#: without them `auto` fills without choosing per gap, and the repaired spikes ended up to 1.4
+#: times the error of the same samples filled as known gaps (135_02); on a 40 x 10 000-frame
+#: take `clean` takes 4.5 s with them, 1.8 s without (docs/denoise.md).
+SPIKE_FILL_ROUNDS = 2
 #: Rigid neighbours whose offsets a spike's offset is compared with.
 RIGID_NEIGHBOURS = 3
 #: Distances computed at a time (frames x points x points) when ranking rigid neighbours.
@@ -79,6 +80,10 @@ SWAP_BOTH_JUMP = 0.25
 MAX_SWAP_PASSES = 4
 #: Longest swap repaired (seconds).
 DEFAULT_MAX_SWAP_SECONDS = 2.5
+#: A spike whose fill lands this close to the samples it replaced (a share of the spike's
+#: size) is not confirmed: the rest of the body, which the fill follows, says they were where
+#: the marker was (a foot turning fast, virtual points of one segment). Given back, no event.
+SPIKE_CONFIRM = 0.35
 #: At most this many frames at either end of a take can be a reference pose (CMU's BVH
 #: conversions start with one T-pose frame, 640-720 mm from the first frame of motion).
 MAX_REFERENCE_FRAMES = 5
@@ -130,6 +135,8 @@ class CleanReport:
     #: Frames (the file's numbering) at the start or end that hold a reference pose (a T-pose
     #: before the motion, :func:`reference_frames`): left as they are, not searched.
     reference_frames: list[int] = field(default_factory=list)
+    #: Spikes found but not confirmed by their fill (:data:`SPIKE_CONFIRM`): left as they were.
+    unconfirmed_spikes: int = 0
 
     @property
     def n_spikes(self) -> int:
@@ -154,6 +161,7 @@ class CleanReport:
             "denoise": self.denoise,
             "seconds": self.seconds,
             "reference_frames": self.reference_frames,
+            "unconfirmed_spikes": self.unconfirmed_spikes,
         }
 
 
@@ -641,10 +649,9 @@ def _fill_spikes(work: Motion, spikes: Mask, method: str) -> tuple[Array, Mask]:
     """Positions with the spikes' samples filled by :func:`rankfill.fill`, and which were.
 
     The whole take is filled (its own gaps give the solver no trouble), but only the spikes'
-    samples are kept: the input's own gaps are the user's to fill (``rankfill fill``). A spike
-    lasts a few frames, so the per-gap error prediction (a fill of the take per validation
-    round, several times the cost of the fill itself) is skipped, and unlabelled trajectories
-    are repaired like the others.
+    samples are kept: the input's own gaps are the user's to fill (``rankfill fill``). The fill
+    validates its models per gap (:data:`SPIKE_FILL_ROUNDS`) as for known gaps; every spike is
+    filled (no ``max_error``), and unlabelled trajectories are repaired like the others.
     """
     from .fill import fill as fill_motion
 
@@ -786,30 +793,44 @@ def clean(
             )
     work = motion.replace(positions=pos, filled=flags)
     spike_mask = np.zeros(motion.missing.shape, dtype=bool)
+    found: list[tuple[int, int, int, float]] = []
+    before, flags_before = pos.copy(), flags.copy()  # after the swaps' repair
     if spikes:
         neighbours = rigid_neighbours(work)
         spike_mask = detect_spikes(work, threshold_mm=spike_mm, neighbours=neighbours)
-        for p, a, b, size in spike_sizes(work, spike_mask, neighbours=neighbours):
-            report.events.append(
-                CleanEvent(
-                    "spike",
-                    [names[p]],
-                    f0 + a,
-                    f0 + b - 1,
-                    size * to_mm,
-                    "removed and filled" if fill else "removed (left as a gap)",
-                )
-            )
+        found = spike_sizes(work, spike_mask, neighbours=neighbours)
         pos[spike_mask] = np.nan
         flags &= ~spike_mask
-        report.spike_samples = int(spike_mask.sum())
         work = motion.replace(positions=pos, filled=flags)
     out = work
     if fill and spike_mask.any():
         keep_pos, keep = _fill_spikes(work, spike_mask, fill_method)
+        confirmed = []
+        for p, a, b, size in found:
+            moved = np.linalg.norm(keep_pos[a:b, p] - before[a:b, p], axis=1)
+            if keep[a:b, p].all() and np.nanmax(moved) < SPIKE_CONFIRM * size:
+                keep_pos[a:b, p], keep[a:b, p] = before[a:b, p], False
+                flags[a:b, p] = flags_before[a:b, p]
+                spike_mask[a:b, p] = False
+                report.unconfirmed_spikes += 1
+            else:
+                confirmed.append((p, a, b, size))
+        found = confirmed
         out = work.replace(positions=keep_pos, filled=flags | keep)
         report.filled_samples = int(keep.sum())
         report.fill = {"method": fill_method, "filled_samples": int(keep.sum())}
+    for p, a, b, size in found:
+        report.events.append(
+            CleanEvent(
+                "spike",
+                [names[p]],
+                f0 + a,
+                f0 + b - 1,
+                size * to_mm,
+                "removed and filled" if fill else "removed (left as a gap)",
+            )
+        )
+    report.spike_samples = int(spike_mask.sum())
     if lead or trail:
         all_pos, all_flags = full.positions.copy(), full.filled.copy()
         all_pos[lead : n - trail], all_flags[lead : n - trail] = out.positions, out.filled

@@ -131,6 +131,8 @@ def clean(
     table.add_column("value", justify="right")
     table.add_row("spikes removed", f"{rep['n_spikes']} ({rep['spike_samples']} samples)")
     table.add_row("spike samples filled", str(rep["filled_samples"]))
+    if rep["unconfirmed_spikes"]:
+        table.add_row("spikes the fill did not confirm, left", str(rep["unconfirmed_spikes"]))
     table.add_row("swaps repaired", f"{rep['n_swaps']} ({rep['swapped_samples']} samples)")
     if rep["reference_frames"]:
         frames = rep["reference_frames"]

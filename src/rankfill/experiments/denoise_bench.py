@@ -284,9 +284,12 @@ def event_case(take: Take, kind: str, seed: int, n_events: int) -> dict[str, Any
             sel[ev.start : ev.stop, list(ev.points)] = True
     rep = _rmse(out.positions[sel], truth.positions[sel])
     # The reference knows every injected event (of any size) as a gap, as a perfect detector
-    # would, and fills them all (no max_error; unlabelled trajectories too, as clean does).
+    # would, and fills them all (no max_error; unlabelled trajectories too, as clean does). A
+    # perfect detector removes the take's own spikes too (a real 82 mm one-frame glitch of
+    # 135_02's RWRB beside an injected one): they are gaps of the reference as well, so that
+    # both fill the same samples from the same data.
     every = np.zeros(truth.missing.shape, dtype=bool)
-    for ev in injected:
+    for ev in [*injected, *(e for e in own if e.kind == "spike")]:
         every[ev.start : ev.stop, list(ev.points)] = True
     known = bad.replace(positions=np.where(every[:, :, None], np.nan, bad.positions))
     from ..fill import fill
