@@ -208,7 +208,11 @@ def test_repair_edit_keeps_pins_restores_bones_and_cuts_error(
     rep = got.fill_report
     assert rep.after.bone_error < rep.before.bone_error
     assert validity(take).score < rep.before.score
-    assert rep.n_released == int(got.filled.sum()) and not got.filled[pins].any()
+    assert rep.n_released + rep.n_adjusted == int(got.filled.sum()) and not got.filled[pins].any()
+    # Every sample the repair moved is flagged (those the lengths carried along too).
+    moved = np.linalg.norm(got.positions - edited.positions, axis=2) * _mm(take) > 0.01
+    assert np.array_equal(moved, got.filled)
+    assert rep.as_dict()["after_mm"]["score"] == pytest.approx(rep.after.score * _mm(take))
 
 
 def test_stretched_finds_the_edited_joints(take: rankfill.Motion) -> None:

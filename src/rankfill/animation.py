@@ -54,6 +54,7 @@ from .prior import (
     up_axis,
 )
 from .solvers.linalg import truncate
+from .units import conversion_factor
 
 Array = NDArray[np.float64]
 
@@ -84,6 +85,8 @@ SMOOTH_SECONDS = 0.01
 #: 0.01 -> 9.4x, 0.005 -> 12.2x (50 takes at 3x or more), 0.0025 -> 13.5x (49), 0.001 -> 13.1x
 #: (48): below 0.005 the gain is within noise and real skeletons' rounding would count.
 BONE_TOL = 0.005
+#: A sample the repair moved by more than this (mm) is flagged as re-made.
+MOVED_MM = 0.01
 #: A learned pair (no skeleton) counts as stretched beyond this many robust spreads of its
 #: length (plus BONE_TOL): its own 2-spread band is crossed by real motion in a few % of frames.
 RELEASE_SPREADS = 6.0
@@ -342,14 +345,28 @@ class RepairReport:
     n_pinned: int
     n_released: int  # samples found off the valid structure and re-made from it
     method: str  # the fill method that re-made the released samples
+    #: Other unpinned samples moved (by more than :data:`MOVED_MM`) to restore the lengths: an
+    #: arm follows the hand an animator pinned away from it.
+    n_adjusted: int = 0
+    #: The validity scores' units (the motion's); ``as_dict`` gives them in mm as well.
+    units: str = "mm"
 
     def as_dict(self) -> dict[str, Any]:
-        """JSON-friendly form."""
+        """JSON-friendly form (``before_mm``/``after_mm``: the scores in millimetres)."""
+        to_mm = conversion_factor(self.units, "mm")
+
+        def in_mm(v: Validity) -> dict[str, float | int]:
+            return {k: (x if k == "rank" else x * to_mm) for k, x in v.as_dict().items()}
+
         return {
+            "units": self.units,
             "before": self.before.as_dict(),
             "after": self.after.as_dict(),
+            "before_mm": in_mm(self.before),
+            "after_mm": in_mm(self.after),
             "n_pinned": self.n_pinned,
             "n_released": self.n_released,
+            "n_adjusted": self.n_adjusted,
             "method": self.method,
         }
 
@@ -527,9 +544,21 @@ def repair_edit(
     off = _pair_violation(current, loose).max(axis=1, initial=0.0)
     _project_frames(current, ~pin, loose, np.flatnonzero(off > SETTLE_EDIT * scale), edited.units)
     current[pin] = x0[pin]
-    out = edited.replace(positions=current, filled=released)
+    # Every sample the repair moved is one it made: the released ones and those the lengths'
+    # restoration carried along.
+    moved = np.linalg.norm(current - x0, axis=2) > MOVED_MM * conversion_factor("mm", edited.units)
+    adjusted = moved & ~released & ~pin
+    out = edited.replace(positions=current, filled=released | adjusted)
     after = validity(out, rank=rank)
-    out.fill_report = RepairReport(before, after, int(pin.sum()), int(released.sum()), method)
+    out.fill_report = RepairReport(
+        before,
+        after,
+        int(pin.sum()),
+        int(released.sum()),
+        method,
+        n_adjusted=int(adjusted.sum()),
+        units=edited.units,
+    )
     return out
 
 

@@ -221,17 +221,18 @@ def repair(
     if as_json:
         print_json(out)
     elif not quiet:
-        table = Table(title=f"validity ({motion.units}; 0 = exactly valid)")
+        table = Table(title="validity (mm; 0 = exactly valid)")
         for col in ("", "score", "low rank", "roughness", "bone error"):
             table.add_column(col)
         for label in ("before", "after"):
-            v = report[label]
+            v = report[f"{label}_mm"]
             table.add_row(
                 label,
                 *(f"{v[k]:.3g}" for k in ("score", "lowrank", "roughness", "bone_error")),
             )
         console.print(table)
         console.print(
-            f"{report['n_pinned']} pinned samples kept, {report['n_released']} re-made "
-            f"-> {output} ({out['seconds']:.2f} s)"
+            f"{report['n_pinned']} pinned samples kept, {report['n_released']} re-made, "
+            f"{report['n_adjusted']} moved to restore the lengths -> {output} "
+            f"({out['seconds']:.2f} s)"
         )
