@@ -7,6 +7,7 @@ shared data are in docs/animation.md).
 
 from __future__ import annotations
 
+import json
 import pickle
 from pathlib import Path
 
@@ -85,6 +86,46 @@ def test_prior_load_refuses_pickle_and_garbage(tmp_path: Path) -> None:
     np.savez(other, a=np.zeros(3))
     with pytest.raises(FormatError, match="missing"):
         Prior.load(other)
+
+
+def test_prior_load_refuses_negative_segments_and_repeated_names(
+    split: tuple[Prior, rankfill.Motion], tmp_path: Path
+) -> None:
+    import json
+
+    with np.load(split[0].save(tmp_path / "walk.prior"), allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    meta = json.loads(str(arrays["meta"]))
+    names = list(meta["point_names"])
+    for what, change in (
+        ("bone_ratio must be positive", {"bone_ratio": -arrays["bone_ratio"]}),
+        (
+            "'root' twice",
+            {"meta": np.array(json.dumps({**meta, "point_names": ["root", *names[:-1]]}))},
+        ),
+    ):
+        bad = tmp_path / "bad.prior"
+        with open(bad, "wb") as fh:
+            np.savez(fh, **{**arrays, **change})
+        with pytest.raises(FormatError, match=what):
+            Prior.load(bad)
+
+
+def test_prior_build_says_what_it_leaves_out(take: rankfill.Motion) -> None:
+    fewer = take.select_frames(0, 100)
+    fewer = fewer.replace(
+        positions=fewer.positions[:, :20], point_names=fewer.point_names[:20], skeleton=None
+    )
+    with pytest.warns(UserWarning, match=r"keeps the 20 points every take has: 11 others"):
+        prior = Prior.build([take, fewer])
+    assert prior.n_points == 20
+    slow = take.select_frames(0, 100).replace(frame_rate=60.0)
+    with pytest.warns(UserWarning, match="at 60, 120 Hz"):
+        Prior.build([take, slow])
+    # A take the prior does not cover: its other points are not in the result, and it says so.
+    with pytest.warns(UserWarning, match="11 point.* not in the prior"):
+        out = rankfill.complete_from(take, ["root", "lfemur", "rfemur"], prior)
+    assert out.point_names == prior.point_names
 
 
 def test_prior_needs_shared_points(take: rankfill.Motion) -> None:
@@ -308,11 +349,19 @@ def test_cli_prior_sketch_repair(take: rankfill.Motion, tmp_path: Path) -> None:
         ["sketch", amc, "--prior", str(bad), "-o", str(out)],
         ["sketch", amc, "--prior", str(prior), "--keep", "root,nose", "-o", str(out)],
         ["repair", amc, "--pin", "lhand:9-1", "-o", str(rep)],
+        ["repair", amc, "--pin", str(tmp_path / "typo.npy"), "-o", str(rep)],
         ["prior", "build", str(tmp_path / "none*.amc"), "-o", str(prior)],
     ):
         res = runner.invoke(app, args)
         assert res.exit_code == 2, (args, res.output)
         assert "Traceback" not in res.output
+    res = runner.invoke(app, ["repair", amc, "--pin", str(tmp_path / "typo.npy"), "-o", str(rep)])
+    assert "no such pin file" in res.output
+    res = runner.invoke(app, ["prior", "info", str(prior), "--json"])
+    assert res.exit_code == 0, res.output
+    info = json.loads(res.stdout)
+    assert info["point_names"] == take.point_names and info["frame_rate"] == take.frame_rate
+    assert len(info["segments"]) == info["n_edges"] == len(take.skeleton.edges)
 
 
 def test_leave_subjects_out_on_shared_cmu(shared_data: Path) -> None:

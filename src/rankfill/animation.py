@@ -206,6 +206,14 @@ def complete_from(
     if smooth_seconds < 0:
         raise InputError(f"smooth_seconds must be >= 0, got {smooth_seconds}")
     pk = prior.indices(keep)
+    unknown = [n for n in motion.point_names if n not in set(prior.point_names)]
+    if unknown:
+        warnings.warn(
+            f"{len(unknown)} point(s) of the take are not in the prior and are left out of the "
+            f"result ({', '.join(unknown[:5])}{', ...' if len(unknown) > 5 else ''}); the "
+            "result has the prior's points",
+            stacklevel=2,
+        )
     given = motion.positions[:, src]
     if not np.isfinite(given).all():
         bad = [keep[j] for j in range(len(keep)) if not np.isfinite(given[:, j]).all()]

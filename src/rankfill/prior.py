@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import functools
 import json
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -590,27 +591,61 @@ class Prior:
         names = [n for n in motions[0].point_names if all(n in m.point_names for m in motions)]
         if len(set(names)) != len(names):
             raise InputError("the takes' point names are not unique")
+
+        def label(m: Motion) -> str:
+            return str(m.source_path) if m.source_path is not None else "a take"
+
         if len(names) < 3:
+            first = set(motions[0].point_names)
+            worst = min(motions[1:] or motions, key=lambda m: len(first & set(m.point_names)))
             raise InputError(
                 f"the takes share {len(names)} point names; a prior needs at least 3 "
-                "(takes of one skeleton or marker set)"
+                f"(takes of one skeleton or marker set): {label(motions[0])} has "
+                f"{', '.join(motions[0].point_names[:3])}, ..., {label(worst)} "
+                f"{', '.join(worst.point_names[:3])}, ..."
+            )
+        union = list(dict.fromkeys(n for m in motions for n in m.point_names))
+        left = [n for n in union if n not in names]
+        if left:
+            short = next(m for m in motions if set(left[:1]) - set(m.point_names))
+            warnings.warn(
+                f"the prior keeps the {len(names)} points every take has: {len(left)} others "
+                f"are left out ({', '.join(left[:5])}{', ...' if len(left) > 5 else ''}; "
+                f"{label(short)} lacks {left[0]!r})",
+                stacklevel=2,
+            )
+        rates_given = sorted({round(m.frame_rate, 3) for m in motions if m.frame_rate > 0})
+        if len(rates_given) > 1 and rates_given[-1] > 1.01 * rates_given[0]:
+            warnings.warn(
+                f"the takes are at {', '.join(f'{r:g}' for r in rates_given)} Hz: the prior's "
+                "time windows are read at one rate (the median); resample the takes to one",
+                stacklevel=2,
             )
         takes: list[Array] = []
         sources: list[str] = []
+        unused: list[str] = []
         for m in motions:
             idx = [m.point_names.index(n) for n in names]
             x = to_z_up(m.positions[:, idx], up_axis(m))
             x = x[np.isfinite(x).all(axis=(1, 2))]
             if len(x) < 2:
+                unused.append(label(m))
                 continue
             centred = x - x.mean(axis=1, keepdims=True)
             size = body_size(centred)
             if not np.isfinite(size) or size <= 0:
+                unused.append(label(m))
                 continue
             takes.append((x - x.mean(axis=(0, 1))) / size)
             sources.append(str(m.source_path) if m.source_path is not None else f"take{len(takes)}")
         if not takes:
             raise InputError("no take has a frame where every shared point is present")
+        if unused:
+            warnings.warn(
+                f"{len(unused)} take(s) left out of the prior (no frame where every shared point "
+                f"is present): {', '.join(unused[:3])}{', ...' if len(unused) > 3 else ''}",
+                stacklevel=2,
+            )
         total = sum(len(t) for t in takes)
         stride = max(1, int(np.ceil(total / max(1, max_frames))))
         takes = [t[::stride] for t in takes]
@@ -982,6 +1017,11 @@ class Prior:
             edges and ratio.shape != (len(edges),)
         ):
             raise FormatError(p, "bad prior: edges or bone_ratio do not match the points")
+        if (ratio <= 0).any():
+            raise FormatError(p, "bad prior: bone_ratio must be positive (segment lengths)")
+        if len(set(names)) != n:
+            twice = sorted({x for x in names if names.count(x) > 1})
+            raise FormatError(p, f"bad prior: point name(s) {', '.join(map(repr, twice))} twice")
         return cls(
             point_names=names,
             frames=frames.astype(np.float32),

@@ -10,6 +10,7 @@ from typing import Any
 import typer
 from rich.table import Table
 
+from ..errors import InputError
 from . import app
 from ._shared import (
     JSON_OPT,
@@ -106,6 +107,44 @@ def prior_build(
         )
 
 
+@prior_app.command(
+    "info",
+    epilog="Examples:\n\n  rankfill prior info walk.prior\n\n"
+    "  rankfill prior info walk.prior --json",
+)
+@handle_errors
+def prior_info(
+    file: Path = typer.Argument(..., help="A prior file (rankfill prior build)."),
+    as_json: bool = JSON_OPT,
+) -> None:
+    """Show what a prior holds: points, segments, library frames and takes, frame rate."""
+    from ..prior import Prior
+
+    prior = Prior.load(file)
+    out: dict[str, Any] = {
+        "file": str(file),
+        **prior.summary(),
+        "frame_rate": prior.frame_rate,
+        "segments": [[prior.point_names[a], prior.point_names[b]] for a, b in prior.edges],
+        "sources": prior.sources,
+    }
+    if as_json:
+        print_json(out)
+        return
+    table = Table(title=f"prior {file.name}", title_justify="left", show_header=False)
+    table.add_column("what")
+    table.add_column("value")
+    rate = "unknown" if prior.frame_rate is None else f"{prior.frame_rate:g} Hz"
+    table.add_row("points", f"{out['n_points']}: {', '.join(prior.point_names)}")
+    table.add_row("segments", str(out["n_edges"]))
+    table.add_row("library", f"{out['n_frames']} frames from {out['n_takes']} takes ({rate})")
+    table.add_row("pose components", str(out["n_components"]))
+    if prior.sources:
+        more = f", ... ({len(prior.sources)})" if len(prior.sources) > 3 else ""
+        table.add_row("takes", ", ".join(Path(s).name for s in prior.sources[:3]) + more)
+    console.print(table)
+
+
 @app.command(
     epilog="Examples:\n\n"
     f"  rankfill sketch take.amc --keep {DEFAULT_KEEP} --prior walk.prior -o full.npz\n\n"
@@ -132,7 +171,7 @@ def sketch(
     from ..prior import Prior
 
     check_output(output, [file, prior_path], io.WRITABLE_EXTENSIONS)
-    names = [k.strip() for k in keep.split(",") if k.strip()]
+    names = list(dict.fromkeys(k.strip() for k in keep.split(",") if k.strip()))
     t0 = time.perf_counter()
     with progress_bar(quiet=quiet or as_json) as prog:
         with step(prog, f"reading {file.name}"):
@@ -167,7 +206,9 @@ def load_pins(spec: str, motion: Any) -> Any:
     from ..animation import parse_pins
 
     path = Path(spec)
-    if path.suffix.lower() in (".npy", ".npz", ".csv", ".txt") and path.exists():
+    if path.suffix.lower() in (".npy", ".npz", ".csv", ".txt") and not path.exists():
+        raise InputError(f"{spec}: no such pin file (a SPEC is NAME:RANGES items)")
+    if path.suffix.lower() in (".npy", ".npz", ".csv", ".txt"):
         from .denoise import load_mask
 
         mask = load_mask(path, motion)
