@@ -308,6 +308,15 @@ def test_repair_edit_without_skeleton_uses_rigid_pairs(take: rankfill.Motion) ->
     assert nothing.positions.shape == take.positions.shape
 
 
+def test_repair_edit_says_when_pins_hold_a_broken_length(take: rankfill.Motion) -> None:
+    edited = take.copy()
+    j = take.point_names.index("lhand")
+    edited.positions[100:150, j] += 60.0 * conversion_factor("mm", take.units)
+    with pytest.warns(UserWarning, match="50 frames pin both ends"):
+        got = rankfill.repair_edit(edited, np.ones(take.missing.shape, dtype=bool))
+    assert np.array_equal(got.positions, edited.positions) and not got.filled.any()
+
+
 def test_repair_edit_refuses_what_it_cannot_judge(take: rankfill.Motion) -> None:
     with pytest.raises(InputError, match="pins"):
         rankfill.repair_edit(take, np.zeros((3, 3), dtype=bool))

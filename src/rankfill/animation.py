@@ -87,6 +87,8 @@ SMOOTH_SECONDS = 0.01
 BONE_TOL = 0.005
 #: A sample the repair moved by more than this (mm) is flagged as re-made.
 MOVED_MM = 0.01
+#: Pins holding a segment's two ends this far (mm) off its length are warned about.
+PINNED_OFF_MM = 1.0
 #: A learned pair (no skeleton) counts as stretched beyond this many robust spreads of its
 #: length (plus BONE_TOL): its own 2-spread band is crossed by real motion in a few % of frames.
 RELEASE_SPREADS = 6.0
@@ -556,6 +558,19 @@ def repair_edit(
     # restoration carried along.
     moved = np.linalg.norm(current - x0, axis=2) > MOVED_MM * conversion_factor("mm", edited.units)
     adjusted = moved & ~released & ~pin
+    # Lengths between two pinned samples are the animator's to keep: say when they are off.
+    ends = np.array([[c.a, c.b] for c in pairs], dtype=np.intp)
+    both = pin[:, ends[:, 0]] & pin[:, ends[:, 1]]
+    held = np.where(both, _pair_violation(current, pairs), 0.0) * conversion_factor(
+        edited.units, "mm"
+    )
+    if held.max(initial=0.0) > PINNED_OFF_MM:
+        warnings.warn(
+            f"{int((held > PINNED_OFF_MM).any(axis=1).sum())} frames pin both ends of a segment "
+            f"or rigid pair whose length is off by up to {held.max():.3g} mm: the pins are "
+            "kept, so those lengths stay as the edit made them",
+            stacklevel=2,
+        )
     out = edited.replace(positions=current, filled=released | adjusted)
     after = validity(out, rank=rank)
     out.fill_report = RepairReport(
