@@ -22,7 +22,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial import cKDTree
 
 from .motion import Skeleton
 from .threads import ordered_map
@@ -128,6 +127,8 @@ def _candidate_pairs(pos: Array, seen: Mask) -> NDArray[np.intp]:
         a, b = np.triu_indices(n_points, 1)
         return np.stack([a, b], axis=1)
     # Rigid partners are near each other: the nearest neighbours in a few frames.
+    from scipy.spatial import cKDTree  # 0.2 s to import: only takes of many points need it
+
     found: set[tuple[int, int]] = set()
     for f in np.linspace(0, pos.shape[0] - 1, 5).astype(np.intp):
         idx = np.flatnonzero(seen[f])
