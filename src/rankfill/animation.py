@@ -24,7 +24,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.ndimage import gaussian_filter1d
 
 from .constraints import (
     ITERATIONS,
@@ -53,6 +52,7 @@ from .prior import (
     to_z_up,
     up_axis,
 )
+from .smoothing import gaussian_smooth
 from .solvers.linalg import truncate
 from .units import conversion_factor
 
@@ -237,7 +237,7 @@ def complete_from(
     z = to_z_up(given, up)[:, order]  # sorted prior order, as the model expects
     produced, frame = model.predict(z, motion.frame_rate, size, adapt=adapt)
     if smooth_seconds > 0 and motion.n_frames > 3:
-        produced = gaussian_filter1d(produced, smooth_seconds * motion.frame_rate, axis=0)
+        produced = gaussian_smooth(produced, smooth_seconds * motion.frame_rate, axis=0)
     out_z = np.empty((motion.n_frames, prior.n_points, 3))
     out_z[:, model.observed] = z
     out_z[:, model.predicted] = produced
@@ -384,7 +384,7 @@ class RepairReport:
 def _smooth(x: Array, sigma_frames: float) -> Array:
     if sigma_frames <= 0 or x.shape[0] < 4:
         return x
-    return np.asarray(gaussian_filter1d(x, sigma_frames, axis=0, mode="nearest"))
+    return gaussian_smooth(x, sigma_frames, axis=0, mode="nearest")
 
 
 def _lowrank(x: Array, rank: int) -> Array:

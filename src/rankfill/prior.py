@@ -39,6 +39,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .errors import FormatError, InputError, OutputError
 from .motion import Motion, Skeleton
+from .smoothing import gaussian_smooth
 
 Array = NDArray[np.float64]
 F = TypeVar("F", bound=Callable[..., Any])
@@ -280,10 +281,8 @@ def normalise(
     """
     ref = ref_obs - ref_obs.mean(axis=0)
     if smooth > 0 and len(x) > 1:
-        from scipy.ndimage import gaussian_filter1d
-
         whole = heading(x - x.mean(axis=1, keepdims=True), ref)
-        theta = gaussian_filter1d(np.unwrap(whole), smooth, mode="nearest")
+        theta = gaussian_smooth(np.unwrap(whole), smooth, mode="nearest")
     else:
         theta = None
     if at is not None:
