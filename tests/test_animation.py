@@ -72,7 +72,7 @@ def test_prior_load_refuses_pickle_and_garbage(tmp_path: Path) -> None:
     pick = tmp_path / "evil.prior"
     with open(pick, "wb") as fh:
         np.savez(fh, meta=np.array([{"format": "rankfill-prior"}], dtype=object))
-    with pytest.raises(FormatError):
+    with pytest.raises(FormatError, match="pickled objects"):
         Prior.load(pick)
     raw = tmp_path / "raw.prior"
     raw.write_bytes(pickle.dumps({"format": "rankfill-prior"}))

@@ -959,7 +959,15 @@ class Prior:
                 arrays = {k: z[k] for k in z.files}
         except FileNotFoundError:
             raise InputError(f"{p}: no such file") from None
-        except Exception:  # zipfile/pickle/ValueError on anything that is not our NPZ
+        except ValueError as exc:
+            if "allow_pickle" not in str(exc):
+                raise FormatError(
+                    p, "not a rankfill prior (not an NPZ file; write one with rankfill prior build)"
+                ) from None
+            raise FormatError(
+                p, "holds pickled objects, which rankfill does not load (a prior is plain arrays)"
+            ) from None
+        except Exception:  # zipfile/pickle errors on anything that is not our NPZ
             raise FormatError(
                 p, "not a rankfill prior (not an NPZ file; write one with rankfill prior build)"
             ) from None
