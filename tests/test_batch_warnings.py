@@ -83,6 +83,9 @@ def test_concurrent_takes_on_threads_keep_their_own_warnings(
         started.wait()
         released.wait()
 
+    # A first fill imports what it needs, and some imports add warning filters: done before
+    # the filters are compared (run alone, this test saw numpy's matrix filter appear).
+    fill_file(srcs[0], tmp_path / "warm" / "take.npz", "pchip")
     _overlapping_fill(monkeypatch, meet)
     with warnings.catch_warnings(record=True) as outside:
         warnings.simplefilter("default")
@@ -147,7 +150,12 @@ def test_dask_threads_keep_each_takes_warnings(
     filters = list(warnings.filters)
     show = warnings.showwarning
     with distributed.LocalCluster(
-        processes=False, n_workers=1, threads_per_worker=n, dashboard_address=None
+        # A free port for the scheduler's HTTP server: with none it takes 8787, and another
+        # cluster on the machine holding that made the cluster fail to start.
+        processes=False,
+        n_workers=1,
+        threads_per_worker=n,
+        dashboard_address=":0",
     ) as cluster:
         report = rankfill.batch(
             str(tmp_path / "in"),
