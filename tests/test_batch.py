@@ -79,6 +79,18 @@ def test_fixed_prefix_and_plan(tmp_path: Path) -> None:
     assert not is_up_to_date(made["a/sample02.c3d"], out / "missing.c3d")
 
 
+def test_output_folders_inside_the_input_tree_are_never_inputs(tmp_path: Path) -> None:
+    # Two batches into two folders inside the tree they read: neither takes the other's
+    # outputs as takes (they did, and the tree grew with every run: filled/out2/filled/...).
+    _tree(tmp_path / "in", None, corrupt=False)
+    first = rankfill.batch(str(tmp_path / "in"), tmp_path / "in" / "filled", method="pchip")
+    second = rankfill.batch(str(tmp_path / "in"), tmp_path / "in" / "out2", method="pchip")
+    third = rankfill.batch(str(tmp_path / "in"), tmp_path / "in" / "filled", method="pchip")
+    assert len(first.files) == len(second.files) == len(third.files) == 3
+    assert not any("out2" in str(r.input) or "filled" in str(r.input) for r in third.files)
+    assert not list((tmp_path / "in" / "filled").rglob("out2"))
+
+
 def test_batch_with_a_corrupt_file_then_resume(tmp_path: Path, shared_data: Path) -> None:
     made = _tree(tmp_path / "in", shared_data)
     before = {k: _digest(v) for k, v in made.items()}

@@ -249,9 +249,10 @@ def plan(patterns: Sequence[str], out_dir: str | Path) -> tuple[list[tuple[Path,
     Patterns are expanded by rankfill itself (see the module docstring), so they work quoted and
     on every shell. Wildcards keep only names with an extension rankfill reads (in any case); a
     folder stands for every readable file below it. Files inside ``out_dir`` are never inputs (a
-    re-run must not fill its own outputs). A matching name that is not a regular file (a FIFO, a
-    folder called ``x.c3d``, a dangling link) is kept, so that the batch reports it as failed
-    instead of ignoring it.
+    re-run must not fill its own outputs), nor is any earlier batch's output (a file with its
+    record beside it, :func:`sidecar_path`: another output folder inside the input tree). A
+    matching name that is not a regular file (a FIFO, a folder called ``x.c3d``, a dangling
+    link) is kept, so that the batch reports it as failed instead of ignoring it.
 
     Returns
     -------
@@ -294,7 +295,10 @@ def plan(patterns: Sequence[str], out_dir: str | Path) -> tuple[list[tuple[Path,
             if src.suffix.lower() not in READABLE_EXTENSIONS:
                 continue
             real = src.resolve()
-            if real.is_relative_to(out):
+            # An earlier batch's output (its record beside it, in this output folder or in
+            # another one inside the input tree) is never an input: re-runs would fill their
+            # own outputs again, and the tree would grow with every run.
+            if real.is_relative_to(out) or sidecar_path(src).is_file():
                 inside_out += 1
                 continue
             if real in seen:
@@ -313,8 +317,8 @@ def plan(patterns: Sequence[str], out_dir: str | Path) -> tuple[list[tuple[Path,
         raise InputError(
             f"no motion files match {' '.join(repr(p) for p in patterns)}"
             + (
-                f" outside the output folder {out_dir} ({inside_out} inside it are never inputs:"
-                " choose another output folder)"
+                f" outside the output folder {out_dir} ({inside_out} inside it or written by an"
+                " earlier batch are never inputs: choose another output folder)"
                 if inside_out
                 else ""
             )
@@ -785,6 +789,12 @@ def _run_dask(jobs: list[_Job], scheduler: str) -> Generator[tuple[int, FileReco
             except Exception as exc:  # the worker died (e.g. a reader crashed the process)
                 rec = _failed(args, f"worker failed: {exc!r}")
             yield i, rec
+    except BaseException:
+        # Interrupted (Ctrl-C, SIGTERM) or stopped: the cluster's tasks stop too, rather than
+        # writing outputs after the batch said it was interrupted.
+        with contextlib.suppress(Exception):
+            client.cancel(futures, force=True)  # type: ignore[no-untyped-call]
+        raise
     finally:
         with contextlib.suppress(Exception):
             client.close()  # type: ignore[no-untyped-call]

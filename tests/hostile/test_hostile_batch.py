@@ -194,6 +194,20 @@ def test_sweep_keeps_live_writers_parts(tmp_path: Path) -> None:
         live.wait()
 
 
+def test_a_write_sweeps_what_a_killed_writer_of_that_output_left(tmp_path: Path) -> None:
+    # `rankfill fill` killed by SIGKILL (no handler runs) leaves its temporary file; the next
+    # write of the same output removes it, and leaves another output's alone.
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    host = atomic._HOST
+    left = tmp_path / f".t.c3d.{host}_{dead.pid}_0123abcd.part"
+    other = tmp_path / f".u.c3d.{host}_{dead.pid}_0123abcd.part"
+    for p in (left, other):
+        p.write_bytes(b"half a file")
+    rankfill.write(rankfill.read(rankfill.data.TENNIS_C3D), tmp_path / "t.c3d")
+    assert not left.exists() and other.exists() and (tmp_path / "t.c3d").is_file()
+
+
 def test_two_batches_into_one_folder(tmp_path: Path) -> None:
     """B starts while A is writing: A's temporary file survives B's sweep, and both finish."""
     out = tmp_path / "out"

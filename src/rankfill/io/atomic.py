@@ -111,7 +111,8 @@ def atomic_path(path: str | Path, *, protect: Iterable[str | Path | None] = ()) 
 
     The temporary file lives in the target folder so the final ``os.replace`` is atomic: readers
     see either the old output or the complete new one. On any exception (Ctrl-C included) the
-    temporary file is removed and the old output, if any, is left as it was.
+    temporary file is removed and the old output, if any, is left as it was; one that a killed
+    writer of the same output left is removed first.
 
     Parameters
     ----------
@@ -125,6 +126,9 @@ def atomic_path(path: str | Path, *, protect: Iterable[str | Path | None] = ()) 
     folder = target.parent if str(target.parent) else Path(".")
     if not folder.is_dir():
         raise OutputError(f"{target}: output folder {folder} does not exist")
+    # A writer of this output killed before it could clean up (SIGKILL, a power cut) left its
+    # temporary file: swept now (only those of writers that are gone, see sweep_stale_parts).
+    sweep_stale_parts(folder, [target.name])
     tmp = folder / part_name(target)
     # A SIGTERM or Ctrl-C between creating the file and entering the block that removes it
     # would leave it behind: it is held until that block is entered. (Blocking the signals in
