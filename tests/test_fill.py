@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 import rankfill
 from rankfill import InputError, Motion
 from rankfill.data import load_sample_c3d, load_tennis_serve
-from rankfill.fill import _windows
+from rankfill.windows import windows as _windows
 
 
 def _smooth(n_frames: int, n_points: int, seed: int = 0) -> np.ndarray:

@@ -449,7 +449,7 @@ def test_gaps_left_out_take_the_first_solve_without_solving_again(
     cut_gaps(pos, rate, 4)
     motion = Motion(pos, [f"m{i}" for i in range(pos.shape[1])], rate, units="mm")
     how = {"window_frames": 800, "overlap_frames": 100, "constraints": "none"}
-    edges = [e for a, b in fill_module._windows(3000, 800, 100) for e in (a, b)]
+    edges = [e for a, b in fill_module.windows(3000, 800, 100) for e in (a, b)]
     calls = [0]
     solver = fill_module.complete
 

@@ -32,6 +32,7 @@ from .solvers.rigid import GapCluster, gap_clusters
 from .solvers.segment import segment_clusters
 from .threads import ordered_map, resolve_workers
 from .units import conversion_factor
+from .windows import span_weights, windows
 
 if TYPE_CHECKING:
     from .prior import Prior
@@ -2124,7 +2125,7 @@ def _solve_values(
     """
     source = positions
     n_frames, n_points = source.shape[:2]
-    spans = _windows(n_frames, *sizes)
+    spans = windows(n_frames, *sizes)
     weight = np.zeros(n_frames)
     # The target samples of frames a:b are the values cum[a]:cum[b] (row-major order).
     sample_frame = np.nonzero(target)[0]
@@ -2162,9 +2163,7 @@ def _solve_values(
         # restores the limit, which must not undo another thread's.
         for i, solved in enumerate(ordered_map(solve, range(len(spans)), workers)):
             a, b = spans[i]
-            w = _ramp(
-                a, b, spans[i - 1][1] if i > 0 else a, spans[i + 1][0] if i + 1 < len(spans) else b
-            )
+            w = span_weights(spans, i)
             weight[a:b] += w
             plan = plans[i]
             if plan is not None:
@@ -2199,7 +2198,7 @@ def _window_plans(
     n_frames = source.shape[0]
     blind = np.zeros(target.shape, dtype=bool)
     plans: list[Plan] = []
-    for a, b in _windows(n_frames, *sizes):
+    for a, b in windows(n_frames, *sizes):
         if not target[a:b].any() or (wanted is not None and not wanted[a:b].any()):
             plans.append(None)
             continue
@@ -2241,31 +2240,3 @@ def _reach_back(
         return lo
     last = lo + (edge - lo - 1) - np.argmax(seen[::-1], axis=0)
     return max(lo, int(last.min()) - max(ovl, 10))
-
-
-def _windows(n: int, win: int, ovl: int) -> list[tuple[int, int]]:
-    if n <= win:
-        return [(0, n)]
-    step = win - ovl
-    count = int(np.ceil((n - ovl) / step))
-    # Even out the window length so the last window is not a sliver.
-    step = int(np.ceil((n - ovl) / count))
-    spans = []
-    for k in range(count):
-        a = k * step
-        spans.append((a, min(n, a + step + ovl)))
-    return spans
-
-
-def _ramp(a: int, b: int, prev_end: int, next_start: int) -> NDArray[np.float64]:
-    """Blend weights over frames a..b: rising over the overlap with the previous window, falling
-    over the overlap with the next."""
-    w = np.ones(b - a)
-    t = np.arange(a, b) + 0.5
-    if prev_end > a:
-        rise = (t - a) / (prev_end - a)
-        w = np.minimum(w, np.clip(rise, 0.0, 1.0))
-    if next_start < b:
-        fall = (b - t) / (b - next_start)
-        w = np.minimum(w, np.clip(fall, 0.0, 1.0))
-    return w
