@@ -152,3 +152,35 @@ def test_a_result_shrunk_to_zero_is_refused() -> None:
     short = noisy.select_frames(0, 60)
     with pytest.raises(InputError, match="zero"):
         rankfill.denoise(short, method="svt-box", sigma_hat=0.001, tau=1e9, max_iter=3)
+
+
+def test_a_long_take_is_denoised_in_windows_that_leave_no_seam(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import sys
+
+    mod = sys.modules["rankfill.denoise"]
+    truth = rankfill.read(data.TENNIS_C3D)  # 1092 frames, metres
+    noisy = truth.replace(
+        positions=truth.positions + np.random.default_rng(3).normal(0, 1e-3, truth.positions.shape)
+    )
+    pos = noisy.positions.copy()
+    pos[500:540, 4] = np.nan
+    noisy = noisy.replace(positions=pos)
+    whole = rankfill.denoise(noisy)
+    # Windows of 300 frames overlapping by 60 (a take of 100 000 frames gets windows of
+    # WINDOW_SAMPLES / points frames: memory bounded by the window, not the take).
+    monkeypatch.setattr(mod, "MIN_WINDOW_FRAMES", 300)
+    monkeypatch.setattr(mod, "WINDOW_SAMPLES", 300 * truth.n_points)
+    monkeypatch.setattr(mod, "WINDOW_OVERLAP_FRAMES", 60)
+    parts = rankfill.denoise(noisy)
+    spans = parts.report.solver["info"]["windows"]
+    assert len(spans) == 5 and spans[0][0] == 0 and spans[-1][1] == truth.n_frames
+    assert np.array_equal(parts.missing, noisy.missing)
+    assert _rmse(parts, truth) < 1.1 * _rmse(whole, truth) < 0.8 * _rmse(noisy, truth)
+    # No seam: the windowed result's steps across each window edge are like its others.
+    steps = np.linalg.norm(np.diff(parts.positions, axis=0), axis=2)
+    edges = [b for _, b in spans[:-1]] + [a for a, _ in spans[1:]]
+    typical = np.nanpercentile(steps, 99)
+    assert all(np.nanmax(steps[max(0, e - 3) : e + 2]) < 2 * typical for e in edges)
+    assert parts.report.noise_level_mm == pytest.approx(whole.report.noise_level_mm, rel=0.1)

@@ -36,9 +36,18 @@ from .motion import Motion
 from .solvers import complete, solver_spec
 from .solvers.result import CompletionResult
 from .units import conversion_factor
+from .windows import span_weights, windows
 
 #: What ``method="auto"`` runs.
 AUTO_DENOISER = "lowrank-smooth"
+#: The default denoiser's working memory grows with points x frames (a dozen candidate
+#: estimates of the whole matrix and their probes: 3 GB for 100 markers x 20 000 frames, 15 GB
+#: for 100 000). A longer take is denoised in windows of about this many point-frames (at
+#: least :data:`MIN_WINDOW_FRAMES` frames), overlapping by :data:`WINDOW_OVERLAP_FRAMES` and
+#: blended linearly (:mod:`rankfill.windows`), so that memory is bounded by the window.
+WINDOW_SAMPLES = 600_000
+MIN_WINDOW_FRAMES = 2_000
+WINDOW_OVERLAP_FRAMES = 300
 #: ``svt-box`` refuses a ``sigma_hat`` above this share of the data's spread (the standard
 #: deviation of all observed coordinates): a box that wide says the units are wrong (e.g. a
 #: ``sigma_hat`` meant in mm on a file in metres), and SVT then shrinks the motion to zero.
@@ -291,7 +300,7 @@ def denoise(
     if sigma_hat is not None or confident is not None:
         raise InputError(f"sigma_hat and confident apply to 'svt-box', not {method!r}")
     try:
-        result = complete(matrix, observed, method=name, **opts)
+        result = _solve(matrix, observed, name, opts)
     except np.linalg.LinAlgError as exc:
         # Finite but astronomically large values (1e300) overflow the decompositions.
         big = float(np.nanmax(np.abs(matrix))) if observed.any() else 0.0
@@ -304,6 +313,54 @@ def denoise(
     out = Motion.from_matrix(values, motion)
     out.report = _report(method, motion, out, result, level, t0)
     return out
+
+
+def _solve(
+    matrix: NDArray[np.float64], observed: NDArray[np.bool_], name: str, opts: dict[str, Any]
+) -> CompletionResult:
+    """``complete(matrix, observed, method=name, **opts)``, by windows of frames for the default
+    denoiser on a long take (:data:`WINDOW_SAMPLES`); the windows' reports are merged."""
+    n_points, n_frames = max(1, matrix.shape[0] // 3), matrix.shape[1]
+    win = max(MIN_WINDOW_FRAMES, WINDOW_SAMPLES // n_points)
+    if name != AUTO_DENOISER or n_frames <= win + WINDOW_OVERLAP_FRAMES:
+        return complete(matrix, observed, method=name, **opts)
+    spans = windows(n_frames, win, WINDOW_OVERLAP_FRAMES)
+    total = np.zeros(matrix.shape)
+    weight = np.zeros(n_frames)
+    parts = []
+    for i, (a, b) in enumerate(spans):
+        res = complete(matrix[:, a:b], observed[:, a:b], method=name, **opts)
+        w = span_weights(spans, i)
+        # Only observed samples are kept: a row a window never sees is NaN there, unused.
+        total[:, a:b] += np.nan_to_num(res.matrix) * w
+        weight[a:b] += w
+        parts.append(res)
+    first = parts[0]
+    sigmas = [np.asarray(p.info.get("point_sigma", []), dtype=np.float64) for p in parts]
+    info = {
+        **first.info,
+        "windows": [[a, b] for a, b in spans],
+        "sigma_median": float(np.median([p.info.get("sigma_median", np.nan) for p in parts])),
+        "guarded_groups": sorted({int(g) for p in parts for g in p.info.get("guarded_groups", [])}),
+    }
+    if all(s.shape == sigmas[0].shape for s in sigmas):
+        # Over the windows that saw each point (0: a window where it was never observed).
+        sq = np.where(np.array(sigmas) > 0, np.square(sigmas), np.nan)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # a point no window saw: NaN
+            info["point_sigma"] = np.nan_to_num(np.sqrt(np.nanmean(sq, axis=0))).tolist()
+    return CompletionResult(
+        matrix=total / weight,
+        rank=max((p.rank for p in parts if p.rank is not None), default=None),
+        n_iter=sum(p.n_iter for p in parts),
+        converged=all(p.converged for p in parts),
+        residual=max(p.residual for p in parts),
+        seconds=sum(p.seconds for p in parts),
+        method=first.method,
+        params=first.params,
+        message=f"{first.message} (first of {len(spans)} windows of about {win} frames)",
+        info=info,
+    )
 
 
 def _refuse_collapse(
