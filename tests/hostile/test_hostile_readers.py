@@ -248,12 +248,17 @@ def test_memory_error_is_one_line_and_exit_2() -> None:
 
     @app.command()
     @handle_errors
-    def boom() -> None:
+    def boom(file: str) -> None:
         raise MemoryError
 
-    res = CliRunner().invoke(app, [])
+    res = CliRunner().invoke(app, ["take.c3d"])
     assert res.exit_code == 2
     assert "out of memory" in res.output and "Traceback" not in res.output
+    # It names the input, and does not send the user to lower a limit that bounds the input.
+    assert (
+        res.output.startswith("error: take.c3d: out of memory")
+        and "limits the motion" in res.output
+    )
 
 
 # ------------------------------------------------------------------ low: outputs and signals

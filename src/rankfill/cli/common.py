@@ -90,12 +90,18 @@ def handle_errors(func: F) -> F:
             raise typer.Exit(EXIT_BAD_INPUT) from None
         except MemoryError:
             # Inputs over the limit are refused before allocating (rankfill.limits); this is
-            # what is left: a solver's working memory on a motion under the limit.
+            # what is left: a method's working memory, several times the motion's, on a
+            # motion under the limit. Lowering the limit would only refuse the input.
+            given = kwargs.get("file")
+            where = f"{given}: " if given is not None else ""
             err_console.print(
                 Text.assemble(
                     ("error: ", "bold red"),
-                    "out of memory (inputs over rankfill --max-memory MB are refused up front: "
-                    "set it below what this machine has)",
+                    visible(
+                        f"{where}out of memory: the method's working memory is several times "
+                        "the motion's (--max-memory MiB limits the motion only); try fewer "
+                        "frames or points, or another --method"
+                    ),
                 ),
                 highlight=False,
             )
