@@ -90,6 +90,26 @@ def test_gaps_csv_and_table(tmp_path: Path) -> None:
     assert " 695 " in table.stdout  # a gap at the take's start, numbered as the file numbers it
 
 
+def test_a_table_written_to_a_file_keeps_its_headers() -> None:
+    import os
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if k != "COLUMNS"}
+    run = subprocess.run(
+        [sys.executable, "-m", "rankfill", "gaps", str(SAMPLE_C3D)],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=120,
+    )
+    assert run.returncode == 0, run.stderr
+    header = next(line for line in run.stdout.splitlines() if "point" in line)
+    for name in ("first", "last", "frames", "seen before", "others seen"):
+        assert name in header, header  # at 80 columns they read "fir…", "see…"
+    assert "…" not in header
+
+
 def test_gaps_predict_runs_without_per_gap_predictions(tmp_path: Path) -> None:
     res = runner.invoke(app, ["gaps", str(SAMPLE_C3D), "--json", "--predict"])
     assert res.exit_code == 0

@@ -74,6 +74,17 @@ for _name in _COMMAND_MODULES:
             raise
 
 
+#: Width of the tables when the output goes to a file or a pipe (a terminal's own width
+#: otherwise, or $COLUMNS): at rich's 80 columns `gaps` headers were cut to "poi…".
+REDIRECTED_WIDTH = 160
+
+
 def main() -> None:
     """Console-script entry point."""
+    import os
+
+    from .common import console
+
+    if not console.is_terminal and "COLUMNS" not in os.environ:
+        console.width = REDIRECTED_WIDTH
     app()
