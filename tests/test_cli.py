@@ -337,6 +337,21 @@ def test_view_writes_a_self_contained_page(tmp_path: Path) -> None:
     assert "holds every frame" in text
 
 
+def test_view_frames_and_a_large_page(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import sys
+
+    out = tmp_path / "part.html"
+    code, stdout, _ = invoke("view", data.SAMPLE_C3D, "--frames", "10:40", "-o", out, "--json")
+    assert code == 0
+    info = json.loads(stdout)
+    assert info["animation_frames"] == info["n_frames"] == 31
+    code, _, err = invoke("view", data.SAMPLE_C3D, "--frames", "10:400", "-o", out)
+    assert code == 2 and "outside the take's frames 1-89" in err
+    monkeypatch.setattr(sys.modules["rankfill.cli.view"], "LARGE_PAGE_BYTES", 1000)
+    code, _, err = invoke("view", data.SAMPLE_C3D, "-o", tmp_path / "all.html")
+    assert code == 0 and "browsers open slowly" in err and "--frames" in err
+
+
 def test_view_compare_refuses_another_take(tmp_path: Path) -> None:
     code, _, err = invoke(
         "view", data.SAMPLE_C3D, "--compare", data.TENNIS_C3D, "-o", tmp_path / "x.html"

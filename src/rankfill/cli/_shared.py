@@ -11,6 +11,7 @@ import typer
 from rich.progress import Progress
 from rich.text import Text
 
+from ..errors import InputError
 from .common import err_console, visible
 
 if TYPE_CHECKING:
@@ -67,6 +68,19 @@ def read_motion(path: Path, skeleton: Path | None = None, units: str | None = No
 #: What an HTML viewer or report may be named: a viewer written as ``take.c3d`` would pass for
 #: motion data.
 HTML_EXTENSIONS = (".html", ".htm")
+
+
+def parse_frames(text: str | None) -> tuple[int, int] | None:
+    """``--frames FIRST:LAST`` (the file's frame numbers, both included), or None."""
+    if text is None:
+        return None
+    parts = text.split(":")
+    try:
+        if len(parts) != 2:
+            raise ValueError
+        return int(parts[0]), int(parts[1])
+    except ValueError:
+        raise InputError(f"--frames wants FIRST:LAST (file frame numbers), got {text!r}") from None
 
 
 def check_output(

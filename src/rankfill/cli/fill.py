@@ -23,6 +23,7 @@ from ._shared import (
     check_method,
     check_output,
     discard_on_failure,
+    parse_frames,
     read_motion,
     step,
     warn_not_converged,
@@ -132,18 +133,6 @@ def _names(text: str | None) -> list[str] | None:
     if text is None:
         return None
     return [n.strip() for n in text.split(",") if n.strip()]
-
-
-def _frames(text: str | None) -> tuple[int, int] | None:
-    if text is None:
-        return None
-    parts = text.split(":")
-    try:
-        if len(parts) != 2:
-            raise ValueError
-        return int(parts[0]), int(parts[1])
-    except ValueError:
-        raise InputError(f"--frames wants FIRST:LAST (file frame numbers), got {text!r}") from None
 
 
 @app.command(
@@ -297,7 +286,7 @@ def fill(
                     max_edge_gap=None if fill_all else max_edge_gap,
                     points=_names(points),
                     exclude=_names(exclude),
-                    frames=_frames(frames),
+                    frames=parse_frames(frames),
                     include_unlabelled=include_unlabelled,
                     constraints=constraints,
                     prior=library,

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import typer
 
+from ..errors import InputError
 from . import app
 from ._shared import (
     HTML_EXTENSIONS,
@@ -17,6 +19,7 @@ from ._shared import (
     UNITS_OPT,
     check_output,
     output_errors,
+    parse_frames,
     read_motion,
     step,
     writing,
@@ -25,6 +28,21 @@ from .common import console, handle_errors, print_json, progress_bar
 
 if TYPE_CHECKING:
     from ..motion import Motion
+
+
+#: A viewer page larger than this is warned about (browsers slow down well before it).
+LARGE_PAGE_BYTES = 50_000_000
+
+
+def _crop(motion: Motion, span: tuple[int, int], path: Path) -> Motion:
+    """Frames ``FIRST:LAST`` (the file's numbering, both included) of ``motion``."""
+    first, last = span
+    lo, hi = motion.first_frame, motion.first_frame + motion.n_frames - 1
+    if first > last:
+        raise InputError(f"--frames {first}:{last} is reversed")
+    if first < lo or last > hi:
+        raise InputError(f"{path}: --frames {first}:{last} is outside the take's frames {lo}-{hi}")
+    return motion.select_frames(first - lo, last - lo + 1)
 
 
 @app.command(
@@ -53,6 +71,12 @@ def view(
     output: Path | None = typer.Option(
         None, "--output", "-o", help="HTML file to write (default: FILE's name + .html here)."
     ),
+    frames: str | None = typer.Option(
+        None,
+        "--frames",
+        help="Show only frames FIRST:LAST (the file's frame numbers, both included): a long "
+        "take's page is large (100 markers x 100 000 frames: about 100 MB).",
+    ),
     skeleton: Path | None = SKELETON_OPT,
     units: str | None = UNITS_OPT,
     as_json: bool = JSON_OPT,
@@ -63,7 +87,6 @@ def view(
     A 3-D stick-figure animation with play/pause and a frame slider, and per-point trajectories
     with gaps shaded and filled samples highlighted.
     """
-    from ..errors import InputError
     from ..viz.viewer import write_viewer
 
     if overlay and compare is None:
@@ -75,12 +98,22 @@ def view(
         with step(prog, f"reading {file.name}"):
             motion = read_motion(file, skeleton, units)
             other = None if compare is None else read_motion(compare, skeleton, units)
+            span = parse_frames(frames)
+            if span is not None:
+                motion = _crop(motion, span, file)
+                other = None if other is None else _crop(other, span, compare or file)
         with writing(prog, out):
             labels = None if other is None else [file.name, compare.name if compare else ""]
             write_viewer(
                 motion, out, compare=other, title=file.name, labels=labels, overlay=overlay
             )
     shown = motion.n_frames  # the page holds every frame
+    if out.stat().st_size > LARGE_PAGE_BYTES:
+        warnings.warn(
+            f"{out}: the page is {out.stat().st_size / 1e6:.0f} MB, which browsers open slowly; "
+            "--frames FIRST:LAST shows a part of the take",
+            stacklevel=1,
+        )
     if as_json:
         print_json(
             {
@@ -94,7 +127,9 @@ def view(
         )
     elif not quiet:
         console.print(
-            f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB, all {shown} frames); "
+            f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB, "
+            f"{'all ' if span is None else ''}{shown} frames"
+            f"{'' if span is None else f' {span[0]}-{span[1]}'}); "
             "open it in a browser",
             highlight=False,
         )
