@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
@@ -14,12 +15,14 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 from typer.testing import CliRunner
 
 import rankfill
 from rankfill import data
 from rankfill.batch import REPORT_NAME, fixed_prefix, is_up_to_date, plan
 from rankfill.cli import app
+from rankfill.errors import InputError
 
 # The console script of the environment running the tests.
 RANKFILL = str(Path(sys.executable).parent / "rankfill")
@@ -196,6 +199,48 @@ def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return int(s.getsockname()[1])
+
+
+@pytest.mark.parametrize("greeting", [b"", b"SSH-2.0-OpenSSH_9.6\r\n"])
+def test_a_scheduler_address_where_no_dask_answers(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, greeting: bytes
+) -> None:
+    # Something that accepts the connection and then says nothing (an HTTP server: the batch
+    # waited for ever) or a banner (read as a frame length: "Unable to allocate 2.82 EiB").
+    import threading
+
+    pytest.importorskip("distributed")
+    monkeypatch.setattr(sys.modules["rankfill.batch"], "SCHEDULER_TIMEOUT_SECONDS", 3.0)
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen()
+    held: list[socket.socket] = []
+
+    def serve() -> None:
+        with contextlib.suppress(OSError):
+            while True:
+                conn, _ = server.accept()
+                held.append(conn)
+                if greeting:
+                    conn.sendall(greeting)
+
+    threading.Thread(target=serve, daemon=True).start()
+    try:
+        _tree(tmp_path / "in", None, corrupt=False)
+        t0 = time.perf_counter()
+        with pytest.raises(InputError, match="Dask") as err:
+            rankfill.batch(
+                str(tmp_path / "in"),
+                tmp_path / "out",
+                method="pchip",
+                scheduler=f"tcp://127.0.0.1:{server.getsockname()[1]}",
+            )
+        assert time.perf_counter() - t0 < 30
+        assert "EiB" not in str(err.value) and "allocate" not in str(err.value)
+    finally:
+        server.close()
+        for conn in held:
+            conn.close()
 
 
 def test_external_dask_cluster(tmp_path: Path) -> None:

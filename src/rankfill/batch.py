@@ -33,6 +33,7 @@ import inspect
 import json
 import os
 import re
+import threading
 import time
 from collections.abc import Callable, Generator, Sequence
 from dataclasses import asdict, dataclass, field, fields
@@ -762,17 +763,45 @@ def _run_local(
         yield i, rec
 
 
+#: Seconds to wait for a Dask scheduler's handshake: an HTTP server on that port accepts the
+#: connection and then says nothing, and the client waited for ever.
+SCHEDULER_TIMEOUT_SECONDS = 20.0
+
+
+def _connect(client_class: Any, scheduler: str) -> Any:
+    """A Dask client of ``scheduler``, or an InputError saying why not (in bounded time)."""
+    got: dict[str, Any] = {}
+
+    def connect() -> None:
+        try:
+            got["client"] = client_class(scheduler, timeout="10s")
+        # Anything answering on that address that is not a Dask scheduler can make the client
+        # fail in any way, a MemoryError on a garbage frame length included.
+        except Exception as exc:
+            got["error"] = exc
+
+    worker = threading.Thread(target=connect, daemon=True, name="rankfill-dask-connect")
+    worker.start()
+    worker.join(SCHEDULER_TIMEOUT_SECONDS)
+    if worker.is_alive():
+        raise InputError(
+            f"no Dask scheduler answered at {scheduler} within {SCHEDULER_TIMEOUT_SECONDS:g} s "
+            "(something else listens there?)"
+        )
+    if "error" in got:
+        exc = got["error"]
+        text = str(exc).splitlines()[0][:200] if str(exc) else type(exc).__name__
+        if isinstance(exc, MemoryError) or "allocate" in text:
+            text = "it does not speak Dask's protocol (is it a Dask scheduler?)"
+        raise InputError(f"cannot reach the Dask scheduler at {scheduler}: {text}")
+    return got["client"]
+
+
 def _run_dask(jobs: list[_Job], scheduler: str) -> Generator[tuple[int, FileRecord], None, None]:
     """Tasks on a running Dask cluster, with the security of the Dask configuration."""
     from dask.distributed import Client, as_completed
 
-    try:
-        client = Client(scheduler, timeout="10s")  # type: ignore[no-untyped-call]
-    # Anything answering on that address that is not a Dask scheduler (an HTTP server, say) can
-    # make the client fail in any way, a MemoryError on a garbage frame length included.
-    except Exception as exc:
-        detail = str(exc).splitlines()[0][:200] if str(exc) else type(exc).__name__
-        raise InputError(f"cannot reach the Dask scheduler at {scheduler}: {detail}") from None
+    client = _connect(Client, scheduler)
     try:
         index = {}
         futures = []
@@ -793,11 +822,11 @@ def _run_dask(jobs: list[_Job], scheduler: str) -> Generator[tuple[int, FileReco
         # Interrupted (Ctrl-C, SIGTERM) or stopped: the cluster's tasks stop too, rather than
         # writing outputs after the batch said it was interrupted.
         with contextlib.suppress(Exception):
-            client.cancel(futures, force=True)  # type: ignore[no-untyped-call]
+            client.cancel(futures, force=True)
         raise
     finally:
         with contextlib.suppress(Exception):
-            client.close()  # type: ignore[no-untyped-call]
+            client.close()
 
 
 class _ReportWriter:
