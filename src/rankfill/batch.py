@@ -799,9 +799,29 @@ def _connect(client_class: Any, scheduler: str) -> Any:
 
 def _run_dask(jobs: list[_Job], scheduler: str) -> Generator[tuple[int, FileRecord], None, None]:
     """Tasks on a running Dask cluster, with the security of the Dask configuration."""
+    import logging
+
     from dask.distributed import Client, as_completed
 
-    client = _connect(Client, scheduler)
+    # A lost scheduler makes distributed log tracebacks on stderr (its loggers have levels of
+    # their own from Dask's configuration); the records say what failed.
+    names = ["distributed"] + [
+        n for n in logging.root.manager.loggerDict if n.startswith("distributed.")
+    ]
+    levels = {n: logging.getLogger(n).level for n in names}
+    for n in names:
+        logging.getLogger(n).setLevel(logging.CRITICAL)
+    try:
+        yield from _run_on(_connect(Client, scheduler), as_completed, jobs)
+    finally:
+        for n, level in levels.items():
+            logging.getLogger(n).setLevel(level)
+
+
+def _run_on(
+    client: Any, as_completed: Any, jobs: list[_Job]
+) -> Generator[tuple[int, FileRecord], None, None]:
+    """:func:`_run_dask`'s tasks on a connected ``client``."""
     try:
         index = {}
         futures = []
@@ -811,12 +831,18 @@ def _run_dask(jobs: list[_Job], scheduler: str) -> Generator[tuple[int, FileReco
             )
             index[fut.key] = (i, args)
             futures.append(fut)
-        for fut in as_completed(futures):  # type: ignore[no-untyped-call]
+        for fut in as_completed(futures):
             i, args = index[fut.key]
             try:
                 rec = fut.result()
             except Exception as exc:  # the worker died (e.g. a reader crashed the process)
-                rec = _failed(args, f"worker failed: {exc!r}")
+                lost = "Cancelled" in type(exc).__name__ or "CommClosed" in type(exc).__name__
+                rec = _failed(
+                    args,
+                    f"the Dask scheduler or its workers were lost ({type(exc).__name__})"
+                    if lost
+                    else f"worker failed: {exc!r}",
+                )
             yield i, rec
     except BaseException:
         # Interrupted (Ctrl-C, SIGTERM) or stopped: the cluster's tasks stop too, rather than
