@@ -433,37 +433,13 @@ def fill(
     filled.
     """
     earlier = _earlier_fills(motion) if isinstance(motion, Motion) else None
+    given = motion
     if earlier is not None and earlier.any():
-        bare = motion.replace(
+        motion = motion.replace(
             positions=np.where(earlier[..., None], np.nan, motion.positions),
             filled=np.zeros_like(earlier),
         )
-        return _with_earlier_fills(
-            fill(
-                bare,
-                method,
-                max_gap=max_gap,
-                max_error=max_error,
-                max_edge_gap=max_edge_gap,
-                points=points,
-                exclude=exclude,
-                frames=frames,
-                include_unlabelled=include_unlabelled,
-                constraints=constraints,
-                validation_rounds=validation_rounds,
-                seed=seed,
-                prior=prior,
-                window_frames=window_frames,
-                overlap_frames=overlap_frames,
-                progress=progress,
-                workers=workers,
-                second_pass=second_pass,
-                **options,
-            ),
-            motion,
-            earlier,
-        )
-    return _fill(
+    out = _fill(
         motion,
         method,
         max_gap=max_gap,
@@ -485,6 +461,9 @@ def fill(
         only=None,
         options=options,
     )
+    if earlier is not None and earlier.any():
+        out = _with_earlier_fills(out, given, earlier)
+    return out
 
 
 def _fill(
