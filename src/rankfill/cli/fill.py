@@ -268,9 +268,22 @@ def fill(
 
                 library = Prior.load(prior)
         with step(prog, f"filling ({method_used})", total=None) as task:
+            label = f"filling ({method_used})"
 
             def on_progress(done: int, total: int) -> None:
-                prog.update(task, completed=done, total=total)
+                # The fill reports the windows of its solves (auto's first solve, the final
+                # fill); between them it checks every gap on hidden runs and refills the gaps
+                # others overlap, most of the time on a long take: the bar pulses then rather
+                # than standing at "done".
+                if done < total:
+                    prog.update(task, completed=done, total=total, description=label)
+                else:
+                    prog.update(
+                        task,
+                        completed=0,
+                        total=None,
+                        description=f"{label}: hidden runs, refills",
+                    )
 
             if plan is not None:
                 from ..plan import apply_plan
@@ -293,6 +306,7 @@ def fill(
                     progress=on_progress,
                     second_pass=second_pass,
                 )
+            prog.update(task, description=label)
         with writing(prog, output):
             io.write(filled, output)
         if report is not None:
