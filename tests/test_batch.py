@@ -237,6 +237,10 @@ def test_a_scheduler_address_where_no_dask_answers(
             )
         assert time.perf_counter() - t0 < 30
         assert "EiB" not in str(err.value) and "allocate" not in str(err.value)
+        # The report says the batch stopped on an error (not "interrupted"), and counts the
+        # files it matched (it said 0 files beside 3 pending).
+        rep = json.loads((tmp_path / "out" / REPORT_NAME).read_text())
+        assert rep["status"] == "error" and rep["n_files"] == rep["n_pending"] == 3
     finally:
         server.close()
         for conn in held:

@@ -656,8 +656,13 @@ def batch(
                 progress(n_seen, len(pairs), rec)
             writer.write(throttle=True)
         report.status = "finished"
-    except BaseException:
+    except (KeyboardInterrupt, SystemExit):
         report.status = "interrupted"
+        raise
+    except BaseException:
+        # The batch could not go on (a scheduler that does not answer, a full disk): not an
+        # interruption by the user.
+        report.status = "error"
         raise
     finally:
         # Stops the workers (the generator's cleanup) before the last report is written.
@@ -877,6 +882,7 @@ class _ReportWriter:
         rep.samples_filled = sum(r.samples_filled for r in rep.files if r.status == "done")
         data = rep.as_dict()
         data["n_pending"] = self.records.count(None)
+        data["n_files"] = len(self.records)  # every matched input, pending ones included
         from .io.atomic import atomic_path
 
         with atomic_path(self.path) as tmp:
