@@ -197,6 +197,11 @@ def test_a_filled_file_filled_again_is_a_fixed_point() -> None:
     made[:, j] = True
     virtual = rankfill.fill(gait.replace(filled=made), max_error=3.0)
     assert np.array_equal(virtual.positions, first.positions, equal_nan=True)
+    assert virtual.filled[:, j].all()  # its marks are the file's: kept, as a plain write does
+    assert np.array_equal(
+        virtual.filled[:, np.arange(gait.n_points) != j],
+        first.filled[:, np.arange(gait.n_points) != j],
+    )
     assert virtual.fill_report.settings.get("earlier_filled_samples", 0) == int(
         (gait.filled & ~gait.missing).sum()
     )

@@ -432,12 +432,16 @@ def fill(
     frame) is taken as measured: its marks say how the file made it, not that gaps were
     filled.
     """
-    earlier = _earlier_fills(motion) if isinstance(motion, Motion) else None
     given = motion
-    if earlier is not None and earlier.any():
+    flagged = motion.filled & ~motion.missing if isinstance(motion, Motion) else None
+    if flagged is not None and flagged.any():
+        # The fill sees measured samples only: earlier fills as gaps, the marks of points the
+        # file made (virtual points) taken off, and put back on the result.
+        earlier = _earlier_fills(motion)
+        made = flagged & ~earlier
         motion = motion.replace(
             positions=np.where(earlier[..., None], np.nan, motion.positions),
-            filled=np.zeros_like(earlier),
+            filled=np.zeros_like(flagged),
         )
     out = _fill(
         motion,
@@ -461,8 +465,10 @@ def fill(
         only=None,
         options=options,
     )
-    if earlier is not None and earlier.any():
-        out = _with_earlier_fills(out, given, earlier)
+    if flagged is not None and flagged.any():
+        if earlier.any():
+            out = _with_earlier_fills(out, given, earlier)
+        out.filled = out.filled | made
     return out
 
 
