@@ -35,6 +35,7 @@ import os
 import re
 import threading
 import time
+import warnings
 from collections.abc import Callable, Generator, Sequence
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
@@ -850,10 +851,18 @@ def _run_on(
                 )
             yield i, rec
     except BaseException:
-        # Interrupted (Ctrl-C, SIGTERM) or stopped: the cluster's tasks stop too, rather than
-        # writing outputs after the batch said it was interrupted.
+        # Interrupted (Ctrl-C, SIGTERM) or stopped: the tasks not started yet are cancelled.
+        # Dask cannot stop a task a worker is running: it still writes its output (atomically,
+        # with its record), and the user is told so.
         with contextlib.suppress(Exception):
+            running = [f for f in futures if f.status == "pending"]
             client.cancel(futures, force=True)
+            if running:
+                warnings.warn(
+                    f"up to {len(running)} task(s) already sent to the Dask cluster may still "
+                    "finish and write their outputs; a later run skips those that did",
+                    stacklevel=2,
+                )
         raise
     finally:
         with contextlib.suppress(Exception):

@@ -962,14 +962,18 @@ class Prior:
         except ValueError as exc:
             if "allow_pickle" not in str(exc):
                 raise FormatError(
-                    p, "not a rankfill prior (not an NPZ file; write one with rankfill prior build)"
+                    p,
+                    "not a rankfill prior (not an NPZ file, or one cut short; write one with "
+                    "rankfill prior build)",
                 ) from None
             raise FormatError(
                 p, "holds pickled objects, which rankfill does not load (a prior is plain arrays)"
             ) from None
         except Exception:  # zipfile/pickle errors on anything that is not our NPZ
             raise FormatError(
-                p, "not a rankfill prior (not an NPZ file; write one with rankfill prior build)"
+                p,
+                "not a rankfill prior (not an NPZ file, or one cut short; write one with "
+                "rankfill prior build)",
             ) from None
         need = ("meta", "frames", "take_start", "reference", "components", "singular_values")
         missing = [k for k in need if k not in arrays]
