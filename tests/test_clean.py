@@ -191,3 +191,20 @@ def test_a_spike_its_fill_does_not_confirm_is_left_as_it_was(
     monkeypatch.setattr(clean_mod, "SPIKE_CONFIRM", 0.0)
     every = rankfill.clean(serve)
     assert any(e.points == ["Derrick:RWRA"] and e.first_frame == 382 for e in every.report.events)
+
+
+@pytest.mark.parametrize("where", [1, 2, -3, -2])
+def test_a_spike_next_to_either_end_of_a_take_is_found(walk: rankfill.Motion, where: int) -> None:
+    # The running median repeated a take's first (last) step, which made a spike on its
+    # second (second-to-last) frame its own median: a 50 mm spike there went unseen.
+    take = add_noise(walk.select_frames(0, 200), 0.5, 6)
+    t = where % take.n_frames
+    j = take.point_names.index("lhumerus")
+    pos = take.positions.copy()
+    pos[t, j] += 50.0
+    out = rankfill.clean(take.replace(positions=pos), swaps=False)
+    assert any(
+        e.points == ["lhumerus"] and e.first_frame - take.first_frame == t
+        for e in out.report.events
+    )
+    assert np.linalg.norm(out.positions[t, j] - take.positions[t, j]) < 5.0

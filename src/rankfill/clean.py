@@ -204,9 +204,33 @@ def _jumps(x: Array, miss: Mask, trend: bool = False) -> Array:
         from scipy.ndimage import median_filter
 
         med = median_filter(v, size=(JUMP_MEDIAN_FRAMES,) + (1,) * (x.ndim - 1), mode="nearest")
+        # Near the ends the running median repeated the first step (mode "nearest"), which
+        # made a spike on a take's second frame its own median, unseen. There the steps are
+        # predicted by a robust line through the first (last) window of steps instead: a
+        # spike's two steps do not move it, nor does a marker speeding up from the start.
+        n = v.shape[0]
+        width = JUMP_MEDIAN_FRAMES
+        if n >= width:
+            head = _robust_line(v[:width])
+            tail = _robust_line(v[n - width :])
+            med[:half] = head[:half]
+            med[n - half :] = tail[width - half :]
     out[1:] = v - med
     out[1:][miss[1:] | miss[:-1]] = np.nan
     return out
+
+
+def _robust_line(steps: Array) -> Array:
+    """The Theil-Sen line through ``steps`` (frames first), evaluated at each of its frames:
+    the median of the pairwise slopes, and the median offset from it."""
+    k = steps.shape[0]
+    i, j = np.triu_indices(k, 1)
+    shape = (-1,) + (1,) * (steps.ndim - 1)
+    slopes = (steps[j] - steps[i]) / (j - i).reshape(shape).astype(np.float64)
+    slope = np.median(slopes, axis=0)
+    t = np.arange(k, dtype=np.float64).reshape(shape)
+    offset = np.median(steps - slope * t, axis=0)
+    return np.asarray(offset + slope * t)
 
 
 def velocity_jumps(motion: Motion) -> Array:
