@@ -142,6 +142,24 @@ def test_fill_max_gap_leaves_long_gaps_and_lists_them(tmp_path: Path) -> None:
     assert rep["longest_gap_filled_seconds"] <= 0.3 + 1e-9
 
 
+def test_fill_reasons_fold_on_a_narrow_terminal(tmp_path: Path) -> None:
+    m = rankfill.read(data.SAMPLE_C3D)
+    names = list(m.point_names)
+    j = int(np.flatnonzero(m.missing.any(axis=0))[0])
+    names[j] = "*12"  # an unlabelled trajectory with a gap
+    src = tmp_path / "unlabelled.npz"
+    rankfill.write(m.replace(point_names=names), src)
+    run = subprocess.run(
+        [sys.executable, "-m", "rankfill", "fill", str(src), "-o", str(tmp_path / "o.npz")],
+        capture_output=True,
+        text=True,
+        env={**os.environ, "COLUMNS": "80"},
+        timeout=120,
+    )
+    assert run.returncode == 0, run.stderr
+    assert "unlabel" in run.stdout and "…" not in run.stdout  # folded, not cut
+
+
 def test_fill_table_and_report(tmp_path: Path) -> None:
     src, out, html = tmp_path / "short.npz", tmp_path / "f.npz", tmp_path / "f.html"
     rankfill.write(rankfill.read(data.SAMPLE_C3D).select_frames(0, 45), src)

@@ -108,7 +108,10 @@ def _gap_table(gaps: list[dict[str, Any]], limit: int = 20) -> Table:
     order = sorted(rest, key=lambda g: (g["filled"], -(g["predicted_rmse_mm"] or 0.0), g["point"]))
     table = Table(title=f"gaps ({len(gaps)})", title_justify="left")
     for col in ("point", "frames", "s", "predicted mm", "filled", "method or reason"):
-        table.add_column(col, justify="right" if col in ("s", "predicted mm") else "left")
+        # A long word (an option's name) folds onto the next line rather than being cut.
+        table.add_column(
+            col, justify="right" if col in ("s", "predicted mm") else "left", overflow="fold"
+        )
     for g in order[:limit]:
         pred = g["predicted_rmse_mm"]
         table.add_row(
