@@ -14,7 +14,7 @@ import rankfill.io as rio
 from rankfill.data import SAMPLE_C3D, TENNIS_C3D, TENNIS_NAN_C3D, load_sample_c3d
 from rankfill.errors import FormatError
 from rankfill.io import c3d
-from rankfill.io._c3d_format import dec_to_float
+from rankfill.io._c3d_format import dec_to_float, encode, parse, set_param
 from rankfill.motion import Motion
 
 # From shared/data/SOURCES.md: frames, points (model outputs included), rate, invalid samples %.
@@ -446,3 +446,80 @@ def test_valid_files_leave_less_than_a_block(tmp_path: Path) -> None:
         warnings.simplefilter("error")
         for path in (SAMPLE_C3D, TENNIS_C3D, TENNIS_NAN_C3D):
             c3d.read(path)
+
+
+def _point_labels_record(data: bytes) -> int:
+    """Byte position of POINT:LABELS's record in a little-endian file's parameter section."""
+    start = (data[0] - 1) * 512
+    end = start + 512 * data[start + 2]
+    point_gid = None
+    pos = start + 4
+    while pos < end:
+        n = abs(struct.unpack_from("b", data, pos)[0])
+        gid = struct.unpack_from("b", data, pos + 1)[0]
+        name = data[pos + 2 : pos + 2 + n]
+        if gid < 0 and name == b"POINT":
+            point_gid = -gid
+        if gid == point_gid and name == b"LABELS":
+            return pos
+        pos += 2 + n + struct.unpack_from("<H", data, pos + 2 + n)[0]
+    raise AssertionError("no POINT:LABELS record")
+
+
+def test_a_parameter_offset_past_the_section_is_followed_by_the_records_own_length(
+    tmp_path: Path,
+) -> None:
+    # c3d.org's SGI samples (sample02 sgi_int/sgi_real) store POINT:LABELS with an offset of
+    # 16129 in an 11-block parameter section: the records after it were read from the data.
+    data = bytearray(SAMPLE_C3D.read_bytes())
+    good = c3d.read(SAMPLE_C3D)
+    at = _point_labels_record(data)
+    struct.pack_into("<H", data, at + 2 + 6, 16129)
+    path = tmp_path / "labels_offset.c3d"
+    path.write_bytes(bytes(data))
+    want = {(g, k) for g, grp in parse(SAMPLE_C3D.read_bytes()).groups.items() for k in grp.params}
+    assert {(g, k) for g, grp in parse(bytes(data)).groups.items() for k in grp.params} == want
+    m = rio.read(path)
+    assert m.point_names == good.point_names
+    assert m.frame_rate == good.frame_rate
+    np.testing.assert_array_equal(m.positions, good.positions)
+
+
+def test_an_empty_parameter_section_is_read_from_the_header(tmp_path: Path) -> None:
+    # c3d.org's PhaseSpace sample (sample20) has a parameter section of zero blocks: the
+    # header alone gives the points, scale, rate and data start (py-c3d reads it so).
+    truth = np.arange(60.0).reshape(5, 4, 3) + 1.0
+    truth[2, 1] = np.nan
+    path = tmp_path / "full.c3d"
+    c3d.write(Motion(truth, ["a", "b", "c", "d"], 30.0, units="mm"), path)
+    data = bytearray(path.read_bytes())
+    start = (data[0] - 1) * 512
+    blocks = data[start + 2]
+    data[start + 2] = 0
+    data[start + 4 : start + 512 * blocks] = bytes(512 * blocks - 4)
+    empty = tmp_path / "header_only.c3d"
+    empty.write_bytes(bytes(data))
+    m = rio.read(empty)
+    assert m.point_names == ["POINT1", "POINT2", "POINT3", "POINT4"]
+    assert (m.frame_rate, m.units) == (30.0, "mm")
+    np.testing.assert_array_equal(m.positions, truth)
+
+
+@pytest.mark.parametrize(("stored", "units"), [("mete", "m"), ("millim", "mm"), ("cent", "cm")])
+def test_a_unit_cut_to_its_field_is_read(tmp_path: Path, stored: str, units: str) -> None:
+    # c3d.org's force-plate samples (sample15 FP1/FP2) store POINT:UNITS as 'mete'.
+    raw = parse(SAMPLE_C3D.read_bytes())
+    set_param(raw.groups["POINT"], "UNITS", stored)
+    path = tmp_path / "units.c3d"
+    path.write_bytes(bytes(encode(raw)))
+    assert rio.read(path).units == units
+
+
+@pytest.mark.parametrize("stored", ["me", "mi", "furlong"])
+def test_a_unit_that_names_no_one_length_is_refused(tmp_path: Path, stored: str) -> None:
+    raw = parse(SAMPLE_C3D.read_bytes())
+    set_param(raw.groups["POINT"], "UNITS", stored)
+    path = tmp_path / "units.c3d"
+    path.write_bytes(bytes(encode(raw)))
+    with pytest.raises(FormatError, match="not a length unit"):
+        rio.read(path)

@@ -260,8 +260,13 @@ def parse_parameters(
     data: bytes, path: Path | None, param_block: int, proc: int
 ) -> dict[str, Group]:
     """Decode the parameter section into groups keyed by upper-case name."""
-    pos = (param_block - 1) * BLOCK + 4
+    start = (param_block - 1) * BLOCK
+    pos = start + 4
     end = len(data)
+    # The section's own length (its third byte, in blocks): a record whose offset points past
+    # it is followed at its own end instead (c3d.org's SGI samples have a POINT:LABELS
+    # offset of 16129 in an 11-block section).
+    section_end = min(end, start + data[start + 2] * BLOCK) if data[start + 2] else end
     by_id: dict[int, Group] = {}
     orphans: list[Param] = []
     for _ in range(_MAX_RECORDS):
@@ -280,10 +285,12 @@ def parse_parameters(
         offset = struct.unpack(">H" if proc == PROC_MIPS else "<H", data[optr : optr + 2])[0]
         body = optr + 2
         nxt = optr + offset if offset else end
+        own_end: int | None = None
         if gid < 0:
             if body + 1 > end:
                 raise _fail(path, f"group {name!r} is cut off by the end of the file")
             dlen = data[body]
+            own_end = body + 1 + dlen
             desc = _text(data[body + 1 : body + 1 + dlen])  # as stored: written back so
             grp = by_id.get(-gid)
             if grp is None:
@@ -316,6 +323,7 @@ def parse_parameters(
             else:
                 values = _floats(raw, proc)
             dlen = data[dend]
+            own_end = dend + 1 + dlen
             desc = _text(data[dend + 1 : dend + 1 + dlen])
             param = Param(name, gid, ptype, dims, values, desc, name_len < 0)
             grp = by_id.get(gid)
@@ -323,6 +331,8 @@ def parse_parameters(
                 orphans.append(param)
             else:
                 grp.params.setdefault(name.upper(), param)
+        if offset and nxt >= section_end and own_end is not None and own_end < section_end:
+            nxt = own_end
         if offset == 0 or nxt <= pos:
             break
         pos = nxt
@@ -353,6 +363,10 @@ def parse(data: bytes, path: Path | None = None) -> RawC3D:
         grp = groups.get(g)
         return None if grp is None else grp.params.get(n)
 
+    if not groups and hdr.n_points:
+        # An empty parameter section (c3d.org's PhaseSpace sample): the header alone says how
+        # many points, their scale, rate and where the data start; labels are then numbered.
+        groups["POINT"] = Group(1, "POINT")
     if "POINT" not in groups:
         raise _fail(path, "no POINT group in the parameter section")
     p_used = param("POINT", "USED")

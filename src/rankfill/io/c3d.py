@@ -304,9 +304,14 @@ def _units(raw: RawC3D, path: Path) -> str:
     key = text.strip().lower()
     if not key:
         return "mm"  # the C3D default
-    if key not in _UNITS:
+    if key in _UNITS:
+        return _UNITS[key]
+    # A unit cut to the parameter's width ('mete' in c3d.org's force-plate samples) is read
+    # when every unit name it begins is the same unit.
+    meant = {unit for name, unit in _UNITS.items() if len(key) >= 3 and name.startswith(key)}
+    if len(meant) != 1:
         raise FormatError(path, f"POINT:UNITS is {text!r}, not a length unit rankfill knows")
-    return _UNITS[key]
+    return meant.pop()
 
 
 def invalid_mask(points: Stored, *, zeros_missing: bool = True) -> NDArray[np.bool_]:
