@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
+import importlib
 import json
 import os
 import shutil
@@ -11,8 +12,10 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -370,3 +373,237 @@ def test_a_readers_warning_is_in_the_record_and_printed_once(tmp_path: Path) -> 
     lines = [line for line in result.output.splitlines() if "BVH has no units" in line]
     assert len(lines) == 1 and lines[0].startswith("warning: ")
     assert "UserWarning" not in result.output
+
+
+# --------------------------------------------------------------------------- Dask: loss, interrupt
+def _takes(folder: Path, n: int) -> list[Path]:
+    folder.mkdir(parents=True)
+    srcs = [folder / f"take{i}.c3d" for i in range(n)]
+    for src in srcs:
+        shutil.copyfile(data.SAMPLE_C3D, src)
+    return srcs
+
+
+def _hold_second_fill(monkeypatch: pytest.MonkeyPatch) -> tuple[threading.Event, threading.Event]:
+    """Make the second take to reach its fill wait there until released (after the first is
+    filled, whatever order the scheduler picks).
+
+    Returns ``(started, release)``. The workers of a ``processes=False`` cluster are threads of
+    this process: they run the patched fill.
+    """
+    fill_module = importlib.import_module("rankfill.fill")
+    real_fill = fill_module.fill
+    started, release = threading.Event(), threading.Event()
+    calls: list[str] = []
+    lock = threading.Lock()
+
+    def fill(motion: rankfill.Motion, method: str, **options: Any) -> rankfill.Motion:
+        with lock:
+            calls.append(str(motion.source_path))
+            hold = len(calls) == 2
+        if hold:
+            started.set()
+            assert release.wait(60), "never released"
+        return real_fill(motion, method, **options)
+
+    monkeypatch.setattr(fill_module, "fill", fill)
+    return started, release
+
+
+def _watch_publishing(
+    monkeypatch: pytest.MonkeyPatch, n: int
+) -> tuple[dict[str, str], threading.Event]:
+    """Note what each Dask task decided once its output was ready (a task cut off from its
+    batch returns a record nobody receives): ``({take: status}, set once n have decided)``."""
+    batch_module = importlib.import_module("rankfill.batch")
+    real_publish = getattr(batch_module, "_publish", None)  # absent before the fix
+    decided: dict[str, str] = {}
+    all_decided = threading.Event()
+
+    def publish(staged: Any, rec: Any, gate: str) -> None:
+        assert real_publish is not None
+        try:
+            real_publish(staged, rec, gate)
+        finally:
+            decided[Path(rec.input).name] = rec.status
+            if len(decided) >= n:
+                all_decided.set()
+
+    monkeypatch.setattr(batch_module, "_publish", publish, raising=False)
+    return decided, all_decided
+
+
+def _cluster() -> Any:
+    import distributed
+
+    # A free port for the dashboard: another cluster on the machine may hold 8787.
+    return distributed.LocalCluster(
+        n_workers=1, threads_per_worker=1, processes=False, dashboard_address=":0"
+    )
+
+
+def test_a_lost_scheduler_leaves_files_pending_and_a_rerun_fills_them(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # The scheduler goes away with one file filled, one on the worker and two queued: none of
+    # the last three failed, none was filled; the report said "failed" for all three.
+    pytest.importorskip("distributed")
+    import dask
+
+    srcs = _takes(tmp_path / "in", 4)
+    out = tmp_path / "out"
+    started, release = _hold_second_fill(monkeypatch)
+    decided, both_decided = _watch_publishing(monkeypatch, 2)
+    reported = threading.Event()  # the client has the first file's record
+    batch_module = importlib.import_module("rankfill.batch")
+    real_batch = batch_module.batch
+
+    def batch(*args: Any, progress: Any = None, **kwargs: Any) -> Any:
+        def on_file(done: int, total: int, rec: Any) -> None:
+            if progress is not None:
+                progress(done, total, rec)
+            if rec.status == "done":
+                reported.set()
+
+        return real_batch(*args, progress=on_file, **kwargs)
+
+    monkeypatch.setattr(batch_module, "batch", batch)  # what the CLI calls, its own hook kept
+    runner = CliRunner()
+    # A lost scheduler is tried again for the connect timeout (30 s by default) by the task
+    # left running, to learn whether it may publish, and by the worker and cluster closing.
+    with dask.config.set({"distributed.comm.timeouts.connect": "3s"}), _cluster() as cluster:
+
+        def lose_scheduler() -> None:
+            if started.wait(60) and reported.wait(60):
+                cluster.sync(cluster.scheduler.close)
+            release.set()
+
+        killer = threading.Thread(target=lose_scheduler, daemon=True)
+        killer.start()
+        args = ["batch", str(tmp_path / "in"), "-o", str(out), "-m", "pchip"]
+        res = runner.invoke(app, [*args, "--scheduler", cluster.scheduler_address])
+        killer.join(60)
+        rep = json.loads((out / REPORT_NAME).read_text())
+        status = {Path(r["input"]).name: r["status"] for r in rep["files"]}
+        done = [n for n, s in status.items() if s == "done"]
+        assert sorted(status.values()) == ["done", "pending", "pending", "pending"]
+        # The task that was running fills its take, then cannot learn from the scheduler
+        # whether its batch still runs: it does not publish (the report says "pending").
+        assert both_decided.wait(60)
+        assert sorted(decided.values()) == ["done", "pending"] and decided[done[0]] == "done"
+    assert res.exit_code == 1, res.output  # not all filled: not a success
+    assert rep["n_failed"] == 0 and not rep["failed"]
+    assert rep["n_done"] == 1 and rep["n_pending"] == 3 and rep["n_files"] == 4
+    assert rep["n_done"] + rep["n_skipped"] + rep["n_failed"] + rep["n_pending"] == rep["n_files"]
+    assert rep["status"] == "incomplete"
+    assert len(rep["pending"]) == 3 and all("scheduler" in p["reason"] for p in rep["pending"])
+    assert res.output.count("not run: ") == 3 and "failed: " not in res.output
+    assert sorted(p.name for p in out.glob("*.c3d")) == done
+
+    # The same command again fills the three and keeps the one done.
+    kept = (out / done[0]).stat().st_mtime_ns
+    with _cluster() as cluster:
+        res = runner.invoke(app, [*args, "--scheduler", cluster.scheduler_address, "--json"])
+    assert res.exit_code == 0, res.output
+    again = json.loads(res.stdout)
+    assert again["n_done"] == 3 and again["n_skipped"] == 1 and again["n_pending"] == 0
+    assert [r["status"] for r in again["files"] if Path(r["input"]).name == done[0]] == ["skipped"]
+    assert (out / done[0]).stat().st_mtime_ns == kept
+    assert sorted(p.name for p in out.glob("*.c3d")) == [s.name for s in srcs]
+
+
+def test_an_interrupted_cluster_batch_publishes_nothing_after_it_stops(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # Ctrl-C while a take is being filled on the cluster: that task runs on (Dask cannot stop
+    # it), and it wrote its output after the batch had stopped. It must discard it instead.
+    pytest.importorskip("distributed")
+    import warnings
+
+    import dask.distributed
+
+    srcs = _takes(tmp_path / "in", 2)
+    out = tmp_path / "out"
+    out.mkdir()
+    olds = {}
+    for src in srcs:  # outputs of an earlier run without records: both are filled again
+        olds[src.name] = f"an earlier output of {src.name}".encode()
+        (out / src.name).write_bytes(olds[src.name])
+    started, release = _hold_second_fill(monkeypatch)
+    decided, _ = _watch_publishing(monkeypatch, 2)
+    io_module = importlib.import_module("rankfill.io")
+    real_write = io_module.write
+    writes: list[threading.Event] = [threading.Event(), threading.Event()]
+
+    def write(motion: rankfill.Motion, path: Any, **options: Any) -> Path:
+        try:
+            return real_write(motion, path, **options)
+        finally:
+            next(e for e in writes if not e.is_set()).set()
+
+    monkeypatch.setattr(io_module, "write", write)
+    real_as_completed = dask.distributed.as_completed
+
+    def interrupted(futures: Any, *args: Any, **kwargs: Any) -> Any:
+        # The client's loop as the user presses Ctrl-C: once the first file has been filled
+        # and published and the second is being filled.
+        for fut in real_as_completed(futures, *args, **kwargs):
+            assert started.wait(60)
+            yield fut
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(dask.distributed, "as_completed", interrupted)
+    with _cluster() as cluster, warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        with pytest.raises(KeyboardInterrupt):
+            rankfill.batch(
+                str(tmp_path / "in"), out, method="pchip", scheduler=cluster.scheduler_address
+            )
+        release.set()  # the held task now fills and writes
+        assert writes[1].wait(60)
+        # ... and decides, after its write, whether to publish: its staging folder goes then.
+        assert _wait_for(
+            lambda: not [p for p in out.iterdir() if p.name.endswith((".stage", ".part"))],
+            timeout=30,
+        )
+    rep = json.loads((out / REPORT_NAME).read_text())
+    assert rep["status"] == "interrupted" and rep["n_done"] == 1 and rep["n_pending"] == 1
+    first = Path(rep["files"][0]["input"]).name
+    second = next(s.name for s in srcs if s.name != first)
+    assert rankfill.read(out / first).n_frames > 0  # published before the interrupt
+    assert (out / second).read_bytes() == olds[second]  # untouched, not replaced after it
+    assert not (out / f".{second}.rankfill.json").exists()
+    assert sorted(p.name for p in out.iterdir()) == sorted(
+        [first, second, f".{first}.rankfill.json", REPORT_NAME]
+    )
+    assert decided == {first: "done", second: "interrupted"}
+    messages = [str(w.message) for w in caught if "Dask cluster" in str(w.message)]
+    assert len(messages) == 1 and "none is written after this point" in messages[0], messages
+
+
+def test_a_cluster_task_publishes_what_a_direct_write_leaves(tmp_path: Path) -> None:
+    # Dask tasks write in a staging folder and move the result into place: the output and its
+    # side file (TRC: the filled samples, named after the output) must be what writing the
+    # output directly leaves, also when a refill with nothing filled removes the side file.
+    pytest.importorskip("distributed")
+    from rankfill.batch import fill_file
+
+    src = tmp_path / "in" / "t.trc"
+    src.parent.mkdir()
+    rankfill.write(rankfill.read(data.TENNIS_NAN_C3D), src)
+    out, direct = tmp_path / "out", tmp_path / "direct"
+    with _cluster() as cluster:
+        for options in ({}, {"max_gap": 0.0}):
+            rep = rankfill.batch(
+                str(src), out, method="pchip", scheduler=cluster.scheduler_address, **options
+            )
+            rec = fill_file(src, direct / "t.trc", method="pchip", **options)
+            assert rep.ok and rep.files[0].status == rec.status == "done"
+            assert rep.files[0].samples_filled == rec.samples_filled
+            assert sorted(p.name for p in out.iterdir() if p.name.startswith("t.")) == sorted(
+                p.name for p in direct.iterdir()
+            )
+            for p in direct.iterdir():
+                assert (out / p.name).read_bytes() == p.read_bytes(), p.name
+            assert ("t.trc.filled" in {p.name for p in direct.iterdir()}) == (not options)
+    assert sorted(p.name for p in out.iterdir()) == [".t.trc.rankfill.json", REPORT_NAME, "t.trc"]

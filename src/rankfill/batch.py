@@ -24,6 +24,13 @@ Local runs use a pool of worker processes that talk to this process over pipes o
 listens on a network port, so no other user or process can submit work. ``scheduler=`` uses a
 running Dask cluster instead; a Dask scheduler runs whatever its clients send, so secure it
 (TLS and a private network, see the README).
+
+On a Dask cluster a task writes its output in a private folder beside it and publishes it (a
+rename, then its record) only after asking the scheduler, under a lock, that the batch has not
+been stopped. Dask cannot stop a task it has started, so this is what makes an interrupted batch
+final: once it has raised its flag, no task of it writes an output. A task that cannot reach the
+scheduler does not publish either. Files whose results a lost scheduler took with it are
+reported ``"pending"`` (not failed) and filled by a re-run.
 """
 
 from __future__ import annotations
@@ -33,15 +40,20 @@ import inspect
 import json
 import os
 import re
+import shutil
 import threading
 import time
+import uuid
 import warnings
 from collections.abc import Callable, Generator, Sequence
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from .errors import InputError, OutputError, RankfillError
+
+if TYPE_CHECKING:
+    from .motion import Motion
 
 #: Name of the report written in the output folder.
 REPORT_NAME = "rankfill-batch.json"
@@ -59,8 +71,12 @@ _MAGIC = re.compile(r"[*?\[]")
 class FileRecord:
     """What happened to one input file.
 
-    ``status`` is ``"done"``, ``"skipped"`` (output up to date) or ``"failed"`` (``error`` says
-    why, naming the file). ``seconds`` is the wall time of the task on its worker.
+    ``status`` is ``"done"``, ``"skipped"`` (output up to date), ``"failed"`` (``error`` says
+    why, naming the file) or ``"pending"``: not filled by this run through no fault of the file
+    (the Dask scheduler or its workers were lost before its result came back; ``error`` says
+    so), so that a re-run fills it. A task that finds its batch interrupted when its output is
+    ready discards it and returns ``"interrupted"``; the batch, gone by then, never reports it.
+    ``seconds`` is the wall time of the task on its worker.
     """
 
     input: str
@@ -91,17 +107,25 @@ class BatchReport:
         Input files filled in this run, and those whose output was already up to date.
     failed
         ``(file, error message)`` for each input that could not be filled.
+    pending
+        ``(file, reason)`` for each input this run did not fill through no fault of its own (a
+        lost Dask scheduler); a re-run fills them.
     samples_filled
         Samples filled over all files done in this run.
     seconds
         Wall time of the whole run.
     files
         One :class:`FileRecord` per input, in input order.
+    status
+        ``"finished"`` (every file done, skipped or failed), ``"incomplete"`` (the run ended
+        with files pending), ``"interrupted"`` or ``"error"`` (the run stopped early), or
+        ``"running"`` in the report written while it runs.
     """
 
     done: list[str] = field(default_factory=list)
     skipped: list[str] = field(default_factory=list)
     failed: list[tuple[str, str]] = field(default_factory=list)
+    pending: list[tuple[str, str]] = field(default_factory=list)
     samples_filled: int = 0
     seconds: float = 0.0
     files: list[FileRecord] = field(default_factory=list)
@@ -114,8 +138,8 @@ class BatchReport:
 
     @property
     def ok(self) -> bool:
-        """True when no file failed."""
-        return not self.failed
+        """True when every file was done or skipped (none failed, none left pending)."""
+        return not self.failed and not self.pending
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-friendly form (what ``rankfill-batch.json`` holds)."""
@@ -130,9 +154,11 @@ class BatchReport:
             "n_done": len(self.done),
             "n_skipped": len(self.skipped),
             "n_failed": len(self.failed),
+            "n_pending": len(self.pending),
             "samples_filled": self.samples_filled,
             "seconds": self.seconds,
             "failed": [{"file": f, "error": e} for f, e in self.failed],
+            "pending": [{"file": f, "reason": e} for f, e in self.pending],
             "files": [asdict(r) for r in self.files],
         }
 
@@ -424,6 +450,29 @@ def fill_file(
     Never raises for a bad take: the error is returned in the record, so one broken file cannot
     stop a batch. The output folder is created if needed; the write is atomic.
     """
+    rec, _ = _fill_file(src, dst, method, fill_options, stage=False)
+    return rec
+
+
+@dataclass
+class _Staged:
+    """An output written in a private folder beside its final place, not published yet."""
+
+    folder: Path
+    output: Path
+    #: What was written: its filled flags say whether the output has a side file.
+    motion: Motion
+
+    @property
+    def file(self) -> Path:
+        return self.folder / self.output.name
+
+
+def _fill_file(
+    src: str | Path, dst: str | Path, method: str, options: dict[str, Any], *, stage: bool
+) -> tuple[FileRecord, _Staged | None]:
+    """:func:`fill_file`; with ``stage``, a take that fills is written in a private folder
+    beside ``dst`` (its record says ``"staged"``), for :func:`_publish` to move into place."""
     from .fill import fill
     from .io import read, write
     from .solvers.linalg import blas_threads
@@ -431,6 +480,8 @@ def fill_file(
 
     t0 = time.perf_counter()
     rec = FileRecord(input=str(src), output=str(dst), status="failed")
+    staged: _Staged | None = None
+    aside = ""  # the staged file's name, which the writer's messages give
     # Parallelism comes from the workers, one file each: several BLAS threads per task would
     # only fight over the same cores (and small eigh calls get 10x slower that way).
     # A worker's warnings would reach the terminal as Python's two-line traces from another
@@ -441,14 +492,22 @@ def fill_file(
             motion = read(src)
             rec.frames, rec.points = motion.n_frames, motion.n_points
             # One thread per take too, unless asked: the pool's processes use the cores.
-            filled = fill(motion, method, **{"workers": 1, **fill_options})
+            filled = fill(motion, method, **{"workers": 1, **options})
             Path(dst).parent.mkdir(parents=True, exist_ok=True)
-            write(filled, dst)
-            rec.output_stat = _output_stat(Path(dst))
+            if stage:
+                staged = _Staged(_make_stage(Path(dst)), Path(dst), filled)
+                aside = str(staged.file)
+                # The same name as the output: writers that name the file inside it (a side
+                # file's header) write what the published output will be called.
+                write(filled, staged.file)
+                rec.status = "staged"
+            else:
+                write(filled, dst)
+                rec.output_stat = _output_stat(Path(dst))
+                rec.status = "done"
             rep = filled.fill_report
             rec.samples_filled = int(rep.n_filled_samples)
             rec.samples_unfilled = int(sum(g.n_frames for g in rep.unfilled))
-            rec.status = "done"
         except RankfillError as exc:
             rec.error = str(exc)
         except MemoryError:
@@ -459,9 +518,62 @@ def fill_file(
             )
         except Exception as exc:  # a reader bug must not stop the batch; record it instead
             rec.error = f"{src}: {type(exc).__name__}: {exc}"
-    rec.warnings = list(dict.fromkeys(str(w.message) for w in caught))
+        finally:
+            if staged is not None and rec.status != "staged":
+                shutil.rmtree(staged.folder, ignore_errors=True)
+                staged = None
+    messages = [str(w.message) for w in caught]
+    if aside:  # the writer named the staged file; the user knows the output
+        messages = [m.replace(aside, str(dst)) for m in messages]
+        rec.error = rec.error and rec.error.replace(aside, str(dst))
+    rec.warnings = list(dict.fromkeys(messages))
     rec.seconds = time.perf_counter() - t0
-    return rec
+    return rec, staged
+
+
+#: A staging folder's name ends so; the rest is :func:`rankfill.io.atomic.part_name`'s.
+STAGE_SUFFIX = ".stage"
+
+
+def _make_stage(dst: Path) -> Path:
+    """Create a private folder beside ``dst`` (same file system: the move is a rename), named
+    after its writer's host and process like a temporary file, so that a later run can tell
+    whether a folder left behind is stale (:func:`_sweep_stale_stages`)."""
+    from .io.atomic import part_name
+
+    folder = dst.parent / (part_name(dst).removesuffix(".part") + STAGE_SUFFIX)
+    folder.mkdir()
+    return folder
+
+
+def _sweep_stale_stages(folder: Path) -> None:
+    """Remove the staging folders that killed Dask workers left in ``folder``, by the rule
+    :func:`rankfill.io.atomic.sweep_stale_parts` applies to temporary files."""
+    # The same rule as for temporary files, from the same helpers: a folder of a live writer
+    # (another batch into this folder) is left alone.
+    from .io.atomic import _HOST, STALE_PART_SECONDS, _alive, _owner
+
+    try:
+        entries = list(os.scandir(folder))
+    except OSError:
+        return
+    now = time.time()
+    for entry in entries:
+        name = entry.name
+        if not (name.startswith(".") and name.endswith(STAGE_SUFFIX)):
+            continue
+        try:
+            if not entry.is_dir(follow_symlinks=False):
+                continue
+            old = now - entry.stat(follow_symlinks=False).st_mtime > STALE_PART_SECONDS
+        except OSError:
+            continue
+        owner = _owner(name.removesuffix(STAGE_SUFFIX) + ".part")
+        if owner is not None and not old:
+            host, pid = owner
+            if host != _HOST or pid == os.getpid() or _alive(pid):
+                continue
+        shutil.rmtree(entry.path, ignore_errors=True)
 
 
 def _task(
@@ -472,19 +584,132 @@ def _task(
     fingerprint: dict[str, Any] | None,
     settings: dict[str, Any],
     max_mb: float,
+    gate: str | None = None,
 ) -> FileRecord:
     """What a worker runs: :func:`fill_file` under the batch's memory limit, then the record
     beside the output (right after it, so a kill leaves at most one output unrecorded: that one
-    is filled again by the next run)."""
+    is filled again by the next run).
+
+    ``gate`` (Dask tasks): the name of the batch's stop flag and lock on the cluster. The output
+    is then written aside and published only while the batch has not been stopped
+    (:func:`_publish`), since Dask cannot stop a task it has started.
+    """
     from .limits import max_memory
 
     with max_memory(max_mb):
-        rec = fill_file(src, dst, method, **options)
+        rec, staged = _fill_file(src, dst, method, options, stage=gate is not None)
     rec.input_fingerprint = fingerprint
     rec.settings = settings
-    if rec.status == "done":
+    if staged is not None:
+        assert gate is not None
+        try:
+            _publish(staged, rec, gate)
+        finally:
+            shutil.rmtree(staged.folder, ignore_errors=True)
+    elif rec.status == "done":
         _write_sidecar(rec, Path(dst))
     return rec
+
+
+#: Seconds a Dask task waits for its turn to publish its output (other tasks publishing, or the
+#: client stopping the batch, hold the lock for milliseconds).
+PUBLISH_TIMEOUT_SECONDS = 60.0
+#: Seconds an interrupted batch waits for tasks in the middle of publishing before it stops.
+STOP_TIMEOUT_SECONDS = 10.0
+
+
+def _distributed() -> Any:
+    """The ``distributed`` package (untyped: its calls are Any here, as the client's are)."""
+    import distributed
+
+    return distributed
+
+
+def _stop_flag(gate: str) -> str:
+    return f"{gate}-stopped"
+
+
+def _publish_lock(gate: str) -> str:
+    return f"{gate}-publish"
+
+
+def _publish(staged: _Staged, rec: FileRecord, gate: str) -> None:
+    """Move a staged output into place, then write its record, unless the batch was stopped.
+
+    Sets ``rec.status``: ``"done"``; ``"interrupted"`` when the batch's stop flag is set (the
+    staged output is left for the caller to remove, the old output stays as it was);
+    ``"pending"`` when the flag cannot be read (a lost scheduler: the batch cannot be told
+    apart from an interrupted one, so nothing is published); ``"failed"`` when the move fails.
+    """
+    dask = _distributed()
+    # The check and the move are one step under the batch's lock, which the client also takes
+    # to set the flag: once it has, no task is between a check that let it through and its
+    # move. (The lock's lease expires if its holder goes silent for the scheduler's
+    # locks.lease-timeout, 30 s by default; this step takes milliseconds.)
+    try:
+        lock = dask.Lock(_publish_lock(gate))
+        if not lock.acquire(timeout=PUBLISH_TIMEOUT_SECONDS):
+            _not_published(rec, f"no turn to publish within {PUBLISH_TIMEOUT_SECONDS:g} s")
+            return
+    except Exception as exc:
+        _not_published(rec, type(exc).__name__)
+        return
+    try:
+        try:
+            # Asked over this worker's own connection to the scheduler, as the lock is:
+            # Event(name).is_set() would take the process's default client, which on a
+            # cluster in the batch's own process (LocalCluster(processes=False)) is the
+            # batch's, closed as soon as the batch stops.
+            worker = dask.get_worker()
+            flag = worker.scheduler.event_is_set
+            stopped = bool(dask.utils.sync(worker.loop, flag, name=_stop_flag(gate)))
+        except Exception as exc:
+            _not_published(rec, type(exc).__name__)
+            return
+        if stopped:
+            rec.status = "interrupted"
+            rec.error = f"{rec.input}: not written: the batch was interrupted"
+            return
+        try:
+            _move_into_place(staged, Path(rec.input))
+        except (OSError, RankfillError) as exc:
+            rec.status = "failed"
+            text = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+            rec.error = f"{rec.input}: cannot publish {staged.output} ({text})"
+            return
+        rec.output_stat = _output_stat(staged.output)
+        rec.status = "done"
+        _write_sidecar(rec, staged.output)
+    finally:
+        with contextlib.suppress(Exception):
+            lock.release()
+
+
+def _not_published(rec: FileRecord, why: str) -> None:
+    """The record of a task that could not learn whether its batch still runs."""
+    # Without an answer the batch may have been interrupted: publishing is not safe.
+    rec.status = "pending"
+    rec.error = (
+        f"{rec.input}: not written: the Dask scheduler could not say whether the batch still "
+        f"runs ({why}); a re-run fills it"
+    )
+
+
+def _move_into_place(staged: _Staged, src: Path) -> None:
+    """Rename the staged output (then its side file) onto the output, as
+    :func:`rankfill.io.write` would have left them."""
+    from .io.atomic import check_not_input
+    from .io.filled_flags import SIDE_FILE_FORMATS, side_path, write_side_file
+
+    dst = staged.output
+    check_not_input(dst, [src])
+    os.replace(staged.file, dst)
+    side = side_path(staged.file)
+    if side.exists():
+        os.replace(side, side_path(dst))
+    elif dst.suffix.lower() in SIDE_FILE_FORMATS:
+        # No filled samples: write_side_file removes the side file an older output left.
+        write_side_file(staged.motion, dst)
 
 
 # --------------------------------------------------------------------------- the batch
@@ -631,6 +856,7 @@ def batch(
                 progress(n_seen, len(pairs), rec)
     for folder in folders:  # what killed runs left; live writers' parts are kept
         sweep_stale_parts(folder)
+        _sweep_stale_stages(folder)
     writer.write()
 
     jobs = [
@@ -656,7 +882,8 @@ def batch(
             if progress is not None:
                 progress(n_seen, len(pairs), rec)
             writer.write(throttle=True)
-        report.status = "finished"
+        pending = any(r is not None and r.status == "pending" for r in records)
+        report.status = "incomplete" if pending else "finished"
     except (KeyboardInterrupt, SystemExit):
         report.status = "interrupted"
         raise
@@ -828,12 +1055,15 @@ def _run_on(
     client: Any, as_completed: Any, jobs: list[_Job]
 ) -> Generator[tuple[int, FileRecord], None, None]:
     """:func:`_run_dask`'s tasks on a connected ``client``."""
+    # This batch's stop flag and publishing lock on the cluster (see _publish).
+    gate = f"rankfill-batch-{uuid.uuid4().hex}"
+    futures: list[Any] = []
+    pending = False
     try:
         index = {}
-        futures = []
         for i, args in jobs:
             fut = client.submit(
-                _task, *args, key=f"rankfill-fill-{i}-{Path(args[0]).name}", pure=False
+                _task, *args, gate, key=f"rankfill-fill-{i}-{Path(args[0]).name}", pure=False
             )
             index[fut.key] = (i, args)
             futures.append(fut)
@@ -841,32 +1071,103 @@ def _run_on(
             i, args = index[fut.key]
             try:
                 rec = fut.result()
-            except Exception as exc:  # the worker died (e.g. a reader crashed the process)
-                lost = "Cancelled" in type(exc).__name__ or "CommClosed" in type(exc).__name__
-                rec = _failed(
-                    args,
-                    f"the Dask scheduler or its workers were lost ({type(exc).__name__})"
-                    if lost
-                    else f"worker failed: {exc!r}",
-                )
+            except Exception as exc:
+                rec = _lost_or_failed(args, exc)
+            if rec.status not in ("done", "failed"):
+                # "pending" from a task that could not reach the scheduler to publish (or,
+                # were the flag ever set while this loop runs, "interrupted"): not filled.
+                rec.status = "pending"
+                pending = True
             yield i, rec
     except BaseException:
         # Interrupted (Ctrl-C, SIGTERM) or stopped: the tasks not started yet are cancelled.
-        # Dask cannot stop a task a worker is running: it still writes its output (atomically,
-        # with its record), and the user is told so.
+        # Dask cannot stop a task a worker is running: the flag tells it to discard its output
+        # instead of publishing it.
+        running = [f for f in futures if f.status == "pending"]
         with contextlib.suppress(Exception):
-            running = [f for f in futures if f.status == "pending"]
             client.cancel(futures, force=True)
-            if running:
-                warnings.warn(
-                    f"up to {len(running)} task(s) already sent to the Dask cluster may still "
-                    "finish and write their outputs; a later run skips those that did",
-                    stacklevel=2,
-                )
+        stopped = _stop_publishing(client, gate)
+        if running:
+            # A program that turns warnings into errors must still see the interrupt.
+            with contextlib.suppress(Warning):
+                warnings.warn(_stop_message(len(running), stopped), stacklevel=2)
         raise
+    else:
+        if pending:
+            # A task whose result was lost may still run somewhere: a file the report calls
+            # pending gets no output from it (best effort: the scheduler is usually gone).
+            _stop_publishing(client, gate, timeout=1.0)
+        else:
+            with contextlib.suppress(Exception), client.as_current():
+                _distributed().Lock(_publish_lock(gate)).close()  # no task is left to publish
     finally:
         with contextlib.suppress(Exception):
             client.close()
+
+
+def _lost_or_failed(args: tuple[Any, ...], exc: Exception) -> FileRecord:
+    """The record of a task whose future ended in ``exc``: pending when the cluster lost it (a
+    re-run fills the file), failed when the task itself failed."""
+    # A scheduler that goes away cancels every future it held, started or not ("scheduler-
+    # connection-lost"); a worker that dies has its tasks moved to another one, and a task that
+    # kills every worker it runs on ends in KilledWorker: a failure of that file.
+    name = type(exc).__name__
+    if "Cancelled" in name or "CommClosed" in name:
+        reason = getattr(exc, "reason", None)
+        detail = f"{name}: {reason}" if isinstance(reason, str) and reason else name
+        return FileRecord(
+            str(args[0]),
+            str(args[1]),
+            "pending",
+            error=f"{args[0]}: the Dask scheduler or its workers were lost before its "
+            f"result came back ({detail}); a re-run fills it",
+        )
+    return _failed(args, f"worker failed: {exc!r}")
+
+
+def _stop_publishing(client: Any, gate: str, timeout: float = STOP_TIMEOUT_SECONDS) -> bool:
+    """Set the batch's stop flag on the cluster, under its publishing lock.
+
+    Returns True when the flag is set and the lock was held meanwhile: from then on no task of
+    this batch publishes an output. False when the scheduler could not be reached or a task held
+    the lock past ``timeout`` (the flag is still set if it could be).
+    """
+    if getattr(client, "status", None) != "running":
+        # Lost the scheduler (reconnecting, or closed): each call would wait for the client's
+        # reconnection timeout, in vain. Tasks that cannot reach it do not publish either.
+        return False
+    dask = _distributed()
+    held = False
+    try:
+        with client.as_current():
+            lock = dask.Lock(_publish_lock(gate))
+            held = bool(lock.acquire(timeout=timeout))
+            try:
+                dask.Event(_stop_flag(gate), client=client).set()
+            finally:
+                if held:
+                    lock.release()
+    except Exception:
+        return False
+    return held
+
+
+def _stop_message(n_running: int, stopped: bool) -> str:
+    """What an interrupted cluster batch says about the tasks it had sent."""
+    if stopped:
+        return (
+            f"{n_running} task(s) sent to the Dask cluster were cancelled; any already running "
+            "there goes on until its fill ends, then discards its output: none is written after "
+            "this point"
+        )
+    # What the flag cannot cover: the scheduler did not answer (or a task held the publishing
+    # lock too long), so a task that still reaches the scheduler may publish. A client killed
+    # outright (SIGKILL) sets no flag at all and says nothing: its running tasks publish.
+    return (
+        "could not tell the Dask cluster to stop publishing: up to "
+        f"{n_running} task(s) already running there may still write their outputs (each "
+        "complete, with its record); a later run skips those that did"
+    )
 
 
 class _ReportWriter:
@@ -888,9 +1189,11 @@ class _ReportWriter:
         rep.done = [r.input for r in rep.files if r.status == "done"]
         rep.skipped = [r.input for r in rep.files if r.status == "skipped"]
         rep.failed = [(r.input, r.error or "") for r in rep.files if r.status == "failed"]
+        rep.pending = [(r.input, r.error or "") for r in rep.files if r.status == "pending"]
         rep.samples_filled = sum(r.samples_filled for r in rep.files if r.status == "done")
         data = rep.as_dict()
-        data["n_pending"] = self.records.count(None)
+        # Files not reported yet are pending too: the counts always add up to n_files.
+        data["n_pending"] = len(rep.pending) + self.records.count(None)
         data["n_files"] = len(self.records)  # every matched input, pending ones included
         from .io.atomic import atomic_path
 

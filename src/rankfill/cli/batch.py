@@ -81,8 +81,10 @@ def batch_command(
     made from the same input (size and times) with the same method and options. Patterns match
     extensions in any case (*.c3d matches .C3D) and ** never follows links to folders. Local
     workers are processes joined by pipes (no network port); --scheduler hands the work to a
-    Dask cluster, which runs whatever its clients send: secure it (TLS, private network).
-    Exit status: 0 all done, 1 some files failed, 2 bad usage or input.
+    Dask cluster, which runs whatever its clients send: secure it (TLS, private network). Files
+    whose tasks a lost Dask scheduler took with it are listed as not run (a re-run fills them);
+    after Ctrl-C, tasks already running on the cluster write nothing more.
+    Exit status: 0 all done, 1 some files failed or were not run, 2 bad usage or input.
     """
     from ..batch import batch
 
@@ -119,7 +121,7 @@ def batch_command(
             # A reader's message names its file; a fill's may not.
             named = message if rec.input in message else f"{rec.input}: {message}"
             err_console.print(Text.assemble(("warning: ", "yellow"), visible(named)))
-    if report.failed:
+    if report.failed or report.pending:
         raise typer.Exit(EXIT_SOME_FAILED)
 
 
@@ -130,10 +132,14 @@ def _summary(report: BatchReport) -> None:
     table.add_row("done", str(len(report.done)))
     table.add_row("skipped (up to date)", str(len(report.skipped)))
     table.add_row("failed", str(len(report.failed)), style="red" if report.failed else None)
+    if report.pending:
+        table.add_row("not run (re-run to fill)", str(len(report.pending)), style="yellow")
     table.add_row("samples filled", f"{report.samples_filled:,}")
     table.add_row("seconds", f"{report.seconds:.1f}")
     console.print(table)
     for _file, error in report.failed:
         # The error names the file already.
         console.print(Text.assemble(("failed: ", "red"), visible(str(error))), highlight=False)
+    for _file, reason in report.pending:
+        console.print(Text.assemble(("not run: ", "yellow"), visible(reason)), highlight=False)
     console.print(f"report: {Path(report.out_dir) / 'rankfill-batch.json'}", highlight=False)
