@@ -607,3 +607,26 @@ def test_a_cluster_task_publishes_what_a_direct_write_leaves(tmp_path: Path) -> 
                 assert (out / p.name).read_bytes() == p.read_bytes(), p.name
             assert ("t.trc.filled" in {p.name for p in direct.iterdir()}) == (not options)
     assert sorted(p.name for p in out.iterdir()) == [".t.trc.rankfill.json", REPORT_NAME, "t.trc"]
+
+
+def test_staging_folders_of_dead_writers_are_swept(tmp_path: Path) -> None:
+    # A Dask worker killed between writing aside and publishing leaves its staging folder; the
+    # next batch into that folder removes it, and leaves those of live writers alone.
+    from rankfill.batch import _make_stage, _sweep_stale_stages
+    from rankfill.io.atomic import _HOST
+
+    dead = subprocess.run(
+        [sys.executable, "-c", "import os; print(os.getpid())"],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
+    dead_pid = int(dead.stdout)
+    live = _make_stage(tmp_path / "a.c3d")  # this process's: a live writer
+    stale = tmp_path / f".b.c3d.{_HOST}_{dead_pid}_0123abcd.stage"
+    (stale / "half").mkdir(parents=True)
+    (stale / "half" / "b.c3d").write_bytes(b"half a file")
+    other = tmp_path / f".c.c3d.{_HOST}_{dead_pid}_0123abcd.stage.txt"  # not a stage
+    other.write_text("x")
+    _sweep_stale_stages(tmp_path)
+    assert live.is_dir() and not stale.exists() and other.exists()
