@@ -184,3 +184,12 @@ def test_a_long_take_is_denoised_in_windows_that_leave_no_seam(
     typical = np.nanpercentile(steps, 99)
     assert all(np.nanmax(steps[max(0, e - 3) : e + 2]) < 2 * typical for e in edges)
     assert parts.report.noise_level_mm == pytest.approx(whole.report.noise_level_mm, rel=0.1)
+
+
+@pytest.mark.parametrize("method", ["auto", "butterworth", "gcvspl", "savgol", "tsvd-denoise"])
+def test_a_motion_with_nothing_observed_is_refused_as_such(method: str) -> None:
+    # btk's parameterOverflow.c3d: every marker (0, 0, 0) in every frame; the error said
+    # "nothing to complete from", a gap filler's words.
+    m = Motion(np.full((50, 3, 3), np.nan), ["a", "b", "c"], 100.0)
+    with pytest.raises(InputError, match="nothing to denoise"):
+        rankfill.denoise(m, method)

@@ -276,6 +276,8 @@ def denoise(
     level = sigma if sigma_mm is None else sigma_mm * conversion_factor("mm", motion.units)
     matrix = motion.to_matrix()
     observed = np.isfinite(matrix)
+    if not observed.any():
+        raise InputError("no point is observed in any frame: nothing to denoise")
     opts = dict(options)
     if "frame_rate" in spec.options:
         opts.setdefault("frame_rate", motion.frame_rate)
