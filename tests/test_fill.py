@@ -689,3 +689,58 @@ def test_second_pass_says_why_it_did_not_run() -> None:
         "skipped": "second_pass=False"
     }
     assert "pchip" in rankfill.fill(m, method="pchip").fill_report.second_pass["skipped"]
+
+
+def _serve_with_overlapping_gaps() -> rankfill.Motion:
+    serve = load_tennis_serve()[0].to_units("mm")
+    whole = ~np.isnan(serve.positions[100:500]).any(axis=(0, 2))
+    names = [n for n, ok in zip(serve.point_names, whole, strict=True) if ok]
+    pos = serve.positions[100:500][:, whole].copy()
+    for name, (a, b) in {"Derrick:LKNE": (150, 230), "Derrick:LTHI": (180, 262)}.items():
+        pos[a:b, names.index(name)] = np.nan
+    return rankfill.Motion(pos, names, serve.frame_rate, units="mm")
+
+
+def test_the_second_pass_learns_the_takes_distances_once(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Its refills hold the distances learned from the measured samples: the other gaps' first
+    fills are not measurements of a marker's distances (and each call learned them again: 13
+    of a Plug-in Gait take's 14 s went to 50 refills)."""
+    import importlib
+
+    cm = importlib.import_module("rankfill.constraints")
+    calls: list[int] = []
+    real = cm.learn_distances
+
+    def counted(*args: object, **kwargs: object) -> object:
+        calls.append(1)
+        return real(*args, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(cm, "learn_distances", counted)
+    out = rankfill.fill(_serve_with_overlapping_gaps(), max_error=None)
+    assert out.fill_report is not None and out.fill_report.second_pass["calls"] >= 2
+    assert len(calls) == 1
+
+
+def test_the_second_pass_refills_the_gaps_of_largest_predicted_error_within_its_calls(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Beyond SECOND_PASS_MAX_CALLS refill calls the gaps of smaller predicted error keep
+    their first fill, and the report says how many."""
+    import importlib
+
+    fm = importlib.import_module("rankfill.fill")
+    m = _serve_with_overlapping_gaps()
+    first = rankfill.fill(m, max_error=None, second_pass=False)
+    assert first.fill_report is not None
+    by_error = sorted(first.fill_report.gaps, key=lambda g: -(g.predicted_rmse_mm or 0.0))
+    monkeypatch.setattr(fm, "SECOND_PASS_MAX_CALLS", 1)
+    out = rankfill.fill(m, max_error=None)
+    assert out.fill_report is not None
+    assert out.fill_report.second_pass["calls"] == 1
+    assert out.fill_report.second_pass["not_refilled"].startswith("1 gaps of smaller")
+    small = by_error[-1]
+    rows, p = slice(small.start, small.stop), small.point_index
+    np.testing.assert_array_equal(out.positions[rows, p], first.positions[rows, p])
+    big = by_error[0]
+    (after,) = [g for g in out.fill_report.gaps if g.point_index == big.point_index]
+    assert "second pass" in after.method

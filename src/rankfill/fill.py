@@ -161,6 +161,10 @@ SECOND_PASS_REPLACE = 0.5
 #: points: the 136 peer cases need at most 1.1 million; a 100-point, 20 000-frame take's dozens
 #: of calls took 407 s against the first pass's 16).
 SECOND_PASS_MAX_SAMPLES = 1_500_000
+#: ... and in at most this many refill calls, those holding the gaps of largest predicted error
+#: first (the peer cases need at most 5; c3d.org's 4.7 s Plug-in Gait sample09, 54 points
+#: with 157 gaps, needed 50, 13 of its 14 s).
+SECOND_PASS_MAX_CALLS = 16
 #: A second fill's runs take the other gaps' first fills for measurements: a gap that takes it
 #: alone is predicted its runs' error with this share of theirs (RMS over the frames they
 #: overlap it) in quadrature, at most the first fill's prediction; a gap that takes the mean
@@ -494,10 +498,13 @@ def _fill(
     second_pass: bool,
     only: NDArray[np.bool_] | None,
     options: dict[str, Any],
+    rigid: list[cons.Distance] | None = None,
 ) -> Motion:
     """:func:`fill`, with its second pass (:func:`_second_pass`) or without, and restricted to
     the gaps that start at an ``only`` sample (the second pass's own calls; the other gaps are
-    left as they are, with a reason)."""
+    left as they are, with a reason). ``rigid``: the skeleton's and learned distances to hold
+    instead of learning them from ``motion`` (the second pass's calls, whose other gaps hold
+    first fills that are not measurements)."""
     get_solver(method)
     require_kind(method, "completion")
     options = _with_units(method, options, motion.units)
@@ -574,7 +581,9 @@ def _fill(
     for g in todo:
         target[g.start : g.stop, g.point_index] = True
     keep = np.flatnonzero(~never)
-    learned = _constraints_for(motion, miss, target, constraints)
+    if rigid is None:
+        rigid = _rigid_distances(motion, miss, constraints)
+    learned = _constraints_for(motion, miss, target, constraints, rigid)
     if method == "auto":
         # The distances are held here, at the Motion level (with the skeleton's and per gap,
         # checked on the hidden runs), not once more inside the solver.
@@ -1039,6 +1048,7 @@ def _fill(
                     second_pass=False,
                     only=batch,
                     options=options,
+                    rigid=rigid,
                 ),
             )
         # Gaps whose predicted error is too large are left missing (after the fill, since how
@@ -1385,19 +1395,31 @@ def _edge_reason(
     return None
 
 
-def _constraints_for(
-    motion: Motion, miss: NDArray[np.bool_], target: NDArray[np.bool_], mode: str
-) -> list[cons.Distance]:
+def _rigid_distances(motion: Motion, miss: NDArray[np.bool_], mode: str) -> list[cons.Distance]:
+    """The skeleton's segments and the learned near-constant distances of ``motion``."""
     measured = ~miss & ~motion.filled
     skel: list[cons.Distance] = []
     learned: list[cons.Distance] = []
-    bands: list[cons.Distance] = []
     if mode in ("auto", "skeleton") and motion.skeleton is not None:
         skel = cons.skeleton_distances(motion.positions, measured, motion.skeleton)
     if mode in ("auto", "learned"):
         learned = cons.learn_distances(motion.positions, measured, units=motion.units)
+    return cons.merge(skel, learned, [])
+
+
+def _constraints_for(
+    motion: Motion,
+    miss: NDArray[np.bool_],
+    target: NDArray[np.bool_],
+    mode: str,
+    rigid: list[cons.Distance],
+) -> list[cons.Distance]:
+    """``rigid`` and the distances banded around the ``target`` gaps."""
+    bands: list[cons.Distance] = []
+    if mode in ("auto", "learned"):
+        measured = ~miss & ~motion.filled
         bands = cons.band_distances(motion.positions, measured, target, units=motion.units)
-    return cons.merge(skel, learned, bands)
+    return cons.merge(rigid, [], bands)
 
 
 def _fill_positions(
@@ -1962,7 +1984,19 @@ def _second_pass(
                 break
         else:
             batches.append([g])
+    if len(batches) > SECOND_PASS_MAX_CALLS:
+        batches.sort(key=lambda b: -max(float(g.predicted_rmse_mm or 0.0) for g in b))
+        left = batches[SECOND_PASS_MAX_CALLS:]
+        batches = batches[:SECOND_PASS_MAX_CALLS]
+        chosen = [g for b in batches for g in b]
+    else:
+        left = []
     info: dict[str, Any] = {"gaps": len(chosen), "calls": len(batches), "changed": 0}
+    if left:
+        info["not_refilled"] = (
+            f"{sum(len(b) for b in left)} gaps of smaller predicted error beyond"
+            f" {SECOND_PASS_MAX_CALLS} refill calls"
+        )
     samples = len(batches) * motion.n_frames * motion.n_points
     if samples > SECOND_PASS_MAX_SAMPLES:
         info["skipped"] = (

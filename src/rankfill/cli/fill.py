@@ -69,7 +69,8 @@ def _fill_table(report: dict[str, Any], method: str) -> Table:
         table.add_row(
             "second pass",
             f"{passed.get('changed', 0)} of {passed['gaps']} gaps changed"
-            f" ({passed.get('calls', 0)} refills)",
+            f" ({passed.get('calls', 0)} refills)"
+            + (f"; not refilled: {passed['not_refilled']}" if passed.get("not_refilled") else ""),
         )
     table.add_row("method", method)
     table.add_row("seconds", f"{report['seconds']:.2f}")
