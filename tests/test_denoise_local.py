@@ -14,6 +14,7 @@ from rankfill.solvers._bandsvd import band_shrink, windowed_band_shrink
 from rankfill.solvers._localpca import (
     dct_cp,
     dct_fixed,
+    distinct_groups,
     local_band_shrink,
     local_pca_smooth,
     rigid_partners,
@@ -90,12 +91,20 @@ def test_dct_cp_picks_the_weight_of_least_unbiased_risk() -> None:
         assert np.sqrt(np.mean((fit[r] - clean[r]) ** 2)) < 0.5
 
 
-def test_local_band_shrink_is_band_shrink_of_each_group() -> None:
-    truth, _ = _clusters(n_frames=300, n_clusters=3, per=3)
+@pytest.mark.parametrize("per", [3, 5])
+def test_local_band_shrink_is_band_shrink_of_each_group(per: int) -> None:
+    # per=5 with 4 partners: the points of a cluster share their group in other orders, and
+    # the estimate made once per set must still give each point its own rows.
+    truth, _ = _clusters(n_frames=300, n_clusters=3, per=per)
     z = (truth - truth.mean(axis=1, keepdims=True)) / 50.0
     z += np.random.default_rng(4).normal(size=z.shape)
     groups = rigid_partners(z, 4)
-    for window in (None, 128):
+    sets, owner, own = distinct_groups(groups)
+    if per == 5:
+        assert len(sets) == 3  # one per cluster
+    for p, g in enumerate(groups):
+        assert sorted(g) == list(sets[owner[p]]) and (sets[owner[p]][own[p] // 3] == p).all()
+    for window in (None, 128, 64):
         out = local_band_shrink(z, groups, window=window)
         for p, g in enumerate(groups):
             rows = (3 * g[:, None] + np.arange(3)).ravel()

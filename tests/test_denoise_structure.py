@@ -17,6 +17,7 @@ from rankfill.solvers._bandsvd import (
     band_shrink,
     frequency_bands,
     optimal_shrink,
+    shrink_blocks,
     windowed_band_shrink,
 )
 from rankfill.solvers._lengths import project_lengths, rigid_edges
@@ -52,6 +53,48 @@ def test_optimal_shrinker_beats_truncation_and_kills_pure_noise() -> None:
     _, s0, _ = np.linalg.svd(rng.standard_normal((m, n)), full_matrices=False)
     assert np.count_nonzero(optimal_shrink(s0, (m, n))) <= 2
     assert optimal_shrink(s0, (n, m)).sum() < 0.05 * s0.sum()
+
+
+def _shrink_by_svd(block: np.ndarray) -> np.ndarray:
+    """The definition: the SVD of one block, its singular values shrunk."""
+    u, s, vt = np.linalg.svd(block, full_matrices=False)
+    return np.asarray((u * optimal_shrink(s, block.shape)) @ vt)
+
+
+@pytest.mark.parametrize("shape", [(18, 32), (18, 200), (18, 18), (18, 7), (6, 1), (1, 40)])
+def test_shrink_blocks_is_the_svd_shrinkage_of_each_block(shape: tuple[int, int]) -> None:
+    m, n = shape
+    rng = np.random.default_rng(m * 1000 + n)
+    blocks = []
+    for rank in range(min(m, n, 4) + 1):
+        for strength in (0.5, 2.0, 30.0):  # below, above and far above the bulk edge
+            blocks.append(_low_rank(m, n, rank, strength, seed=len(blocks)))
+            blocks[-1] = blocks[-1] + rng.standard_normal((m, n))
+    # Rank-deficient without noise (zero singular values), zero, and a block whose first
+    # direction is 1e4 times the bulk edge (the slow band of a whole take): the Gram matrix's
+    # weakest case.
+    blocks.append(_low_rank(m, n, min(m, n, 2), 5.0, seed=99))
+    blocks.append(np.zeros((m, n)))
+    strong = rng.standard_normal((m, n))
+    strong[0] += 1e4 * 2.0 * np.sqrt(max(m, n)) * np.linspace(1.0, 2.0, n) / np.sqrt(n)
+    blocks.append(strong)
+    stack = np.stack(blocks)
+    ref = np.stack([_shrink_by_svd(b) for b in blocks])
+    # Errors relative to each block's largest singular value (rounding of the Gram matrix).
+    scale = np.linalg.norm(stack, ord=2, axis=(1, 2))[:, None, None]
+    tol = 1e-10 * np.maximum(scale, 1.0)
+    got = shrink_blocks(stack)
+    assert got.shape == ref.shape
+    assert (np.abs(got - ref) <= tol).all()
+    own = shrink_blocks(stack, 3)
+    assert own.shape == (len(blocks), min(m, 3), n)
+    assert (np.abs(own - ref[:, :3]) <= tol[:, :, :1]).all()
+    # Any leading axes; and the cases are not all alike: some blocks go entirely, some not.
+    four = shrink_blocks(stack[:4].reshape(2, 2, m, n)).reshape(4, m, n)
+    np.testing.assert_allclose(four, got[:4], rtol=0, atol=1e-12 * float(scale.max()))
+    gone = np.abs(ref).max(axis=(1, 2)) == 0.0
+    assert 2 <= np.count_nonzero(gone) < len(blocks) - 2
+    assert np.count_nonzero(got[gone]) == 0
 
 
 def test_frequency_bands_partition_the_coefficients() -> None:

@@ -64,6 +64,23 @@ def test_with_the_truth_as_pilot_the_pilots_directions_help() -> None:
     assert local < rows < 1.0 and whole < rows
 
 
+@pytest.mark.parametrize("per", [3, 5])
+def test_local_wiener_is_the_filter_in_each_groups_pilot_directions(per: int) -> None:
+    # The definition, point by point in its group's own order; per=5 with 4 partners: the
+    # points of a cluster share their group (one filter per set of points).
+    truth, _ = _clusters(n_frames=250, n_clusters=3, per=per)
+    rng = np.random.default_rng(6)
+    pilot = (truth - truth.mean(axis=1, keepdims=True)) / 30.0 + 0.3 * rng.normal(size=truth.shape)
+    y = pilot + rng.normal(size=truth.shape)
+    groups = rigid_partners(truth, 4)
+    out = local_wiener(y, pilot, groups)
+    for p, g in enumerate(groups):
+        rows = (3 * g[:, None] + np.arange(3)).ravel()
+        _, vec = np.linalg.eigh(pilot[rows] @ pilot[rows].T)
+        ref = vec[:3] @ windowed_wiener(vec.T @ y[rows], vec.T @ pilot[rows])
+        np.testing.assert_allclose(out[3 * p : 3 * p + 3], ref, atol=1e-9)
+
+
 def test_refine_counts_the_pilots_divergence_and_is_never_riskier() -> None:
     rng = np.random.default_rng(3)
     truth = np.outer(rng.standard_normal(12), np.sin(np.arange(400) / 25.0)) * 4.0

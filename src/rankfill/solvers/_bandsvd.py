@@ -56,6 +56,60 @@ def optimal_shrink(s: Array, shape: tuple[int, int]) -> Array:
     return out * scale
 
 
+def shrink_operator(blocks: Array) -> tuple[Array, bool]:
+    """The linear map that takes each block of a stack to its :func:`optimal_shrink` estimate.
+
+    The estimate ``(u * optimal_shrink(s, (m, n))) @ vt`` of an ``(m, n)`` block ``B`` (its
+    SVD ``u s vt``) is ``M @ B`` with ``M = u diag(g) u^T``, ``g = shrunk / s`` (0 where the
+    shrinker gives 0), or ``B @ N`` with ``N = v diag(g) v^T``. Both come from the symmetric
+    eigendecomposition of the smaller Gram matrix (``B B^T`` or ``B^T B``): a batched ``eigh``
+    of an 18 x 18 matrix costs about half the SVD of an 18 x 32 block, less the wider the block.
+
+    Parameters
+    ----------
+    blocks
+        ``(..., m, n)`` stack of blocks with white noise of unit variance.
+
+    Returns
+    -------
+    operator, right
+        ``(..., m, m)`` (``right`` False: the estimate is ``operator @ blocks``) or, with fewer
+        columns than rows, ``(..., n, n)`` (``right`` True: ``blocks @ operator``).
+
+    Notes
+    -----
+    Forming the Gram matrix squares the condition number: its eigenvalues carry an absolute
+    error of about ``eps * s_1^2``, so a singular value ``s_i`` is found to a relative error of
+    about ``eps * (s_1 / s_i)^2``, not ``eps``. Only the values above the shrinker's bulk edge
+    ``(1 + sqrt(beta)) sqrt(max(m, n))`` enter the estimate (the rest get a gain of 0 by either
+    route), so the loss stays small: on the blocks of ``lowrank-smooth`` on a 41-marker take
+    (``s_1`` up to ``1e5`` times that edge, the slow bands of the whole take) the two routes
+    differed by at most ``3e-8`` in units of the noise, against estimates of up to ``5e4``.
+    """
+    m, n = blocks.shape[-2:]
+    right = n < m
+    blocks_t = np.swapaxes(blocks, -1, -2)
+    gram = blocks_t @ blocks if right else blocks @ blocks_t
+    lam, vec = np.linalg.eigh(gram)
+    s = np.sqrt(np.maximum(lam, 0.0))  # rounding can leave a zero eigenvalue slightly negative
+    shrunk = optimal_shrink(s, (m, n))
+    # A direction shrunk to 0 (the noise's, and any rounding-level eigenvalue) is never
+    # divided by.
+    gain = np.divide(shrunk, s, out=np.zeros_like(s), where=shrunk > 0.0)
+    operator: Array = (vec * gain[..., None, :]) @ np.swapaxes(vec, -1, -2)
+    return operator, right
+
+
+def shrink_blocks(blocks: Array, n_rows: int | None = None) -> Array:
+    """:func:`optimal_shrink` of every block of a stack (``(..., m, n)``), by
+    :func:`shrink_operator`; only the first ``n_rows`` rows of each (default: all)."""
+    k = blocks.shape[-2] if n_rows is None else int(n_rows)
+    operator, right = shrink_operator(blocks)
+    if right:
+        return np.asarray(blocks[..., :k, :] @ operator, dtype=np.float64)
+    return np.asarray(operator[..., :k, :] @ blocks, dtype=np.float64)
+
+
 def frequency_bands(n: int, min_width: int, growth: float) -> list[tuple[int, int]]:
     """Consecutive ``(start, stop)`` bands of ``n`` DCT coefficients.
 
@@ -130,5 +184,7 @@ __all__ = [
     "band_shrink",
     "frequency_bands",
     "optimal_shrink",
+    "shrink_blocks",
+    "shrink_operator",
     "windowed_band_shrink",
 ]

@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.fft import dct, idct
 
-from ._bandsvd import DEFAULT_LAYOUTS, frequency_bands, optimal_shrink
+from ._bandsvd import DEFAULT_LAYOUTS, frequency_bands, shrink_operator
 from .linalg import thin_svd
 
 Array = NDArray[np.float64]
@@ -226,19 +226,48 @@ def local_pca_smooth(
     return out, used
 
 
-def _shrink_own_rows(g: Array, min_width: int, growth: float) -> Array:
-    """Band-wise shrinkage of a stack of groups ``(G, m, n)``; the first three rows of each.
+def distinct_groups(
+    groups: NDArray[np.intp],
+) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
+    """The distinct sets of points among the groups, each point's set and its rows in the set.
 
-    :func:`rankfill.solvers._bandsvd.band_shrink` of every group at once (one batched SVD per
-    band), keeping only the rows of the group's own point.
+    Points of one rigid body are often each other's partners: their groups hold the same
+    points in another order (24 sets for 41 markers of numediart 85_02). The band shrinkage
+    commutes with reordering a block's rows, so one estimate per set serves all its points.
+
+    Returns
+    -------
+    sets, owner, own
+        ``(S, m)`` sorted point indices, ``(P,)`` the set of each point, ``(P, 3)`` the rows
+        of the point's coordinates in its set's ``3 m`` rows.
     """
-    c = dct(g, norm="ortho", axis=2)
-    out = np.zeros((g.shape[0], 3, g.shape[2]))
-    for a, b in frequency_bands(g.shape[2], min_width, growth):
-        u, sv, vt = np.linalg.svd(c[:, :, a:b], full_matrices=False)
-        shrunk = optimal_shrink(sv, (g.shape[1], b - a))
-        out[:, :, a:b] = (u[:, :3] * shrunk[:, None, :]) @ vt
-    return np.asarray(idct(out, norm="ortho", axis=2), dtype=np.float64)
+    sets, owner = np.unique(np.sort(groups, axis=1), axis=0, return_inverse=True)
+    owner = owner.reshape(-1)  # numpy 2.0.0 gave the inverse the input's shape
+    pos = np.argmax(sets[owner] == np.arange(len(groups))[:, None], axis=1)
+    return sets, owner, 3 * pos[:, None] + np.arange(3)
+
+
+def _shrink_own_rows(
+    g: Array, owner: NDArray[np.intp], own: NDArray[np.intp], min_width: int, growth: float
+) -> Array:
+    """Band-wise shrinkage of a stack of groups, the rows of each point from its group's.
+
+    :func:`rankfill.solvers._bandsvd.band_shrink` of every block of ``g`` (``(S, W, m, n)``:
+    sets of points, windows of time) at once (one batched eigendecomposition per band); point
+    ``p`` gets rows ``own[p]`` of the estimate of set ``owner[p]``: ``(P, W, 3, n)``.
+    """
+    c = dct(g, norm="ortho", axis=-1)
+    windows = np.arange(g.shape[1])[None, :, None]
+    pick = (owner[:, None, None], windows, own[:, None, :])  # -> (P, W, 3)
+    out = np.zeros((len(owner), g.shape[1], own.shape[1], g.shape[-1]))
+    for a, b in frequency_bands(g.shape[-1], min_width, growth):
+        block = c[..., a:b]
+        operator, right = shrink_operator(block)
+        # Every row of each set's estimate (a few small products) and then each point's own:
+        # gathering the operator's rows per point instead would copy the blocks per point.
+        est = block @ operator if right else operator @ block
+        out[..., a:b] = est[pick]
+    return np.asarray(idct(out, norm="ortho", axis=-1), dtype=np.float64)
 
 
 def local_band_shrink(z: Array, groups: NDArray[np.intp], *, window: int | None = None) -> Array:
@@ -251,11 +280,11 @@ def local_band_shrink(z: Array, groups: NDArray[np.intp], *, window: int | None 
     frequencies keeps the directions of that small group in which it carries signal above the
     noise.
     """
-    n_points, m = groups.shape
+    m = groups.shape[1]
     n = z.shape[1]
     if window is None or n <= window:
         width, growth = DEFAULT_LAYOUTS[0] if window is None else WINDOW_LAYOUT
-        spans = [(0, n)]
+        starts, length = [0], n
         weight = np.ones(n)
     else:
         width, growth = WINDOW_LAYOUT
@@ -263,21 +292,26 @@ def local_band_shrink(z: Array, groups: NDArray[np.intp], *, window: int | None 
         starts = list(range(0, n - window + 1, hop))
         if starts[-1] != n - window:
             starts.append(n - window)
-        spans = [(a, a + window) for a in starts]
+        length = window
         weight = np.sin(np.pi * (np.arange(window) + 0.5) / window) ** 2
+    total = np.zeros(n)
+    for a in starts:
+        total[a : a + length] += weight
+    # Every window of every set at once: one DCT and one batched eigendecomposition per band
+    # for the whole chunk, not one per window.
+    frames = (np.asarray(starts)[:, None] + np.arange(length))[None, :, None, :]
+    sets, owner, own = distinct_groups(groups)
     out = np.empty_like(z)
-    per_chunk = max(1, CHUNK_VALUES // max(1, 3 * m * n))
-    for first in range(0, n_points, per_chunk):
-        chunk = groups[first : first + per_chunk]
-        rows = (3 * chunk[:, :, None] + np.arange(3)).reshape(len(chunk), -1)
-        stack = z[rows]  # (points, 3m, n)
-        acc = np.zeros((len(chunk), 3, n))
-        total = np.zeros(n)
-        for a, b in spans:
-            part = _shrink_own_rows(stack[:, :, a:b], width, growth)
-            acc[:, :, a:b] += part * weight[: b - a]
-            total[a:b] += weight[: b - a]
-        out[3 * first : 3 * (first + len(chunk))] = (acc / total).reshape(-1, n)
+    per_chunk = max(1, CHUNK_VALUES // max(1, 3 * m * len(starts) * length))
+    for first in range(0, len(sets), per_chunk):
+        chunk = sets[first : first + per_chunk]
+        points = np.flatnonzero((owner >= first) & (owner < first + len(chunk)))
+        rows = (3 * chunk[:, :, None] + np.arange(3)).reshape(len(chunk), 1, -1, 1)
+        part = _shrink_own_rows(z[rows, frames], owner[points] - first, own[points], width, growth)
+        acc = np.zeros((len(points), 3, n))
+        for i, a in enumerate(starts):  # in order: the sums of the overlaps as before
+            acc[:, :, a : a + length] += part[:, i] * weight
+        out[(3 * points[:, None] + np.arange(3)).ravel()] = (acc / total).reshape(-1, n)
     return out
 
 
@@ -285,6 +319,7 @@ __all__ = [
     "LOCAL_PARTNERS",
     "dct_cp",
     "dct_fixed",
+    "distinct_groups",
     "local_band_shrink",
     "local_pca_smooth",
     "rigid_clusters",

@@ -21,6 +21,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.fft import dct, idct
 
+from ._localpca import distinct_groups
+
 Array = NDArray[np.float64]
 
 #: Frames per window of the windowed DCT. Measured on the denoising bench (the second stage
@@ -102,20 +104,26 @@ def pca_wiener(y: Array, pilot: Array, **kw: int) -> Array:
 
 def local_wiener(y: Array, pilot: Array, groups: NDArray[np.intp], **kw: int) -> Array:
     """Each point's rows from :func:`windowed_wiener` of its group rotated onto the pilot's
-    principal directions of that group (``groups``: ``(P, m)``, the point itself first)."""
-    n_points, m = groups.shape
+    principal directions of that group (``groups``: ``(P, m)``, the point itself first).
+
+    Groups that hold the same points (in another order) share one filter: the pilot's
+    directions of a reordered group are the same directions, reordered, and the filter in
+    them is the same (:func:`rankfill.solvers._localpca.distinct_groups`)."""
+    m = groups.shape[1]
     n = y.shape[1]
+    sets, owner, own = distinct_groups(groups)
     out = np.empty_like(y)
     per_chunk = max(1, CHUNK_VALUES // max(1, 3 * m * n))
-    for first in range(0, n_points, per_chunk):
-        chunk = groups[first : first + per_chunk]
+    for first in range(0, len(sets), per_chunk):
+        chunk = sets[first : first + per_chunk]
+        points = np.flatnonzero((owner >= first) & (owner < first + len(chunk)))
         rows = (3 * chunk[:, :, None] + np.arange(3)).reshape(len(chunk), 3 * m)
-        gy, gp = y[rows], pilot[rows]  # (points, 3m, n)
-        u = _directions(gp)  # (points, 3m, 3m)
+        gy, gp = y[rows], pilot[rows]  # (sets, 3m, n)
+        u = _directions(gp)  # (sets, 3m, 3m)
         ut = np.swapaxes(u, 1, 2)
-        filt = windowed_wiener(ut @ gy, ut @ gp, **kw)
-        own = u[:, :3, :] @ filt  # the point's own three rows
-        out[3 * first : 3 * (first + len(chunk))] = own.reshape(-1, n)
+        est = u @ windowed_wiener(ut @ gy, ut @ gp, **kw)
+        own_rows = est[(owner[points] - first)[:, None], own[points]]  # (points, 3, n)
+        out[(3 * points[:, None] + np.arange(3)).ravel()] = own_rows.reshape(-1, n)
     return out
 
 
