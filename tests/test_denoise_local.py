@@ -116,6 +116,24 @@ def test_local_band_shrink_is_band_shrink_of_each_group(per: int) -> None:
             np.testing.assert_allclose(out[3 * p : 3 * p + 3], ref[:3], atol=1e-9)
 
 
+@pytest.mark.parametrize("per", [3, 5])
+def test_local_pca_smooth_is_the_smoothed_components_of_each_group(per: int) -> None:
+    # The definition, point by point in its group's own order (per=5: shared groups).
+    truth, _ = _clusters(n_frames=300, n_clusters=3, per=per)
+    z = (truth - truth.mean(axis=1, keepdims=True)) / 20.0
+    z += np.random.default_rng(7).normal(size=z.shape)
+    groups = rigid_partners(z, 4)
+    out, chosen = local_pca_smooth(z, groups, (2, 3))
+    assert len(chosen) == len(groups)
+    for p, g in enumerate(groups):
+        rows = (3 * g[:, None] + np.arange(3)).ravel()
+        u, s, vt = np.linalg.svd(z[rows], full_matrices=False)
+        smooth, lams, ords = dct_cp(s[:, None] * vt, (2, 3))
+        np.testing.assert_allclose(out[3 * p : 3 * p + 3], u[:3] @ smooth, atol=1e-9)
+        np.testing.assert_array_equal(chosen[p][0], lams)
+        np.testing.assert_array_equal(chosen[p][1], ords)
+
+
 def test_local_components_denoise_rigid_clusters_and_hold_their_choice() -> None:
     truth, _ = _clusters()
     sigma = 1.0

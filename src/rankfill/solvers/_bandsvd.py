@@ -35,6 +35,9 @@ WINDOW = 256
 #: Windows of the windowed estimates ``lowrank-smooth`` mixes (about 2 s and 1 s at 120 Hz);
 #: 512 frames added nothing on the bench.
 MIX_WINDOWS = (256, 128)
+#: Entries of the stacked windows of :func:`windowed_band_shrink` handled at once (bounds the
+#: memory of long takes).
+CHUNK_VALUES = 4_000_000
 
 
 def optimal_shrink(s: Array, shape: tuple[int, int]) -> Array:
@@ -132,7 +135,8 @@ def band_shrink(z: Array, *, min_width: int = 8, growth: float = 0.15) -> Array:
     ----------
     z
         ``(n_rows, n_frames)``, complete, with white noise of unit variance in every entry
-        (whitened) and the row means removed.
+        (whitened) and the row means removed; or a stack ``(..., n_rows, n_frames)`` of such
+        matrices, each shrunk on its own.
     min_width, growth
         The band layout (:func:`frequency_bands`).
 
@@ -141,13 +145,11 @@ def band_shrink(z: Array, *, min_width: int = 8, growth: float = 0.15) -> Array:
     ndarray
         The estimate of the signal, ``z``'s shape.
     """
-    c = dct(z, norm="ortho", axis=1)
+    c = dct(z, norm="ortho", axis=-1)
     out = np.zeros_like(c)
-    for a, b in frequency_bands(z.shape[1], min_width, growth):
-        block = c[:, a:b]
-        u, s, vt = np.linalg.svd(block, full_matrices=False)
-        out[:, a:b] = (u * optimal_shrink(s, block.shape)) @ vt
-    return np.asarray(idct(out, norm="ortho", axis=1), dtype=np.float64)
+    for a, b in frequency_bands(z.shape[-1], min_width, growth):
+        out[..., a:b] = shrink_blocks(c[..., a:b])
+    return np.asarray(idct(out, norm="ortho", axis=-1), dtype=np.float64)
 
 
 def windowed_band_shrink(
@@ -170,10 +172,16 @@ def windowed_band_shrink(
         starts.append(n - window)
     acc = np.zeros_like(z)
     total = np.zeros(n)
-    for a in starts:
-        part = band_shrink(z[:, a : a + window], min_width=min_width, growth=growth)
-        acc[:, a : a + window] += part * weight
-        total[a : a + window] += weight
+    # Many windows at once (one DCT and one batched eigendecomposition per band), as many as
+    # keep the stacked copy within CHUNK_VALUES.
+    per_chunk = max(1, CHUNK_VALUES // max(1, z.shape[0] * window))
+    for first in range(0, len(starts), per_chunk):
+        chunk = starts[first : first + per_chunk]
+        frames = np.asarray(chunk)[:, None] + np.arange(window)
+        parts = band_shrink(np.moveaxis(z[:, frames], 1, 0), min_width=min_width, growth=growth)
+        for a, part in zip(chunk, parts, strict=True):  # in order: the overlaps sum as before
+            acc[:, a : a + window] += part * weight
+            total[a : a + window] += weight
     return np.asarray(acc / total, dtype=np.float64)
 
 

@@ -196,33 +196,38 @@ def local_pca_smooth(
     estimate, chosen
         ``z``'s shape, and the weights and orders used (per point).
     """
-    n_points, m = groups.shape
+    m = groups.shape[1]
     n_frames = z.shape[1]
     out = np.empty_like(z)
-    used: Chosen = [] if chosen is None else chosen
+    # One set of components per distinct set of points (distinct_groups): a group in another
+    # order has the same components (up to sign, which the smoother ignores), so its points
+    # share the components and their weights, each point taking its own rows of the basis.
+    sets, owner, own = distinct_groups(groups)
+    first_point = np.unique(owner, return_index=True)[1]  # a point of each set
+    per_set: Chosen = []
     per_chunk = max(1, CHUNK_VALUES // max(1, 3 * m * n_frames))
-    for start in range(0, n_points, per_chunk):
-        points = range(start, min(n_points, start + per_chunk))
+    for start in range(0, len(sets), per_chunk):
+        chunk = range(start, min(len(sets), start + per_chunk))
         bases, comps = [], []
-        for p in points:
-            rows = (3 * groups[p][:, None] + np.arange(3)).ravel()
+        for j in chunk:
+            rows = (3 * sets[j][:, None] + np.arange(3)).ravel()
             u, s, vt = thin_svd(z[rows])
-            bases.append(u[:3])
+            bases.append(u)
             comps.append(s[:, None] * vt)
         sizes = [c.shape[0] for c in comps]
+        bounds = np.cumsum([0, *sizes])
         stacked = np.concatenate(comps)
         if chosen is None:
             smooth, lams, ords = dct_cp(stacked, orders)
-            bounds = np.cumsum([0, *sizes])
-            used.extend((lams[a:b], ords[a:b]) for a, b in itertools.pairwise(bounds))
+            per_set.extend((lams[a:b], ords[a:b]) for a, b in itertools.pairwise(bounds))
         else:
-            lams = np.concatenate([chosen[p][0] for p in points])
-            ords = np.concatenate([chosen[p][1] for p in points])
+            lams = np.concatenate([chosen[first_point[j]][0] for j in chunk])
+            ords = np.concatenate([chosen[first_point[j]][1] for j in chunk])
             smooth = dct_fixed(stacked, lams, ords)
-        i = 0
-        for p, basis, k in zip(points, bases, sizes, strict=True):
-            out[3 * p : 3 * p + 3] = basis @ smooth[i : i + k]
-            i += k
+        for p in np.flatnonzero((owner >= chunk.start) & (owner < chunk.stop)):
+            j = owner[p] - chunk.start
+            out[3 * p : 3 * p + 3] = bases[j][own[p]] @ smooth[bounds[j] : bounds[j + 1]]
+    used: Chosen = [per_set[j] for j in owner] if chosen is None else chosen
     return out, used
 
 
