@@ -237,8 +237,9 @@ def distinct_groups(
     """The distinct sets of points among the groups, each point's set and its rows in the set.
 
     Points of one rigid body are often each other's partners: their groups hold the same
-    points in another order (24 sets for 41 markers of numediart 85_02). The band shrinkage
-    commutes with reordering a block's rows, so one estimate per set serves all its points.
+    points in another order (24 sets for 41 markers of numediart 85_02). The estimates made
+    from a group (its band shrinkage, its smoothed components, its Wiener filter) commute with
+    reordering the group's rows, so one estimate per set serves all its points.
 
     Returns
     -------
