@@ -14,6 +14,7 @@ from rankfill.solvers._bandsvd import band_shrink, windowed_band_shrink
 from rankfill.solvers._localpca import (
     dct_cp,
     dct_fixed,
+    distinct_groups,
     local_band_shrink,
     local_pca_smooth,
     rigid_partners,
@@ -90,12 +91,20 @@ def test_dct_cp_picks_the_weight_of_least_unbiased_risk() -> None:
         assert np.sqrt(np.mean((fit[r] - clean[r]) ** 2)) < 0.5
 
 
-def test_local_band_shrink_is_band_shrink_of_each_group() -> None:
-    truth, _ = _clusters(n_frames=300, n_clusters=3, per=3)
+@pytest.mark.parametrize("per", [3, 5])
+def test_local_band_shrink_is_band_shrink_of_each_group(per: int) -> None:
+    # per=5 with 4 partners: the points of a cluster share their group in other orders, and
+    # the estimate made once per set must still give each point its own rows.
+    truth, _ = _clusters(n_frames=300, n_clusters=3, per=per)
     z = (truth - truth.mean(axis=1, keepdims=True)) / 50.0
     z += np.random.default_rng(4).normal(size=z.shape)
     groups = rigid_partners(z, 4)
-    for window in (None, 128):
+    sets, owner, own = distinct_groups(groups)
+    if per == 5:
+        assert len(sets) == 3  # one per cluster
+    for p, g in enumerate(groups):
+        assert sorted(g) == list(sets[owner[p]]) and (sets[owner[p]][own[p] // 3] == p).all()
+    for window in (None, 128, 64):
         out = local_band_shrink(z, groups, window=window)
         for p, g in enumerate(groups):
             rows = (3 * g[:, None] + np.arange(3)).ravel()
@@ -105,6 +114,24 @@ def test_local_band_shrink_is_band_shrink_of_each_group() -> None:
                 else windowed_band_shrink(z[rows], window=window, min_width=32, growth=0.4)
             )
             np.testing.assert_allclose(out[3 * p : 3 * p + 3], ref[:3], atol=1e-9)
+
+
+@pytest.mark.parametrize("per", [3, 5])
+def test_local_pca_smooth_is_the_smoothed_components_of_each_group(per: int) -> None:
+    # The definition, point by point in its group's own order (per=5: shared groups).
+    truth, _ = _clusters(n_frames=300, n_clusters=3, per=per)
+    z = (truth - truth.mean(axis=1, keepdims=True)) / 20.0
+    z += np.random.default_rng(7).normal(size=z.shape)
+    groups = rigid_partners(z, 4)
+    out, chosen = local_pca_smooth(z, groups, (2, 3))
+    assert len(chosen) == len(groups)
+    for p, g in enumerate(groups):
+        rows = (3 * g[:, None] + np.arange(3)).ravel()
+        u, s, vt = np.linalg.svd(z[rows], full_matrices=False)
+        smooth, lams, ords = dct_cp(s[:, None] * vt, (2, 3))
+        np.testing.assert_allclose(out[3 * p : 3 * p + 3], u[:3] @ smooth, atol=1e-9)
+        np.testing.assert_array_equal(chosen[p][0], lams)
+        np.testing.assert_array_equal(chosen[p][1], ords)
 
 
 def test_local_components_denoise_rigid_clusters_and_hold_their_choice() -> None:
