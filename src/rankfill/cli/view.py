@@ -126,9 +126,10 @@ def view(
             }
         )
     elif not quiet:
+        plural = "s" if shown != 1 else ""
         console.print(
             f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB, "
-            f"{'all ' if span is None else ''}{shown} frames"
+            f"{'all ' if span is None and shown > 1 else ''}{shown} frame{plural}"
             f"{'' if span is None else f' {span[0]}-{span[1]}'}); "
             "open it in a browser",
             highlight=False,
