@@ -261,8 +261,6 @@ BAD_FILES = [
     (_edit(3, "60\t60\t4.5\t3\tmm\t60\t1\t9"), 3, "whole number"),
     (_edit(3, "60\t60\tfour\t3\tmm\t60\t1\t9"), 3, "not a number"),
     (_edit(3, "60\t60\t4\t3\tinches\t60\t1\t9"), 3, "unit"),
-    (_edit(3, "60\t60\t5\t3\tmm\t60\t1\t9"), 3, "NumFrames=5 but the file has 4 data rows"),
-    (_edit(3, "60\t60\t3\t3\tmm\t60\t1\t9"), 3, "NumFrames=3"),
     (_edit(3, "60\t60\t4\t4\tmm\t60\t1\t9"), 4, "NumMarkers=4"),
     (_edit(4, "Frame#\tTime\tA\t\t\tB\t\t\tA"), 4, "twice"),
     (_edit(4, "Time\tFrame#\tA\t\t\tB\t\t\tC"), 4, "Frame#"),
@@ -278,7 +276,6 @@ BAD_FILES = [
     (_edit(7, "185\t\t1\t2\t3"), 7, "frame number and time"),
     (_edit(7, "185\tnan\t1\t2\t3"), 7, "time is missing"),
     (_edit(7, "18.5\t3.067\t1\t2\t3"), 7, "not an integer"),
-    (CORTEX[: CORTEX.index("188\t")], 3, "4 but the file has 3 data rows (truncated?)"),
     # Repeated and shuffled rows (fuzzing found them read in file order, without a word).
     (_edit(8, "185" + CORTEX.split("\n")[7][3:]), 8, "frame 185 follows frame 185"),
     (
@@ -290,6 +287,51 @@ BAD_FILES = [
     ),
     (CORTEX[: CORTEX.index("186\t") + 20], 8, "inside the coordinates of marker 'R.ASIS'"),
 ]
+
+
+# opensim-org/opensim-core Bindings/Java/Matlab/examples/testData/Subject01/MarkerData/
+# walk_free_01.trc: a MATLAB crop (frames 185-257) of a 900-frame trial that kept NumFrames=900;
+# Applications/IK/tests/resources/abdbonepin.trc says 3514 for 1991 rows, and
+# OpenSim/Sandbox/futureOrientationInverseKinematics.trc 1203 for 1202. OpenSim reads all three.
+STALE_NUM_FRAMES = (
+    "PathFileType\t4\t(X/Y/Z)\tsubject01_walk1.trc\n"
+    "DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\tOrigDataStartFrame"
+    "\tOrigNumFrames\n"
+    "60.00\t60.00\t       900\t2\tmm\t60.00\t1\t       900\n"
+    "Frame#\tTime\tR.ASIS\t\t\tL.ASIS\t\t\t\n"
+    "\t\tX1\tY1\tZ1\tX2\tY2\tZ2\t\n"
+    "\n"
+    "185\t3.067000\t596.881230\t1044.682860\t118.560020\t604.533390\t1031.048460\t-141.862350\t\n"
+    "186\t3.083000\t600.405880\t1043.754520\t120.011420\t605.162350\t1028.521850\t-140.566620\t\n"
+    "187\t3.100000\t601.284180\t1041.954100\t121.343640\t606.044190\t1026.405030\t-139.123500\t\n"
+)
+
+
+@pytest.mark.parametrize(("stated", "hint"), [("900", "truncated"), ("2", "")])
+def test_a_stale_num_frames_is_told_and_the_rows_are_read(
+    tmp_path: Path, stated: str, hint: str
+) -> None:
+    text = STALE_NUM_FRAMES.replace("       900\t2", f"{stated}\t2", 1)
+    path = _write_text(tmp_path, text)
+    with pytest.warns(UserWarning, match=f"NumFrames={stated} but the file has 3 data rows") as rec:
+        m = trc.read(path)
+    assert ("truncated" in str(rec[0].message)) == bool(hint)
+    assert m.n_frames == 3 and m.first_frame == 185
+    np.testing.assert_array_equal(m.positions[2, 1], [606.044190, 1026.405030, -139.123500])
+    # Written back, the header states the rows there are and keeps the file's other extras.
+    out = tmp_path / "out.trc"
+    rankfill.write(m, out)
+    header = out.read_text().split("\n")[2].split("\t")
+    assert header[2] == "3" and header[6:] == ["1", "900"]
+    back = trc.read(out)
+    np.testing.assert_array_equal(back.positions, m.positions)
+    assert back.first_frame == 185
+
+
+def test_a_row_cut_short_is_still_refused_when_num_frames_is_stale(tmp_path: Path) -> None:
+    text = STALE_NUM_FRAMES[: STALE_NUM_FRAMES.rindex("\t-139")]
+    with pytest.raises(FormatError, match="inside the coordinates of marker 'L.ASIS'"):
+        trc.read(_write_text(tmp_path, text))
 
 
 @pytest.mark.parametrize(("text", "line", "fragment"), BAD_FILES)

@@ -13,14 +13,15 @@ Layout (tabs shown as ``→``)::
 
 Reading accepts what real files do: spaces around or instead of tabs in the header, header lines
 with or without trailing tabs, marker names followed by one or three tabs, a blank line (or none)
-before the data, CRLF or CR line ends, rows with a trailing tab, frame numbers starting anywhere.
+before the data, CRLF or CR line ends, rows with a trailing tab, frame numbers starting anywhere,
+a ``NumFrames`` that disagrees with the rows (read as they are, with a warning, as OpenSim does).
 A missing sample is an empty field (OpenSim's convention); ``NaN`` is read as missing too, and a
 row that stops early leaves the markers after it missing. Errors (:class:`FormatError`, naming the
 line): a first line not starting with ``PathFileType``, header keys and values of different
-counts, a marker count or row count that disagrees with ``NumMarkers`` / ``NumFrames``, repeated
-marker names, frame numbers that are not consecutive (repeated, missing or shuffled rows),
-non-numeric or infinite values, more values than markers, a row that ends inside a marker's
-triple, a marker with some but not all of its three coordinates.
+counts, a marker count that disagrees with ``NumMarkers``, repeated marker names, frame numbers
+that are not consecutive (repeated, missing or shuffled rows), non-numeric or infinite values,
+more values than markers, a row that ends inside a marker's triple, a marker with some but not
+all of its three coordinates.
 
 Writing follows OpenSim's ``TRCFileAdapter`` layout above: every field, the last one included,
 is followed by a tab, so a missing last marker still counts as three (empty) fields for
@@ -33,6 +34,7 @@ start time and header extras (``CameraRate``, ``Orig*``) are given back.
 from __future__ import annotations
 
 import re
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -217,7 +219,7 @@ def read(path: str | Path, *, units: str | None = None) -> Motion:
     n_values = 3 * n_markers
     what = [f"{name} {axis}" for name in names for axis in _AXES]
     data_lines = [i for i in range(5, len(lines)) if lines[i].strip()]
-    # The header's NumFrames is checked against the rows below; memory is sized by the rows
+    # The header's NumFrames is compared with the rows below; memory is sized by the rows
     # the file really has, and short rows are padded in the array, not in Python lists.
     check_motion(p, len(data_lines), n_markers)
     values_out = np.full((len(data_lines), n_values), np.nan)
@@ -256,17 +258,22 @@ def read(path: str | Path, *, units: str | None = None) -> Motion:
     )
 
     if len(rows) != n_frames:
-        raise FormatError(
-            p,
-            f"the header says NumFrames={n_frames} but the file has {len(rows)} data rows"
-            + (" (truncated?)" if len(rows) < n_frames else ""),
-            line=3,
+        # OpenSim's TRCFileAdapter reads the rows there are and never looks at NumFrames, and
+        # real files keep a stale one: MATLAB crops of a 900-frame trial (opensim-core
+        # Bindings/Java/Matlab/examples/testData/Subject01/MarkerData/walk_free_01.trc, 73 rows),
+        # an IK test trial (Applications/IK/tests/resources/abdbonepin.trc, 1991 of 3514). A cut
+        # inside a row is still refused above; a cut at a line end is only told.
+        warnings.warn(
+            f"{p}:3: the header says NumFrames={n_frames} but the file has {len(rows)} data "
+            f"rows; the {len(rows)} rows are read"
+            + (" (truncated file?)" if len(rows) < n_frames else ""),
+            stacklevel=2,
         )
     check_times(times, rate, p, [i + 1 for i in data_lines], "DataRate")
     source = TrcSource(
         first_frame=1 if first_frame is None else first_frame,
         start_time=times[0] if times else 0.0,
-        n_frames=n_frames,
+        n_frames=len(rows),
         camera_rate=header.get("CameraRate", ""),
         orig_data_rate=header.get("OrigDataRate", ""),
         orig_data_start_frame=header.get("OrigDataStartFrame", ""),
