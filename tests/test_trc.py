@@ -330,7 +330,7 @@ def test_a_stale_num_frames_is_told_and_the_rows_are_read(
 
 def test_a_row_cut_short_is_still_refused_when_num_frames_is_stale(tmp_path: Path) -> None:
     text = STALE_NUM_FRAMES[: STALE_NUM_FRAMES.rindex("\t-139")]
-    with pytest.raises(FormatError, match="inside the coordinates of marker 'L.ASIS'"):
+    with pytest.raises(FormatError, match=r"inside the coordinates of marker 'L\.ASIS'"):
         trc.read(_write_text(tmp_path, text))
 
 
@@ -410,3 +410,30 @@ def test_a_time_column_that_disagrees_with_the_data_rate_is_said(tmp_path: Path)
     with pytest.warns(UserWarning, match="time 7 s, where DataRate 100 Hz"):
         back = rankfill.read(path)
     np.testing.assert_allclose(back.positions, m.positions)
+
+
+# opensim-core OpenSim/Sandbox/MatlabScripts/temp_trc_file.trc writes a lost marker as 0 0 0
+# inside its track (C7 below, frame 2); OpenSim, and rankfill by default, read that as a position.
+ZERO_GAPS = (
+    "PathFileType\t4\t(X/Y/Z)\ttemp_trc_file.trc\n"
+    "DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\tOrigDataStartFrame"
+    "\tOrigNumFrames\n"
+    "250\t250\t3\t2\tmm\t250\t1\t3\n"
+    "Frame#\tTime\tC7\t\t\tCLAV\t\t\t\n"
+    "\t\tX1\tY1\tZ1\tX2\tY2\tZ2\t\n"
+    "\n"
+    "1\t0\t-275.4\t1407.2\t-27.6\t-119.1\t1364.5\t-38.8\t\n"
+    "2\t0.004\t0\t0\t0\t-118.9\t1364.6\t0\t\n"
+    "3\t0.008\t-275.1\t1407.5\t-27.4\t-118.7\t1364.7\t-38.6\t\n"
+)
+
+
+@pytest.mark.parametrize("zeros_missing", [False, True])
+def test_zeros_missing_reads_a_zero_triple_as_a_gap(tmp_path: Path, zeros_missing: bool) -> None:
+    path = _write_text(tmp_path, ZERO_GAPS)
+    m = rankfill.read(path, zeros_missing=zeros_missing) if zeros_missing else rankfill.read(path)
+    # Only the whole triple is a gap: CLAV's single 0 in frame 2 is a coordinate.
+    assert m.missing.tolist() == [[False, False], [zeros_missing, False], [False, False]]
+    assert m.positions[1, 1, 2] == 0.0
+    if not zeros_missing:
+        np.testing.assert_array_equal(m.positions[1, 0], [0.0, 0.0, 0.0])

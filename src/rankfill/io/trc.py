@@ -39,6 +39,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import NDArray
 
 from ..errors import FormatError, InputError
 from ..limits import check_motion
@@ -122,7 +123,7 @@ def _count(value: str, key: str, path: Path) -> int:
     return int(number)
 
 
-def read(path: str | Path, *, units: str | None = None) -> Motion:
+def read(path: str | Path, *, units: str | None = None, zeros_missing: bool = False) -> Motion:
     """Read a TRC marker file.
 
     Parameters
@@ -131,6 +132,9 @@ def read(path: str | Path, *, units: str | None = None) -> Motion:
         The ``.trc`` file.
     units
         Override the header's ``Units`` (for files that state them wrongly).
+    zeros_missing
+        Read a sample written as exactly ``0 0 0`` as missing, for exporters that write a lost
+        marker that way. Default ``False``: a position at the origin, as OpenSim reads it.
 
     Returns
     -------
@@ -281,9 +285,22 @@ def read(path: str | Path, *, units: str | None = None) -> Motion:
         file_name=file_name,
     )
     positions = rows.reshape(len(rows), n_markers, 3)
+    _zero_samples(positions, zeros_missing)
     return Motion(
         positions, names, rate, unit, source=source, source_path=p, first_frame=source.first_frame
     )
+
+
+def _zero_samples(positions: NDArray[np.float64], zeros_missing: bool) -> None:
+    """With ``zeros_missing``, make the samples at exactly (0, 0, 0) missing, in place.
+
+    MATLAB and Cortex exports write a lost marker that way (opensim-core
+    OpenSim/Sandbox/MatlabScripts/temp_trc_file.trc: 10455 such samples in gaps; opensim-models
+    Pipelines/Hamner/subject02_running.trc: L.Bicep at 0 0 0 in all 600 frames). Read as
+    positions, a gap becomes a jump to the origin that fill leaves alone.
+    """
+    if zeros_missing:
+        positions[(positions == 0.0).all(axis=2)] = np.nan
 
 
 def write(
