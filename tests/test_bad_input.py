@@ -32,11 +32,19 @@ def _expect_format_error(path: Path, *, located: bool = False) -> FormatError:
 
 
 def _read_ok_or_format_error(path: Path) -> None:
-    """A cut text file may still be a valid (shorter) file; anything else must be a FormatError."""
-    try:
-        rankfill.read(path)
-    except FormatError as err:
-        assert path.name in str(err)
+    """A cut text file may still be a valid (shorter) file; anything else must be a FormatError.
+
+    A TRC cut at a line end reads (as in OpenSim) with a warning that its rows fall short of
+    the header's NumFrames; no other warning is expected.
+    """
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            rankfill.read(path)
+        except FormatError as err:
+            assert path.name in str(err)
+    for w in caught:
+        assert path.name in str(w.message) and "NumFrames" in str(w.message), w.message
 
 
 @pytest.fixture(scope="module")

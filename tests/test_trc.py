@@ -332,6 +332,12 @@ def test_a_row_cut_short_is_still_refused_when_num_frames_is_stale(tmp_path: Pat
     text = STALE_NUM_FRAMES[: STALE_NUM_FRAMES.rindex("\t-139")]
     with pytest.raises(FormatError, match=r"inside the coordinates of marker 'L\.ASIS'"):
         trc.read(_write_text(tmp_path, text))
+    # Cut between two markers, the last row reads as a short row: with fewer rows than
+    # NumFrames says, that is a cut file, not a gap.
+    text = STALE_NUM_FRAMES[: STALE_NUM_FRAMES.rindex("\t606.044190")]
+    with pytest.raises(FormatError, match="the last one short") as info:
+        trc.read(_write_text(tmp_path, text))
+    assert info.value.line == 9
 
 
 @pytest.mark.parametrize(("text", "line", "fragment"), BAD_FILES)

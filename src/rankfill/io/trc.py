@@ -14,7 +14,8 @@ Layout (tabs shown as ``→``)::
 Reading accepts what real files do: spaces around or instead of tabs in the header, header lines
 with or without trailing tabs, marker names followed by one or three tabs, a blank line (or none)
 before the data, CRLF or CR line ends, rows with a trailing tab, frame numbers starting anywhere,
-a ``NumFrames`` that disagrees with the rows (read as they are, with a warning, as OpenSim does).
+a ``NumFrames`` that disagrees with the rows (read as they are, with a warning, as OpenSim does;
+but fewer rows than stated, the last one short, is a cut file and an error).
 A missing sample is an empty field (OpenSim's convention); ``NaN`` is read as missing too, and a
 row that stops early leaves the markers after it missing. Errors (:class:`FormatError`, naming the
 line): a first line not starting with ``PathFileType``, header keys and values of different
@@ -229,6 +230,7 @@ def read(path: str | Path, *, units: str | None = None, zeros_missing: bool = Fa
     values_out = np.full((len(data_lines), n_values), np.nan)
     frame_text: list[str] = []
     times: list[float] = []
+    last_short = False
     for row, index in enumerate(data_lines):
         line = lines[index]
         line_no = index + 1
@@ -236,6 +238,7 @@ def read(path: str | Path, *, units: str | None = None, zeros_missing: bool = Fa
         if len(fields) < 2 or not fields[0] or not fields[1]:
             raise FormatError(p, "a data row starts with its frame number and time", line=line_no)
         vals = fields[2:]
+        last_short = len(vals) < n_values
         if len(vals) > n_values:
             extra = [v for v in vals[n_values:] if v]
             if extra:
@@ -261,12 +264,20 @@ def read(path: str | Path, *, units: str | None = None, zeros_missing: bool = Fa
         check_frame_numbers(frame_text, [i + 1 for i in data_lines], p) if frame_text else None
     )
 
+    if len(rows) < n_frames and data_lines and last_short:
+        # Fewer rows than stated and the last one short: the file was cut inside that row (at
+        # a marker's boundary, which the triple check above cannot see).
+        raise FormatError(
+            p,
+            f"the header says NumFrames={n_frames} but the file has {len(rows)} data rows, the "
+            "last one short (truncated file?)",
+            line=data_lines[-1] + 1,
+        )
     if len(rows) != n_frames:
         # OpenSim's TRCFileAdapter reads the rows there are and never looks at NumFrames, and
         # real files keep a stale one: MATLAB crops of a 900-frame trial (opensim-core
         # Bindings/Java/Matlab/examples/testData/Subject01/MarkerData/walk_free_01.trc, 73 rows),
-        # an IK test trial (Applications/IK/tests/resources/abdbonepin.trc, 1991 of 3514). A cut
-        # inside a row is still refused above; a cut at a line end is only told.
+        # an IK test trial (Applications/IK/tests/resources/abdbonepin.trc, 1991 of 3514).
         warnings.warn(
             f"{p}:3: the header says NumFrames={n_frames} but the file has {len(rows)} data "
             f"rows; the {len(rows)} rows are read"
