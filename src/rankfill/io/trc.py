@@ -13,14 +13,16 @@ Layout (tabs shown as ``→``)::
 
 Reading accepts what real files do: spaces around or instead of tabs in the header, header lines
 with or without trailing tabs, marker names followed by one or three tabs, a blank line (or none)
-before the data, CRLF or CR line ends, rows with a trailing tab, frame numbers starting anywhere.
+before the data, CRLF or CR line ends, rows with a trailing tab, frame numbers starting anywhere,
+a ``NumFrames`` that disagrees with the rows (read as they are, with a warning, as OpenSim does;
+but fewer rows than stated, the last one short, is a cut file and an error).
 A missing sample is an empty field (OpenSim's convention); ``NaN`` is read as missing too, and a
 row that stops early leaves the markers after it missing. Errors (:class:`FormatError`, naming the
 line): a first line not starting with ``PathFileType``, header keys and values of different
-counts, a marker count or row count that disagrees with ``NumMarkers`` / ``NumFrames``, repeated
-marker names, frame numbers that are not consecutive (repeated, missing or shuffled rows),
-non-numeric or infinite values, more values than markers, a row that ends inside a marker's
-triple, a marker with some but not all of its three coordinates.
+counts, a marker count that disagrees with ``NumMarkers``, repeated marker names, frame numbers
+that are not consecutive (repeated, missing or shuffled rows), non-numeric or infinite values,
+more values than markers, a row that ends inside a marker's triple, a marker with some but not
+all of its three coordinates.
 
 Writing follows OpenSim's ``TRCFileAdapter`` layout above: every field, the last one included,
 is followed by a tab, so a missing last marker still counts as three (empty) fields for
@@ -33,10 +35,12 @@ start time and header extras (``CameraRate``, ``Orig*``) are given back.
 from __future__ import annotations
 
 import re
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import NDArray
 
 from ..errors import FormatError, InputError
 from ..limits import check_motion
@@ -120,7 +124,7 @@ def _count(value: str, key: str, path: Path) -> int:
     return int(number)
 
 
-def read(path: str | Path, *, units: str | None = None) -> Motion:
+def read(path: str | Path, *, units: str | None = None, zeros_missing: bool = False) -> Motion:
     """Read a TRC marker file.
 
     Parameters
@@ -129,6 +133,9 @@ def read(path: str | Path, *, units: str | None = None) -> Motion:
         The ``.trc`` file.
     units
         Override the header's ``Units`` (for files that state them wrongly).
+    zeros_missing
+        Read a sample written as exactly ``0 0 0`` as missing, for exporters that write a lost
+        marker that way. Default ``False``: a position at the origin, as OpenSim reads it.
 
     Returns
     -------
@@ -217,12 +224,13 @@ def read(path: str | Path, *, units: str | None = None) -> Motion:
     n_values = 3 * n_markers
     what = [f"{name} {axis}" for name in names for axis in _AXES]
     data_lines = [i for i in range(5, len(lines)) if lines[i].strip()]
-    # The header's NumFrames is checked against the rows below; memory is sized by the rows
+    # The header's NumFrames is compared with the rows below; memory is sized by the rows
     # the file really has, and short rows are padded in the array, not in Python lists.
     check_motion(p, len(data_lines), n_markers)
     values_out = np.full((len(data_lines), n_values), np.nan)
     frame_text: list[str] = []
     times: list[float] = []
+    last_short = False
     for row, index in enumerate(data_lines):
         line = lines[index]
         line_no = index + 1
@@ -230,6 +238,7 @@ def read(path: str | Path, *, units: str | None = None) -> Motion:
         if len(fields) < 2 or not fields[0] or not fields[1]:
             raise FormatError(p, "a data row starts with its frame number and time", line=line_no)
         vals = fields[2:]
+        last_short = len(vals) < n_values
         if len(vals) > n_values:
             extra = [v for v in vals[n_values:] if v]
             if extra:
@@ -255,18 +264,31 @@ def read(path: str | Path, *, units: str | None = None) -> Motion:
         check_frame_numbers(frame_text, [i + 1 for i in data_lines], p) if frame_text else None
     )
 
-    if len(rows) != n_frames:
+    if len(rows) < n_frames and data_lines and last_short:
+        # Fewer rows than stated and the last one short: the file was cut inside that row (at
+        # a marker's boundary, which the triple check above cannot see).
         raise FormatError(
             p,
-            f"the header says NumFrames={n_frames} but the file has {len(rows)} data rows"
-            + (" (truncated?)" if len(rows) < n_frames else ""),
-            line=3,
+            f"the header says NumFrames={n_frames} but the file has {len(rows)} data rows, the "
+            "last one short (truncated file?)",
+            line=data_lines[-1] + 1,
+        )
+    if len(rows) != n_frames:
+        # OpenSim's TRCFileAdapter reads the rows there are and never looks at NumFrames, and
+        # real files keep a stale one: MATLAB crops of a 900-frame trial (opensim-core
+        # Bindings/Java/Matlab/examples/testData/Subject01/MarkerData/walk_free_01.trc, 73 rows),
+        # an IK test trial (Applications/IK/tests/resources/abdbonepin.trc, 1991 of 3514).
+        warnings.warn(
+            f"{p}:3: the header says NumFrames={n_frames} but the file has {len(rows)} data "
+            f"rows; the {len(rows)} rows are read"
+            + (" (truncated file?)" if len(rows) < n_frames else ""),
+            stacklevel=2,
         )
     check_times(times, rate, p, [i + 1 for i in data_lines], "DataRate")
     source = TrcSource(
         first_frame=1 if first_frame is None else first_frame,
         start_time=times[0] if times else 0.0,
-        n_frames=n_frames,
+        n_frames=len(rows),
         camera_rate=header.get("CameraRate", ""),
         orig_data_rate=header.get("OrigDataRate", ""),
         orig_data_start_frame=header.get("OrigDataStartFrame", ""),
@@ -274,9 +296,22 @@ def read(path: str | Path, *, units: str | None = None) -> Motion:
         file_name=file_name,
     )
     positions = rows.reshape(len(rows), n_markers, 3)
+    _zero_samples(positions, zeros_missing)
     return Motion(
         positions, names, rate, unit, source=source, source_path=p, first_frame=source.first_frame
     )
+
+
+def _zero_samples(positions: NDArray[np.float64], zeros_missing: bool) -> None:
+    """With ``zeros_missing``, make the samples at exactly (0, 0, 0) missing, in place.
+
+    MATLAB and Cortex exports write a lost marker that way (opensim-core
+    OpenSim/Sandbox/MatlabScripts/temp_trc_file.trc: 10455 such samples in gaps; opensim-models
+    Pipelines/Hamner/subject02_running.trc: L.Bicep at 0 0 0 in all 600 frames). Read as
+    positions, a gap becomes a jump to the origin that fill leaves alone.
+    """
+    if zeros_missing:
+        positions[(positions == 0.0).all(axis=2)] = np.nan
 
 
 def write(
