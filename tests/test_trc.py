@@ -159,6 +159,8 @@ def motions(draw: st.DrawFn, units: tuple[str, ...] = trc.TRC_UNITS) -> Motion:
     return Motion(pos, draw(_names(n_points)), rate, draw(st.sampled_from(units)))
 
 
+# A drawn sample at exactly (0, 0, 0) is read back as a position, with a word about it.
+@pytest.mark.filterwarnings(r"ignore:.*exactly \(0, 0, 0\)")
 @settings(max_examples=60, deadline=2000)
 @given(motion=motions())
 def test_round_trip_is_exact(tmp_path_factory: pytest.TempPathFactory, motion: Motion) -> None:
@@ -220,7 +222,7 @@ def test_precision_option_rounds(tmp_path: Path) -> None:
 
 
 def test_atomic_write_puts_the_final_name_on_line_1(tmp_path: Path) -> None:
-    m = Motion(np.zeros((2, 1, 3)), ["a"], 50.0)
+    m = Motion(np.ones((2, 1, 3)), ["a"], 50.0)
     out = rankfill.write(m, tmp_path / "final name.trc")
     assert out.read_text().split("\n")[0] == "PathFileType\t4\t(X/Y/Z)\tfinal name.trc"
     assert rankfill.read(out).source_path == out
@@ -437,9 +439,26 @@ ZERO_GAPS = (
 @pytest.mark.parametrize("zeros_missing", [False, True])
 def test_zeros_missing_reads_a_zero_triple_as_a_gap(tmp_path: Path, zeros_missing: bool) -> None:
     path = _write_text(tmp_path, ZERO_GAPS)
-    m = rankfill.read(path, zeros_missing=zeros_missing) if zeros_missing else rankfill.read(path)
+    if zeros_missing:
+        m = rankfill.read(path, zeros_missing=zeros_missing)
+    else:
+        with pytest.warns(UserWarning, match="1 sample of 1 marker is exactly"):
+            m = rankfill.read(path)
     # Only the whole triple is a gap: CLAV's single 0 in frame 2 is a coordinate.
     assert m.missing.tolist() == [[False, False], [zeros_missing, False], [False, False]]
     assert m.positions[1, 1, 2] == 0.0
     if not zeros_missing:
         np.testing.assert_array_equal(m.positions[1, 0], [0.0, 0.0, 0.0])
+
+
+def test_samples_at_exactly_the_origin_are_told(tmp_path: Path) -> None:
+    # opensim-models Hamner subject02_running.trc: L.Bicep at 0 0 0 in all 600 frames, read as
+    # a marker at the origin without a word.
+    pos = np.arange(1.0, 37.0).reshape(4, 3, 3)
+    pos[:, 1] = 0.0
+    pos[2, 2] = 0.0
+    path = tmp_path / "zeros.trc"
+    trc.write(Motion(pos, ["a", "b", "c"], 100.0), path)
+    with pytest.warns(UserWarning, match=r"5 samples of 2 markers are exactly \(0, 0, 0\)"):
+        m = trc.read(path)
+    np.testing.assert_array_equal(m.positions, pos)

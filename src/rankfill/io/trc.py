@@ -296,22 +296,33 @@ def read(path: str | Path, *, units: str | None = None, zeros_missing: bool = Fa
         file_name=file_name,
     )
     positions = rows.reshape(len(rows), n_markers, 3)
-    _zero_samples(positions, zeros_missing)
+    _zero_samples(positions, zeros_missing, p)
     return Motion(
         positions, names, rate, unit, source=source, source_path=p, first_frame=source.first_frame
     )
 
 
-def _zero_samples(positions: NDArray[np.float64], zeros_missing: bool) -> None:
-    """With ``zeros_missing``, make the samples at exactly (0, 0, 0) missing, in place.
+def _zero_samples(positions: NDArray[np.float64], zeros_missing: bool, path: Path) -> None:
+    """With ``zeros_missing``, make the samples at exactly (0, 0, 0) missing, in place; without
+    it, say how many there are (read as positions).
 
     MATLAB and Cortex exports write a lost marker that way (opensim-core
     OpenSim/Sandbox/MatlabScripts/temp_trc_file.trc: 10455 such samples in gaps; opensim-models
     Pipelines/Hamner/subject02_running.trc: L.Bicep at 0 0 0 in all 600 frames). Read as
     positions, a gap becomes a jump to the origin that fill leaves alone.
     """
+    zero = (positions == 0.0).all(axis=2)
     if zeros_missing:
-        positions[(positions == 0.0).all(axis=2)] = np.nan
+        positions[zero] = np.nan
+    elif zero.any():
+        n, k = int(zero.sum()), int(zero.any(axis=0).sum())
+        warnings.warn(
+            f"{path}: {n} sample{'s' if n != 1 else ''} of {k} marker{'s' if k != 1 else ''}"
+            f" {'are' if n != 1 else 'is'} exactly (0, 0, 0), which some exporters write for a"
+            " lost marker; read as positions (rankfill.read(..., zeros_missing=True) reads"
+            " them as missing)",
+            stacklevel=3,
+        )
 
 
 def write(
