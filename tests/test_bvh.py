@@ -309,3 +309,19 @@ def test_no_frames_is_refused_by_read(tmp_path: Path) -> None:
     with pytest.raises(FormatError, match="no frames") as info:
         rankfill.read(path, units="cm")
     assert str(path) in str(info.value)
+
+
+def test_a_joint_that_never_moves_is_not_part_of_the_figures_height() -> None:
+    # Bandai-Namco's BVH files: ROOT joint_Root stays at the origin while Hips and the body
+    # below it walk 8.5 m away: the figure's height was the distance walked, and a file in cm
+    # was told that no unit makes it a human height.
+    frames = 100
+    body = np.array([[0.0, 90.0, 0.0], [0.0, 170.0, 0.0], [0.0, 5.0, 0.0], [20.0, 140.0, 0.0]])
+    walk = np.linspace(0.0, 850.0, frames)
+    pos = np.repeat(body[None], frames, axis=0)
+    pos[:, :, 2] += walk[:, None]
+    with_root = np.concatenate([np.zeros((frames, 1, 3)), pos], axis=1)
+    assert bvh.figure_height(with_root) == pytest.approx(165.0)
+    assert bvh.guess_units(bvh.figure_height(with_root)) == ("cm", True)
+    # Without a reference joint nothing changes.
+    assert bvh.figure_height(pos) == pytest.approx(165.0)

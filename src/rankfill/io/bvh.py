@@ -397,6 +397,16 @@ def figure_height(positions: NDArray[np.float64]) -> float:
     The up axis is the one with the largest mean within-frame extent (a standing or walking body
     is taller than wide); NaN when no frame has two finite points.
     """
+    # A joint that never moves while the body does (Bandai-Namco's joint_Root at the origin,
+    # the body walking 8 m away from it) is a reference, not part of the figure.
+    with np.errstate(invalid="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        still = (
+            np.nan_to_num(np.nanmax(positions, axis=0) - np.nanmin(positions, axis=0)).max(axis=1)
+            == 0
+        )
+    if 2 <= int((~still).sum()) < positions.shape[1]:
+        positions = positions[:, ~still]
     ok = np.isfinite(positions).all(axis=2).sum(axis=1) >= 2
     if not ok.any():
         return math.nan
