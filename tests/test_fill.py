@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 import rankfill
 from rankfill import InputError, Motion
-from rankfill.data import load_sample_c3d, load_tennis_serve
+from rankfill.data import load_cmu_07_01, load_sample_c3d, load_tennis_serve
 from rankfill.windows import windows as _windows
 
 
@@ -744,3 +744,38 @@ def test_the_second_pass_refills_the_gaps_of_largest_predicted_error_within_its_
     big = by_error[0]
     (after,) = [g for g in out.fill_report.gaps if g.point_index == big.point_index]
     assert "second pass" in after.method
+
+
+def test_a_rigid_second_fill_counts_the_errors_of_its_own_donors_only() -> None:
+    """A gap refilled by the rigid-body model from a marker that was itself filled carries
+    that marker's error, and not that of every gap overlapping it in time (a far toe's): its
+    prediction counts the donors' predictions only (on the calibration bench Spearman 0.950 ->
+    0.962, the fills unchanged)."""
+    import importlib
+
+    fm = importlib.import_module("rankfill.fill")
+    m = load_cmu_07_01("mm").replace(skeleton=None)
+    pos = m.positions.copy()
+    cuts = {"lfingers": (120, 170), "lhand": (110, 160), "rtoes": (100, 200)}
+    for name, (a, b) in cuts.items():
+        pos[a:b, m.point_names.index(name)] = np.nan
+    cut = m.replace(positions=pos)
+    first = rankfill.fill(cut, max_error=None, second_pass=False)
+    out = rankfill.fill(cut, max_error=None).fill_report
+    assert first.fill_report is not None and out is not None
+    p1 = {g.point: g.predicted_rmse_mm for g in first.fill_report.gaps}
+    (fingers,) = [g for g in out.gaps if g.point == "lfingers"]
+    assert fingers.method == "second pass: rigid"
+    given = first.positions.copy()  # what the second pass refills the fingers from
+    given[120:170, m.point_names.index("lfingers")] = np.nan
+    donors = fm._model_donors(given, fingers, "rigid")
+    assert donors is not None and m.point_names.index("lhand") in donors
+    assert m.point_names.index("rtoes") not in donors
+    assert fm._model_donors(given, fingers, "auto (pca-0.5)") is None
+    hand, toes, own = p1["lhand"], p1["rtoes"], p1["lfingers"]
+    assert hand is not None and toes is not None and own is not None
+    # Every overlapping gap counted (40 frames of the hand's, 50 of the toes'):
+    theirs = np.sqrt((40 * hand**2 + 50 * toes**2) / 90)
+    assert fingers.predicted_rmse_mm is not None
+    assert fingers.predicted_rmse_mm < min(own, 0.5 * theirs)
+    assert fingers.predicted_rmse_mm >= 0.5 * hand - 1e-12

@@ -167,7 +167,8 @@ SECOND_PASS_MAX_SAMPLES = 1_500_000
 SECOND_PASS_MAX_CALLS = 16
 #: A second fill's runs take the other gaps' first fills for measurements: a gap that takes it
 #: alone is predicted its runs' error with this share of theirs (RMS over the frames they
-#: overlap it) in quadrature, at most the first fill's prediction; a gap that takes the mean
+#: overlap it; for a rigid-body or segment fill, of its donors' gaps only) in quadrature, at
+#: most the first fill's prediction; a gap that takes the mean
 #: keeps the first fill's (the errors of the mean spread about it as widely: docs/method.md,
 #: "Eleventh round").
 SECOND_PASS_NEIGHBOURS = 0.5
@@ -2031,10 +2032,12 @@ def _second_pass(
                 positions[rows, p] = 0.5 * (first[rows, p] + again.positions[rows, p])
                 done[id(g)] = ("mean", h.method)
             # What the other gaps' fills, taken as measured, bring to it.
+            donors = _model_donors(given, g, h.method)
             overlap = [
                 (min(g.stop, o.stop) - max(g.start, o.start), pred)
                 for o, pred in preds
                 if o.point_index != p
+                and (donors is None or o.point_index in donors)
                 and pred is not None
                 and np.isfinite(pred)
                 and min(g.stop, o.stop) > max(g.start, o.start)
@@ -2045,6 +2048,19 @@ def _second_pass(
                 g.predicted_rmse_mm = float(min(p1, np.hypot(p2, SECOND_PASS_NEIGHBOURS * theirs)))
     info["changed"] = len(done)
     return done, info
+
+
+def _model_donors(positions: NDArray[np.float64], gap: GapReport, method: str) -> set[int] | None:
+    """The points a rigid-body or segment fill of ``gap`` in ``positions`` is made from (the
+    only ones whose errors reach it); None for any other fill, which may use every point."""
+    span = [(gap.point_index, gap.start, gap.stop)]
+    if method == "rigid":
+        donors = gap_clusters(positions, span, best=False)[0].donors
+    elif method == "segment":
+        donors = segment_clusters(positions, span, best=False)[0][0]
+    else:
+        return None
+    return None if donors is None else set(donors)
 
 
 def _method_label(method: str, summaries: list[dict[str, Any]], gap: GapReport) -> str:
