@@ -499,10 +499,18 @@ def test_an_empty_parameter_section_is_read_from_the_header(tmp_path: Path) -> N
     data[start + 4 : start + 512 * blocks] = bytes(512 * blocks - 4)
     empty = tmp_path / "header_only.c3d"
     empty.write_bytes(bytes(data))
-    m = rio.read(empty)
+    with pytest.warns(UserWarning, match="parameter section is empty") as record:
+        m = rio.read(empty)
+    assert str(empty) in str(record[0].message)
     assert m.point_names == ["POINT1", "POINT2", "POINT3", "POINT4"]
     assert (m.frame_rate, m.units) == (30.0, "mm")
     np.testing.assert_array_equal(m.positions, truth)
+    # A section that says it has blocks but holds nothing is damaged: refused, not guessed.
+    data[start + 2] = blocks
+    damaged = tmp_path / "damaged.c3d"
+    damaged.write_bytes(bytes(data))
+    with pytest.raises(FormatError, match="no POINT group"):
+        rio.read(damaged)
 
 
 @pytest.mark.parametrize(("stored", "units"), [("mete", "m"), ("millim", "mm"), ("cent", "cm")])

@@ -16,6 +16,7 @@ multiplied by the scale.
 from __future__ import annotations
 
 import struct
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -363,10 +364,16 @@ def parse(data: bytes, path: Path | None = None) -> RawC3D:
         grp = groups.get(g)
         return None if grp is None else grp.params.get(n)
 
-    if not groups and hdr.n_points:
-        # An empty parameter section (c3d.org's PhaseSpace sample): the header alone says how
-        # many points, their scale, rate and where the data start; labels are then numbered.
+    if not groups and hdr.n_points and data[(hdr.param_block - 1) * BLOCK + 2] == 0:
+        # A parameter section of no blocks (c3d.org's PhaseSpace sample): the header alone says
+        # how many points, their scale, rate and where the data start; labels are numbered. A
+        # section that says it has blocks but holds no group is damaged, and refused below.
         groups["POINT"] = Group(1, "POINT")
+        warnings.warn(
+            f"{path}: the parameter section is empty (0 blocks): points, scale, rate and data"
+            " start are the header's; labels are numbered (POINT1, ...), units taken as mm",
+            stacklevel=2,
+        )
     if "POINT" not in groups:
         raise _fail(path, "no POINT group in the parameter section")
     p_used = param("POINT", "USED")
@@ -459,7 +466,6 @@ def parse(data: bytes, path: Path | None = None) -> RawC3D:
                 continue  # not padding after the alternative's last frame
             if need > used and not any(data[start + used : start + need]):
                 continue  # what the alternative reads more is padding too
-            import warnings
 
             warnings.warn(
                 f"{path}: {frs} frames of {pts} points read ({which}), which fill the data "
@@ -512,7 +518,6 @@ def _warn_unused_data(path: Path | None, n_frames: int, frame_bytes: int, availa
     valid files leave less than a block after their last frame (all 19 shared C3D files do).
     POINT:FRAMES is no check: two valid files of c3d.org's samples count one frame more there.
     """
-    import warnings
 
     where = f"{path}: " if path is not None else ""
     unused = available - n_frames * frame_bytes
@@ -534,7 +539,6 @@ def _float_by_size(param_float: bool, words: int, available: int, path: Path | N
     floats would run past its end. When the size cannot tell (a take shorter than a block), the
     parameter wins, as the format says. Either way a warning names the file.
     """
-    import warnings
 
     if words * 4 > available:
         chosen = False
