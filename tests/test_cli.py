@@ -512,3 +512,33 @@ def test_error_lines_show_control_characters_escaped(tmp_path: Path) -> None:
     assert res.exit_code == 2 and "Traceback" not in res.output
     errors = [ln for ln in res.output.splitlines() if ln.startswith("error: ")]
     assert len(errors) == 1 and "\x1b" not in errors[0] and "E\\x1b]0;title" in errors[0]
+
+
+def test_zeros_missing_reads_a_trcs_zero_samples_as_gaps_and_fills_them(tmp_path: Path) -> None:
+    # OpenSim's MATLAB-written TRC files mark a lost marker 0 0 0 (opensim-core
+    # temp_trc_file.trc: 10 455 such samples in gaps); by default they are positions, told.
+    m = data.load_cmu_07_01("mm")
+    pos = m.positions[:120, :8].copy()
+    pos[40:60, 3] = 0.0
+    src = tmp_path / "zeros.trc"
+    rankfill.write(rankfill.Motion(pos, m.point_names[:8], m.frame_rate, units="mm"), src)
+    code, out, err = invoke("info", src, "--json")
+    assert (
+        code == 0
+        and json.loads(out)["totals"]["missing_samples"] == 0
+        and "exactly (0, 0, 0)" in err
+    )
+    code, out, _ = invoke("info", src, "--json", "--zeros-missing")
+    assert code == 0 and json.loads(out)["totals"]["missing_samples"] == 20
+    dest = tmp_path / "filled.trc"
+    code, _, _ = invoke("fill", src, "-o", dest, "--zeros-missing", "--quiet")
+    assert code == 0
+    filled = rankfill.read(dest).positions
+    assert np.isfinite(filled).all() and (np.abs(filled[40:60, 3]).sum(axis=1) > 0).all()
+    # A C3D's zeros are missing already: the flag changes nothing there.
+    c3d_src = data.SAMPLE_C3D
+    plain, flagged = (
+        invoke("info", c3d_src, "--json"),
+        invoke("info", c3d_src, "--json", "--zeros-missing"),
+    )
+    assert plain[0] == flagged[0] == 0 and json.loads(plain[1]) == json.loads(flagged[1])

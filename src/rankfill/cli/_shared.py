@@ -39,7 +39,20 @@ UNITS_OPT = typer.Option(
 )
 
 
-def read_motion(path: Path, skeleton: Path | None = None, units: str | None = None) -> Motion:
+ZEROS_OPT = typer.Option(
+    False,
+    "--zeros-missing",
+    help="TRC: read a sample at exactly (0, 0, 0) as missing (some exporters write a lost marker"
+    " so). A C3D's zeros are missing already; other formats are read as they are.",
+)
+
+
+def read_motion(
+    path: Path,
+    skeleton: Path | None = None,
+    units: str | None = None,
+    zeros_missing: bool = False,
+) -> Motion:
     """Read a motion for the CLI: any failure of a reader becomes one line naming the file.
 
     Readers raise :class:`~rankfill.errors.FormatError` for the problems they know; a file they
@@ -51,7 +64,10 @@ def read_motion(path: Path, skeleton: Path | None = None, units: str | None = No
 
     try:
         with warnings_as_lines():
-            return io.read(path, skeleton=skeleton, **({} if units is None else {"units": units}))
+            options: dict[str, object] = {} if units is None else {"units": units}
+            if zeros_missing and path.suffix.lower() == ".trc":  # a C3D's zeros are missing already
+                options["zeros_missing"] = True
+            return io.read(path, skeleton=skeleton, **options)
     except (FormatError, OutputError):
         raise
     except RankfillError as exc:

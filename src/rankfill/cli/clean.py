@@ -18,6 +18,7 @@ from ._shared import (
     SKELETON_OPT,
     UNITS_OPT,
     WRITE_HELP,
+    ZEROS_OPT,
     check_method,
     check_output,
     discard_on_failure,
@@ -75,6 +76,7 @@ def clean(
     ),
     skeleton: Path | None = SKELETON_OPT,
     units: str | None = UNITS_OPT,
+    zeros_missing: bool = ZEROS_OPT,
     as_json: bool = JSON_OPT,
     quiet: bool = QUIET_OPT,
 ) -> None:
@@ -89,7 +91,7 @@ def clean(
     t0 = time.perf_counter()
     with progress_bar(quiet=quiet or as_json) as prog:
         with step(prog, f"reading {file.name}"):
-            motion = read_motion(file, skeleton, units)
+            motion = read_motion(file, skeleton, units, zeros_missing)
         with step(prog, "finding and repairing spikes and swaps", total=None):
             result = clean_motion(
                 motion,

@@ -17,6 +17,7 @@ from ._shared import (
     SKELETON_OPT,
     UNITS_OPT,
     WRITE_HELP,
+    ZEROS_OPT,
     check_method,
     check_output,
     read_motion,
@@ -185,6 +186,7 @@ def denoise(
     ),
     skeleton: Path | None = SKELETON_OPT,
     units: str | None = UNITS_OPT,
+    zeros_missing: bool = ZEROS_OPT,
     as_json: bool = JSON_OPT,
     quiet: bool = QUIET_OPT,
 ) -> None:
@@ -208,7 +210,7 @@ def denoise(
     t0 = time.perf_counter()
     with progress_bar(quiet=quiet or as_json) as prog:
         with step(prog, f"reading {file.name}"):
-            motion = read_motion(file, skeleton, units)
+            motion = read_motion(file, skeleton, units, zeros_missing)
             mask = None if confident is None else load_mask(confident, motion)
         with step(prog, f"denoising ({method})", total=None):
             kwargs: dict[str, Any] = {"sigma": sigma, "sigma_mm": sigma_mm}

@@ -20,6 +20,7 @@ from ._shared import (
     SKELETON_OPT,
     UNITS_OPT,
     WRITE_HELP,
+    ZEROS_OPT,
     check_method,
     check_output,
     discard_on_failure,
@@ -220,6 +221,7 @@ def fill(
     ),
     skeleton: Path | None = SKELETON_OPT,
     units: str | None = UNITS_OPT,
+    zeros_missing: bool = ZEROS_OPT,
     prior: Path | None = typer.Option(
         None,
         "--prior",
@@ -265,7 +267,7 @@ def fill(
     t0 = time.perf_counter()
     with progress_bar(quiet=quiet or as_json) as prog:
         with step(prog, f"reading {file.name}"):
-            motion = read_motion(file, skeleton, units)
+            motion = read_motion(file, skeleton, units, zeros_missing)
             library = None
             if prior is not None:
                 from ..prior import Prior

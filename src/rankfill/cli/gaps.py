@@ -11,7 +11,7 @@ import typer
 from rich.table import Table
 
 from . import app
-from ._shared import READ_HELP, SKELETON_OPT, UNITS_OPT, read_motion
+from ._shared import READ_HELP, SKELETON_OPT, UNITS_OPT, ZEROS_OPT, read_motion
 from .common import console, handle_errors, print_json
 
 if TYPE_CHECKING:
@@ -74,6 +74,7 @@ def gaps(
     file: Path = typer.Argument(..., help=f"Motion file ({READ_HELP})."),
     skeleton: Path | None = SKELETON_OPT,
     units: str | None = UNITS_OPT,
+    zeros_missing: bool = ZEROS_OPT,
     min_frames: int = typer.Option(1, "--min-frames", help="Only gaps this long or longer.", min=1),
     as_csv: bool = typer.Option(False, "--csv", help="Print CSV on stdout instead of a table."),
     predict: bool = typer.Option(
@@ -94,7 +95,7 @@ def gaps(
     """
     from ..motion import describe_gaps
 
-    motion = read_motion(file, skeleton, units)
+    motion = read_motion(file, skeleton, units, zeros_missing)
     rows = [r for r in describe_gaps(motion) if r["n_frames"] >= min_frames]
     columns = list(COLUMNS)
     if predict and predicted_errors(motion, rows):

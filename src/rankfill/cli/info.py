@@ -10,7 +10,15 @@ from rich.table import Table
 from rich.text import Text
 
 from . import app
-from ._shared import JSON_OPT, READ_HELP, SKELETON_OPT, UNITS_OPT, motion_summary, read_motion
+from ._shared import (
+    JSON_OPT,
+    READ_HELP,
+    SKELETON_OPT,
+    UNITS_OPT,
+    ZEROS_OPT,
+    motion_summary,
+    read_motion,
+)
 from .common import console, handle_errors, print_json, visible
 
 if TYPE_CHECKING:
@@ -36,13 +44,14 @@ def info(
     ),
     as_json: bool = JSON_OPT,
     units: str | None = UNITS_OPT,
+    zeros_missing: bool = ZEROS_OPT,
 ) -> None:
     """Show points, frames, rate, units, duration and a gap table of a motion file.
 
     Frames are numbered as the file numbers them (a C3D from its header's first frame), as in
     Nexus, QTM or Mokka; ``rankfill gaps`` lists every gap with its frames.
     """
-    motion = read_motion(file, skeleton, units)
+    motion = read_motion(file, skeleton, units, zeros_missing)
     summary = motion_summary(motion)
     if as_json:
         print_json(summary)

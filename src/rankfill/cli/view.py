@@ -17,6 +17,7 @@ from ._shared import (
     READ_HELP,
     SKELETON_OPT,
     UNITS_OPT,
+    ZEROS_OPT,
     check_output,
     output_errors,
     parse_frames,
@@ -79,6 +80,7 @@ def view(
     ),
     skeleton: Path | None = SKELETON_OPT,
     units: str | None = UNITS_OPT,
+    zeros_missing: bool = ZEROS_OPT,
     as_json: bool = JSON_OPT,
     quiet: bool = QUIET_OPT,
 ) -> None:
@@ -96,8 +98,10 @@ def view(
     check_output(out, inputs, HTML_EXTENSIONS)
     with progress_bar(quiet=quiet or as_json) as prog:
         with step(prog, f"reading {file.name}"):
-            motion = read_motion(file, skeleton, units)
-            other = None if compare is None else read_motion(compare, skeleton, units)
+            motion = read_motion(file, skeleton, units, zeros_missing)
+            other = (
+                None if compare is None else read_motion(compare, skeleton, units, zeros_missing)
+            )
             span = parse_frames(frames)
             if span is not None:
                 motion = _crop(motion, span, file)
@@ -180,6 +184,7 @@ def plot(
     every: int = typer.Option(50, "--every", help="strip: draw every N-th frame.", min=1),
     skeleton: Path | None = SKELETON_OPT,
     units: str | None = UNITS_OPT,
+    zeros_missing: bool = ZEROS_OPT,
     as_json: bool = JSON_OPT,
     quiet: bool = QUIET_OPT,
 ) -> None:
@@ -195,7 +200,7 @@ def plot(
     check_output(out, [file], IMAGE_EXTENSIONS)
     with progress_bar(quiet=quiet or as_json) as prog:
         with step(prog, f"reading {file.name}"):
-            motion = read_motion(file, skeleton, units)
+            motion = read_motion(file, skeleton, units, zeros_missing)
             selected = _select_points(motion, points)
         with step(prog, f"drawing {out.name}"), output_errors(out):
             if kind == "strip":
