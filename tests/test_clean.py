@@ -208,3 +208,15 @@ def test_a_spike_next_to_either_end_of_a_take_is_found(walk: rankfill.Motion, wh
         for e in out.report.events
     )
     assert np.linalg.norm(out.positions[t, j] - take.positions[t, j]) < 5.0
+
+
+def test_a_point_never_seen_in_two_frames_running_is_no_numerical_warning() -> None:
+    # c3d.org's PhaseSpace sample: a marker seen only in isolated frames has no step; clean
+    # said "numerical warnings in the computation (All-NaN slice encountered): are the input's
+    # values real positions?" (pytest turns the RuntimeWarning into a failure).
+    m = rankfill.data.load_cmu_07_01("mm")
+    pos = m.positions.copy()
+    pos[1::2, 4] = np.nan  # seen in every second frame only
+    out = rankfill.clean(m.replace(positions=pos))
+    assert out.report is not None
+    np.testing.assert_array_equal(np.isnan(out.positions[:, 4]), np.isnan(pos[:, 4]))

@@ -709,9 +709,12 @@ def reference_frames(motion: Motion, *, threshold_mm: float = DEFAULT_SPIKE_MM) 
         return 0, 0
     with np.errstate(invalid="ignore"):
         steps = np.linalg.norm(np.diff(pos, axis=0), axis=2)  # (n - 1, points)
-        typical = np.nanmedian(steps, axis=0) if np.isfinite(steps).any() else None
-    if typical is None:
+    # A point never seen in two frames running has no step (c3d.org's PhaseSpace sample).
+    stepped = np.isfinite(steps).any(axis=0)
+    if not stepped.any():
         return 0, 0
+    typical = np.full(steps.shape[1], np.nan)
+    typical[stepped] = np.nanmedian(steps[:, stepped], axis=0)
     floor = threshold_mm * conversion_factor("mm", motion.units)
     level = np.maximum(REFERENCE_STEP_FACTOR * np.nan_to_num(typical, nan=np.inf), floor)
 
