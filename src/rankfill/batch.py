@@ -551,7 +551,7 @@ def _sweep_stale_stages(folder: Path) -> None:
     :func:`rankfill.io.atomic.sweep_stale_parts` applies to temporary files."""
     # The same rule as for temporary files, from the same helpers: a folder of a live writer
     # (another batch into this folder) is left alone.
-    from .io.atomic import _HOST, STALE_PART_SECONDS, _alive, _owner
+    from .io.atomic import stale
 
     try:
         entries = list(os.scandir(folder))
@@ -565,15 +565,11 @@ def _sweep_stale_stages(folder: Path) -> None:
         try:
             if not entry.is_dir(follow_symlinks=False):
                 continue
-            old = now - entry.stat(follow_symlinks=False).st_mtime > STALE_PART_SECONDS
+            mtime = entry.stat(follow_symlinks=False).st_mtime
         except OSError:
             continue
-        owner = _owner(name.removesuffix(STAGE_SUFFIX) + ".part")
-        if owner is not None and not old:
-            host, pid = owner
-            if host != _HOST or pid == os.getpid() or _alive(pid):
-                continue
-        shutil.rmtree(entry.path, ignore_errors=True)
+        if stale(name.removesuffix(STAGE_SUFFIX) + ".part", mtime, now):
+            shutil.rmtree(entry.path, ignore_errors=True)
 
 
 def _task(

@@ -51,6 +51,17 @@ def _alive(pid: int) -> bool:
     return True
 
 
+def stale(part: str, mtime: float, now: float) -> bool:
+    """Whether a temporary entry named like :func:`part_name` was left by a writer that is gone:
+    a process of this host that no longer runs, an entry older than :data:`STALE_PART_SECONDS`,
+    or a name :func:`part_name` does not make (older rankfill versions)."""
+    owner = _owner(part)
+    if owner is None or now - mtime > STALE_PART_SECONDS:
+        return True
+    host, pid = owner
+    return host == _HOST and pid != os.getpid() and not _alive(pid)
+
+
 def sweep_stale_parts(folder: str | Path, names: Iterable[str] | None = None) -> list[Path]:
     """Delete temporary files that killed writers left in ``folder``; return what was deleted.
 
@@ -72,15 +83,11 @@ def sweep_stale_parts(folder: str | Path, names: Iterable[str] | None = None) ->
             continue
         if wanted is not None and not any(name.startswith(w) for w in wanted):
             continue
-        owner = _owner(name)
         try:
-            old = now - entry.stat(follow_symlinks=False).st_mtime > STALE_PART_SECONDS
+            if not stale(name, entry.stat(follow_symlinks=False).st_mtime, now):
+                continue
         except OSError:
             continue
-        if owner is not None and not old:
-            host, pid = owner
-            if host != _HOST or pid == os.getpid() or _alive(pid):
-                continue
         with contextlib.suppress(OSError):
             os.unlink(entry.path)
             removed.append(Path(entry.path))
