@@ -91,14 +91,20 @@ def test_dct_cp_picks_the_weight_of_least_unbiased_risk() -> None:
         assert np.sqrt(np.mean((fit[r] - clean[r]) ** 2)) < 0.5
 
 
+def _whitened_clusters(per: int, scale: float, seed: int) -> tuple[np.ndarray, list[np.ndarray]]:
+    """Three rigid clusters of ``per`` points, centred, in units of unit noise, and noisy; with
+    each point's 4 rigid partners."""
+    truth, _ = _clusters(n_frames=300, n_clusters=3, per=per)
+    z = (truth - truth.mean(axis=1, keepdims=True)) / scale
+    z += np.random.default_rng(seed).normal(size=z.shape)
+    return z, rigid_partners(z, 4)
+
+
 @pytest.mark.parametrize("per", [3, 5])
 def test_local_band_shrink_is_band_shrink_of_each_group(per: int) -> None:
     # per=5 with 4 partners: the points of a cluster share their group in other orders, and
     # the estimate made once per set must still give each point its own rows.
-    truth, _ = _clusters(n_frames=300, n_clusters=3, per=per)
-    z = (truth - truth.mean(axis=1, keepdims=True)) / 50.0
-    z += np.random.default_rng(4).normal(size=z.shape)
-    groups = rigid_partners(z, 4)
+    z, groups = _whitened_clusters(per, scale=50.0, seed=4)
     sets, owner, own = distinct_groups(groups)
     if per == 5:
         assert len(sets) == 3  # one per cluster
@@ -119,10 +125,7 @@ def test_local_band_shrink_is_band_shrink_of_each_group(per: int) -> None:
 @pytest.mark.parametrize("per", [3, 5])
 def test_local_pca_smooth_is_the_smoothed_components_of_each_group(per: int) -> None:
     # The definition, point by point in its group's own order (per=5: shared groups).
-    truth, _ = _clusters(n_frames=300, n_clusters=3, per=per)
-    z = (truth - truth.mean(axis=1, keepdims=True)) / 20.0
-    z += np.random.default_rng(7).normal(size=z.shape)
-    groups = rigid_partners(z, 4)
+    z, groups = _whitened_clusters(per, scale=20.0, seed=7)
     out, chosen = local_pca_smooth(z, groups, (2, 3))
     assert len(chosen) == len(groups)
     for p, g in enumerate(groups):
