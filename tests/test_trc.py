@@ -462,3 +462,32 @@ def test_samples_at_exactly_the_origin_are_told(tmp_path: Path) -> None:
     with pytest.warns(UserWarning, match=r"5 samples of 2 markers are exactly \(0, 0, 0\)"):
         m = trc.read(path)
     np.testing.assert_array_equal(m.positions, pos)
+
+
+def test_a_steady_time_column_gives_the_rate_a_stale_data_rate_does_not(tmp_path: Path) -> None:
+    # opensim-core std_walking2_markers.trc ("ds_", downsampled): DataRate 250 while the Time
+    # column steps by 0.04 s and ends on a shorter step; read at 250 Hz, the 5 s trial lasted
+    # 0.5 s. OpenSim reads the Time column.
+    rows = "".join(
+        f"{k + 1}\t{t:.3g}\t{k}.0\t1.0\t2.0\n"
+        for k, t in enumerate([0.04 * i for i in range(30)] + [1.192])
+    )
+    text = (
+        "PathFileType\t4\t(X/Y/Z)\tds.trc\n"
+        "DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\tOrigDataStartFrame"
+        "\tOrigNumFrames\n"
+        "250.000000\t250.000000\t31\t1\tmm\t250.000000\t1\t31\n"
+        "Frame#\tTime\tA\t\t\n"
+        "\t\tX1\tY1\tZ1\n"
+        "\n" + rows
+    )
+    path = _write_text(tmp_path, text)
+    with pytest.warns(UserWarning, match=r"DataRate is 250 Hz but the Time column steps by 0.04"):
+        m = trc.read(path)
+    assert m.frame_rate == 25.0 and m.n_frames == 31
+    # A column whose steps wander (rounded to too few decimals) leaves the header's rate.
+    jitter = text.replace("\t0.04\t", "\t0.05\t").replace("\t0.08\t", "\t0.07\t")
+    jitter = jitter.replace("\t0.12\t", "\t0.13\t")
+    path = _write_text(tmp_path, jitter, "j.trc")
+    with pytest.warns(UserWarning, match="DataRate 250 Hz puts this row"):
+        assert trc.read(path).frame_rate == 250.0

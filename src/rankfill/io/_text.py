@@ -160,6 +160,20 @@ def check_frame_numbers(tokens: Sequence[str], lines: Sequence[int], path: Path)
     return first
 
 
+def steady_rate(times: Sequence[float]) -> float | None:
+    """The rate a time column samples at when 95 % of its steps are equal (to 1 % of a step,
+    which a column printed with few decimals keeps; opensim-core's std_walking2_markers.trc
+    ends on a shorter step), else None."""
+    t = np.asarray(times, dtype=np.float64)
+    if t.size < 3 or not np.isfinite(t).all():
+        return None
+    steps = np.diff(t)
+    step = float(np.median(steps))
+    if not step > 0 or np.mean(np.abs(steps - step) <= 0.01 * step) < 0.95:
+        return None
+    return 1.0 / step
+
+
 def check_times(
     times: Sequence[float], rate: float, path: Path, lines: Sequence[int], what: str
 ) -> None:

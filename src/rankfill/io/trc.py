@@ -54,6 +54,7 @@ from ._text import (
     parse_number,
     parse_numbers,
     read_text,
+    steady_rate,
 )
 from .csv import (
     TimeBase,
@@ -284,6 +285,16 @@ def read(path: str | Path, *, units: str | None = None, zeros_missing: bool = Fa
             + (" (truncated file?)" if len(rows) < n_frames else ""),
             stacklevel=2,
         )
+    steady = steady_rate(times)
+    if steady is not None and abs(steady - rate) > 0.01 * rate:
+        # The rows' own times win over a header left as it was (opensim-core's
+        # std_walking2_markers.trc, "ds_": every 0.04 s under DataRate 250), as in OpenSim.
+        warnings.warn(
+            f"{p}:3: DataRate is {rate:g} Hz but the Time column steps by {1 / steady:.6g} s"
+            f" ({steady:.6g} Hz): read at {steady:.6g} Hz",
+            stacklevel=2,
+        )
+        rate = float(f"{steady:.6g}")  # a column printed to a few decimals: 0.04 s is 25 Hz
     check_times(times, rate, p, [i + 1 for i in data_lines], "DataRate")
     source = TrcSource(
         first_frame=1 if first_frame is None else first_frame,
