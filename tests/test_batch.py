@@ -119,7 +119,7 @@ def test_batch_with_a_corrupt_file_then_resume(tmp_path: Path, shared_data: Path
         src = rankfill.read(made[rel])
         assert filled.n_frames == src.n_frames and filled.n_points == src.n_points
         assert not filled.missing.any() or filled.missing.sum() < src.missing.sum()
-    assert (out / "cmu/07_01.npz").is_file() and (out / "shared/11_01.npz").is_file()
+    assert (out / "cmu/07_01.npz").is_file() and (out / "shared/11_01.bvh").is_file()
     assert rep.samples_filled == sum(r.samples_filled for r in rep.files) > 0
     on_disk = json.loads((out / REPORT_NAME).read_text())
     assert on_disk["status"] == "finished" and on_disk["n_failed"] == 1 and on_disk["n_done"] == 5

@@ -263,6 +263,7 @@ def complete_from(
                 project_bone_lengths(positions, filled, skeleton)
             _settle(positions, filled, skeleton)
         positions[:, pk] = given
+    same_points = list(prior.point_names) == list(motion.point_names)
     return Motion(
         positions,
         prior.point_names,
@@ -270,6 +271,10 @@ def complete_from(
         motion.units,
         skeleton,
         filled=filled,
+        # The take's own points: its file's writer can give the rest back (a BVH's hierarchy
+        # and rotations, a C3D's analog channels and parameters).
+        source=motion.source if same_points else None,
+        source_path=motion.source_path,
         first_frame=motion.first_frame,
     )
 

@@ -3,9 +3,9 @@
 Each task runs the same ``read -> fill -> write`` path as ``rankfill fill``
 (:func:`rankfill.read`, :func:`rankfill.fill`, :func:`rankfill.write`, the last writing
 atomically). Outputs mirror the input tree below each pattern's fixed prefix (the folders before
-the first glob character), in the input's format; formats rankfill cannot write (``.amc``,
-``.bvh``) are written as ``.npz``, which keeps positions, names, rate, units and filled flags
-losslessly. Every output lands inside the output folder; a pattern's ``..`` is resolved before
+the first glob character), in the input's format; AMC, which rankfill cannot write, is written
+as ``.npz``, which keeps positions, names, rate, units, skeleton and filled flags losslessly.
+Every output lands inside the output folder; a pattern's ``..`` is resolved before
 matching. A report, ``OUT_DIR/rankfill-batch.json``, is rewritten atomically as files finish,
 so a killed run still leaves one.
 

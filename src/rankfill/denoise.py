@@ -281,9 +281,17 @@ def denoise(
     opts = dict(options)
     if "frame_rate" in spec.options:
         opts.setdefault("frame_rate", motion.frame_rate)
-    if spec.uses_constraints and motion.skeleton is not None and motion.skeleton.edges:
+    if (
+        spec.uses_constraints
+        and motion.skeleton is not None
+        and motion.skeleton.edges
+        and "edges" not in opts
+    ):
         # A skeleton's bones keep their length: the denoiser projects onto that (auto).
-        opts.setdefault("edges", [tuple(e) for e in motion.skeleton.edges])
+        opts["edges"] = [tuple(e) for e in motion.skeleton.edges]
+        known = _stated_lengths(motion)
+        if known is not None and "lengths" not in opts:
+            opts["edges"], opts["lengths"] = known
     if level is not None:
         if "sigma" not in spec.options:
             raise InputError(f"method {method!r} takes no noise level (sigma / sigma_mm)")
@@ -470,6 +478,32 @@ def _svt_box(
     out = Motion.from_matrix(projected, motion, filled=motion.filled | motion.missing)
     out.report = _report("svt-box", motion, out, result, None, t0)
     return out
+
+
+def _stated_lengths(motion: Motion) -> tuple[list[tuple[int, int]], list[float]] | None:
+    """The skeleton's bones of non-zero length and their stated lengths, when the motion's
+    samples have those lengths (ASF and BVH skeletons, whose positions come from them); None
+    otherwise, and the denoiser takes each bone's median length in its estimate.
+
+    A stated length that is not the data's (a skeleton given by hand) would pull every frame
+    onto it, so the lengths are used only when every bone's measured median is within 1e-6 of
+    its stated length. A bone of length 0 (BVH joints placed on their parent) has no direction
+    to hold and is left to the smoothing.
+    """
+    skel = motion.skeleton
+    if skel is None or skel.lengths is None:
+        return None
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # a bone never seen whole
+        measured = np.nanmedian(skel.edge_lengths(motion.positions), axis=0)
+    stated = np.asarray(skel.lengths, dtype=np.float64)
+    seen = np.isfinite(measured)
+    off = np.abs(measured[seen] - stated[seen]) > 1e-6 * np.maximum(stated[seen], 1e-300)
+    if not seen.any() or off.any():
+        return None
+    keep = np.flatnonzero(stated > 0)
+    edges = [(int(skel.edges[i][0]), int(skel.edges[i][1])) for i in keep]
+    return edges, [float(stated[i]) for i in keep]
 
 
 __all__ = ["AUTO_DENOISER", "DenoiseReport", "check_sigma_hat", "denoise", "denoise_matrix"]

@@ -19,7 +19,7 @@ if TYPE_CHECKING:
     from ..solvers import Kind
 
 READ_HELP = "C3D, ASF/AMC, BVH, TRC, CSV (also Vicon Nexus exports), QTM TSV or NPZ"
-WRITE_HELP = "C3D, TRC, CSV or NPZ"
+WRITE_HELP = "C3D, TRC, CSV or NPZ; BVH for a BVH input"
 
 SKELETON_OPT = typer.Option(
     None,
@@ -118,6 +118,14 @@ def check_output(
         raise UnsupportedFormatError(
             out,
             f"cannot write '{out.suffix or 'no extension'}' files ({', '.join(writable)})",
+        )
+    if out.suffix.lower() == ".bvh" and inputs and inputs[0].suffix.lower() != ".bvh":
+        # Known before any work: BVH holds the rotations of a hierarchy only a BVH input brings.
+        raise UnsupportedFormatError(
+            out,
+            "BVH output needs a BVH input (it keeps the input's joint hierarchy and rotations);"
+            f" write this {inputs[0].suffix.lower() or 'input'} as "
+            f"{', '.join(w for w in (writable or ()) if w != '.bvh')}",
         )
     folder = out.parent if str(out.parent) else Path(".")
     if not folder.is_dir():

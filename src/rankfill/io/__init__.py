@@ -26,6 +26,7 @@ _READERS: dict[str, str] = {
     ".tsv": "qtm",
 }
 _WRITERS: dict[str, str] = {
+    ".bvh": "bvh",
     ".c3d": "c3d",
     ".trc": "trc",
     ".csv": "csv",

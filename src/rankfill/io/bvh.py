@@ -20,6 +20,10 @@ formats explained", 2001):
   always zero). Below the root, exporters that write position channels on every joint repeat the
   OFFSET in them, so there the channels replace the OFFSET.
 * An ``End Site`` is a point at its OFFSET from its joint, named ``"<joint>_end"``.
+
+:func:`write` gives a motion read from a BVH file back as BVH: its hierarchy as read, the
+channel values of every frame whose positions are the file's own unchanged, and those of the
+frames that changed solved from the positions (:mod:`rankfill.io._bvh_pose`).
 """
 
 from __future__ import annotations
@@ -35,11 +39,14 @@ from numpy.typing import NDArray
 from ..errors import FormatError, InputError
 from ..limits import check_motion
 from ..motion import Motion, Skeleton
-from ..units import metres_per_unit
+from ..units import conversion_factor, metres_per_unit
+from ._bvh_pose import solve_channels
 from ._kinematics import axis_rotation
 from ._text import check_frame_rate, parse_number, read_text
 
 _CHANNELS = ("xposition", "yposition", "zposition", "xrotation", "yrotation", "zrotation")
+#: Frame number of a BVH's first frame (the format does not number its frames).
+DEFAULT_FIRST_FRAME = 0
 
 
 @dataclass
@@ -86,6 +93,31 @@ class BvhFile:
     def n_frames(self) -> int:
         """Number of frames."""
         return int(self.values.shape[0])
+
+
+@dataclass
+class BvhSource:
+    """What :func:`write` needs to give a BVH file back (set as :attr:`Motion.source`).
+
+    Attributes
+    ----------
+    bvh
+        The parsed file (hierarchy and channel values).
+    units
+        The unit the motion was read in (the values are in it).
+    frame_rate
+        The rate the motion was read at (``Frame Time`` is written as read while it holds).
+    """
+
+    bvh: BvhFile
+    units: str
+    frame_rate: float
+
+    def select_frames(self, start: int, stop: int) -> BvhSource:
+        """The file cropped to frames ``start:stop`` (what :meth:`Motion.select_frames` calls)."""
+        b = self.bvh
+        cropped = BvhFile(b.joints, b.frame_time, b.frame_time_text, b.values[start:stop], b.path)
+        return BvhSource(cropped, self.units, self.frame_rate)
 
 
 # ---------------------------------------------------------------------------------- parsing
@@ -509,17 +541,129 @@ def read(path: str | Path, *, units: str | None = None, frame_rate: float | None
         rate,
         units=unit_name,
         skeleton=Skeleton(edges, lengths, name=bvh.joints[0].name),
+        source=BvhSource(bvh, unit_name, rate),
         source_path=p,
     )
+
+
+#: Written positions farther than this from the motion's (mm) are reported.
+WRITE_TOLERANCE_MM = 0.01
+
+
+def write(motion: Motion, path: str | Path) -> None:
+    """Write a motion read from a BVH file as BVH (see the module docstring).
+
+    Parameters
+    ----------
+    motion
+        A motion whose ``source`` is the :class:`BvhSource` of the BVH it was read from, with
+        all its joints and End Sites in the file's order (filled, denoised or cropped).
+    path
+        Output path (``rankfill.io.write`` passes a temporary file beside the target).
+
+    Raises
+    ------
+    InputError
+        When the motion does not come from a BVH file or no longer has its joints: BVH stores
+        rotations of a hierarchy, which positions alone do not give.
+    """
+    src = motion.source if isinstance(motion.source, BvhSource) else None
+    if src is None:
+        raise InputError(
+            "BVH stores the rotations of a joint hierarchy, which only a motion read from a BVH"
+            " file carries; write this one as .c3d, .trc, .csv or .npz"
+        )
+    bvh = src.bvh
+    names = [j.name for j in bvh.joints]
+    if motion.point_names != names or motion.n_frames != bvh.n_frames:
+        raise InputError(
+            "the motion no longer has the joints of the BVH it was read from "
+            f"({motion.n_frames} frames x {motion.n_points} points against {bvh.n_frames} x "
+            f"{len(names)}); write it as .c3d, .trc, .csv or .npz"
+        )
+    target = motion.positions * conversion_factor(motion.units, src.units)
+    with np.errstate(over="ignore", invalid="ignore"):
+        own = forward_kinematics(bvh)
+    scale = 1.0 + float(np.max(np.abs(own))) if own.size else 1.0
+    with np.errstate(invalid="ignore"):
+        moved = np.abs(target - own) > 1e-9 * scale
+    frames = np.flatnonzero(moved.any(axis=(1, 2)))
+    values = solve_channels(bvh, target, frames)
+    written = BvhFile(bvh.joints, bvh.frame_time, bvh.frame_time_text, values, bvh.path)
+    _report_departures(motion, written, target, frames, src.units, path)
+    if abs(motion.frame_rate - src.frame_rate) <= 1e-12 * src.frame_rate:
+        frame_time = bvh.frame_time_text
+    else:
+        frame_time = repr(1.0 / motion.frame_rate)
+    lines = ["HIERARCHY"]
+    for i, joint in enumerate(bvh.joints):
+        if joint.parent < 0:
+            _hierarchy_lines(bvh.joints, i, 0, lines)
+    lines += ["MOTION", f"Frames: {bvh.n_frames}", f"Frame Time: {frame_time}"]
+    # repr: the shortest text that reads back as the same float
+    lines += [" ".join(map(repr, row)) for row in values.tolist()]
+    Path(path).write_text("\n".join(lines) + "\n", encoding="ascii")
+
+
+def _report_departures(
+    motion: Motion,
+    written: BvhFile,
+    target: NDArray[np.float64],
+    frames: NDArray[np.intp],
+    units: str,
+    path: str | Path,
+) -> None:
+    """Warn about samples the written file cannot put where the motion has them."""
+    missing = motion.missing
+    if missing.any():
+        warnings.warn(
+            f"{path}: BVH cannot mark a sample missing; {int(missing.sum())} missing samples of "
+            f"{int(missing.any(axis=0).sum())} joints are written where the file's own rotations "
+            "put them",
+            stacklevel=3,
+        )
+    if len(frames) == 0:
+        return
+    with np.errstate(over="ignore", invalid="ignore"):
+        got = forward_kinematics(written)[frames]
+    off = np.linalg.norm(got - target[frames], axis=2) * conversion_factor(units, "mm")
+    off = np.where(np.isfinite(off), off, 0.0)
+    far = off > WRITE_TOLERANCE_MM
+    if far.any():
+        f, j = np.unravel_index(int(np.argmax(off)), off.shape)
+        warnings.warn(
+            f"{path}: BVH bones have the fixed lengths of the file's OFFSETs; {int(far.sum())} "
+            f"samples are written up to {off[f, j]:.3g} mm from the motion's positions (most: "
+            f"{motion.point_names[j]} at frame {motion.first_frame + int(frames[f])})",
+            stacklevel=3,
+        )
+
+
+def _hierarchy_lines(joints: list[BvhJoint], i: int, depth: int, out: list[str]) -> None:
+    joint = joints[i]
+    pad = "\t" * depth
+    offset = " ".join(repr(float(v)) for v in joint.offset)
+    if joint.end_site:
+        out += [f"{pad}End Site", f"{pad}{{", f"{pad}\tOFFSET {offset}", f"{pad}}}"]
+        return
+    out += [f"{pad}{'ROOT' if joint.parent < 0 else 'JOINT'} {joint.name}", f"{pad}{{"]
+    out.append(f"{pad}\tOFFSET {offset}")
+    if joint.channels:
+        out.append(f"{pad}\tCHANNELS {len(joint.channels)} {' '.join(joint.channels)}")
+    for c in joint.children:
+        _hierarchy_lines(joints, c, depth + 1, out)
+    out.append(f"{pad}}}")
 
 
 __all__ = [
     "PLAUSIBLE_HEIGHT_M",
     "BvhFile",
     "BvhJoint",
+    "BvhSource",
     "figure_height",
     "forward_kinematics",
     "guess_units",
     "parse",
     "read",
+    "write",
 ]

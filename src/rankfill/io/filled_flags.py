@@ -1,11 +1,12 @@
-"""Filled flags beside text outputs: which samples of a TRC or CSV file a fill produced.
+"""Filled flags beside text outputs: which samples of a TRC, CSV or BVH file a fill produced.
 
-TRC and rankfill's wide CSV hold positions only, and other programs read both (OpenSim, Excel,
-MATLAB), so an extra column would break them. :func:`rankfill.io.write` therefore writes, next to
-``walk.trc`` or ``walk.csv`` of a motion with filled samples, a side file ``walk.trc.filled``
-(``walk.csv.filled``), and :func:`rankfill.io.read` restores ``Motion.filled`` from it. Layout
-(tab-separated UTF-8 text, one run of consecutive filled frames of one point per row; frames in
-the main file's own numbering, both ends inclusive, as ``rankfill gaps`` lists them)::
+TRC, BVH and rankfill's wide CSV cannot mark a sample as filled, and other programs read them
+(OpenSim, Excel, MATLAB, Blender), so an extra column would break them. :func:`rankfill.io.write`
+therefore writes, next to ``walk.trc``, ``walk.bvh`` or ``walk.csv`` of a motion with filled
+samples, a side file ``walk.trc.filled`` (``walk.csv.filled``), and :func:`rankfill.io.read`
+restores ``Motion.filled`` from it. Layout (tab-separated UTF-8 text, one run of consecutive
+filled frames of one point per row; frames in the main file's own numbering, both ends
+inclusive, as ``rankfill gaps`` lists them)::
 
     # rankfill filled samples of walk.trc
     point	first_frame	last_frame
@@ -30,7 +31,7 @@ from ..motion import Motion, find_gaps
 from .atomic import atomic_path
 
 #: Extensions whose outputs get a side file.
-SIDE_FILE_FORMATS = (".trc", ".csv")
+SIDE_FILE_FORMATS = (".trc", ".csv", ".bvh")
 SUFFIX = ".filled"
 _MAGIC = "# rankfill filled samples of "
 _HEADER = "point\tfirst_frame\tlast_frame"
