@@ -130,3 +130,32 @@ def test_spike_to_the_other_markers_mirror_image_is_no_swap() -> None:
         and (e.first_frame - f0, e.last_frame - f0) == (200, 202)
         for e in out.report.events
     ), out.report.events
+
+
+def test_events_name_the_columns_of_points_that_share_a_label(serve: rankfill.Motion) -> None:
+    # Real files repeat labels (c3d.org's sample21 and btk's Gait.c3d have two RKNE): an event
+    # must say which of them, and the bench must score it on the columns. Before, every swap of
+    # such a pair counted as missed and as a false positive.
+    names = list(serve.point_names)
+    a, b = (names.index(n) for n in HAND[:2])
+    names[a] = names[b] = "RHAND"
+    twin = serve.replace(point_names=names)
+    pos = twin.positions.copy()
+    pos[383:423, [a, b]] = pos[383:423, [b, a]]
+    pos[200:202, a] += 60.0
+    out = rankfill.clean(twin.replace(positions=pos))
+    f0 = out.first_frame
+    swaps = [e for e in out.report.events if e.kind == "swap"]
+    spikes = [e for e in out.report.events if e.kind == "spike" and e.first_frame == f0 + 200]
+    assert [sorted(e.point_indices) for e in swaps] == [sorted((a, b))]
+    assert [e.point_indices for e in spikes] == [[a]]
+    assert spikes[0].as_dict()["point_indices"] == [a]
+    take = Take("twin", twin)
+    row = event_case(take, "swap", 3, 4)
+    assert row["n_injected"] == row["n_detected"] > 0
+    assert row["recall"] == row["precision"] == 1.0
+    # The viewer marks the right columns too.
+    from rankfill.viz.viewer import _event_entries
+
+    marks = _event_entries(twin, [e.as_dict() for e in swaps])
+    assert sorted(marks[0]["points"]) == sorted((a, b))

@@ -98,7 +98,9 @@ class CleanEvent:
 
     ``first_frame`` and ``last_frame`` (inclusive) are in the file's numbering
     (``motion.first_frame`` + array index); ``size_mm`` is a spike's largest offset from its
-    prediction, or the jump at a swap's boundary.
+    prediction, or the jump at a swap's boundary. ``point_indices`` are the points' columns in
+    the motion: real files repeat labels (two ``RKNE`` in c3d.org's sample21), and a name alone
+    would not say which.
     """
 
     kind: str
@@ -107,12 +109,14 @@ class CleanEvent:
     last_frame: int
     size_mm: float
     action: str
+    point_indices: list[int] = field(default_factory=list)
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-friendly form."""
         return {
             "kind": self.kind,
             "points": self.points,
+            "point_indices": self.point_indices,
             "first_frame": self.first_frame,
             "last_frame": self.last_frame,
             "n_frames": self.last_frame - self.first_frame + 1,
@@ -816,6 +820,7 @@ def clean(
                     f0 + b - 1,
                     jump * to_mm,
                     "labels swapped back",
+                    [int(pa), int(pb)],
                 )
             )
     work = motion.replace(positions=pos, filled=flags)
@@ -855,6 +860,7 @@ def clean(
                 f0 + b - 1,
                 size * to_mm,
                 "removed and filled" if fill else "removed (left as a gap)",
+                [int(p)],
             )
         )
     report.spike_samples = int(spike_mask.sum())

@@ -177,11 +177,10 @@ def _match(
 def _detected(out: Motion, kind: str) -> list[tuple[tuple[int, ...], int, int, float]]:
     """Events of ``kind`` in ``out.report`` as ``(points, start, stop, size)`` in array frames;
     ``size`` is mm for spikes and frames for swaps (the units the targets are stated in)."""
-    index = {n: i for i, n in enumerate(out.point_names)}
     f0 = out.first_frame
     return [
         (
-            tuple(index[n] for n in e.points),
+            tuple(e.point_indices),
             e.first_frame - f0,
             e.last_frame - f0 + 1,
             e.size_mm if kind == "spike" else float(e.last_frame - e.first_frame + 1),
@@ -259,7 +258,7 @@ def event_case(take: Take, kind: str, seed: int, n_events: int) -> dict[str, Any
     own = [
         Injected(
             e.kind,
-            tuple(sorted(bad.point_names.index(n) for n in e.points)),
+            tuple(sorted(e.point_indices)),
             e.first_frame - bad.first_frame,
             e.last_frame - bad.first_frame + 1,
             0.0,

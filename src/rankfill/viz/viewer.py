@@ -498,6 +498,12 @@ def _event_entries(m: Motion, events: Sequence[dict[str, Any]]) -> list[dict[str
         unknown = [n for n in e["points"] if n not in index]
         if unknown:
             raise InputError(f"event {e['kind']} names points not in the motion: {unknown}")
+        cols = e.get("point_indices") or []
+        # The columns say which of two points sharing a label (real files repeat labels).
+        by_column = len(cols) == len(e["points"]) and all(
+            0 <= int(c) < m.n_points and m.point_names[int(c)] == n
+            for c, n in zip(cols, e["points"], strict=True)
+        )
         f0, f1 = int(e["first_frame"]), int(e["last_frame"])
         if not m.first_frame <= f0 <= f1 <= last:
             raise InputError(
@@ -508,7 +514,7 @@ def _event_entries(m: Motion, events: Sequence[dict[str, Any]]) -> list[dict[str
         out.append(
             {
                 "kind": str(e["kind"]),
-                "points": [index[n] for n in e["points"]],
+                "points": [int(c) for c in cols] if by_column else [index[n] for n in e["points"]],
                 "a": f0 - m.first_frame,
                 "b": f1 - m.first_frame + 1,
                 "first": f0,
