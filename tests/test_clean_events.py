@@ -159,3 +159,24 @@ def test_events_name_the_columns_of_points_that_share_a_label(serve: rankfill.Mo
 
     marks = _event_entries(twin, [e.as_dict() for e in swaps])
     assert sorted(marks[0]["points"]) == sorted((a, b))
+
+
+def test_two_swaps_of_one_pair_are_the_swaps_not_the_stretch_between(
+    serve: rankfill.Motion,
+) -> None:
+    # Labels alternate at each boundary: of the stretches between a pair's boundaries every
+    # other one is crossed. With few markers (no rigid neighbour to tell), the stretch between
+    # two swaps of one pair was taken for the swap (c3d.org sample04's ten markers: the repair
+    # crossed 65 right frames and left 84 crossed ones; 2.8 x the known-gap error).
+    names = serve.point_names
+    keep = [names.index(n) for n in ("Derrick:RFIN", "Derrick:RWRA", "Derrick:LSHO")]
+    keep += [names.index(n) for n in ("Derrick:LASI", "Derrick:RKNE", "Derrick:LANK")]
+    small = serve.replace(
+        positions=serve.positions[:, keep], point_names=[names[k] for k in keep], skeleton=None
+    )
+    for s1, e1, s2, e2 in [(400, 470, 520, 530), (100, 180, 230, 240), (50, 140, 170, 176)]:
+        pos = small.positions.copy()
+        pos[s1:e1, [0, 1]] = pos[s1:e1, [1, 0]]
+        pos[s2:e2, [0, 1]] = pos[s2:e2, [1, 0]]
+        found = [f[:4] for f in detect_swaps(small.replace(positions=pos))]
+        assert found == [(0, 1, s1, e1), (0, 1, s2, e2)]

@@ -532,6 +532,30 @@ def _boundary_scores(a: Array, b: Array) -> tuple[Array, Array]:
     return np.nan_to_num(same, nan=0.0), np.nan_to_num(cross, nan=np.inf)
 
 
+def _alternate_stretches(
+    bounds: list[tuple[int, float]], n_frames: int
+) -> list[tuple[tuple[int, float], tuple[int, float]]]:
+    """The stretches between a pair's boundaries that carry crossed labels.
+
+    The labels alternate at each boundary, so of the stretches between consecutive boundaries
+    every other one is crossed: the 1st, 3rd, ... when the take starts labelled right, the 2nd,
+    4th, ... (and the take's start and end) when it starts crossed. The alternative that crosses
+    fewer frames is the one taken: two swaps of one pair a second apart are the swaps, not the
+    stretch between them.
+    """
+    if len(bounds) < 3:
+        return list(itertools.pairwise(bounds))
+    t = [b for b, _ in bounds]
+    starts_right = sum(t[i + 1] - t[i] for i in range(0, len(t) - 1, 2))
+    if len(t) % 2:
+        starts_right += n_frames - t[-1]
+    starts_crossed = t[0] + sum(t[i + 1] - t[i] for i in range(1, len(t) - 1, 2))
+    if len(t) % 2 == 0:
+        starts_crossed += n_frames - t[-1]
+    first = 0 if starts_right <= starts_crossed else 1
+    return [(bounds[i], bounds[i + 1]) for i in range(first, len(bounds) - 1, 2)]
+
+
 def _swap_fits_neighbours(
     pos: Array, pa: int, pb: int, t1: int, t2: int, neighbours: list[list[int]]
 ) -> bool:
@@ -644,7 +668,7 @@ def detect_swaps(
         (
             (min(g1, g2), pa, pb, t1, t2, max(g1, g2))
             for (pa, pb), bs in bounds.items()
-            for (t1, g1), (t2, g2) in itertools.pairwise(bs)
+            for (t1, g1), (t2, g2) in _alternate_stretches(bs, n)
             if t2 - t1 <= max_len
         ),
         reverse=True,
