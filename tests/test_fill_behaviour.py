@@ -205,3 +205,34 @@ def test_a_filled_file_filled_again_is_a_fixed_point() -> None:
     assert virtual.fill_report.settings.get("earlier_filled_samples", 0) == int(
         (gait.filled & ~gait.missing).sum()
     )
+
+
+def test_a_point_seen_for_a_fifth_of_the_take_is_filled_from_its_donors() -> None:
+    # Nothing can be hidden to judge the models by (the gap is longer than four times every
+    # stretch the point is seen for). Interpolation over time was the fallback: 0.8 s of the
+    # serve's wrist marker guessed from its two ends. The hinge on its least varying donors
+    # (the hand's other markers) is what such a gap gets now, and the matrix API's validated
+    # average falls back to the local PCA.
+    serve = rankfill.read(data.TENNIS_C3D).to_units("mm")
+    seen = ~serve.missing.any(axis=1)
+    a, b = np.flatnonzero(seen)[[0, -1]]
+    take = serve.select_frames(int(a), int(b) + 1)
+    truth = take.positions.copy()
+    p = take.point_names.index("Derrick:RWRA")
+    n = take.n_frames
+    lo, hi = n // 10, n - n // 10
+    holed = take.copy()
+    holed.positions[lo:hi, p] = np.nan
+    out = rankfill.fill(holed, max_error=None, max_edge_gap=None)
+    gap = [g for g in out.fill_report.gaps if g.point_index == p][0]
+    assert gap.predicted_rmse_mm is None and gap.method == "segment"
+    err = np.sqrt(np.mean(np.sum((out.positions[lo:hi, p] - truth[lo:hi, p]) ** 2, axis=1)))
+    pchip = rankfill.complete(holed.to_matrix(), method="pchip").matrix
+    x = rankfill.Motion.from_matrix(pchip, holed).positions
+    err_pchip = np.sqrt(np.mean(np.sum((x[lo:hi, p] - truth[lo:hi, p]) ** 2, axis=1)))
+    assert err < 0.1 * err_pchip, (err, err_pchip)
+    res = rankfill.complete(holed.to_matrix(), method="auto", per_gap=False)
+    assert res.info["chosen"] == ["pca-0.5"]
+    # By default such a gap is left missing, with its reason.
+    default = rankfill.fill(holed)
+    assert default.missing[lo:hi, p].all()

@@ -101,6 +101,8 @@ CLUSTER_TOLERANCE_MM = 0.01
 #: mean: that mean is used. Two fills that err differently (a cluster's and the other points')
 #: average out their errors.
 BLEND_MODELS = ("rigid", "segment")
+#: The donor models tried, in order, on a gap no hidden run could be placed for (``auto``).
+UNVALIDATED_MODELS = ("segment", "rigid")
 BLEND_MARGIN = 0.9
 BLEND_SUFFIX = " blend"
 #: ... with this many runs or more, it may lose on one of them, by at most this factor (the
@@ -852,6 +854,13 @@ def _fill(
             unknown = "constrained" not in variants or variants["constrained"][0][k] is None
             if not winners and "prior" in alts and unknown:
                 winners = ["prior"]
+            if not winners and method == "auto" and unknown:
+                # No run of its own to judge by (a point seen for a fifth of the take): the
+                # model with the fewest free parameters, a hinge on its two least varying
+                # donors, else a rigid body on three. On 264 gaps over 76-85 % of a take the
+                # segment model was 8.0 mm off at the median, the rigid body 10.8, the local
+                # PCA trained on the rest of the point's frames 18.5.
+                winners = [alt for alt in UNVALIDATED_MODELS if alt in alts][:1]
             if not winners and method == "auto" and not validation.shortened[k]:
                 # No model clearly better: a weighted mean of the method and a donor model
                 # whose runs it beats, the one predicted best, an uneven share only by a

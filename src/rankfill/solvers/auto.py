@@ -42,6 +42,8 @@ Model = Callable[[Array, Mask, Array, "LinearRows"], Array]
 
 DEFAULT_RANKS = (2, 4, 8, 16)
 DEFAULT_PCA_WIDTHS = (0.35, 0.5, 0.7, 1.0)
+#: The local PCA width used when nothing can be hidden to validate the models.
+FALLBACK_PCA_WIDTH = 0.5
 #: Complete frames each local PCA learns from, at most (bounds the cost of long takes).
 PCA_TRAIN = 1500
 #: Other markers each local PCA learns from, at most: the nearest (bounds the cost of dense
@@ -671,7 +673,17 @@ def solve(
         # Only the hidden entries are kept: the models' whole matrices go before the next fold.
         del preds_fold, fold_start, fold_interp
 
-    fallback = [f"smooth-{rank_grid[0]}"] if not triplets else ["pchip"]
+    # Nothing could be hidden (one gap over most of the take): with whole points missing, the
+    # local PCA of middle width, not interpolation over time, which on a gap over 76-85 % of a
+    # take was 98 mm off at the median of 264 such gaps against that model's 18.5.
+    local = [n for n in cands.names if n.startswith("pca-")]
+    fallback = (
+        [f"smooth-{rank_grid[0]}"]
+        if not triplets
+        else [min(local, key=lambda n: abs(float(n[4:]) - FALLBACK_PCA_WIDTH))]
+        if local
+        else ["pchip"]
+    )
     target = np.concatenate(truth) if truth else np.zeros(0)
     edge_hidden: Mask = np.concatenate(at_edge) if at_edge else np.zeros(0, dtype=bool)
     preds = {name: np.concatenate(v) if v else np.zeros(0) for name, v in errors.items()}
