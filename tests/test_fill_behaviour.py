@@ -224,7 +224,7 @@ def test_a_point_seen_for_a_fifth_of_the_take_is_filled_from_its_donors() -> Non
     holed = take.copy()
     holed.positions[lo:hi, p] = np.nan
     out = rankfill.fill(holed, max_error=None, max_edge_gap=None)
-    gap = [g for g in out.fill_report.gaps if g.point_index == p][0]
+    gap = next(g for g in out.fill_report.gaps if g.point_index == p)
     assert gap.predicted_rmse_mm is None and gap.method == "segment"
     err = np.sqrt(np.mean(np.sum((out.positions[lo:hi, p] - truth[lo:hi, p]) ** 2, axis=1)))
     pchip = rankfill.complete(holed.to_matrix(), method="pchip").matrix
