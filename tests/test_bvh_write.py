@@ -279,3 +279,58 @@ def test_shared_bvh_files_round_trip_and_denoise(shared_data: Path, tmp_path: Pa
         lengths = back.skeleton.edge_lengths(back.positions)
         np.testing.assert_allclose(lengths, np.broadcast_to(motion.skeleton.lengths, lengths.shape))
         assert np.sqrt(np.mean(off**2)) < 0.5 * smooth.report.rms_change_mm
+
+
+def _random_figure(rng: np.random.Generator) -> str:
+    """A random hierarchy as exporters write them: three rotation channels per joint in any
+    order, the root's three positions, all three or no position channels below it, some
+    OFFSETs of zero, End Sites at the leaves; random angles."""
+    lines = ["HIERARCHY"]
+    count = 0
+
+    def joint(name: str, depth: int, indent: str) -> None:
+        nonlocal count
+        rot = [f"{a}rotation" for a in rng.permutation(list("XYZ"))]
+        pos = [f"{a}position" for a in "XYZ"] if depth == 0 or rng.random() < 0.2 else []
+        chans = pos + rot if rng.random() < 0.5 else rot + pos
+        off = rng.normal(0, 10, 3) * (rng.random() > 0.15)
+        lines.extend([f"{indent}{'ROOT' if depth == 0 else 'JOINT'} {name}", indent + "{"])
+        lines.append(f"{indent}  OFFSET {off[0]:.4f} {off[1]:.4f} {off[2]:.4f}")
+        lines.append(f"{indent}  CHANNELS {len(chans)} {' '.join(chans)}")
+        count += len(chans)
+        kids = int(rng.integers(0, 4)) if depth < 3 else 0
+        if kids == 0:
+            e = rng.normal(0, 5, 3)
+            lines.extend([f"{indent}  End Site", indent + "  {"])
+            lines.extend([f"{indent}    OFFSET {e[0]:.3f} {e[1]:.3f} {e[2]:.3f}", indent + "  }"])
+        for k in range(kids):
+            joint(f"{name}_{k}", depth + 1, indent + "  ")
+        lines.append(indent + "}")
+
+    joint("r", 0, "")
+    frames = int(rng.integers(1, 8))
+    lines += ["MOTION", f"Frames: {frames}", "Frame Time: 0.01"]
+    values = rng.uniform(-90, 90, (frames, count))
+    lines += [" ".join(f"{v:.5f}" for v in row) for row in values]
+    return "\n".join(lines) + "\n"
+
+
+@settings(
+    max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(seed=st.integers(0, 2**31 - 1))
+def test_any_hierarchy_round_trips_and_is_solved_back(tmp_path: Path, seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    src = tmp_path / "in.bvh"
+    src.write_text(_random_figure(rng))
+    motion = _read(src)
+    again = _read(rankfill.write(motion, tmp_path / "same.bvh"))
+    assert np.array_equal(again.positions, motion.positions)
+    parsed = bvh.parse(src)
+    moved = parsed.values + rng.uniform(-10, 10, parsed.values.shape)
+    target = bvh.forward_kinematics(
+        bvh.BvhFile(parsed.joints, parsed.frame_time, parsed.frame_time_text, moved)
+    )
+    out = _read(rankfill.write(motion.replace(positions=target), tmp_path / "moved.bvh"))
+    scale = 1.0 + np.abs(target).max()
+    assert np.abs(out.positions - target).max() < 1e-9 * scale
