@@ -14,8 +14,7 @@ from hypothesis import strategies as st
 import rankfill
 from rankfill.errors import InputError
 from rankfill.io import bvh
-from rankfill.io._bvh_pose import euler_degrees
-from rankfill.io._kinematics import axis_rotation
+from rankfill.io._kinematics import axis_rotation, euler_degrees
 
 ORDERS = ["".join(p) for p in itertools.permutations("XYZ")]
 

@@ -30,7 +30,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from ._kinematics import axis_rotation
+from ._kinematics import axis_rotation, euler_degrees, fit_rotation
 
 if TYPE_CHECKING:
     from .bvh import BvhFile, BvhJoint
@@ -57,88 +57,6 @@ def local_rotation(joint: BvhJoint, values: Array) -> Array | None:
         step = axis_rotation(axis, np.deg2rad(values[:, joint.channel_start + k]))
         rot = step if rot is None else rot @ step
     return rot
-
-
-def euler_degrees(rotation: Array, axes: tuple[int, int, int], reference: Array) -> Array:
-    """Angles (degrees) ``(a, b, c)`` with ``R_axes[0](a) @ R_axes[1](b) @ R_axes[2](c) = R``.
-
-    ``axes`` are three distinct axes (0 = x); of the two triples that give each rotation, the one
-    nearest ``reference`` (``(frames, 3)`` degrees) after moving each angle by whole turns.
-    """
-    from scipy.spatial.transform import Rotation
-
-    seq = "".join("XYZ"[a] for a in axes)  # upper case: intrinsic, as BVH composes them
-    first = Rotation.from_matrix(rotation).as_euler(seq, degrees=True)
-    # (a + 180, 180 - b, c + 180) is the same rotation for any three distinct axes.
-    second = np.stack([first[:, 0] + 180.0, 180.0 - first[:, 1], first[:, 2] + 180.0], axis=1)
-    near = [c + 360.0 * np.round((reference - c) / 360.0) for c in (first, second)]
-    cost = [np.abs(n - reference).sum(axis=1) for n in near]
-    return np.asarray(np.where((cost[1] < cost[0])[:, None], near[1], near[0]), dtype=np.float64)
-
-
-def _smallest_rotation(a: Array, b: Array) -> Array:
-    """Rotations ``(n, 3, 3)`` taking unit vectors ``a`` onto unit vectors ``b`` (rows) by the
-    smallest angle; a half turn about a perpendicular axis where ``b = -a``."""
-    v = np.cross(a, b)
-    c = np.einsum("ij,ij->i", a, b)
-    k = np.zeros((len(a), 3, 3))
-    k[:, 0, 1], k[:, 0, 2], k[:, 1, 2] = -v[:, 2], v[:, 1], -v[:, 0]
-    k[:, 1, 0], k[:, 2, 0], k[:, 2, 1] = v[:, 2], -v[:, 1], v[:, 0]
-    opposite = c < -1.0 + 1e-12
-    scale = np.where(opposite, 0.0, 1.0 / np.where(opposite, 1.0, 1.0 + c))
-    out = np.eye(3) + k + (k @ k) * scale[:, None, None]
-    if opposite.any():
-        # Any axis perpendicular to a: a half turn about it is 2 u u^T - I.
-        aa = a[opposite]
-        helper = np.where(np.abs(aa[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
-        u = np.cross(aa, helper)
-        u /= np.linalg.norm(u, axis=1, keepdims=True)
-        out[opposite] = 2.0 * np.einsum("ni,nj->nij", u, u) - np.eye(3)
-    return out
-
-
-def _unit(v: Array) -> tuple[Array, Array]:
-    norm = np.linalg.norm(v, axis=-1)
-    return v / np.where(norm > 0, norm, 1.0)[..., None], norm
-
-
-def _fit_rotation(
-    offsets: Array, targets: Array, present: NDArray[np.bool_], original: Array
-) -> Array:
-    """Per frame, the rotation turning ``offsets`` ``(k, 3)`` toward ``targets`` ``(n, k, 3)``.
-
-    Only children ``present`` ``(n, k)`` count; a frame with none keeps ``original``.
-    """
-    out = original.copy()
-    dirs, lengths = _unit(offsets)
-    spread = np.linalg.matrix_rank(dirs) if len(dirs) > 1 else 1
-    n_present = present.sum(axis=1)
-    if spread >= 2:
-        # Kabsch on unit directions, every frame at once; frames with one present child (or all
-        # present children in one line) get the smallest rotation below instead.
-        t_dirs, t_len = _unit(targets)
-        w = (present & (t_len > 0)).astype(float)
-        m = np.einsum("nk,nki,kj->nij", w, t_dirs, dirs)
-        u, s, vt = np.linalg.svd(m)
-        d = np.sign(np.linalg.det(u @ vt))
-        u[:, :, 2] *= d[:, None]
-        kabsch = u @ vt
-        full = (s[:, 1] > 1e-9 * np.maximum(s[:, 0], 1e-300)) & (n_present >= 2)
-        out[full] = kabsch[full]
-        single = (n_present >= 1) & ~full
-    else:
-        single = n_present >= 1
-    if single.any():
-        idx = np.flatnonzero(single)
-        # The longest present child steers: its direction now against where it should point.
-        order = np.where(present[idx], lengths[None, :], -1.0)
-        child = np.argmax(order, axis=1)
-        now = np.einsum("nij,nj->ni", original[idx], dirs[child])
-        goal, glen = _unit(targets[idx, child])
-        ok = glen > 0
-        turn = _smallest_rotation(now[ok], goal[ok])
-        out[idx[ok]] = turn @ original[idx[ok]]
-    return out
 
 
 def solve_channels(bvh: BvhFile, targets: Array, frames: NDArray[np.intp]) -> Array:
@@ -205,7 +123,7 @@ def solve_channels(bvh: BvhFile, targets: Array, frames: NDArray[np.intp]) -> Ar
                 rel = np.einsum("nji,nkj->nki", parent_rot, rel)
             present: NDArray[np.bool_] = np.asarray(np.isfinite(rel).all(axis=2))
             rel = np.where(present[:, :, None], rel, 0.0)
-            fitted = _fit_rotation(offsets[keep], rel, present, original)
+            fitted = fit_rotation(offsets[keep], rel, present, original)
             cols = [joint.channel_start + k for k, _ in rot_channels]
             axes = (rot_channels[0][1], rot_channels[1][1], rot_channels[2][1])
             sub[:, cols] = euler_degrees(fitted, axes, sub[:, cols])
@@ -218,4 +136,4 @@ def solve_channels(bvh: BvhFile, targets: Array, frames: NDArray[np.intp]) -> Ar
     return values
 
 
-__all__ = ["euler_degrees", "local_rotation", "solve_channels"]
+__all__ = ["local_rotation", "solve_channels"]
