@@ -77,7 +77,7 @@ def test_fixed_prefix_and_plan(tmp_path: Path) -> None:
         "a/sample02.c3d": "a/sample02.c3d",
         "a/b/tennis_nan.c3d": "a/b/tennis_nan.c3d",
         "a/b/broken.c3d": "a/b/broken.c3d",
-        "cmu/07_01.amc": "cmu/07_01.npz",  # AMC is not writable: .npz keeps everything
+        "cmu/07_01.amc": "cmu/07_01.amc",
     }
     assert unmatched == [f"{tmp_path}/none/*.trc"]
     # Without the last run's record nothing says how an existing output was made.
@@ -119,13 +119,16 @@ def test_batch_with_a_corrupt_file_then_resume(tmp_path: Path, shared_data: Path
         src = rankfill.read(made[rel])
         assert filled.n_frames == src.n_frames and filled.n_points == src.n_points
         assert not filled.missing.any() or filled.missing.sum() < src.missing.sum()
-    assert (out / "cmu/07_01.npz").is_file() and (out / "shared/11_01.bvh").is_file()
+    assert (out / "cmu/07_01.amc").is_file() and (out / "shared/11_01.bvh").is_file()
+    assert (out / "cmu/07.asf").read_bytes() == data.CMU_07_ASF.read_bytes()
     assert rep.samples_filled == sum(r.samples_filled for r in rep.files) > 0
     on_disk = json.loads((out / REPORT_NAME).read_text())
     assert on_disk["status"] == "finished" and on_disk["n_failed"] == 1 and on_disk["n_done"] == 5
     assert on_disk["failed"][0]["file"].endswith("broken.c3d")
 
-    mtimes = {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.suffix in (".c3d", ".npz")}
+    mtimes = {
+        p: p.stat().st_mtime_ns for p in out.rglob("*") if p.suffix in (".c3d", ".npz", ".amc")
+    }
     made["a/b/broken.c3d"].unlink()  # with nothing to do no cluster starts: a quick re-run
     again = rankfill.batch(str(tmp_path / "in" / "**" / "*"), out, method="pchip", workers=1)
     assert len(again.skipped) == 5 and not again.done and not again.failed
@@ -607,6 +610,35 @@ def test_a_cluster_task_publishes_what_a_direct_write_leaves(tmp_path: Path) -> 
                 assert (out / p.name).read_bytes() == p.read_bytes(), p.name
             assert ("t.trc.filled" in {p.name for p in direct.iterdir()}) == (not options)
     assert sorted(p.name for p in out.iterdir()) == [".t.trc.rankfill.json", REPORT_NAME, "t.trc"]
+
+
+def test_a_cluster_task_publishes_an_amc_with_its_skeleton(tmp_path: Path) -> None:
+    # An AMC output is read with the ASF beside it: a staged task must publish that too, and
+    # refuse, as a direct write does, a folder where another skeleton has its name.
+    pytest.importorskip("distributed")
+    src = tmp_path / "in"
+    src.mkdir()
+    shutil.copyfile(data.CMU_07_01_AMC, src / "07_01.amc")
+    shutil.copyfile(data.CMU_07_ASF, src / "07.asf")
+    out = tmp_path / "out"
+    with _cluster() as cluster:
+        rep = rankfill.batch(
+            str(src / "*.amc"), out, method="pchip", scheduler=cluster.scheduler_address
+        )
+        assert rep.ok and rep.files[0].status == "done"
+        assert (out / "07.asf").read_bytes() == data.CMU_07_ASF.read_bytes()
+        assert not [p for p in out.iterdir() if p.name.endswith(".stage")]
+        back = rankfill.read(out / "07_01.amc")
+        assert np.array_equal(back.positions, rankfill.read(src / "07_01.amc").positions)
+        other = tmp_path / "other"
+        other.mkdir()
+        (other / "07.asf").write_text("# someone else\n")
+        rep = rankfill.batch(
+            str(src / "*.amc"), other, method="pchip", scheduler=cluster.scheduler_address
+        )
+        assert rep.files[0].status == "failed" and "another skeleton" in rep.files[0].error
+        assert (other / "07.asf").read_text() == "# someone else\n"
+        assert not (other / "07_01.amc").exists()
 
 
 def test_staging_folders_of_dead_writers_are_swept(tmp_path: Path) -> None:

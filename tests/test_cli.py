@@ -274,14 +274,19 @@ def test_fill_refuses_to_overwrite_the_input(tmp_path: Path) -> None:
 
 
 def test_fill_unwritable_extension(tmp_path: Path) -> None:
-    code, _, err = invoke("fill", data.SAMPLE_C3D, "-o", tmp_path / "x.amc")
-    assert code == 2 and "x.amc" in err and ".c3d" in err
+    code, _, err = invoke("fill", data.SAMPLE_C3D, "-o", tmp_path / "x.tsv")
+    assert code == 2 and "x.tsv" in err and ".c3d" in err
 
 
 def test_bvh_output_needs_a_bvh_input(tmp_path: Path) -> None:
     # Refused before any work: only a BVH input brings the hierarchy and rotations BVH holds.
     code, out, err = invoke("fill", data.SAMPLE_C3D, "-o", tmp_path / "x.bvh")
-    assert code == 2 and "x.bvh" in err and "needs a BVH input" in err and ".trc" in err
+    assert (
+        code == 2
+        and "x.bvh" in err
+        and "BVH output needs an input of that format" in err
+        and ".trc" in err
+    )
     assert err.strip().count("\n") == 0 and not out.strip()
     assert not list(tmp_path.iterdir())
 

@@ -3,8 +3,9 @@
 Each task runs the same ``read -> fill -> write`` path as ``rankfill fill``
 (:func:`rankfill.read`, :func:`rankfill.fill`, :func:`rankfill.write`, the last writing
 atomically). Outputs mirror the input tree below each pattern's fixed prefix (the folders before
-the first glob character), in the input's format; AMC, which rankfill cannot write, is written
-as ``.npz``, which keeps positions, names, rate, units, skeleton and filled flags losslessly.
+the first glob character), in the input's format (an AMC with its ASF beside it); a QTM
+``.tsv``, which rankfill cannot write, as ``.npz``, which keeps positions, names, rate, units,
+skeleton and filled flags losslessly.
 Every output lands inside the output folder; a pattern's ``..`` is resolved before
 matching. A report, ``OUT_DIR/rankfill-batch.json``, is rewritten atomically as files finish,
 so a killed run still leaves one.
@@ -495,6 +496,12 @@ def _fill_file(
             filled = fill(motion, method, **{"workers": 1, **options})
             Path(dst).parent.mkdir(parents=True, exist_ok=True)
             if stage:
+                if Path(dst).suffix.lower() == ".amc":
+                    # The ASF goes beside the published AMC: another skeleton there is refused
+                    # now, as a direct write would.
+                    from .io.asf_amc import skeleton_for
+
+                    skeleton_for(filled, dst)
                 staged = _Staged(_make_stage(Path(dst)), Path(dst), filled)
                 aside = str(staged.file)
                 # The same name as the output: writers that name the file inside it (a side
@@ -699,6 +706,18 @@ def _move_into_place(staged: _Staged, src: Path) -> None:
 
     dst = staged.output
     check_not_input(dst, [src])
+    if dst.suffix.lower() == ".amc":
+        from .io.asf_amc import skeleton_path
+
+        # The skeleton first (a published AMC must find it); one another task of the same
+        # subject put there already is the same file.
+        asf = skeleton_path(staged.file)
+        if asf.exists():
+            final = skeleton_path(dst)
+            if not final.exists():
+                os.replace(asf, final)
+            elif final.read_bytes() != asf.read_bytes():
+                raise OutputError(f"{final}: another skeleton is already there")
     os.replace(staged.file, dst)
     side = side_path(staged.file)
     if side.exists():

@@ -19,7 +19,7 @@ if TYPE_CHECKING:
     from ..solvers import Kind
 
 READ_HELP = "C3D, ASF/AMC, BVH, TRC, CSV (also Vicon Nexus exports), QTM TSV or NPZ"
-WRITE_HELP = "C3D, TRC, CSV or NPZ; BVH for a BVH input"
+WRITE_HELP = "C3D, TRC, CSV or NPZ; BVH or AMC for an input of that format"
 
 SKELETON_OPT = typer.Option(
     None,
@@ -119,13 +119,15 @@ def check_output(
             out,
             f"cannot write '{out.suffix or 'no extension'}' files ({', '.join(writable)})",
         )
-    if out.suffix.lower() == ".bvh" and inputs and inputs[0].suffix.lower() != ".bvh":
-        # Known before any work: BVH holds the rotations of a hierarchy only a BVH input brings.
+    kind = out.suffix.lower()
+    if kind in (".bvh", ".amc") and inputs and inputs[0].suffix.lower() != kind:
+        # Known before any work: BVH and AMC hold the rotations of a skeleton only an input of
+        # that format brings.
         raise UnsupportedFormatError(
             out,
-            "BVH output needs a BVH input (it keeps the input's joint hierarchy and rotations);"
-            f" write this {inputs[0].suffix.lower() or 'input'} as "
-            f"{', '.join(w for w in (writable or ()) if w != '.bvh')}",
+            f"{kind[1:].upper()} output needs an input of that format (it keeps the input's"
+            f" skeleton and its angles); write this {inputs[0].suffix.lower() or 'input'} as "
+            f"{', '.join(w for w in (writable or ()) if w not in ('.bvh', '.amc'))}",
         )
     folder = out.parent if str(out.parent) else Path(".")
     if not folder.is_dir():

@@ -75,7 +75,7 @@ def batch_command(
 ) -> None:
     """Fill every take matching PATTERNS into OUT_DIR, one task per file.
 
-    Outputs keep the input format (AMC, which rankfill cannot write, becomes .npz) and
+    Outputs keep the input format (an AMC with its ASF beside it; QTM .tsv becomes .npz) and
     always land inside OUT_DIR. A take that fails is listed in OUT_DIR/rankfill-batch.json and
     the others go on. Re-running skips a file only when the last report shows its output was
     made from the same input (size and times) with the same method and options. Patterns match

@@ -26,6 +26,7 @@ _READERS: dict[str, str] = {
     ".tsv": "qtm",
 }
 _WRITERS: dict[str, str] = {
+    ".amc": "asf_amc",
     ".bvh": "bvh",
     ".c3d": "c3d",
     ".trc": "trc",
@@ -217,6 +218,9 @@ def write(motion: Motion, path: str | Path, **options: Any) -> Path:
             f"{', '.join(left())} are not written (a .c3d output keeps them)",
             stacklevel=2,
         )
+    # An AMC output needs its ASF beside it; refused before anything is written when another
+    # skeleton already has that name.
+    beside = mod.skeleton_for(motion, p) if p.suffix.lower() == ".amc" else None
     caught: list[warnings.WarningMessage] = []
     part = ""
     try:
@@ -233,6 +237,10 @@ def write(motion: Motion, path: str | Path, **options: Any) -> Path:
         for w in caught:
             text = str(w.message)
             warnings.warn(text.replace(part, str(p)) if part else text, w.category, stacklevel=2)
+    if beside is not None:
+        asf_path, asf_bytes = beside
+        with atomic_path(asf_path, protect=[motion.source_path]) as tmp:
+            Path(tmp).write_bytes(asf_bytes)
     if p.suffix.lower() in SIDE_FILE_FORMATS:
         write_side_file(motion, p, time_base(motion, mod.DEFAULT_FIRST_FRAME).first_frame)
     return p

@@ -26,6 +26,16 @@ def axis_rotation(axis: int, angles: NDArray[np.float64]) -> NDArray[np.float64]
     return out
 
 
+def order_rotation(angles: NDArray[np.float64], order: str) -> NDArray[np.float64]:
+    """Rotation applying ``angles`` (radians, indexed by X, Y, Z) about the axes of ``order``
+    (e.g. ``"XYZ"``), first letter first: ``R = R_z @ R_y @ R_x`` (an ASF ``axis`` line)."""
+    rot = np.eye(3)
+    for letter in order:
+        k = "xyz".index(letter.lower())
+        rot = axis_rotation(k, np.asarray(angles[k], dtype=np.float64)) @ rot
+    return rot
+
+
 def euler_degrees(rotation: Array, axes: tuple[int, int, int], reference: Array) -> Array:
     """Angles (degrees) ``(a, b, c)`` with ``R_axes[0](a) @ R_axes[1](b) @ R_axes[2](c) = R``
     (intrinsic, as BVH composes channels; an ASF dof list is the same read backwards).

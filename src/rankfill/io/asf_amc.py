@@ -25,6 +25,10 @@ Lawrence's ``acclaim2xyz``; checked against independent BVH conversions in the t
   with another ``length`` factor ``L`` is rescaled by ``0.45 / L``.
 * ASF ``direction`` is a unit vector by definition; files round it to six digits, so it is
   renormalised, which makes every segment exactly ``length`` long.
+
+:func:`write` gives a motion read from an AMC file back as AMC, with its ASF beside it: the DOF
+values of every frame whose positions are the file's unchanged (to the bit once read again),
+those of the frames that changed solved from the positions (:mod:`rankfill.io._amc_pose`).
 """
 
 from __future__ import annotations
@@ -40,11 +44,12 @@ from typing import NoReturn
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import FormatError, InputError
+from ..errors import FormatError, InputError, OutputError
 from ..limits import check_motion
 from ..motion import Motion, Skeleton
-from ..units import metres_per_unit
-from ._kinematics import axis_rotation
+from ..units import conversion_factor, metres_per_unit
+from ._amc_pose import solve_values
+from ._kinematics import axis_rotation, order_rotation
 from ._text import parse_number, read_text
 
 #: Inches per file length unit is ``1 / length_factor`` (CMU convention, see module docstring).
@@ -52,6 +57,8 @@ _INCH_M = 0.0254
 #: The ``:units length`` of CMU files, which defines rankfill's "asf" unit.
 _CMU_LENGTH = 0.45
 _ROT_DOFS = ("rx", "ry", "rz")
+#: Frame number of an AMC written without a numbering of its own (CMU files count from 1).
+DEFAULT_FIRST_FRAME = 1
 _TRANS_DOFS = ("tx", "ty", "tz")
 _BONE_DOFS = (*_ROT_DOFS, *_TRANS_DOFS, "l")
 _AXIS_INDEX = {"x": 0, "y": 1, "z": 2}
@@ -225,6 +232,44 @@ class AmcFrames:
         return int(self.frame_numbers.shape[0])
 
 
+@dataclass
+class AmcSource:
+    """What :func:`write` needs to give an AMC file back (set as :attr:`Motion.source`).
+
+    Attributes
+    ----------
+    asf
+        The skeleton.
+    frames
+        The file's DOF values.
+    scale
+        Motion units per file length unit (the reader's factor).
+    units
+        The unit the motion was read in.
+    asf_bytes
+        The ASF file as read (written beside an AMC output), None when the skeleton was given
+        parsed.
+    """
+
+    asf: AsfSkeleton
+    frames: AmcFrames
+    scale: float
+    units: str
+    asf_bytes: bytes | None = None
+
+    def select_frames(self, start: int, stop: int) -> AmcSource:
+        """The file cropped to frames ``start:stop`` (what :meth:`Motion.select_frames` calls)."""
+        f = self.frames
+        cropped = AmcFrames(
+            f.frame_numbers[start:stop],
+            {k: v[start:stop] for k, v in f.values.items()},
+            f.angle_unit,
+            f.fully_specified,
+            f.path,
+        )
+        return AmcSource(self.asf, cropped, self.scale, self.units, self.asf_bytes)
+
+
 # ---------------------------------------------------------------------------------- helpers
 def _limit(token: str, path: Path, line: int) -> float:
     """A limit value; ``inf``/``-inf`` are allowed (unlimited), NaN is not."""
@@ -244,15 +289,6 @@ def _order(token: str, path: Path, line: int) -> str:
     if len(order) != 3 or sorted(order) != ["X", "Y", "Z"]:
         raise FormatError(path, f"rotation order {token!r} must be a permutation of XYZ", line=line)
     return order
-
-
-def _euler(angles: NDArray[np.float64], order: str) -> NDArray[np.float64]:
-    """Rotation applying ``angles`` (indexed by X, Y, Z) in ``order``, first letter first."""
-    rot = np.eye(3)
-    for letter in order:
-        k = _AXIS_INDEX[letter.lower()]
-        rot = axis_rotation(k, np.asarray(angles[k], dtype=np.float64)) @ rot
-    return rot
 
 
 # ---------------------------------------------------------------------------------- ASF
@@ -859,7 +895,7 @@ def forward_kinematics(
 
     root = asf.root
     rch = channels("root", root.order)
-    c_root = _euler(root.orientation, root.axis_order)
+    c_root = order_rotation(root.orientation, root.axis_order)
     m_root = motion_rotation(rch, root.order)
     rotations[0] = c_root @ m_root @ c_root.T
     trans = np.stack([rch.get(d, np.zeros(n_frames)) for d in _TRANS_DOFS], axis=1)
@@ -876,7 +912,7 @@ def forward_kinematics(
         r_parent = rotations[parent]
         assert r_parent is not None
         ch = channels(bone.name, bone.dof)
-        c = _euler(bone.axis, bone.axis_order)
+        c = order_rotation(bone.axis, bone.axis_order)
         if any(d in _ROT_DOFS and d in ch for d in bone.dof):
             r_global = r_parent @ (c @ motion_rotation(ch, bone.dof) @ c.T)
         else:  # C I C^T = I: the bone turns with its parent
@@ -1018,19 +1054,182 @@ def read(
     rigid = not any(d in ("tx", "ty", "tz", "l") for b in asf.bones for d in b.dof)
     lengths = [b.length * scale for b in asf.bones] if rigid else None
     skel = Skeleton(asf.edges, lengths, name=asf.name)
+    asf_bytes = None
+    if asf.path is not None:
+        try:
+            asf_bytes = Path(asf.path).read_bytes()
+        except OSError:
+            asf_bytes = None
     return Motion(
         positions,
         asf.point_names,
         rate,
         units=unit_name,
         skeleton=skel,
+        source=AmcSource(asf, frames, scale, unit_name, asf_bytes),
         source_path=p,
         first_frame=int(frames.frame_numbers[0]),
     )
 
 
+def skeleton_path(amc_path: str | Path) -> Path:
+    """Where an AMC output's ASF goes: ``<subject>.asf`` beside it, the name :func:`find_asf`
+    looks for (``07_01_filled.amc`` -> ``07.asf``)."""
+    amc = Path(amc_path)
+    return amc.with_name(f"{amc.stem.split('_', 1)[0]}.asf")
+
+
+def skeleton_for(motion: Motion, amc_path: str | Path) -> tuple[Path, bytes] | None:
+    """The ASF file to write beside ``amc_path`` (path and bytes), None when the one there is
+    already it or the skeleton was given parsed; refuses another skeleton under that name.
+
+    Raises
+    ------
+    OutputError
+        When ``<subject>.asf`` beside the output holds another skeleton: the AMC would be read
+        with it.
+    """
+    src = motion.source if isinstance(motion.source, AmcSource) else None
+    if src is None or src.asf_bytes is None:
+        return None
+    target = skeleton_path(amc_path)
+    if target.exists():
+        try:
+            same = target.read_bytes() == src.asf_bytes
+        except OSError as exc:
+            raise OutputError(f"{target}: cannot read the ASF already there ({exc})") from None
+        if same:
+            return None
+        raise OutputError(
+            f"{target}: another skeleton is already there, and {Path(amc_path).name} would be "
+            "read with it; write the AMC to another folder"
+        )
+    return target, src.asf_bytes
+
+
+def write(motion: Motion, path: str | Path) -> None:
+    """Write a motion read from an AMC file as AMC (see the module docstring).
+
+    Parameters
+    ----------
+    motion
+        A motion whose ``source`` is the :class:`AmcSource` of the AMC it was read from, with
+        its root and bones in the skeleton's order (filled, denoised, sketched, repaired or
+        cropped).
+    path
+        Output path (``rankfill.io.write`` passes a temporary file beside the target and
+        writes the ASF beside the output, :func:`skeleton_for`).
+
+    Raises
+    ------
+    InputError
+        When the motion does not come from an AMC file or no longer has its skeleton's points.
+    """
+    src = motion.source if isinstance(motion.source, AmcSource) else None
+    if src is None:
+        raise InputError(
+            "AMC holds the joint angles of an ASF skeleton, which only a motion read from an"
+            " AMC file carries; write this one as .c3d, .trc, .csv or .npz"
+        )
+    asf, frames = src.asf, src.frames
+    if motion.point_names != asf.point_names or motion.n_frames != frames.n_frames:
+        raise InputError(
+            "the motion no longer has the points of the AMC it was read from "
+            f"({motion.n_frames} frames x {motion.n_points} points against {frames.n_frames} x "
+            f"{len(asf.point_names)}); write it as .c3d, .trc, .csv or .npz"
+        )
+    target = motion.positions * (conversion_factor(motion.units, src.units) / src.scale)
+    with np.errstate(over="ignore", invalid="ignore"):
+        own = forward_kinematics(asf, frames)
+        scale = 1.0 + float(np.max(np.abs(own))) if own.size else 1.0
+        moved = np.abs(target - own) > 1e-9 * scale
+    changed = np.flatnonzero(moved.any(axis=(1, 2)))
+    values = solve_values(asf, frames.values, target, changed)
+    written = AmcFrames(
+        frames.frame_numbers, values, frames.angle_unit, frames.fully_specified, frames.path
+    )
+    _report_departures(motion, asf, written, target, changed, src, path)
+    to_file = math.pi / 180.0 if frames.angle_unit == "deg" else 1.0
+    numbers = motion.first_frame + np.arange(motion.n_frames)
+    head = [f"# written by rankfill from {frames.path.name if frames.path else 'an AMC file'}"]
+    head += [":FULLY-SPECIFIED", ":DEGREES" if frames.angle_unit == "deg" else ":RADIANS"]
+    names = ["root", *(b.name for b in asf.bones if b.dof)]
+    columns = [_file_values(values[n], asf, n, to_file).tolist() for n in names]
+    lines = head
+    for f in range(motion.n_frames):
+        lines.append(str(int(numbers[f])))
+        for name, col in zip(names, columns, strict=True):
+            lines.append(" ".join([name, *map(repr, col[f])]))
+    Path(path).write_text("\n".join(lines) + "\n", encoding="ascii")
+
+
+def _file_values(
+    values: NDArray[np.float64], asf: AsfSkeleton, name: str, to_rad: float
+) -> NDArray[np.float64]:
+    """A bone's values as the file writes them: angles back in its unit, each the number that
+    reads back as the same radians (so that a frame left as read is read again to the bit)."""
+    dofs = asf.root.order if name == "root" else asf.bone(name).dof
+    out = values.copy()
+    rot = np.array([d in _ROT_DOFS for d in dofs], dtype=bool)
+    if to_rad != 1.0 and rot.any():
+        rad = values[:, rot]
+        deg = rad / to_rad
+        for _ in range(4):
+            off = deg * to_rad != rad
+            if not off.any():
+                break
+            up = deg * to_rad < rad
+            deg = np.where(off, np.nextafter(deg, np.where(up, np.inf, -np.inf)), deg)
+        out[:, rot] = deg
+    return out
+
+
+#: Written positions farther than this from the motion's (mm) are reported.
+WRITE_TOLERANCE_MM = 0.01
+
+
+def _report_departures(
+    motion: Motion,
+    asf: AsfSkeleton,
+    written: AmcFrames,
+    target: NDArray[np.float64],
+    frames: NDArray[np.intp],
+    src: AmcSource,
+    path: str | Path,
+) -> None:
+    """Warn about samples the written file cannot put where the motion has them."""
+    import warnings
+
+    missing = motion.missing
+    if missing.any():
+        warnings.warn(
+            f"{path}: AMC cannot mark a sample missing; {int(missing.sum())} missing samples of "
+            f"{int(missing.any(axis=0).sum())} points are written where the file's own angles "
+            "put them",
+            stacklevel=3,
+        )
+    if len(frames) == 0:
+        return
+    with np.errstate(over="ignore", invalid="ignore"):
+        got = forward_kinematics(asf, written)[frames]
+    mm = src.scale * conversion_factor(src.units, "mm")
+    off = np.linalg.norm(got - target[frames], axis=2) * mm
+    off = np.where(np.isfinite(off), off, 0.0)
+    far = off > WRITE_TOLERANCE_MM
+    if far.any():
+        f, j = np.unravel_index(int(np.argmax(off)), off.shape)
+        warnings.warn(
+            f"{path}: AMC bones have the ASF's lengths and degrees of freedom; {int(far.sum())} "
+            f"samples are written up to {off[f, j]:.3g} mm from the motion's positions (most: "
+            f"{motion.point_names[j]} at frame {motion.first_frame + int(frames[f])})",
+            stacklevel=3,
+        )
+
+
 __all__ = [
+    "WRITE_TOLERANCE_MM",
     "AmcFrames",
+    "AmcSource",
     "AsfBone",
     "AsfRoot",
     "AsfSkeleton",
@@ -1040,4 +1239,7 @@ __all__ = [
     "read",
     "read_amc",
     "read_asf",
+    "skeleton_for",
+    "skeleton_path",
+    "write",
 ]

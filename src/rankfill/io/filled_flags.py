@@ -1,6 +1,6 @@
 """Filled flags beside text outputs: which samples of a TRC, CSV or BVH file a fill produced.
 
-TRC, BVH and rankfill's wide CSV cannot mark a sample as filled, and other programs read them
+TRC, BVH, AMC and rankfill's wide CSV cannot mark a sample as filled, and other programs read them
 (OpenSim, Excel, MATLAB, Blender), so an extra column would break them. :func:`rankfill.io.write`
 therefore writes, next to ``walk.trc``, ``walk.bvh`` or ``walk.csv`` of a motion with filled
 samples, a side file ``walk.trc.filled`` (``walk.csv.filled``), and :func:`rankfill.io.read`
@@ -31,7 +31,7 @@ from ..motion import Motion, find_gaps
 from .atomic import atomic_path
 
 #: Extensions whose outputs get a side file.
-SIDE_FILE_FORMATS = (".trc", ".csv", ".bvh")
+SIDE_FILE_FORMATS = (".trc", ".csv", ".bvh", ".amc")
 SUFFIX = ".filled"
 _MAGIC = "# rankfill filled samples of "
 _HEADER = "point\tfirst_frame\tlast_frame"

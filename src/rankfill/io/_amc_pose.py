@@ -1,0 +1,277 @@
+"""Joint positions back to AMC DOF values (the inverse of :func:`asf_amc.forward_kinematics`).
+
+As for BVH (:mod:`rankfill.io._bvh_pose`), frames whose positions are the file's keep their
+values, and the others are solved from the root down, each bone from the positions already
+realised above it. A bone turns about its start; what its rotation must place is its own end,
+the ends of the bones below it that have no DOF of their own (CMU's hip joints below the root,
+a thumb's fixed tip), and, when a bone below it turns about fewer than three axes (a CMU knee
+about one), that bone's end too, since the hinge's axis turns with this bone: a femur's twist
+decides where the ankle can go. With three rotation DOFs the starting rotation is the one
+:func:`rankfill.io._kinematics.fit_rotation` gives (the file's twist kept where the vectors do
+not fix it); with hinges below, or fewer DOFs, Gauss-Newton steps on the placed points' offsets
+from their targets refine the angles, from the file's. The angles are written as the bone's DOF
+values, nearest the file's. Translation and length DOFs keep the file's values; the root's
+translation is solved.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ._kinematics import axis_rotation, euler_degrees, fit_rotation, order_rotation
+
+if TYPE_CHECKING:
+    from .asf_amc import AsfSkeleton
+
+Array = NDArray[np.float64]
+
+_ROT = ("rx", "ry", "rz")
+_TRANS = ("tx", "ty", "tz")
+#: Gauss-Newton steps of a bone's angles, and the finite difference of their derivatives.
+_STEPS = 20
+_DELTA = 1e-7
+#: Bones solved together at most: one and the chains of fewer-axis bones below it.
+MAX_GROUP = 6
+
+
+def _motion_rotation(axes: list[int], angles: Array) -> Array:
+    """``R_last @ ... @ R_first`` for rotation DOFs about ``axes`` by ``angles`` ``(n, k)``."""
+    rot = np.broadcast_to(np.eye(3), (angles.shape[0], 3, 3))
+    for k, axis in enumerate(axes):
+        rot = axis_rotation(axis, angles[:, k]) @ rot
+    return np.asarray(rot)
+
+
+def _free(dofs: tuple[str, ...]) -> bool:
+    """Whether a bone moves its end on its own (a rotation, translation or length DOF)."""
+    return any(d in _ROT or d in _TRANS or d == "l" for d in dofs)
+
+
+def _fixed_below(asf: AsfSkeleton, name: str) -> list[tuple[int, Array]]:
+    """The bones below ``name`` reached through bones without DOFs, each with its end's vector
+    from ``name``'s end in ``name``'s frame: ``(point index, vector)``."""
+    out: list[tuple[int, Array]] = []
+    for child in asf.hierarchy.get(name, []):
+        bone = asf.bone(child)
+        if _free(bone.dof):
+            continue
+        v = bone.direction * bone.length
+        out.append((asf.bones.index(bone) + 1, v))
+        out.extend((i, v + w) for i, w in _fixed_below(asf, child))
+    return out
+
+
+@dataclass
+class _Link:
+    """A bone of one solve: its frame ``c``, its rotation DOFs (columns in its values, axes),
+    its end's vector from its start (``own``, per frame; zero for the root), the points it
+    places (its end when ``point`` is set, then its fixed bones, by vectors from its end), and
+    the link whose end it starts at (-1: the pivot)."""
+
+    c: Array
+    cols: list[int]
+    axes: list[int]
+    own: Array
+    point: int | None
+    fixed: list[tuple[int, Array]]
+    parent: int
+
+    def local(self, angles: Array) -> Array:
+        return np.asarray(self.c @ _motion_rotation(self.axes, angles) @ self.c.T)
+
+    @property
+    def points(self) -> list[int]:
+        return ([self.point] if self.point is not None else []) + [i for i, _ in self.fixed]
+
+
+def _link(asf: AsfSkeleton, name: str, values: Array, parent: int) -> _Link:
+    from .asf_amc import AsfBone
+
+    if name == "root":
+        dofs, c = asf.root.order, order_rotation(asf.root.orientation, asf.root.axis_order)
+        own, point = np.zeros((len(values), 3)), None
+    else:
+        bone: AsfBone = asf.bone(name)
+        dofs, c = bone.dof, order_rotation(bone.axis, bone.axis_order)
+        ch = {d: values[:, k] for k, d in enumerate(dofs)}
+        length = bone.length + ch["l"] if "l" in ch else np.full(len(values), bone.length)
+        own, point = bone.direction[None, :] * length[:, None], asf.bones.index(bone) + 1
+    cols = [k for k, d in enumerate(dofs) if d in _ROT]
+    return _Link(
+        c, cols, [_ROT.index(dofs[k]) for k in cols], own, point, _fixed_below(asf, name), parent
+    )
+
+
+def _placed(links: list[_Link], params: Array) -> tuple[Array, Array]:
+    """The points a group's angles ``params`` ``(n, all DOFs)`` place, relative to the pivot in
+    the parent's frame, ``(n, points, 3)``, and the first link's rotation ``(n, 3, 3)``."""
+    rots: list[Array] = []
+    ends: list[Array] = []
+    out: list[Array] = []
+    at = 0
+    for link in links:
+        k = len(link.cols)
+        local = link.local(params[:, at : at + k])
+        at += k
+        rot = local if link.parent < 0 else rots[link.parent] @ local
+        start = np.zeros_like(link.own) if link.parent < 0 else ends[link.parent]
+        end = start + np.einsum("nij,nj->ni", rot, link.own)
+        rots.append(rot)
+        ends.append(end)
+        if link.point is not None:
+            out.append(end)
+        out.extend(end + np.einsum("nij,j->ni", rot, v) for _, v in link.fixed)
+    return np.stack(out, axis=1), rots[0]
+
+
+def _solve(
+    links: list[_Link], values: list[Array], targets: Array, present: NDArray[np.bool_]
+) -> Array:
+    """The first link's angles ``(n, k)`` that place the group's points nearest ``targets``."""
+    params = np.concatenate(
+        [v[:, link.cols] for link, v in zip(links, values, strict=True)], axis=1
+    )
+    first = links[0]
+    k0 = len(first.cols)
+    if k0 == 3:
+        # The rigid start: the first link's own points turned onto theirs, twist kept.
+        base = first.own[0]
+        vectors = [base] if first.point is not None else []
+        vectors += [base + v for _, v in first.fixed]
+        if vectors and (np.linalg.norm(vectors, axis=1) > 1e-12).any():
+            k_own = len(vectors)
+            start = first.local(params[:, :3])
+            fitted = fit_rotation(np.stack(vectors), targets[:, :k_own], present[:, :k_own], start)
+            m = np.einsum("ji,njk,kl->nil", first.c, fitted, first.c)
+            # C^T L C is the motion rotation R_3 R_2 R_1: intrinsic about the DOF axes reversed.
+            rev = (first.axes[2], first.axes[1], first.axes[0])
+            ref = np.rad2deg(params[:, 2::-1])
+            params[:, :3] = np.deg2rad(euler_degrees(m, rev, ref))[:, ::-1]
+        if len(links) == 1:
+            return params[:, :3]
+    mask = present[:, :, None].astype(float)
+    goal = np.where(present[:, :, None], targets, 0.0)
+
+    def residual(p: Array) -> Array:
+        got, _ = _placed(links, p)
+        return np.asarray(((got - goal) * mask).reshape(len(p), -1))
+
+    # Levenberg-Marquardt, per frame: a step that does not lower the frame's misfit is undone
+    # and the damping raised, so that no frame ends farther than it started.
+    damping = np.full(len(params), 1e-6)
+    r = residual(params)
+    cost = np.einsum("nr,nr->n", r, r)
+    eye = np.eye(params.shape[1])
+    for _ in range(_STEPS):
+        jac = np.stack(
+            [
+                (residual(params + _DELTA * e) - residual(params - _DELTA * e)) / (2 * _DELTA)
+                for e in eye
+            ],
+            axis=2,
+        )
+        jtj = np.einsum("nri,nrj->nij", jac, jac)
+        scale = np.trace(jtj, axis1=1, axis2=2) / len(eye) + 1e-300
+        jtj = jtj + (damping * scale)[:, None, None] * eye
+        step = np.linalg.solve(jtj, -np.einsum("nri,nr->ni", jac, r)[..., None])[..., 0]
+        trial = params + step
+        r_trial = residual(trial)
+        cost_trial = np.einsum("nr,nr->n", r_trial, r_trial)
+        better = cost_trial < cost
+        params = np.where(better[:, None], trial, params)
+        r = np.where(better[:, None], r_trial, r)
+        cost = np.where(better, cost_trial, cost)
+        damping = np.where(better, damping / 3.0, damping * 10.0)
+        if np.abs(np.where(better[:, None], step, 0.0)).max(initial=0.0) < 1e-13:
+            break
+    return params[:, :k0]
+
+
+def solve_values(
+    asf: AsfSkeleton, values: dict[str, Array], targets: Array, frames: NDArray[np.intp]
+) -> dict[str, Array]:
+    """DOF values (``"root"`` and each bone -> ``(n_frames, n_dof)``, radians and file units):
+    the file's, with ``frames`` solved for ``targets`` ``(n_frames, 1 + n_bones, 3)`` (file
+    length units, NaN where a point is missing)."""
+    out = {k: v.copy() for k, v in values.items()}
+    if len(frames) == 0:
+        return out
+    tgt = targets[frames]
+    n = len(frames)
+    realised = np.zeros((n, 1 + len(asf.bones), 3))
+    glob: list[Array | None] = [None] * (1 + len(asf.bones))
+    point_of = {name: i for i, name in enumerate(asf.point_names)}
+    sub = {k: v[frames] for k, v in out.items()}
+
+    root = asf.root
+    rv = sub["root"]
+    here = tgt[:, 0]
+    seen = np.isfinite(here).all(axis=1)
+    trans = np.zeros((n, 3))
+    for k, d in enumerate(root.order):
+        if d in _TRANS:
+            axis = _TRANS.index(d)
+            rv[seen, k] = here[seen, axis] - root.position[axis]
+            trans[:, axis] = rv[:, k]
+    realised[:, 0] = root.position + trans
+    eye = np.broadcast_to(np.eye(3), (n, 3, 3))
+
+    def turn(name: str, pivot: Array, parent_rot: Array) -> Array:
+        """Solve ``name``'s rotation DOFs in ``sub`` and return its global rotation."""
+        first = _link(asf, name, sub[name], -1)
+        if not first.cols:
+            return parent_rot
+        # The bones below that turn about fewer than three axes, down each chain of them (a
+        # CMU forearm, wrist and hand): where their ends can go turns with this bone.
+        group: list[tuple[str, int]] = [(name, -1)]
+        for i, (above, _) in enumerate(group):
+            if len(group) >= MAX_GROUP:
+                break
+            group += [
+                (c, i)
+                for c in asf.hierarchy.get(above, [])
+                if 0 < sum(d in _ROT for d in asf.bone(c).dof) < 3
+                and not any(d in _TRANS or d == "l" for d in asf.bone(c).dof)
+            ][: MAX_GROUP - len(group)]
+        points = [p for b, i in group for p in _link(asf, b, sub[b], i).points]
+        if points:
+            rel = np.einsum("nji,nkj->nki", parent_rot, tgt[:, points] - pivot[:, None, :])
+            present = np.isfinite(rel).all(axis=2)
+            solved = present.any(axis=1)
+            if solved.any():
+                rows = [sub[b][solved] for b, _ in group]
+                links = [_link(asf, b, r, i) for (b, i), r in zip(group, rows, strict=True)]
+                angles = _solve(
+                    links, rows, np.where(present[:, :, None], rel, 0.0)[solved], present[solved]
+                )
+                sub[name][np.ix_(solved, first.cols)] = angles
+        return np.asarray(parent_rot @ first.local(sub[name][:, first.cols]))
+
+    glob[0] = turn("root", realised[:, 0], eye)
+    for b_idx in asf.fk_order():
+        bone = asf.bones[b_idx]
+        me = b_idx + 1
+        parent = point_of[bone.parent]
+        r_parent = glob[parent]
+        assert r_parent is not None
+        start = realised[:, parent].copy()
+        bv = sub.get(bone.name, np.zeros((n, 0)))
+        ch = {d: bv[:, k] for k, d in enumerate(bone.dof)}
+        if any(d in ch for d in _TRANS):
+            c = order_rotation(bone.axis, bone.axis_order)
+            t = np.stack([ch.get(d, np.zeros(n)) for d in _TRANS], axis=1)
+            start = start + np.einsum("nij,nj->ni", r_parent, t @ c.T)
+        rot = turn(bone.name, start, r_parent) if bone.name in sub else r_parent
+        glob[me] = rot
+        link = _link(asf, bone.name, bv, -1)
+        realised[:, me] = start + np.einsum("nij,nj->ni", rot, link.own)
+    for name, v in sub.items():
+        out[name][frames] = v
+    return out
+
+
+__all__ = ["solve_values"]

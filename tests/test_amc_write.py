@@ -1,0 +1,138 @@
+"""AMC writer: exact round trips, the ASF beside the output, angles solved from positions."""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+import rankfill
+from rankfill import data
+from rankfill.cli import app
+from rankfill.errors import InputError, OutputError
+from rankfill.io import asf_amc
+
+MM = rankfill.units.conversion_factor("asf", "mm")
+
+
+@pytest.fixture(scope="module")
+def walk() -> rankfill.Motion:
+    return rankfill.read(data.CMU_07_01_AMC)
+
+
+def _moved_angles(motion: rankfill.Motion, frames: slice, size: float, seed: int) -> np.ndarray:
+    """Positions of the take with every rotation DOF of ``frames`` moved by up to ``size`` rad."""
+    src = motion.source
+    rng = np.random.default_rng(seed)
+    values = {k: v.copy() for k, v in src.frames.values.items()}
+    for name, v in values.items():
+        dofs = src.asf.root.order if name == "root" else src.asf.bone(name).dof
+        rot = [i for i, d in enumerate(dofs) if d in ("rx", "ry", "rz")]
+        block = v[frames]
+        block[:, rot] += rng.uniform(-size, size, (len(block), len(rot)))
+        v[frames] = block
+    return np.asarray(asf_amc.forward_kinematics(src.asf, values) * src.scale)
+
+
+def test_an_unchanged_motion_is_written_back_with_its_skeleton(
+    walk: rankfill.Motion, tmp_path: Path
+) -> None:
+    out = rankfill.write(walk, tmp_path / "07_01_copy.amc")
+    asf = tmp_path / "07.asf"
+    assert asf.read_bytes() == data.CMU_07_ASF.read_bytes()
+    again = rankfill.read(out)  # finds 07.asf beside it
+    assert np.array_equal(again.positions, walk.positions)
+    assert again.first_frame == walk.first_frame and again.point_names == walk.point_names
+    # The angles read back are the file's to the bit (written in degrees, read as radians).
+    for name, v in walk.source.frames.values.items():
+        assert np.array_equal(again.source.frames.values[name], v), name
+    # A second output of the same subject beside it shares the ASF; converted units go back.
+    rankfill.write(walk.to_units("mm"), tmp_path / "07_01_mm.amc")
+    np.testing.assert_allclose(rankfill.read(tmp_path / "07_01_mm.amc").positions, walk.positions)
+
+
+def test_changed_frames_are_solved_from_their_positions(
+    walk: rankfill.Motion, tmp_path: Path
+) -> None:
+    # Every joint turned by up to 10 degrees over frames 100-120: the knees and elbows turn
+    # about one axis, so the thigh's and the upper arm's twist must be solved with them.
+    target = _moved_angles(walk, slice(100, 120), np.deg2rad(10.0), 0)
+    with warnings.catch_warnings(record=True):
+        warnings.simplefilter("always")
+        out = rankfill.write(walk.replace(positions=target), tmp_path / "07_01_moved.amc")
+    got = rankfill.read(out)
+    off = np.linalg.norm(got.positions - target, axis=2) * MM
+    assert off.max() < 0.5, off.max()
+    assert np.median(off[100:120]) < 1e-6
+    # Frames whose positions did not change keep the file's values exactly.
+    for name, v in walk.source.frames.values.items():
+        assert np.array_equal(got.source.frames.values[name][:100], v[:100]), name
+        assert np.array_equal(got.source.frames.values[name][120:], v[120:]), name
+
+
+def test_positions_no_skeleton_can_take_are_reported(walk: rankfill.Motion, tmp_path: Path) -> None:
+    target = walk.positions.copy()
+    knee = walk.point_names.index("ltibia")
+    target[50, knee] += 3.0  # 17 cm off the shin's length
+    with pytest.warns(UserWarning, match=r"degrees of freedom.*ltibia at frame"):
+        rankfill.write(walk.replace(positions=target), tmp_path / "07_01_bad.amc")
+
+
+def test_another_skeleton_beside_the_output_is_never_overwritten(
+    walk: rankfill.Motion, tmp_path: Path
+) -> None:
+    other = tmp_path / "07.asf"
+    other.write_text("# another subject's skeleton\n")
+    with pytest.raises(OutputError, match=r"07\.asf: another skeleton"):
+        rankfill.write(walk, tmp_path / "07_01.amc")
+    assert other.read_text() == "# another subject's skeleton\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["07.asf"]
+
+
+def test_only_a_motion_read_from_amc_is_written_as_amc(tmp_path: Path) -> None:
+    serve = rankfill.read(data.TENNIS_C3D)
+    with pytest.raises(InputError, match=r"x\.amc.*joint angles of an ASF skeleton"):
+        rankfill.write(serve, tmp_path / "x.amc")
+    code = CliRunner().invoke(app, ["fill", str(data.SAMPLE_C3D), "-o", str(tmp_path / "y.amc")])
+    assert code.exit_code == 2 and "AMC output needs an input of that format" in code.output
+    assert not list(tmp_path.iterdir())
+
+
+def test_crops_and_filled_flags_come_back(walk: rankfill.Motion, tmp_path: Path) -> None:
+    part = walk.select_frames(40, 90)
+    flagged = part.copy()
+    flagged.filled[5:9, 3] = True
+    out = rankfill.write(flagged, tmp_path / "07_01_part.amc")
+    back = rankfill.read(out)
+    assert back.first_frame == walk.first_frame + 40 and back.n_frames == 50
+    assert np.array_equal(back.positions, walk.positions[40:90])
+    assert np.array_equal(back.filled, flagged.filled)
+
+
+def test_the_cli_fills_an_amc_take_into_amc(tmp_path: Path) -> None:
+    src = tmp_path / "in"
+    src.mkdir()
+    (src / "07.asf").write_bytes(data.CMU_07_ASF.read_bytes())
+    (src / "07_01.amc").write_bytes(data.CMU_07_01_AMC.read_bytes())
+    out = tmp_path / "out"
+    out.mkdir()
+    result = CliRunner().invoke(app, ["fill", str(src / "07_01.amc"), "-o", str(out / "07_01.amc")])
+    assert result.exit_code == 0, result.output
+    assert (out / "07.asf").is_file()
+    got = rankfill.read(out / "07_01.amc")
+    assert np.array_equal(got.positions, rankfill.read(src / "07_01.amc").positions)
+
+
+def test_every_shared_amc_round_trips(shared_data: Path, tmp_path: Path) -> None:
+    amcs = sorted((shared_data / "cmu" / "asf_amc").glob("*/*.amc"))
+    if not amcs:
+        pytest.skip("no CMU AMC files in the shared data")
+    for i, path in enumerate(amcs[:: max(1, len(amcs) // 12)]):
+        motion = rankfill.read(path)
+        folder = tmp_path / str(i)
+        folder.mkdir()
+        back = rankfill.read(rankfill.write(motion, folder / path.name))
+        assert np.array_equal(back.positions, motion.positions), path.name
