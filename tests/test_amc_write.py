@@ -77,8 +77,14 @@ def test_positions_no_skeleton_can_take_are_reported(walk: rankfill.Motion, tmp_
     target = walk.positions.copy()
     knee = walk.point_names.index("ltibia")
     target[50, knee] += 3.0  # 17 cm off the shin's length
-    with pytest.warns(UserWarning, match=r"degrees of freedom.*ltibia at frame"):
-        rankfill.write(walk.replace(positions=target), tmp_path / "07_01_bad.amc")
+    # (Frame numbers are the file's: its array index 50 is its frame 51.)
+    with pytest.warns(UserWarning, match=r"degrees of freedom.*(ltibia|lfoot) at frame 51\)"):
+        out = rankfill.write(walk.replace(positions=target), tmp_path / "07_01_bad.amc")
+    got = rankfill.read(out)
+    # The leg is written as near as the skeleton allows, the rest of the frame where it was.
+    others = np.ones(walk.n_points, dtype=bool)
+    others[[knee - 1, knee, knee + 1, knee + 2]] = False  # lfemur, ltibia, lfoot, ltoes
+    np.testing.assert_allclose(got.positions[50, others], walk.positions[50, others], atol=1e-9)
 
 
 def test_another_skeleton_beside_the_output_is_never_overwritten(

@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from ._kinematics import axis_rotation, euler_degrees, fit_rotation, order_rotation
+from ._kinematics import euler_degrees, fit_rotation, order_rotation
 
 if TYPE_CHECKING:
     from .asf_amc import AsfSkeleton
@@ -31,19 +31,20 @@ Array = NDArray[np.float64]
 
 _ROT = ("rx", "ry", "rz")
 _TRANS = ("tx", "ty", "tz")
-#: Gauss-Newton steps of a bone's angles, and the finite difference of their derivatives.
+#: Levenberg-Marquardt steps of a bone's angles at most, and the finite difference of their
+#: derivatives.
 _STEPS = 20
 _DELTA = 1e-7
 #: Bones solved together at most: one and the chains of fewer-axis bones below it.
 MAX_GROUP = 6
 
 
-def _motion_rotation(axes: list[int], angles: Array) -> Array:
-    """``R_last @ ... @ R_first`` for rotation DOFs about ``axes`` by ``angles`` ``(n, k)``."""
-    rot = np.broadcast_to(np.eye(3), (angles.shape[0], 3, 3))
-    for k, axis in enumerate(axes):
-        rot = axis_rotation(axis, angles[:, k]) @ rot
-    return np.asarray(rot)
+def _about(u: Array, angles: Array) -> Array:
+    """Rotations ``(n, 3, 3)`` by ``angles`` about the unit axis ``u`` (Rodrigues)."""
+    k = np.array([[0.0, -u[2], u[1]], [u[2], 0.0, -u[0]], [-u[1], u[0], 0.0]])
+    c = np.cos(angles)[:, None, None]
+    s = np.sin(angles)[:, None, None]
+    return np.asarray(c * np.eye(3) + s * k + (1.0 - c) * np.outer(u, u))
 
 
 def _free(dofs: tuple[str, ...]) -> bool:
@@ -81,7 +82,12 @@ class _Link:
     parent: int
 
     def local(self, angles: Array) -> Array:
-        return np.asarray(self.c @ _motion_rotation(self.axes, angles) @ self.c.T)
+        """``C @ M @ C.T``: each DOF turns about its axis as the bone frame carries it."""
+        rot: Array | None = None
+        for k, axis in enumerate(self.axes):
+            step = _about(self.c[:, axis], angles[:, k])
+            rot = step if rot is None else step @ rot
+        return np.broadcast_to(np.eye(3), (len(angles), 3, 3)) if rot is None else rot
 
     @property
     def points(self) -> list[int]:
@@ -106,9 +112,10 @@ def _link(asf: AsfSkeleton, name: str, values: Array, parent: int) -> _Link:
     )
 
 
-def _placed(links: list[_Link], params: Array) -> tuple[Array, Array]:
-    """The points a group's angles ``params`` ``(n, all DOFs)`` place, relative to the pivot in
-    the parent's frame, ``(n, points, 3)``, and the first link's rotation ``(n, 3, 3)``."""
+def _placed(links: list[_Link], params: Array, rows: NDArray[np.intp]) -> tuple[Array, Array]:
+    """The points a group's angles ``params`` ``(n, all DOFs)`` place in its frames ``rows``,
+    relative to the pivot in the parent's frame, ``(n, points, 3)``, and the first link's
+    rotation ``(n, 3, 3)``."""
     rots: list[Array] = []
     ends: list[Array] = []
     out: list[Array] = []
@@ -118,8 +125,9 @@ def _placed(links: list[_Link], params: Array) -> tuple[Array, Array]:
         local = link.local(params[:, at : at + k])
         at += k
         rot = local if link.parent < 0 else rots[link.parent] @ local
-        start = np.zeros_like(link.own) if link.parent < 0 else ends[link.parent]
-        end = start + np.einsum("nij,nj->ni", rot, link.own)
+        own = link.own[rows]
+        start = np.zeros_like(own) if link.parent < 0 else ends[link.parent]
+        end = start + np.einsum("nij,nj->ni", rot, own)
         rots.append(rot)
         ends.append(end)
         if link.point is not None:
@@ -156,38 +164,43 @@ def _solve(
     mask = present[:, :, None].astype(float)
     goal = np.where(present[:, :, None], targets, 0.0)
 
-    def residual(p: Array) -> Array:
-        got, _ = _placed(links, p)
-        return np.asarray(((got - goal) * mask).reshape(len(p), -1))
+    def residual(p: Array, rows: NDArray[np.intp]) -> Array:
+        got, _ = _placed(links, p, rows)
+        return np.asarray(((got - goal[rows]) * mask[rows]).reshape(len(rows), -1))
 
     # Levenberg-Marquardt, per frame: a step that does not lower the frame's misfit is undone
-    # and the damping raised, so that no frame ends farther than it started.
-    damping = np.full(len(params), 1e-6)
-    r = residual(params)
+    # and the damping raised, so that no frame ends farther than it started; a frame leaves
+    # the loop once its steps stop changing it.
+    every = np.arange(len(params))
+    r = residual(params, every)
     cost = np.einsum("nr,nr->n", r, r)
+    size = float(np.max(np.abs(goal), initial=0.0)) + 1e-300
+    damping = np.full(len(params), 1e-6)
+    active = every[cost > (1e-12 * size) ** 2]
     eye = np.eye(params.shape[1])
     for _ in range(_STEPS):
-        jac = np.stack(
-            [
-                (residual(params + _DELTA * e) - residual(params - _DELTA * e)) / (2 * _DELTA)
-                for e in eye
-            ],
-            axis=2,
-        )
+        if not len(active):
+            break
+        p, ra = params[active], r[active]
+        jac = np.stack([(residual(p + _DELTA * e, active) - ra) / _DELTA for e in eye], axis=2)
         jtj = np.einsum("nri,nrj->nij", jac, jac)
         scale = np.trace(jtj, axis1=1, axis2=2) / len(eye) + 1e-300
-        jtj = jtj + (damping * scale)[:, None, None] * eye
-        step = np.linalg.solve(jtj, -np.einsum("nri,nr->ni", jac, r)[..., None])[..., 0]
-        trial = params + step
-        r_trial = residual(trial)
+        jtj = jtj + (damping[active] * scale)[:, None, None] * eye
+        step = np.linalg.solve(jtj, -np.einsum("nri,nr->ni", jac, ra)[..., None])[..., 0]
+        r_trial = residual(p + step, active)
         cost_trial = np.einsum("nr,nr->n", r_trial, r_trial)
-        better = cost_trial < cost
-        params = np.where(better[:, None], trial, params)
-        r = np.where(better[:, None], r_trial, r)
-        cost = np.where(better, cost_trial, cost)
-        damping = np.where(better, damping / 3.0, damping * 10.0)
-        if np.abs(np.where(better[:, None], step, 0.0)).max(initial=0.0) < 1e-13:
-            break
+        before = cost[active]
+        better = cost_trial < before
+        take = active[better]
+        params[take] = p[better] + step[better]
+        r[take] = r_trial[better]
+        cost[take] = cost_trial[better]
+        damping[active] = np.where(better, damping[active] / 3.0, damping[active] * 10.0)
+        # Done: a step below a millionth of a degree, or a misfit that no longer shrinks (the
+        # positions the skeleton cannot take), or no step found.
+        gain = (before - cost[active]) > 1e-9 * before
+        moving = np.where(better, (np.abs(step).max(axis=1) > 1e-8) & gain, damping[active] < 1e6)
+        active = active[moving & (cost[active] > (1e-12 * size) ** 2)]
     return params[:, :k0]
 
 
