@@ -121,3 +121,47 @@ def fit_rotation(
         turn = _smallest_rotation(now[ok], goal[ok])
         out[idx[ok]] = turn @ original[idx[ok]]
     return out
+
+
+#: Written positions farther than this from the motion's (mm) are reported.
+WRITE_TOLERANCE_MM = 0.01
+
+
+def report_departures(
+    path: object,
+    fmt: str,
+    names: list[str],
+    missing: NDArray[np.bool_],
+    first_frame: int,
+    frames: NDArray[np.intp],
+    got: Array,
+    target: Array,
+    mm: float,
+    holds: str,
+) -> None:
+    """Warn (for the writer of ``path``, format ``fmt``) about missing samples, which the format
+    cannot mark, and about written positions ``got`` (the changed ``frames``' forward
+    kinematics) more than :data:`WRITE_TOLERANCE_MM` from ``target``; ``mm`` converts the
+    file's units, ``holds`` says what the format's bones keep."""
+    import warnings
+
+    if missing.any():
+        warnings.warn(
+            f"{path}: {fmt} cannot mark a sample missing; {int(missing.sum())} missing samples "
+            f"of {int(missing.any(axis=0).sum())} points are written where the file's own values"
+            " put them",
+            stacklevel=4,
+        )
+    if len(frames) == 0:
+        return
+    off = np.linalg.norm(got - target[frames], axis=2) * mm
+    off = np.where(np.isfinite(off), off, 0.0)
+    far = off > WRITE_TOLERANCE_MM
+    if far.any():
+        f, j = np.unravel_index(int(np.argmax(off)), off.shape)
+        warnings.warn(
+            f"{path}: {fmt} bones have {holds}; {int(far.sum())} samples are written up to "
+            f"{off[f, j]:.3g} mm from the motion's positions (most: {names[j]} at frame "
+            f"{first_frame + int(frames[f])})",
+            stacklevel=4,
+        )

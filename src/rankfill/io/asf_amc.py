@@ -49,7 +49,7 @@ from ..limits import check_motion
 from ..motion import Motion, Skeleton
 from ..units import conversion_factor, metres_per_unit
 from ._amc_pose import solve_values
-from ._kinematics import axis_rotation, order_rotation
+from ._kinematics import axis_rotation, order_rotation, report_departures
 from ._text import parse_number, read_text
 
 #: Inches per file length unit is ``1 / length_factor`` (CMU convention, see module docstring).
@@ -1148,7 +1148,20 @@ def write(motion: Motion, path: str | Path) -> None:
     written = AmcFrames(
         frames.frame_numbers, values, frames.angle_unit, frames.fully_specified, frames.path
     )
-    _report_departures(motion, asf, written, target, changed, src, path)
+    with np.errstate(over="ignore", invalid="ignore"):
+        got = forward_kinematics(asf, written)[changed]
+    report_departures(
+        path,
+        "AMC",
+        motion.point_names,
+        motion.missing,
+        motion.first_frame,
+        changed,
+        got,
+        target,
+        src.scale * conversion_factor(src.units, "mm"),
+        "the ASF's lengths and degrees of freedom",
+    )
     to_file = math.pi / 180.0 if frames.angle_unit == "deg" else 1.0
     numbers = motion.first_frame + np.arange(motion.n_frames)
     head = [f"# written by rankfill from {frames.path.name if frames.path else 'an AMC file'}"]
@@ -1182,64 +1195,3 @@ def _file_values(
             deg = np.where(off, np.nextafter(deg, np.where(up, np.inf, -np.inf)), deg)
         out[:, rot] = deg
     return out
-
-
-#: Written positions farther than this from the motion's (mm) are reported.
-WRITE_TOLERANCE_MM = 0.01
-
-
-def _report_departures(
-    motion: Motion,
-    asf: AsfSkeleton,
-    written: AmcFrames,
-    target: NDArray[np.float64],
-    frames: NDArray[np.intp],
-    src: AmcSource,
-    path: str | Path,
-) -> None:
-    """Warn about samples the written file cannot put where the motion has them."""
-    import warnings
-
-    missing = motion.missing
-    if missing.any():
-        warnings.warn(
-            f"{path}: AMC cannot mark a sample missing; {int(missing.sum())} missing samples of "
-            f"{int(missing.any(axis=0).sum())} points are written where the file's own angles "
-            "put them",
-            stacklevel=3,
-        )
-    if len(frames) == 0:
-        return
-    with np.errstate(over="ignore", invalid="ignore"):
-        got = forward_kinematics(asf, written)[frames]
-    mm = src.scale * conversion_factor(src.units, "mm")
-    off = np.linalg.norm(got - target[frames], axis=2) * mm
-    off = np.where(np.isfinite(off), off, 0.0)
-    far = off > WRITE_TOLERANCE_MM
-    if far.any():
-        f, j = np.unravel_index(int(np.argmax(off)), off.shape)
-        warnings.warn(
-            f"{path}: AMC bones have the ASF's lengths and degrees of freedom; {int(far.sum())} "
-            f"samples are written up to {off[f, j]:.3g} mm from the motion's positions (most: "
-            f"{motion.point_names[j]} at frame {motion.first_frame + int(frames[f])})",
-            stacklevel=3,
-        )
-
-
-__all__ = [
-    "WRITE_TOLERANCE_MM",
-    "AmcFrames",
-    "AmcSource",
-    "AsfBone",
-    "AsfRoot",
-    "AsfSkeleton",
-    "AsfUnits",
-    "find_asf",
-    "forward_kinematics",
-    "read",
-    "read_amc",
-    "read_asf",
-    "skeleton_for",
-    "skeleton_path",
-    "write",
-]

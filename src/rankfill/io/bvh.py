@@ -41,7 +41,7 @@ from ..limits import check_motion
 from ..motion import Motion, Skeleton
 from ..units import conversion_factor, metres_per_unit
 from ._bvh_pose import solve_channels
-from ._kinematics import axis_rotation
+from ._kinematics import axis_rotation, report_departures
 from ._text import check_frame_rate, parse_number, read_text
 
 _CHANNELS = ("xposition", "yposition", "zposition", "xrotation", "yrotation", "zrotation")
@@ -546,10 +546,6 @@ def read(path: str | Path, *, units: str | None = None, frame_rate: float | None
     )
 
 
-#: Written positions farther than this from the motion's (mm) are reported.
-WRITE_TOLERANCE_MM = 0.01
-
-
 def write(motion: Motion, path: str | Path) -> None:
     """Write a motion read from a BVH file as BVH (see the module docstring).
 
@@ -590,7 +586,20 @@ def write(motion: Motion, path: str | Path) -> None:
     frames = np.flatnonzero(moved.any(axis=(1, 2)))
     values = solve_channels(bvh, target, frames)
     written = BvhFile(bvh.joints, bvh.frame_time, bvh.frame_time_text, values, bvh.path)
-    _report_departures(motion, written, target, frames, src.units, path)
+    with np.errstate(over="ignore", invalid="ignore"):
+        got = forward_kinematics(written)[frames]
+    report_departures(
+        path,
+        "BVH",
+        motion.point_names,
+        motion.missing,
+        motion.first_frame,
+        frames,
+        got,
+        target,
+        conversion_factor(src.units, "mm"),
+        "the fixed lengths of the file's OFFSETs",
+    )
     if abs(motion.frame_rate - src.frame_rate) <= 1e-12 * src.frame_rate:
         frame_time = bvh.frame_time_text
     else:
@@ -603,40 +612,6 @@ def write(motion: Motion, path: str | Path) -> None:
     # repr: the shortest text that reads back as the same float
     lines += [" ".join(map(repr, row)) for row in values.tolist()]
     Path(path).write_text("\n".join(lines) + "\n", encoding="ascii")
-
-
-def _report_departures(
-    motion: Motion,
-    written: BvhFile,
-    target: NDArray[np.float64],
-    frames: NDArray[np.intp],
-    units: str,
-    path: str | Path,
-) -> None:
-    """Warn about samples the written file cannot put where the motion has them."""
-    missing = motion.missing
-    if missing.any():
-        warnings.warn(
-            f"{path}: BVH cannot mark a sample missing; {int(missing.sum())} missing samples of "
-            f"{int(missing.any(axis=0).sum())} joints are written where the file's own rotations "
-            "put them",
-            stacklevel=3,
-        )
-    if len(frames) == 0:
-        return
-    with np.errstate(over="ignore", invalid="ignore"):
-        got = forward_kinematics(written)[frames]
-    off = np.linalg.norm(got - target[frames], axis=2) * conversion_factor(units, "mm")
-    off = np.where(np.isfinite(off), off, 0.0)
-    far = off > WRITE_TOLERANCE_MM
-    if far.any():
-        f, j = np.unravel_index(int(np.argmax(off)), off.shape)
-        warnings.warn(
-            f"{path}: BVH bones have the fixed lengths of the file's OFFSETs; {int(far.sum())} "
-            f"samples are written up to {off[f, j]:.3g} mm from the motion's positions (most: "
-            f"{motion.point_names[j]} at frame {motion.first_frame + int(frames[f])})",
-            stacklevel=3,
-        )
 
 
 def _hierarchy_lines(joints: list[BvhJoint], i: int, depth: int, out: list[str]) -> None:
