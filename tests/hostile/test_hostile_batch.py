@@ -110,7 +110,8 @@ def test_dotdot_pattern_writes_only_inside_the_output_folder(
     assert {p: p.read_bytes() for p in victim.iterdir()} == before
     written = [p for p in tmp_path.rglob("*") if p.is_file() and p not in before]
     assert all(p.is_relative_to(tmp_path / "out7") for p in written), written
-    assert rep.done and (tmp_path / "out7" / "07_01.npz").is_file()
+    assert rep.done and (tmp_path / "out7" / "07_01.amc").is_file()
+    assert (tmp_path / "out7" / "07.asf").read_bytes() == data.CMU_07_ASF.read_bytes()
 
 
 def test_a_link_inside_the_output_folder_cannot_lead_outside(tmp_path: Path) -> None:
