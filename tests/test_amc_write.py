@@ -142,3 +142,92 @@ def test_every_shared_amc_round_trips(shared_data: Path, tmp_path: Path) -> None
         folder.mkdir()
         back = rankfill.read(rankfill.write(motion, folder / path.name))
         assert np.array_equal(back.positions, motion.positions), path.name
+
+
+ODD_ASF = """:version 1.10
+:name odd
+:units
+  mass 1.0
+  length 0.45
+  angle rad
+:root
+  order RZ RY RX TX TY TZ
+  axis ZYX
+  position 1 2 3
+  orientation 0.1 0.2 0.3
+:bonedata
+  begin
+    id 1
+    name a
+    direction 0 1 0
+    length 2
+    axis 0 0 1.2 XYZ
+    dof rx rz
+    limits (-3 3)
+    (-3 3)
+  end
+  begin
+    id 2
+    name b
+    direction 1 0 0
+    length 1
+    axis 0.3 0 0 XYZ
+    dof ry rx rz
+    limits (-3 3)
+    (-3 3)
+    (-3 3)
+  end
+  begin
+    id 3
+    name c
+    direction 0 0 1
+    length 1.5
+    axis 0 0 0 XYZ
+    dof tx l
+    limits (-1 1)
+    (-1 1)
+  end
+  begin
+    id 4
+    name d
+    direction 0 1 1
+    length 0.5
+    axis 0 0 0 XYZ
+  end
+:hierarchy
+  begin
+    root a c
+    a b
+    b d
+  end
+"""
+
+
+def test_an_odd_skeleton_round_trips_and_is_solved(tmp_path: Path) -> None:
+    # Rotations before translations at the root, radians, a two-axis bone under the root, a
+    # bone with a translation and a length DOF (kept as the file's), a bone without DOFs, and
+    # a frame that leaves a bone out (not :FULLY-SPECIFIED: its DOFs are zero).
+    (tmp_path / "odd.asf").write_text(ODD_ASF)
+    rng = np.random.default_rng(0)
+    lines = [":RADIANS"]
+    for f in range(1, 9):
+        lines.append(str(f))
+        lines.append("root " + " ".join(f"{v:.6f}" for v in rng.uniform(-1, 1, 6)))
+        lines.append("a " + " ".join(f"{v:.6f}" for v in rng.uniform(-1, 1, 2)))
+        if f != 4:
+            lines.append("b " + " ".join(f"{v:.6f}" for v in rng.uniform(-1, 1, 3)))
+        lines.append("c " + " ".join(f"{v:.6f}" for v in rng.uniform(-0.5, 0.5, 2)))
+    (tmp_path / "odd_1.amc").write_text("\n".join(lines) + "\n")
+    motion = rankfill.read(tmp_path / "odd_1.amc")
+    out_dir = tmp_path / "out"
+    out_dir.mkdir()
+    back = rankfill.read(rankfill.write(motion, out_dir / "odd_1.amc"))
+    assert np.array_equal(back.positions, motion.positions)
+    assert (out_dir / "odd.asf").read_text() == ODD_ASF
+    values = {k: v.copy() for k, v in motion.source.frames.values.items()}
+    values["root"][2:5, :3] += 0.2
+    values["a"][2:5] -= 0.15
+    values["b"][2:5] += 0.1
+    target = asf_amc.forward_kinematics(motion.source.asf, values) * motion.source.scale
+    moved = rankfill.read(rankfill.write(motion.replace(positions=target), out_dir / "odd_2.amc"))
+    assert np.abs(moved.positions - target).max() < 1e-6

@@ -47,22 +47,28 @@ def _about(u: Array, angles: Array) -> Array:
     return np.asarray(c * np.eye(3) + s * k + (1.0 - c) * np.outer(u, u))
 
 
-def _free(dofs: tuple[str, ...]) -> bool:
-    """Whether a bone moves its end on its own (a rotation, translation or length DOF)."""
-    return any(d in _ROT or d in _TRANS or d == "l" for d in dofs)
-
-
-def _fixed_below(asf: AsfSkeleton, name: str) -> list[tuple[int, Array]]:
-    """The bones below ``name`` reached through bones without DOFs, each with its end's vector
-    from ``name``'s end in ``name``'s frame: ``(point index, vector)``."""
+def _fixed_below(
+    asf: AsfSkeleton, name: str, values: dict[str, Array], n: int
+) -> list[tuple[int, Array]]:
+    """The bones below ``name`` that do not rotate on their own, and those below them, each
+    with its end's vector from ``name``'s end in ``name``'s frame, per frame (a translation or
+    length DOF, kept as the file's, moves it): ``(point index, (n, 3))``."""
     out: list[tuple[int, Array]] = []
     for child in asf.hierarchy.get(name, []):
         bone = asf.bone(child)
-        if _free(bone.dof):
+        if any(d in _ROT for d in bone.dof):
             continue
-        v = bone.direction * bone.length
+        v = np.broadcast_to(bone.direction * bone.length, (n, 3)).copy()
+        vals = values.get(child)
+        if vals is not None and vals.shape[1]:
+            ch = {d: vals[:, k] for k, d in enumerate(bone.dof)}
+            if "l" in ch:
+                v += bone.direction[None, :] * ch["l"][:, None]
+            if any(d in ch for d in _TRANS):
+                t = np.stack([ch.get(d, np.zeros(n)) for d in _TRANS], axis=1)
+                v += t @ order_rotation(bone.axis, bone.axis_order).T
         out.append((asf.bones.index(bone) + 1, v))
-        out.extend((i, v + w) for i, w in _fixed_below(asf, child))
+        out.extend((i, v + w) for i, w in _fixed_below(asf, child, values, n))
     return out
 
 
@@ -94,9 +100,13 @@ class _Link:
         return ([self.point] if self.point is not None else []) + [i for i, _ in self.fixed]
 
 
-def _link(asf: AsfSkeleton, name: str, values: Array, parent: int) -> _Link:
+def _link(
+    asf: AsfSkeleton, name: str, sub: dict[str, Array], rows: NDArray[np.intp], parent: int
+) -> _Link:
+    """Bone ``name`` (or the root) in the frames ``rows`` of the DOF values ``sub``."""
     from .asf_amc import AsfBone
 
+    values = sub[name][rows]
     if name == "root":
         dofs, c = asf.root.order, order_rotation(asf.root.orientation, asf.root.axis_order)
         own, point = np.zeros((len(values), 3)), None
@@ -107,9 +117,8 @@ def _link(asf: AsfSkeleton, name: str, values: Array, parent: int) -> _Link:
         length = bone.length + ch["l"] if "l" in ch else np.full(len(values), bone.length)
         own, point = bone.direction[None, :] * length[:, None], asf.bones.index(bone) + 1
     cols = [k for k, d in enumerate(dofs) if d in _ROT]
-    return _Link(
-        c, cols, [_ROT.index(dofs[k]) for k in cols], own, point, _fixed_below(asf, name), parent
-    )
+    fixed = _fixed_below(asf, name, {k: v[rows] for k, v in sub.items()}, len(rows))
+    return _Link(c, cols, [_ROT.index(dofs[k]) for k in cols], own, point, fixed, parent)
 
 
 def _placed(links: list[_Link], params: Array, rows: NDArray[np.intp]) -> tuple[Array, Array]:
@@ -132,7 +141,7 @@ def _placed(links: list[_Link], params: Array, rows: NDArray[np.intp]) -> tuple[
         ends.append(end)
         if link.point is not None:
             out.append(end)
-        out.extend(end + np.einsum("nij,j->ni", rot, v) for _, v in link.fixed)
+        out.extend(end + np.einsum("nij,nj->ni", rot, v[rows]) for _, v in link.fixed)
     return np.stack(out, axis=1), rots[0]
 
 
@@ -149,7 +158,10 @@ def _solve(
         # The rigid start: the first link's own points turned onto theirs, twist kept.
         base = first.own[0]
         vectors = [base] if first.point is not None else []
-        vectors += [base + v for _, v in first.fixed]
+        vectors += [base + v[0] for _, v in first.fixed]
+        varying = np.ptp(first.own, axis=0).max() > 0 or any(
+            np.ptp(v, axis=0).max() > 0 for _, v in first.fixed
+        )
         if vectors and (np.linalg.norm(vectors, axis=1) > 1e-12).any():
             k_own = len(vectors)
             start = first.local(params[:, :3])
@@ -159,7 +171,7 @@ def _solve(
             rev = (first.axes[2], first.axes[1], first.axes[0])
             ref = np.rad2deg(params[:, 2::-1])
             params[:, :3] = np.deg2rad(euler_degrees(m, rev, ref))[:, ::-1]
-        if len(links) == 1:
+        if len(links) == 1 and not varying:
             return params[:, :3]
     mask = present[:, :, None].astype(float)
     goal = np.where(present[:, :, None], targets, 0.0)
@@ -232,10 +244,11 @@ def solve_values(
             trans[:, axis] = rv[:, k]
     realised[:, 0] = root.position + trans
     eye = np.broadcast_to(np.eye(3), (n, 3, 3))
+    every = np.arange(n)
 
     def turn(name: str, pivot: Array, parent_rot: Array) -> Array:
         """Solve ``name``'s rotation DOFs in ``sub`` and return its global rotation."""
-        first = _link(asf, name, sub[name], -1)
+        first = _link(asf, name, sub, every, -1)
         if not first.cols:
             return parent_rot
         # The bones below that turn about fewer than three axes, down each chain of them (a
@@ -250,16 +263,19 @@ def solve_values(
                 if 0 < sum(d in _ROT for d in asf.bone(c).dof) < 3
                 and not any(d in _TRANS or d == "l" for d in asf.bone(c).dof)
             ][: MAX_GROUP - len(group)]
-        points = [p for b, i in group for p in _link(asf, b, sub[b], i).points]
+        points = [p for b, i in group for p in _link(asf, b, sub, every, i).points]
         if points:
             rel = np.einsum("nji,nkj->nki", parent_rot, tgt[:, points] - pivot[:, None, :])
             present = np.isfinite(rel).all(axis=2)
             solved = present.any(axis=1)
             if solved.any():
-                rows = [sub[b][solved] for b, _ in group]
-                links = [_link(asf, b, r, i) for (b, i), r in zip(group, rows, strict=True)]
+                idx = np.flatnonzero(solved)
+                links = [_link(asf, b, sub, idx, i) for b, i in group]
                 angles = _solve(
-                    links, rows, np.where(present[:, :, None], rel, 0.0)[solved], present[solved]
+                    links,
+                    [sub[b][idx] for b, _ in group],
+                    np.where(present[:, :, None], rel, 0.0)[idx],
+                    present[idx],
                 )
                 sub[name][np.ix_(solved, first.cols)] = angles
         return np.asarray(parent_rot @ first.local(sub[name][:, first.cols]))
@@ -280,7 +296,7 @@ def solve_values(
             start = start + np.einsum("nij,nj->ni", r_parent, t @ c.T)
         rot = turn(bone.name, start, r_parent) if bone.name in sub else r_parent
         glob[me] = rot
-        link = _link(asf, bone.name, bv, -1)
+        link = _link(asf, bone.name, sub, every, -1)
         realised[:, me] = start + np.einsum("nij,nj->ni", rot, link.own)
     for name, v in sub.items():
         out[name][frames] = v
