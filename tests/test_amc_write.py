@@ -231,3 +231,20 @@ def test_an_odd_skeleton_round_trips_and_is_solved(tmp_path: Path) -> None:
     target = asf_amc.forward_kinematics(motion.source.asf, values) * motion.source.scale
     moved = rankfill.read(rankfill.write(motion.replace(positions=target), out_dir / "odd_2.amc"))
     assert np.abs(moved.positions - target).max() < 1e-6
+
+
+def test_blocks_of_frames_give_the_same_file(
+    walk: rankfill.Motion, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from rankfill.io import _amc_pose
+
+    target = _moved_angles(walk, slice(30, 70), np.deg2rad(8.0), 2)
+    moved = walk.replace(positions=target)
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # a few tenths of a mm off on the hands, both ways
+        whole = rankfill.write(moved, tmp_path / "a" / "07_01.amc")
+        monkeypatch.setattr(_amc_pose, "FRAME_BLOCK", 7)
+        blocks = rankfill.write(moved, tmp_path / "b" / "07_01.amc")
+    assert whole.read_text() == blocks.read_text()

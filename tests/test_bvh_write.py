@@ -333,3 +333,23 @@ def test_any_hierarchy_round_trips_and_is_solved_back(tmp_path: Path, seed: int)
     out = _read(rankfill.write(motion.replace(positions=target), tmp_path / "moved.bvh"))
     scale = 1.0 + np.abs(target).max()
     assert np.abs(out.positions - target).max() < 1e-9 * scale
+
+
+def test_blocks_of_frames_give_the_same_file(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from rankfill.io import _bvh_pose
+
+    rng = np.random.default_rng(9)
+    src = tmp_path / "in.bvh"
+    src.write_text(_figure(ORDERS + ORDERS[:1], 30, rng))
+    motion = _read(src)
+    parsed = bvh.parse(src)
+    moved = parsed.values + rng.uniform(-15, 15, parsed.values.shape)
+    target = bvh.forward_kinematics(
+        bvh.BvhFile(parsed.joints, parsed.frame_time, parsed.frame_time_text, moved)
+    )
+    whole = rankfill.write(motion.replace(positions=target), tmp_path / "whole.bvh")
+    monkeypatch.setattr(_bvh_pose, "FRAME_BLOCK", 4)
+    blocks = rankfill.write(motion.replace(positions=target), tmp_path / "blocks.bvh")
+    assert whole.read_text() == blocks.read_text()

@@ -37,6 +37,8 @@ _STEPS = 20
 _DELTA = 1e-7
 #: Bones solved together at most: one and the chains of fewer-axis bones below it.
 MAX_GROUP = 6
+#: Changed frames solved at once.
+FRAME_BLOCK = 4096
 
 
 def _about(u: Array, angles: Array) -> Array:
@@ -223,8 +225,17 @@ def solve_values(
     the file's, with ``frames`` solved for ``targets`` ``(n_frames, 1 + n_bones, 3)`` (file
     length units, NaN where a point is missing)."""
     out = {k: v.copy() for k, v in values.items()}
-    if len(frames) == 0:
-        return out
+    # Frames are solved independently: in blocks, so that the solver's per-frame arrays stay
+    # small on a long take.
+    for part in np.array_split(frames, -(-len(frames) // FRAME_BLOCK)) if len(frames) else []:
+        _solve_frames(asf, out, targets, part)
+    return out
+
+
+def _solve_frames(
+    asf: AsfSkeleton, out: dict[str, Array], targets: Array, frames: NDArray[np.intp]
+) -> None:
+    """:func:`solve_values` for the frames ``frames``, in place in ``out``."""
     tgt = targets[frames]
     n = len(frames)
     realised = np.zeros((n, 1 + len(asf.bones), 3))
@@ -300,7 +311,6 @@ def solve_values(
         realised[:, me] = start + np.einsum("nij,nj->ni", rot, link.own)
     for name, v in sub.items():
         out[name][frames] = v
-    return out
 
 
 __all__ = ["solve_values"]

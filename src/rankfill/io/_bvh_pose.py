@@ -63,12 +63,23 @@ def solve_channels(bvh: BvhFile, targets: Array, frames: NDArray[np.intp]) -> Ar
     """Channel values ``(n_frames, n_channels)``: the file's, with ``frames`` solved for
     ``targets`` ``(n_frames, n_joints, 3)`` (file units; NaN where a joint is missing)."""
     values = bvh.values.copy()
-    if len(frames) == 0:
-        return values
+    # Frames are solved independently: in blocks, so that the per-frame arrays stay small on a
+    # long take.
+    for part in np.array_split(frames, -(-len(frames) // FRAME_BLOCK)) if len(frames) else []:
+        values[part] = _solve_frames(bvh, values[part], targets[part])
+    return values
+
+
+#: Changed frames solved at once.
+FRAME_BLOCK = 4096
+
+
+def _solve_frames(bvh: BvhFile, sub: Array, tgt: Array) -> Array:
+    """:func:`solve_channels` for one block: the block's channel values ``sub`` solved for
+    its targets ``tgt``."""
     joints = bvh.joints
-    sub = values[frames]
-    tgt = targets[frames]
-    n = len(frames)
+    sub = sub.copy()
+    n = len(sub)
     realised = np.zeros((n, len(joints), 3))
     glob: list[Array | None] = [None] * len(joints)
     for idx, joint in enumerate(joints):
@@ -132,8 +143,7 @@ def solve_channels(bvh: BvhFile, targets: Array, frames: NDArray[np.intp]) -> Ar
             assert solved is not None
             rot = solved
         glob[idx] = rot if parent_rot is None else parent_rot @ rot
-    values[frames] = sub
-    return values
+    return sub
 
 
 __all__ = ["local_rotation", "solve_channels"]
