@@ -188,7 +188,8 @@ def _solve(
     every = np.arange(len(params))
     r = residual(params, every)
     cost = np.einsum("nr,nr->n", r, r)
-    size = float(np.max(np.abs(goal), initial=0.0)) + 1e-300
+    # Each frame's own scale: a frame's solve must not depend on the others in its block.
+    size = np.abs(goal).reshape(len(goal), -1).max(axis=1, initial=0.0) + 1e-300
     damping = np.full(len(params), 1e-6)
     active = every[cost > (1e-12 * size) ** 2]
     eye = np.eye(params.shape[1])
@@ -214,7 +215,7 @@ def _solve(
         # positions the skeleton cannot take), or no step found.
         gain = (before - cost[active]) > 1e-9 * before
         moving = np.where(better, (np.abs(step).max(axis=1) > 1e-8) & gain, damping[active] < 1e6)
-        active = active[moving & (cost[active] > (1e-12 * size) ** 2)]
+        active = active[moving & (cost[active] > (1e-12 * size[active]) ** 2)]
     return params[:, :k0]
 
 
