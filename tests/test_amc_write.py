@@ -85,6 +85,16 @@ def test_positions_no_skeleton_can_take_are_reported(walk: rankfill.Motion, tmp_
     others = np.ones(walk.n_points, dtype=bool)
     others[[knee - 1, knee, knee + 1, knee + 2]] = False  # lfemur, ltibia, lfoot, ltoes
     np.testing.assert_allclose(got.positions[50, others], walk.positions[50, others], atol=1e-9)
+    # A filled sample gives way to the measured ones: marked filled, the bad ankle no longer
+    # pulls the measured knee (lfemur's end) off its place.
+    flagged = walk.replace(positions=target)
+    flagged.filled[50, knee] = True
+    with pytest.warns(UserWarning, match="degrees of freedom"):
+        out = rankfill.write(flagged, tmp_path / "07_01_flag.amc")
+    kept = rankfill.read(out).positions[50, knee - 1]
+    moved = got.positions[50, knee - 1]
+    assert np.linalg.norm(kept - walk.positions[50, knee - 1]) * MM < 0.05
+    assert np.linalg.norm(moved - walk.positions[50, knee - 1]) * MM > 2.0
 
 
 def test_another_skeleton_beside_the_output_is_never_overwritten(

@@ -39,6 +39,8 @@ _DELTA = 1e-7
 MAX_GROUP = 6
 #: Changed frames solved at once.
 FRAME_BLOCK = 4096
+#: Weight of a measured point against a filled one where the skeleton cannot place both.
+MEASURED_WEIGHT = 1e4
 
 
 def _about(u: Array, angles: Array) -> Array:
@@ -148,9 +150,14 @@ def _placed(links: list[_Link], params: Array, rows: NDArray[np.intp]) -> tuple[
 
 
 def _solve(
-    links: list[_Link], values: list[Array], targets: Array, present: NDArray[np.bool_]
+    links: list[_Link],
+    values: list[Array],
+    targets: Array,
+    present: NDArray[np.bool_],
+    weight: Array,
 ) -> Array:
-    """The first link's angles ``(n, k)`` that place the group's points nearest ``targets``."""
+    """The first link's angles ``(n, k)`` that place the group's points nearest ``targets``
+    (``weight`` ``(n, points)`` in the least squares)."""
     params = np.concatenate(
         [v[:, link.cols] for link, v in zip(links, values, strict=True)], axis=1
     )
@@ -167,7 +174,9 @@ def _solve(
         if vectors and (np.linalg.norm(vectors, axis=1) > 1e-12).any():
             k_own = len(vectors)
             start = first.local(params[:, :3])
-            fitted = fit_rotation(np.stack(vectors), targets[:, :k_own], present[:, :k_own], start)
+            fitted = fit_rotation(
+                np.stack(vectors), targets[:, :k_own], present[:, :k_own], start, weight[:, :k_own]
+            )
             m = np.einsum("ji,njk,kl->nil", first.c, fitted, first.c)
             # C^T L C is the motion rotation R_3 R_2 R_1: intrinsic about the DOF axes reversed.
             rev = (first.axes[2], first.axes[1], first.axes[0])
@@ -175,7 +184,7 @@ def _solve(
             params[:, :3] = np.deg2rad(euler_degrees(m, rev, ref))[:, ::-1]
         if len(links) == 1 and not varying:
             return params[:, :3]
-    mask = present[:, :, None].astype(float)
+    mask = present[:, :, None] * np.sqrt(weight)[:, :, None]
     goal = np.where(present[:, :, None], targets, 0.0)
 
     def residual(p: Array, rows: NDArray[np.intp]) -> Array:
@@ -220,24 +229,38 @@ def _solve(
 
 
 def solve_values(
-    asf: AsfSkeleton, values: dict[str, Array], targets: Array, frames: NDArray[np.intp]
+    asf: AsfSkeleton,
+    values: dict[str, Array],
+    targets: Array,
+    frames: NDArray[np.intp],
+    measured: NDArray[np.bool_] | None = None,
 ) -> dict[str, Array]:
     """DOF values (``"root"`` and each bone -> ``(n_frames, n_dof)``, radians and file units):
     the file's, with ``frames`` solved for ``targets`` ``(n_frames, 1 + n_bones, 3)`` (file
-    length units, NaN where a point is missing)."""
+    length units, NaN where a point is missing). Where the skeleton cannot place every point,
+    the ``measured`` ones ``(n_frames, 1 + n_bones)`` (not filled) are placed first
+    (:data:`MEASURED_WEIGHT`)."""
     out = {k: v.copy() for k, v in values.items()}
     # Frames are solved independently: in blocks, so that the solver's per-frame arrays stay
     # small on a long take.
+    weight = np.ones(targets.shape[:2])
+    if measured is not None:
+        weight[measured] = MEASURED_WEIGHT
     for part in np.array_split(frames, -(-len(frames) // FRAME_BLOCK)) if len(frames) else []:
-        _solve_frames(asf, out, targets, part)
+        _solve_frames(asf, out, targets, weight, part)
     return out
 
 
 def _solve_frames(
-    asf: AsfSkeleton, out: dict[str, Array], targets: Array, frames: NDArray[np.intp]
+    asf: AsfSkeleton,
+    out: dict[str, Array],
+    targets: Array,
+    weight: Array,
+    frames: NDArray[np.intp],
 ) -> None:
     """:func:`solve_values` for the frames ``frames``, in place in ``out``."""
     tgt = targets[frames]
+    wgt = weight[frames]
     n = len(frames)
     realised = np.zeros((n, 1 + len(asf.bones), 3))
     glob: list[Array | None] = [None] * (1 + len(asf.bones))
@@ -288,6 +311,7 @@ def _solve_frames(
                     [sub[b][idx] for b, _ in group],
                     np.where(present[:, :, None], rel, 0.0)[idx],
                     present[idx],
+                    wgt[np.ix_(idx, np.asarray(points, dtype=np.intp))],
                 )
                 sub[name][np.ix_(solved, first.cols)] = angles
         return np.asarray(parent_rot @ first.local(sub[name][:, first.cols]))

@@ -59,22 +59,34 @@ def local_rotation(joint: BvhJoint, values: Array) -> Array | None:
     return rot
 
 
-def solve_channels(bvh: BvhFile, targets: Array, frames: NDArray[np.intp]) -> Array:
+def solve_channels(
+    bvh: BvhFile,
+    targets: Array,
+    frames: NDArray[np.intp],
+    measured: NDArray[np.bool_] | None = None,
+) -> Array:
     """Channel values ``(n_frames, n_channels)``: the file's, with ``frames`` solved for
-    ``targets`` ``(n_frames, n_joints, 3)`` (file units; NaN where a joint is missing)."""
+    ``targets`` ``(n_frames, n_joints, 3)`` (file units; NaN where a joint is missing). Where
+    the hierarchy cannot place every joint, the ``measured`` ones ``(n_frames, n_joints)`` (not
+    filled) weigh :data:`MEASURED_WEIGHT` times more."""
     values = bvh.values.copy()
     # Frames are solved independently: in blocks, so that the per-frame arrays stay small on a
     # long take.
+    weight = np.ones(targets.shape[:2])
+    if measured is not None:
+        weight[measured] = MEASURED_WEIGHT
     for part in np.array_split(frames, -(-len(frames) // FRAME_BLOCK)) if len(frames) else []:
-        values[part] = _solve_frames(bvh, values[part], targets[part])
+        values[part] = _solve_frames(bvh, values[part], targets[part], weight[part])
     return values
 
 
 #: Changed frames solved at once.
 FRAME_BLOCK = 4096
+#: Weight of a measured joint against a filled one where the hierarchy cannot place both.
+MEASURED_WEIGHT = 1e4
 
 
-def _solve_frames(bvh: BvhFile, sub: Array, tgt: Array) -> Array:
+def _solve_frames(bvh: BvhFile, sub: Array, tgt: Array, weight: Array) -> Array:
     """:func:`solve_channels` for one block: the block's channel values ``sub`` solved for
     its targets ``tgt``."""
     joints = bvh.joints
@@ -134,7 +146,7 @@ def _solve_frames(bvh: BvhFile, sub: Array, tgt: Array) -> Array:
                 rel = np.einsum("nji,nkj->nki", parent_rot, rel)
             present: NDArray[np.bool_] = np.asarray(np.isfinite(rel).all(axis=2))
             rel = np.where(present[:, :, None], rel, 0.0)
-            fitted = fit_rotation(offsets[keep], rel, present, original)
+            fitted = fit_rotation(offsets[keep], rel, present, original, weight[:, kids])
             cols = [joint.channel_start + k for k, _ in rot_channels]
             axes = (rot_channels[0][1], rot_channels[1][1], rot_channels[2][1])
             sub[:, cols] = euler_degrees(fitted, axes, sub[:, cols])

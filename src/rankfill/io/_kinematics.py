@@ -81,7 +81,11 @@ def _unit(v: Array) -> tuple[Array, Array]:
 
 
 def fit_rotation(
-    offsets: Array, targets: Array, present: NDArray[np.bool_], original: Array
+    offsets: Array,
+    targets: Array,
+    present: NDArray[np.bool_],
+    original: Array,
+    weights: Array | None = None,
 ) -> Array:
     """Per frame, the rotation turning ``offsets`` ``(k, 3)`` toward ``targets`` ``(n, k, 3)``.
 
@@ -89,8 +93,10 @@ def fit_rotation(
     least-squares sense (Kabsch); with one (or all in one line), the smallest rotation that
     turns the longest onto its target, applied to ``original`` ``(n, 3, 3)``, so that the twist
     about it, which the vectors do not fix, stays the original's. Only vectors ``present``
-    ``(n, k)`` count; a frame with none keeps ``original``.
+    ``(n, k)`` count; a frame with none keeps ``original``. ``weights`` ``(n, k)`` (default 1)
+    weigh the vectors in the least squares, and the heaviest (times its length) steers alone.
     """
+    weight = np.ones(present.shape) if weights is None else np.asarray(weights, dtype=float)
     out = original.copy()
     dirs, lengths = _unit(offsets)
     spread = np.linalg.matrix_rank(dirs) if len(dirs) > 1 else 1
@@ -99,7 +105,7 @@ def fit_rotation(
         # Kabsch on unit directions, every frame at once; frames with one present child (or all
         # present children in one line) get the smallest rotation below instead.
         t_dirs, t_len = _unit(targets)
-        w = (present & (t_len > 0)).astype(float)
+        w = (present & (t_len > 0)) * weight
         m = np.einsum("nk,nki,kj->nij", w, t_dirs, dirs)
         u, s, vt = np.linalg.svd(m)
         d = np.sign(np.linalg.det(u @ vt))
@@ -112,8 +118,8 @@ def fit_rotation(
         single = n_present >= 1
     if single.any():
         idx = np.flatnonzero(single)
-        # The longest present child steers: its direction now against where it should point.
-        order = np.where(present[idx], lengths[None, :], -1.0)
+        # The longest (heaviest) present vector steers: its direction now against its target's.
+        order = np.where(present[idx], lengths[None, :] * weight[idx], -1.0)
         child = np.argmax(order, axis=1)
         now = np.einsum("nij,nj->ni", original[idx], dirs[child])
         goal, glen = _unit(targets[idx, child])

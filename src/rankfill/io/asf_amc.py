@@ -1144,7 +1144,7 @@ def write(motion: Motion, path: str | Path) -> None:
         scale = 1.0 + float(np.max(np.abs(own))) if own.size else 1.0
         moved = np.abs(target - own) > 1e-9 * scale
     changed = np.flatnonzero(moved.any(axis=(1, 2)))
-    values = solve_values(asf, frames.values, target, changed)
+    values = solve_values(asf, frames.values, target, changed, ~motion.filled & ~motion.missing)
     written = AmcFrames(
         frames.frame_numbers, values, frames.angle_unit, frames.fully_specified, frames.path
     )

@@ -584,7 +584,7 @@ def write(motion: Motion, path: str | Path) -> None:
     with np.errstate(invalid="ignore"):
         moved = np.abs(target - own) > 1e-9 * scale
     frames = np.flatnonzero(moved.any(axis=(1, 2)))
-    values = solve_channels(bvh, target, frames)
+    values = solve_channels(bvh, target, frames, ~motion.filled & ~motion.missing)
     written = BvhFile(bvh.joints, bvh.frame_time, bvh.frame_time_text, values, bvh.path)
     with np.errstate(over="ignore", invalid="ignore"):
         got = forward_kinematics(written)[frames]
