@@ -258,3 +258,31 @@ def test_blocks_of_frames_give_the_same_file(
         monkeypatch.setattr(_amc_pose, "FRAME_BLOCK", 7)
         blocks = rankfill.write(moved, tmp_path / "b" / "07_01.amc")
     assert whole.read_text() == blocks.read_text()
+
+
+def test_skeleton_names_the_reader_would_not_find_are_refused(
+    walk: rankfill.Motion, tmp_path: Path
+) -> None:
+    # "_lead.amc" would get a skeleton named ".asf", which nothing finds again.
+    with pytest.raises(OutputError, match="must start with its subject"):
+        rankfill.write(walk, tmp_path / "_lead.amc")
+    # The reader finds 07.ASF as well as 07.asf: another skeleton under either is refused.
+    (tmp_path / "07.ASF").write_text("# another subject\n")
+    with pytest.raises(OutputError, match=r"07\.ASF: another skeleton"):
+        rankfill.write(walk, tmp_path / "07_x.amc")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["07.ASF"]
+    with pytest.raises(InputError, match="no frames"):
+        rankfill.write(walk.select_frames(5, 5), tmp_path / "07_e.amc")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["07.ASF"]
+
+
+def test_a_skeleton_another_writer_put_there_first_is_never_replaced(
+    walk: rankfill.Motion, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # Two batch workers: both found no 07.asf, the other one wrote its skeleton first.
+    monkeypatch.setattr(asf_amc, "skeleton_for", lambda m, p: (tmp_path / "07.asf", b"mine\n"))
+    (tmp_path / "07.asf").write_bytes(b"theirs\n")
+    with pytest.raises(OutputError, match="another skeleton"):
+        rankfill.write(walk, tmp_path / "07_01.amc")
+    assert (tmp_path / "07.asf").read_bytes() == b"theirs\n"
+    assert not (tmp_path / "07_01.amc").exists()

@@ -353,3 +353,29 @@ def test_blocks_of_frames_give_the_same_file(
     monkeypatch.setattr(_bvh_pose, "FRAME_BLOCK", 4)
     blocks = rankfill.write(motion.replace(positions=target), tmp_path / "blocks.bvh")
     assert whole.read_text() == blocks.read_text()
+
+
+def test_crops_rates_names_and_empty_motions(tmp_path: Path) -> None:
+    src = tmp_path / "in.bvh"
+    src.write_text(_figure(ORDERS + ORDERS[:1], 30, np.random.default_rng(11)))
+    motion = _read(src)
+    # A crop is read back from frame 0 (BVH numbers no frames): its filled flags with it.
+    part = motion.select_frames(20, 30)
+    part.filled[2:5, 1] = True
+    back = _read(rankfill.write(part, tmp_path / "crop.bvh"))
+    assert back.first_frame == 0 and np.array_equal(back.filled, part.filled)
+    # A rate given when reading is the one written.
+    slow = rankfill.read(src, units="cm", frame_rate=60.0)
+    assert _read(rankfill.write(slow, tmp_path / "slow.bvh")).frame_rate == 60.0
+    # Joint names in any script are written as read (UTF-8).
+    text = src.read_text().replace("JOINT spine", "JOINT Rücken")
+    (tmp_path / "uni.bvh").write_text(text, encoding="utf-8")
+    uni = _read(tmp_path / "uni.bvh")
+    moved = uni.replace(positions=uni.positions + 0.0)
+    moved.positions[3] = uni.positions[4]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        out = _read(rankfill.write(moved, tmp_path / "uni_out.bvh"))
+    assert "Rücken" in out.point_names
+    with pytest.raises(InputError, match="no frames"):
+        rankfill.write(motion.select_frames(5, 5), tmp_path / "empty.bvh")

@@ -701,7 +701,7 @@ def _not_published(rec: FileRecord, why: str) -> None:
 def _move_into_place(staged: _Staged, src: Path) -> None:
     """Rename the staged output (then its side file) onto the output, as
     :func:`rankfill.io.write` would have left them."""
-    from .io.atomic import check_not_input
+    from .io.atomic import check_not_input, create_or_match
     from .io.filled_flags import SIDE_FILE_FORMATS, side_path, write_side_file
 
     dst = staged.output
@@ -713,11 +713,8 @@ def _move_into_place(staged: _Staged, src: Path) -> None:
         # subject put there already is the same file.
         asf = skeleton_path(staged.file)
         if asf.exists():
-            final = skeleton_path(dst)
-            if not final.exists():
-                os.replace(asf, final)
-            elif final.read_bytes() != asf.read_bytes():
-                raise OutputError(f"{final}: another skeleton is already there")
+            # Linked, never renamed over: another worker may have put another skeleton there.
+            create_or_match(skeleton_path(dst), asf.read_bytes(), "skeleton")
     os.replace(staged.file, dst)
     side = side_path(staged.file)
     if side.exists():

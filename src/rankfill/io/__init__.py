@@ -11,7 +11,7 @@ from typing import Any
 from ..errors import FormatError, InputError, UnsupportedFormatError
 from ..limits import check_regular_file
 from ..motion import Motion, Skeleton
-from .atomic import atomic_path, check_not_input
+from .atomic import atomic_path, check_not_input, create_or_match
 from .csv import time_base
 from .filled_flags import SIDE_FILE_FORMATS, apply_side_file, write_side_file
 
@@ -212,7 +212,8 @@ def write(motion: Motion, path: str | Path, **options: Any) -> Path:
 
     _check_options(mod.write, options, p, "writer")
     left = getattr(motion.source, "only_in_c3d", None)
-    if p.suffix.lower() != ".c3d" and callable(left) and left():
+    # (BVH and AMC refuse a C3D's motion outright: no warning before the refusal.)
+    if p.suffix.lower() not in (".c3d", ".bvh", ".amc") and callable(left) and left():
         warnings.warn(
             f"{p}: {p.suffix.lstrip('.').upper()} holds the points only; the C3D's "
             f"{', '.join(left())} are not written (a .c3d output keeps them)",
@@ -220,7 +221,14 @@ def write(motion: Motion, path: str | Path, **options: Any) -> Path:
         )
     # An AMC output needs its ASF beside it; refused before anything is written when another
     # skeleton already has that name.
-    beside = mod.skeleton_for(motion, p) if p.suffix.lower() == ".amc" else None
+    try:
+        beside = mod.skeleton_for(motion, p) if p.suffix.lower() == ".amc" else None
+    except InputError as exc:
+        raise InputError(f"{p}: {exc}") from exc
+    if beside is not None:
+        # The skeleton first, and never over another one (a batch's workers may race to it):
+        # an AMC is only written where its ASF is.
+        create_or_match(beside[0], beside[1], "skeleton")
     caught: list[warnings.WarningMessage] = []
     part = ""
     try:
@@ -237,12 +245,14 @@ def write(motion: Motion, path: str | Path, **options: Any) -> Path:
         for w in caught:
             text = str(w.message)
             warnings.warn(text.replace(part, str(p)) if part else text, w.category, stacklevel=2)
-    if beside is not None:
-        asf_path, asf_bytes = beside
-        with atomic_path(asf_path, protect=[motion.source_path]) as tmp:
-            Path(tmp).write_bytes(asf_bytes)
     if p.suffix.lower() in SIDE_FILE_FORMATS:
-        write_side_file(motion, p, time_base(motion, mod.DEFAULT_FIRST_FRAME).first_frame)
+        # A BVH numbers no frames: read again, its first frame is 0 whatever the motion's was.
+        first = 0 if p.suffix.lower() == ".bvh" else None
+        write_side_file(
+            motion,
+            p,
+            time_base(motion, mod.DEFAULT_FIRST_FRAME).first_frame if first is None else first,
+        )
     return p
 
 

@@ -1085,26 +1085,59 @@ def skeleton_for(motion: Motion, amc_path: str | Path) -> tuple[Path, bytes] | N
 
     Raises
     ------
+    InputError
+        When the motion cannot be written as AMC (see :func:`write`): checked before the
+        skeleton is placed.
     OutputError
         When ``<subject>.asf`` beside the output holds another skeleton: the AMC would be read
         with it.
     """
-    src = motion.source if isinstance(motion.source, AmcSource) else None
-    if src is None or src.asf_bytes is None:
+    src = _checked_source(motion)
+    if src.asf_bytes is None:
         return None
-    target = skeleton_path(amc_path)
-    if target.exists():
-        try:
-            same = target.read_bytes() == src.asf_bytes
-        except OSError as exc:
-            raise OutputError(f"{target}: cannot read the ASF already there ({exc})") from None
-        if same:
-            return None
+    amc = Path(amc_path)
+    if not amc.stem.split("_", 1)[0]:
         raise OutputError(
-            f"{target}: another skeleton is already there, and {Path(amc_path).name} would be "
-            "read with it; write the AMC to another folder"
+            f"{amc}: an AMC output's name must start with its subject (07_01.amc finds 07.asf "
+            "beside it); this one starts with '_'"
         )
-    return target, src.asf_bytes
+    target = skeleton_path(amc)
+    # The reader finds <subject>.asf in any letter case: so must this check.
+    try:
+        there = [f for f in target.parent.iterdir() if f.name.lower() == target.name.lower()]
+    except OSError:
+        there = []
+    for f in there:
+        try:
+            same = f.read_bytes() == src.asf_bytes
+        except OSError as exc:
+            raise OutputError(f"{f}: cannot read the ASF already there ({exc})") from None
+        if not same:
+            raise OutputError(
+                f"{f}: another skeleton is already there, and {amc.name} would be read with "
+                "it; write the AMC to another folder"
+            )
+    return None if there else (target, src.asf_bytes)
+
+
+def _checked_source(motion: Motion) -> AmcSource:
+    """The motion's :class:`AmcSource`, if it can be written as AMC (else InputError)."""
+    src = motion.source if isinstance(motion.source, AmcSource) else None
+    if src is None:
+        raise InputError(
+            "AMC holds the joint angles of an ASF skeleton, which only a motion read from an"
+            " AMC file carries; write this one as .c3d, .trc, .csv or .npz"
+        )
+    if motion.n_frames == 0:
+        raise InputError("the motion has no frames: an AMC file needs at least one")
+    if motion.point_names != src.asf.point_names or motion.n_frames != src.frames.n_frames:
+        raise InputError(
+            "the motion no longer has the points of the AMC it was read from "
+            f"({motion.n_frames} frames x {motion.n_points} points against "
+            f"{src.frames.n_frames} x {len(src.asf.point_names)}); write it as .c3d, .trc, .csv"
+            " or .npz"
+        )
+    return src
 
 
 def write(motion: Motion, path: str | Path) -> None:
@@ -1125,19 +1158,8 @@ def write(motion: Motion, path: str | Path) -> None:
     InputError
         When the motion does not come from an AMC file or no longer has its skeleton's points.
     """
-    src = motion.source if isinstance(motion.source, AmcSource) else None
-    if src is None:
-        raise InputError(
-            "AMC holds the joint angles of an ASF skeleton, which only a motion read from an"
-            " AMC file carries; write this one as .c3d, .trc, .csv or .npz"
-        )
+    src = _checked_source(motion)
     asf, frames = src.asf, src.frames
-    if motion.point_names != asf.point_names or motion.n_frames != frames.n_frames:
-        raise InputError(
-            "the motion no longer has the points of the AMC it was read from "
-            f"({motion.n_frames} frames x {motion.n_points} points against {frames.n_frames} x "
-            f"{len(asf.point_names)}); write it as .c3d, .trc, .csv or .npz"
-        )
     target = motion.positions * (conversion_factor(motion.units, src.units) / src.scale)
     with np.errstate(over="ignore", invalid="ignore"):
         own = forward_kinematics(asf, frames)

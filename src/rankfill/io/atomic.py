@@ -158,6 +158,41 @@ def atomic_path(path: str | Path, *, protect: Iterable[str | Path | None] = ()) 
         held.release()
 
 
+def create_or_match(path: str | Path, data: bytes, what: str = "file") -> None:
+    """Create ``path`` holding ``data``, atomically and only if no file has that name; one that
+    is there must hold ``data`` already (another writer of the same file: a batch's workers
+    writing one subject's skeleton). Raises :class:`OutputError` when it holds something else.
+
+    The file is written under a temporary name and linked onto ``path`` (a link, unlike a
+    rename, never replaces what another process put there meanwhile).
+    """
+    target = Path(path)
+    folder = target.parent if str(target.parent) else Path(".")
+    tmp = folder / part_name(target)
+    held = _HeldSignals()
+    try:
+        _create(tmp, target)
+        try:
+            held.release()
+            tmp.write_bytes(data)
+            try:
+                os.link(tmp, target)
+            except FileExistsError:
+                try:
+                    same = target.read_bytes() == data
+                except OSError as exc:
+                    raise OutputError(f"{target}: cannot read the {what} there ({exc})") from None
+                if not same:
+                    raise OutputError(f"{target}: another {what} is already there") from None
+            except OSError as exc:
+                raise OutputError(f"{target}: cannot write ({exc.strerror or exc})") from None
+        finally:
+            with contextlib.suppress(OSError):
+                tmp.unlink()
+    finally:
+        held.release()
+
+
 def probe_writable(target: str | Path) -> None:
     """Create and remove a temporary file beside ``target``, so that a folder (or file system)
     that refuses it is reported (:class:`OutputError`) before the work rather than after it.

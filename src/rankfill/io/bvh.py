@@ -105,19 +105,16 @@ class BvhSource:
         The parsed file (hierarchy and channel values).
     units
         The unit the motion was read in (the values are in it).
-    frame_rate
-        The rate the motion was read at (``Frame Time`` is written as read while it holds).
     """
 
     bvh: BvhFile
     units: str
-    frame_rate: float
 
     def select_frames(self, start: int, stop: int) -> BvhSource:
         """The file cropped to frames ``start:stop`` (what :meth:`Motion.select_frames` calls)."""
         b = self.bvh
         cropped = BvhFile(b.joints, b.frame_time, b.frame_time_text, b.values[start:stop], b.path)
-        return BvhSource(cropped, self.units, self.frame_rate)
+        return BvhSource(cropped, self.units)
 
 
 # ---------------------------------------------------------------------------------- parsing
@@ -541,7 +538,7 @@ def read(path: str | Path, *, units: str | None = None, frame_rate: float | None
         rate,
         units=unit_name,
         skeleton=Skeleton(edges, lengths, name=bvh.joints[0].name),
-        source=BvhSource(bvh, unit_name, rate),
+        source=BvhSource(bvh, unit_name),
         source_path=p,
     )
 
@@ -571,6 +568,8 @@ def write(motion: Motion, path: str | Path) -> None:
         )
     bvh = src.bvh
     names = [j.name for j in bvh.joints]
+    if motion.n_frames == 0:
+        raise InputError("the motion has no frames: a BVH file needs at least one")
     if motion.point_names != names or motion.n_frames != bvh.n_frames:
         raise InputError(
             "the motion no longer has the joints of the BVH it was read from "
@@ -600,7 +599,9 @@ def write(motion: Motion, path: str | Path) -> None:
         conversion_factor(src.units, "mm"),
         "the fixed lengths of the file's OFFSETs",
     )
-    if abs(motion.frame_rate - src.frame_rate) <= 1e-12 * src.frame_rate:
+    # The file's own rate, not the one it was read at (frame_rate= may have overridden it).
+    file_rate = _frame_rate(bvh.frame_time, bvh.frame_time_text)
+    if abs(motion.frame_rate - file_rate) <= 1e-12 * file_rate:
         frame_time = bvh.frame_time_text
     else:
         frame_time = repr(1.0 / motion.frame_rate)
@@ -611,7 +612,8 @@ def write(motion: Motion, path: str | Path) -> None:
     lines += ["MOTION", f"Frames: {bvh.n_frames}", f"Frame Time: {frame_time}"]
     # repr: the shortest text that reads back as the same float
     lines += [" ".join(map(repr, row)) for row in values.tolist()]
-    Path(path).write_text("\n".join(lines) + "\n", encoding="ascii")
+    # UTF-8, as the reader takes it (joint names in any script).
+    Path(path).write_text("\n".join(lines) + "\n", encoding="utf-8")
 
 
 def _hierarchy_lines(joints: list[BvhJoint], i: int, depth: int, out: list[str]) -> None:
