@@ -286,3 +286,19 @@ def test_a_skeleton_another_writer_put_there_first_is_never_replaced(
         rankfill.write(walk, tmp_path / "07_01.amc")
     assert (tmp_path / "07.asf").read_bytes() == b"theirs\n"
     assert not (tmp_path / "07_01.amc").exists()
+
+
+def test_poses_from_elsewhere_in_the_take_are_reached(shared_data: Path, tmp_path: Path) -> None:
+    # Each target is a pose the same skeleton holds (20 frames later in the take), so it can
+    # be written exactly; from the file's own angles the upper arm's twist that the elbow's
+    # one axis needs was out of reach of the local steps (105 mm at rhumerus).
+    path = shared_data / "cmu" / "asf_amc" / "11" / "11_01.amc"
+    if not path.is_file():
+        pytest.skip("CMU 11_01 not in the shared data")
+    motion = rankfill.read(path)
+    target = motion.positions[20:].copy()
+    part = motion.select_frames(0, motion.n_frames - 20)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        back = rankfill.read(rankfill.write(part.replace(positions=target), tmp_path / "11_01.amc"))
+    assert np.linalg.norm(back.positions - target, axis=2).max() * MM < 2.0

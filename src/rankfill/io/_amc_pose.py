@@ -41,6 +41,10 @@ MAX_GROUP = 6
 FRAME_BLOCK = 4096
 #: Weight of a measured point against a filled one where the skeleton cannot place both.
 MEASURED_WEIGHT = 1e4
+#: Twists about its end's direction a bone with hinges below starts from, and the steps each
+#: start gets before the best one per frame goes on.
+TWISTS = 8
+TWIST_STEPS = 6
 
 
 def _about(u: Array, angles: Array) -> Array:
@@ -149,6 +153,18 @@ def _placed(links: list[_Link], params: Array, rows: NDArray[np.intp]) -> tuple[
     return np.stack(out, axis=1), rots[0]
 
 
+def _about_each(u: Array, angle: float) -> Array:
+    """Rotations ``(n, 3, 3)`` by ``angle`` about each unit axis ``u`` ``(n, 3)`` (Rodrigues)."""
+    k = np.zeros((len(u), 3, 3))
+    k[:, 0, 1], k[:, 0, 2], k[:, 1, 2] = -u[:, 2], u[:, 1], -u[:, 0]
+    k[:, 1, 0], k[:, 2, 0], k[:, 2, 1] = u[:, 2], -u[:, 1], u[:, 0]
+    return np.asarray(
+        np.cos(angle) * np.eye(3)
+        + np.sin(angle) * k
+        + (1.0 - np.cos(angle)) * np.einsum("ni,nj->nij", u, u)
+    )
+
+
 def _solve(
     links: list[_Link],
     values: list[Array],
@@ -163,6 +179,7 @@ def _solve(
     )
     first = links[0]
     k0 = len(first.cols)
+    starts = [params]
     if k0 == 3:
         # The rigid start: the first link's own points turned onto theirs, twist kept.
         base = first.own[0]
@@ -177,23 +194,50 @@ def _solve(
             fitted = fit_rotation(
                 np.stack(vectors), targets[:, :k_own], present[:, :k_own], start, weight[:, :k_own]
             )
-            m = np.einsum("ji,njk,kl->nil", first.c, fitted, first.c)
-            # C^T L C is the motion rotation R_3 R_2 R_1: intrinsic about the DOF axes reversed.
             rev = (first.axes[2], first.axes[1], first.axes[0])
             ref = np.rad2deg(params[:, 2::-1])
-            params[:, :3] = np.deg2rad(euler_degrees(m, rev, ref))[:, ::-1]
+
+            def angles_of(rot: Array) -> Array:
+                m = np.einsum("ji,njk,kl->nil", first.c, rot, first.c)
+                # C^T L C is the motion rotation R_3 R_2 R_1: intrinsic about the axes reversed.
+                return np.deg2rad(euler_degrees(m, rev, ref))[:, ::-1]
+
+            params[:, :3] = angles_of(fitted)
+            if len(links) > 1 and first.point is not None:
+                # The twist about the bone that a hinge below needs is not the file's after a
+                # large change (a pose from elsewhere in the take): starts at TWISTS turns of
+                # the bone about its own end's direction, each refined, the best kept per frame.
+                axis = targets[:, 0] / np.maximum(
+                    np.linalg.norm(targets[:, 0], axis=1, keepdims=True), 1e-300
+                )
+                for psi in np.linspace(0.0, 2.0 * np.pi, TWISTS, endpoint=False)[1:]:
+                    other = params.copy()
+                    other[:, :3] = angles_of(_about_each(axis, float(psi)) @ fitted)
+                    starts.append(other)
         if len(links) == 1 and not varying:
             return params[:, :3]
-    mask = present[:, :, None] * np.sqrt(weight)[:, :, None]
+    mask = np.asarray(present[:, :, None] * np.sqrt(weight)[:, :, None], dtype=np.float64)
     goal = np.where(present[:, :, None], targets, 0.0)
+    if len(starts) > 1:
+        tried = [_refine(links, p.copy(), goal, mask, TWIST_STEPS) for p in starts]
+        costs = np.stack([c for _, c in tried])
+        best = np.argmin(costs, axis=0)
+        params = np.stack([p for p, _ in tried])[best, np.arange(len(best))]
+    return _refine(links, params, goal, mask, _STEPS)[0][:, :k0]
+
+
+def _refine(
+    links: list[_Link], params: Array, goal: Array, mask: Array, steps: int
+) -> tuple[Array, Array]:
+    """Levenberg-Marquardt steps from ``params``: the angles and each frame's misfit."""
 
     def residual(p: Array, rows: NDArray[np.intp]) -> Array:
         got, _ = _placed(links, p, rows)
         return np.asarray(((got - goal[rows]) * mask[rows]).reshape(len(rows), -1))
 
-    # Levenberg-Marquardt, per frame: a step that does not lower the frame's misfit is undone
-    # and the damping raised, so that no frame ends farther than it started; a frame leaves
-    # the loop once its steps stop changing it.
+    # Per frame: a step that does not lower the frame's misfit is undone and the damping
+    # raised, so that no frame ends farther than it started; a frame leaves the loop once its
+    # steps stop changing it.
     every = np.arange(len(params))
     r = residual(params, every)
     cost = np.einsum("nr,nr->n", r, r)
@@ -202,7 +246,7 @@ def _solve(
     damping = np.full(len(params), 1e-6)
     active = every[cost > (1e-12 * size) ** 2]
     eye = np.eye(params.shape[1])
-    for _ in range(_STEPS):
+    for _ in range(steps):
         if not len(active):
             break
         p, ra = params[active], r[active]
@@ -225,7 +269,7 @@ def _solve(
         gain = (before - cost[active]) > 1e-9 * before
         moving = np.where(better, (np.abs(step).max(axis=1) > 1e-8) & gain, damping[active] < 1e6)
         active = active[moving & (cost[active] > (1e-12 * size[active]) ** 2)]
-    return params[:, :k0]
+    return params, cost
 
 
 def solve_values(
