@@ -302,3 +302,9 @@ def test_poses_from_elsewhere_in_the_take_are_reached(shared_data: Path, tmp_pat
         warnings.simplefilter("ignore")
         back = rankfill.read(rankfill.write(part.replace(positions=target), tmp_path / "11_01.amc"))
     assert np.linalg.norm(back.positions - target, axis=2).max() * MM < 2.0
+
+
+def test_what_an_amc_cannot_hold_is_said(walk: rankfill.Motion, tmp_path: Path) -> None:
+    # No frame rate in the format: another rate than CMU's is warned about, not dropped silently.
+    with pytest.warns(UserWarning, match="store no frame rate; this motion's 60 Hz"):
+        rankfill.write(walk.replace(frame_rate=60.0), tmp_path / "07_01.amc")

@@ -59,6 +59,8 @@ _CMU_LENGTH = 0.45
 _ROT_DOFS = ("rx", "ry", "rz")
 #: Frame number of an AMC written without a numbering of its own (CMU files count from 1).
 DEFAULT_FIRST_FRAME = 1
+#: The rate an AMC is read at unless told (CMU captured at 120 Hz; the format stores none).
+CMU_FRAME_RATE = 120.0
 _TRANS_DOFS = ("tx", "ty", "tz")
 _BONE_DOFS = (*_ROT_DOFS, *_TRANS_DOFS, "l")
 _AXIS_INDEX = {"x": 0, "y": 1, "z": 2}
@@ -983,7 +985,7 @@ def read(
     path: str | Path,
     *,
     skeleton: str | Path | AsfSkeleton | None = None,
-    frame_rate: float = 120.0,
+    frame_rate: float = CMU_FRAME_RATE,
     units: str = "asf",
 ) -> Motion:
     """Read an AMC motion as joint positions through forward kinematics.
@@ -1160,6 +1162,14 @@ def write(motion: Motion, path: str | Path) -> None:
     """
     src = _checked_source(motion)
     asf, frames = src.asf, src.frames
+    if motion.frame_rate != CMU_FRAME_RATE:
+        import warnings
+
+        warnings.warn(
+            f"{path}: AMC files store no frame rate; this motion's {motion.frame_rate:g} Hz is "
+            f"not written (read it back with rankfill.read(..., frame_rate={motion.frame_rate:g}))",
+            stacklevel=2,
+        )
     target = motion.positions * (conversion_factor(motion.units, src.units) / src.scale)
     with np.errstate(over="ignore", invalid="ignore"):
         own = forward_kinematics(asf, frames)
