@@ -308,3 +308,36 @@ def test_what_an_amc_cannot_hold_is_said(walk: rankfill.Motion, tmp_path: Path) 
     # No frame rate in the format: another rate than CMU's is warned about, not dropped silently.
     with pytest.warns(UserWarning, match="store no frame rate; this motion's 60 Hz"):
         rankfill.write(walk.replace(frame_rate=60.0), tmp_path / "07_01.amc")
+
+
+def test_the_solvers_derivatives_are_those_of_the_placement(walk: rankfill.Motion) -> None:
+    # The angles' derivatives are computed in closed form (a turn about a world axis moves
+    # what it carries by w x arm); central differences of the placement itself are the check,
+    # on chains of one-, two- and three-axis bones with fixed ones below (a hand's thumb).
+    from rankfill.io import _amc_pose
+
+    asf = walk.source.asf
+    rng = np.random.default_rng(3)
+    frames = np.arange(30)
+    values = {k: v[:30].copy() for k, v in walk.source.frames.values.items()}
+    for name in ("root", "lfemur", "rhumerus", "lclavicle", "lowerneck"):
+        group = [(name, -1)]
+        for i, (above, _) in enumerate(group):
+            group += [
+                (c, i)
+                for c in asf.hierarchy.get(above, [])
+                if 0 < sum(d in ("rx", "ry", "rz") for d in asf.bone(c).dof) < 3
+            ]
+        links = [_amc_pose._link(asf, b, values, frames, i) for b, i in group]
+        params = np.concatenate([values[b][:, k.cols] for (b, _), k in zip(group, links)], axis=1)
+        params = params + rng.uniform(-0.5, 0.5, params.shape)
+        points, _, jac = _amc_pose._placed(links, params, frames, jacobian=True)
+        assert jac is not None and jac.shape == (*points.shape, params.shape[1])
+        for col in range(params.shape[1]):
+            e = np.zeros(params.shape[1])
+            e[col] = 1e-6
+            ahead = _amc_pose._placed(links, params + e, frames)[0]
+            behind = _amc_pose._placed(links, params - e, frames)[0]
+            np.testing.assert_allclose(
+                jac[..., col], (ahead - behind) / 2e-6, atol=1e-7 * np.abs(points).max()
+            )

@@ -16,7 +16,7 @@ translation is solved.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -31,10 +31,8 @@ Array = NDArray[np.float64]
 
 _ROT = ("rx", "ry", "rz")
 _TRANS = ("tx", "ty", "tz")
-#: Levenberg-Marquardt steps of a bone's angles at most, and the finite difference of their
-#: derivatives.
+#: Levenberg-Marquardt steps of a bone's angles at most.
 _STEPS = 20
-_DELTA = 1e-7
 #: Bones solved together at most: one and the chains of fewer-axis bones below it.
 MAX_GROUP = 6
 #: Changed frames solved at once.
@@ -45,6 +43,12 @@ MEASURED_WEIGHT = 1e4
 #: start gets before the best one per frame goes on.
 TWISTS = 8
 TWIST_STEPS = 6
+
+
+def _apply(rot: Array, v: Array) -> Array:
+    """Each rotation ``(n, 3, 3)`` applied to its vector ``(n, 3)`` (a batched product, faster
+    than ``einsum`` on these small matrices)."""
+    return np.asarray((rot @ v[:, :, None])[:, :, 0])
 
 
 def _about(u: Array, angles: Array) -> Array:
@@ -97,11 +101,19 @@ class _Link:
 
     def local(self, angles: Array) -> Array:
         """``C @ M @ C.T``: each DOF turns about its axis as the bone frame carries it."""
+        return self.local_and_partials(angles)[0]
+
+    def local_and_partials(self, angles: Array) -> tuple[Array, list[Array]]:
+        """:meth:`local` and the products of its first 1, 2, ... steps."""
         rot: Array | None = None
+        partial: list[Array] = []
         for k, axis in enumerate(self.axes):
             step = _about(self.c[:, axis], angles[:, k])
             rot = step if rot is None else step @ rot
-        return np.broadcast_to(np.eye(3), (len(angles), 3, 3)) if rot is None else rot
+            partial.append(rot)
+        if rot is None:
+            return np.broadcast_to(np.eye(3), (len(angles), 3, 3)), partial
+        return rot, partial
 
     @property
     def points(self) -> list[int]:
@@ -129,28 +141,61 @@ def _link(
     return _Link(c, cols, [_ROT.index(dofs[k]) for k in cols], own, point, fixed, parent)
 
 
-def _placed(links: list[_Link], params: Array, rows: NDArray[np.intp]) -> tuple[Array, Array]:
+def _placed(
+    links: list[_Link], params: Array, rows: NDArray[np.intp], jacobian: bool = False
+) -> tuple[Array, Array, Array | None]:
     """The points a group's angles ``params`` ``(n, all DOFs)`` place in its frames ``rows``,
-    relative to the pivot in the parent's frame, ``(n, points, 3)``, and the first link's
-    rotation ``(n, 3, 3)``."""
+    relative to the pivot in the parent's frame, ``(n, points, 3)``, the first link's rotation
+    ``(n, 3, 3)`` and, with ``jacobian``, the points' derivatives by each angle ``(n, points,
+    3, all DOFs)``: a turn about a world axis ``w`` at a joint ``s`` moves every point ``p``
+    it carries by ``w x (p - s)`` per radian (exact, where finite differences cost one more
+    placement per angle)."""
     rots: list[Array] = []
     ends: list[Array] = []
     out: list[Array] = []
+    owner: list[int] = []
+    # Per angle: its link and the world axis it turns about.
+    turns: list[tuple[int, Array]] = []
+    starts: list[Array] = []
     at = 0
-    for link in links:
+    for li, link in enumerate(links):
         k = len(link.cols)
-        local = link.local(params[:, at : at + k])
+        local, partial = link.local_and_partials(params[:, at : at + k])
         at += k
         rot = local if link.parent < 0 else rots[link.parent] @ local
         own = link.own[rows]
         start = np.zeros_like(own) if link.parent < 0 else ends[link.parent]
-        end = start + np.einsum("nij,nj->ni", rot, own)
+        end = start + _apply(rot, own)
+        if jacobian:
+            # Angle j turns about rot @ P_j^T u_j, P_j the product of the link's first j+1
+            # steps (its axis u_j is carried by the later steps only).
+            for j, axis in enumerate(link.axes):
+                u = link.c[:, axis]
+                turns.append((li, _apply(rot, u @ partial[j])))
+            starts.append(start)
         rots.append(rot)
         ends.append(end)
         if link.point is not None:
             out.append(end)
-        out.extend(end + np.einsum("nij,nj->ni", rot, v[rows]) for _, v in link.fixed)
-    return np.stack(out, axis=1), rots[0]
+            owner.append(li)
+        for _, v in link.fixed:
+            out.append(end + _apply(rot, v[rows]))
+            owner.append(li)
+    points = np.stack(out, axis=1)
+    if not jacobian:
+        return points, rots[0], None
+    below = [{li} for li in range(len(links))]
+    for li, link in enumerate(links):
+        up = link.parent
+        while up >= 0:
+            below[up].add(li)
+            up = links[up].parent
+    jac = np.zeros((*points.shape, len(turns)))
+    for col, (li, w) in enumerate(turns):
+        carried = np.asarray([o in below[li] for o in owner])
+        arm = points[:, carried] - starts[li][:, None, :]
+        jac[..., col][:, carried] = np.cross(w[:, None, :], arm)
+    return points, rots[0], jac
 
 
 def _about_each(u: Array, angle: float) -> Array:
@@ -219,11 +264,27 @@ def _solve(
     mask = np.asarray(present[:, :, None] * np.sqrt(weight)[:, :, None], dtype=np.float64)
     goal = np.where(present[:, :, None], targets, 0.0)
     if len(starts) > 1:
-        tried = [_refine(links, p.copy(), goal, mask, TWIST_STEPS) for p in starts]
-        costs = np.stack([c for _, c in tried])
-        best = np.argmin(costs, axis=0)
-        params = np.stack([p for p, _ in tried])[best, np.arange(len(best))]
+        # Frames are solved independently, so every start is one more block of frames.
+        many = len(starts)
+        tried, costs = _refine(
+            [_repeated(link, many) for link in links],
+            np.concatenate(starts),
+            np.tile(goal, (many, 1, 1)),
+            np.tile(mask, (many, 1, 1)),
+            TWIST_STEPS,
+        )
+        best = np.argmin(costs.reshape(many, -1), axis=0)
+        params = tried.reshape(many, len(best), -1)[best, np.arange(len(best))]
     return _refine(links, params, goal, mask, _STEPS)[0][:, :k0]
+
+
+def _repeated(link: _Link, times: int) -> _Link:
+    """``link`` with its per-frame vectors repeated ``times`` over (for stacked starts)."""
+    return replace(
+        link,
+        own=np.tile(link.own, (times, 1)),
+        fixed=[(i, np.tile(v, (times, 1))) for i, v in link.fixed],
+    )
 
 
 def _refine(
@@ -231,15 +292,22 @@ def _refine(
 ) -> tuple[Array, Array]:
     """Levenberg-Marquardt steps from ``params``: the angles and each frame's misfit."""
 
-    def residual(p: Array, rows: NDArray[np.intp]) -> Array:
-        got, _ = _placed(links, p, rows)
-        return np.asarray(((got - goal[rows]) * mask[rows]).reshape(len(rows), -1))
+    def misfit(p: Array, rows: NDArray[np.intp]) -> tuple[Array, Array]:
+        """The residuals ``(n, 3 points)`` and their derivatives ``(n, 3 points, DOFs)``."""
+        got, _, jac = _placed(links, p, rows, jacobian=True)
+        assert jac is not None
+        w = mask[rows]
+        return (
+            np.asarray(((got - goal[rows]) * w).reshape(len(rows), -1)),
+            np.asarray((jac * w[..., None]).reshape(len(rows), -1, p.shape[1])),
+        )
 
     # Per frame: a step that does not lower the frame's misfit is undone and the damping
     # raised, so that no frame ends farther than it started; a frame leaves the loop once its
-    # steps stop changing it.
+    # steps stop changing it. Each placement gives the derivatives too: a step taken needs
+    # them at its end.
     every = np.arange(len(params))
-    r = residual(params, every)
+    r, jac = misfit(params, every)
     cost = np.einsum("nr,nr->n", r, r)
     # Each frame's own scale: a frame's solve must not depend on the others in its block.
     size = np.abs(goal).reshape(len(goal), -1).max(axis=1, initial=0.0) + 1e-300
@@ -249,19 +317,20 @@ def _refine(
     for _ in range(steps):
         if not len(active):
             break
-        p, ra = params[active], r[active]
-        jac = np.stack([(residual(p + _DELTA * e, active) - ra) / _DELTA for e in eye], axis=2)
-        jtj = np.einsum("nri,nrj->nij", jac, jac)
+        p, ra, ja = params[active], r[active], jac[active]
+        jt = np.swapaxes(ja, 1, 2)
+        jtj = jt @ ja
         scale = np.trace(jtj, axis1=1, axis2=2) / len(eye) + 1e-300
         jtj = jtj + (damping[active] * scale)[:, None, None] * eye
-        step = np.linalg.solve(jtj, -np.einsum("nri,nr->ni", jac, ra)[..., None])[..., 0]
-        r_trial = residual(p + step, active)
+        step = np.linalg.solve(jtj, -(jt @ ra[..., None]))[..., 0]
+        r_trial, j_trial = misfit(p + step, active)
         cost_trial = np.einsum("nr,nr->n", r_trial, r_trial)
         before = cost[active]
         better = cost_trial < before
         take = active[better]
         params[take] = p[better] + step[better]
         r[take] = r_trial[better]
+        jac[take] = j_trial[better]
         cost[take] = cost_trial[better]
         damping[active] = np.where(better, damping[active] / 3.0, damping[active] * 10.0)
         # Done: a step below a millionth of a degree, or a misfit that no longer shrinks (the
