@@ -329,7 +329,9 @@ def test_the_solvers_derivatives_are_those_of_the_placement(walk: rankfill.Motio
                 if 0 < sum(d in ("rx", "ry", "rz") for d in asf.bone(c).dof) < 3
             ]
         links = [_amc_pose._link(asf, b, values, frames, i) for b, i in group]
-        params = np.concatenate([values[b][:, k.cols] for (b, _), k in zip(group, links)], axis=1)
+        params = np.concatenate(
+            [values[b][:, k.cols] for (b, _), k in zip(group, links, strict=True)], axis=1
+        )
         params = params + rng.uniform(-0.5, 0.5, params.shape)
         points, _, jac = _amc_pose._placed(links, params, frames, jacobian=True)
         assert jac is not None and jac.shape == (*points.shape, params.shape[1])

@@ -236,3 +236,37 @@ def test_a_point_seen_for_a_fifth_of_the_take_is_filled_from_its_donors() -> Non
     # By default such a gap is left missing, with its reason.
     default = rankfill.fill(holed)
     assert default.missing[lo:hi, p].all()
+
+
+def test_the_bridge_steps_past_glitches_before_a_gap(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A marker going out of view often gives a few erratic samples first. The bridge carries
+    the reconstruction's error at the gap's ends into it; anchored on such a sample it carried
+    the glitch (the Kinetics Toolkit serve: 42 mm against 8.7 mm unbridged). The anchor now
+    moves outward past samples that break the error's course; a take without them is filled
+    as before, to the bit."""
+    from rankfill.solvers import pca as pca_module
+
+    walk = rankfill.read(data.CMU_07_01_AMC).to_units("mm")
+    truth = walk.to_matrix()
+    point, a, b = walk.point_names.index("lradius"), 150, 190
+    gapped = truth.copy()
+    gapped[3 * point : 3 * point + 3, a:b] = np.nan
+    rng = np.random.default_rng(0)
+    glitched = gapped.copy()
+    glitched[3 * point : 3 * point + 3, a - 4 : a] += rng.normal(0.0, 60.0, (3, 4))
+
+    def fill(m: np.ndarray, bridge: bool = True) -> np.ndarray:
+        out = pca_module.pca(m, np.isfinite(m), weight_scale=200.0, bridge=bridge).matrix
+        return np.asarray(out[3 * point : 3 * point + 3, a:b])
+
+    def err(got: np.ndarray) -> float:
+        return float(np.sqrt(np.mean((got - truth[3 * point : 3 * point + 3, a:b]) ** 2)))
+
+    clean, steady = fill(gapped), fill(glitched)
+    monkeypatch.setattr(pca_module, "BRIDGE_GLITCH", np.inf)
+    assert np.array_equal(fill(gapped), clean)
+    anchored = fill(glitched)
+    # The glitches also enter the training frames, so even unbridged the fill is worse than on
+    # the clean take (3.4 against 0.2 mm); anchored on them, 17 mm; past them, 2.6 mm.
+    assert err(anchored) > 3 * err(steady)
+    assert err(steady) < err(fill(glitched, bridge=False))

@@ -51,6 +51,7 @@ Generalisations (documented, the paper assumes whole markers missing in gait dat
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -187,6 +188,85 @@ class _Reconstruction:
         v_full, v_zero = v_full[:, :k], v_zero[:, :k]
         rec = (self.z_want * w) @ v_zero @ (v_full.T @ v_zero) @ v_full[gap].T
         return np.asarray(self.mean[gap] + rec * self.std[gap] / w[gap])
+
+
+#: The bridge's anchors: a sample whose reconstruction error leaves the error's own course
+#: (its second difference over the frames outward of the gap above this many times its robust
+#: spread over the BRIDGE_GLITCH_ROWS complete frames either side) is a glitch, and the anchor
+#: moves outward past it, by at most BRIDGE_GLITCH_SHIFT frames. Markers going out of view
+#: often give erratic samples first: in the Kinetics Toolkit tennis serve (50 Hz) an upper-arm
+#: marker's last 7 samples before a gap jump by 100-185 mm a frame, and the bridged local PCA
+#: carried their 40-115 mm error into the gap (42 mm against 8.7 unbridged; peer case
+#: n_c_rolling_on_kinematics_tennis_serve_s1, auto 7.04 -> 3.77 mm). On the 227 peer cases 2
+#: others better by more than 2 % and 2 worse (by at most 6 %; docs/method.md).
+BRIDGE_GLITCH = 6.0
+BRIDGE_GLITCH_ROWS = 21
+BRIDGE_GLITCH_SHIFT = 5
+
+
+@dataclass
+class _BridgeRows:
+    """The frames a marker's bridge reads: ``anchors`` (sorted), every frame whose error it
+    reads (``read``, sorted) and, per anchor, the complete frames at -k..k places from it in the
+    complete frames' order (``around``, -1 beyond the ends)."""
+
+    anchors: NDArray[np.intp]
+    read: NDArray[np.intp]
+    around: NDArray[np.intp]
+
+
+def _rows_around(anchors: NDArray[np.intp], rows: NDArray[np.intp], k: int) -> NDArray[np.intp]:
+    """For each anchor (an entry of ``rows``, sorted), the entries of ``rows`` at -k..k places
+    from it: ``(anchors, 2k + 1)``, -1 beyond the ends."""
+    at = np.searchsorted(rows, anchors)[:, None] + np.arange(-k, k + 1)[None, :]
+    inside = (at >= 0) & (at < rows.size)
+    return np.where(inside, rows[np.clip(at, 0, max(rows.size - 1, 0))], -1).astype(np.intp)
+
+
+def _steady_anchor_errors(err: Array, rows: _BridgeRows, gap: NDArray[np.intp]) -> Array:
+    """The reconstruction error to bridge at each anchor (dims x anchors), from the errors
+    ``err`` at ``rows.read`` (dims x read): the anchor's own, or where the samples next to the
+    gap are glitches (:data:`BRIDGE_GLITCH`), that of the first steady frame outward."""
+    anchors, around = rows.anchors, rows.around
+    k = (around.shape[1] - 1) // 2
+    own = err[:, np.searchsorted(rows.read, anchors)]
+    if not anchors.size or k < 2:
+        return own
+    # Outward: away from the nearer gap frame.
+    nxt = np.searchsorted(gap, anchors)
+    after = np.where(nxt < gap.size, gap[np.minimum(nxt, gap.size - 1)] - anchors, np.inf)
+    before = np.where(nxt > 0, anchors - gap[np.maximum(nxt - 1, 0)], np.inf)
+    step = np.where(after < before, -1, 1)
+    cols = k + step[:, None] * np.arange(k + 1)[None, :]  # places 0, 1, ..., k outward
+    chain = np.take_along_axis(around, cols, axis=1)  # (anchors, k + 1) frames
+    ok = chain >= 0
+    vals = err[:, np.searchsorted(rows.read, np.where(ok, chain, rows.read[0]))]
+    # A second difference counts where its three frames follow one another.
+    run = ok[:, :-1] & ok[:, 1:] & (np.abs(np.diff(chain, axis=1)) == 1)
+    valid = run[:, :-1] & run[:, 1:]
+    d2 = np.linalg.norm(vals[:, :, :-2] - 2 * vals[:, :, 1:-1] + vals[:, :, 2:], axis=0)
+    # Its spread over the frames on both sides of the anchor, the glitch's included (a median).
+    inward = k - step[:, None] * np.arange(k + 1)[None, :]
+    other = np.take_along_axis(around, inward, axis=1)
+    ok_in = other >= 0
+    vin = err[:, np.searchsorted(rows.read, np.where(ok_in, other, rows.read[0]))]
+    run_in = ok_in[:, :-1] & ok_in[:, 1:] & (np.abs(np.diff(other, axis=1)) == 1)
+    valid_in = run_in[:, :-1] & run_in[:, 1:]
+    d2_in = np.linalg.norm(vin[:, :, :-2] - 2 * vin[:, :, 1:-1] + vin[:, :, 2:], axis=0)
+    pooled = np.concatenate([np.where(valid, d2, np.nan), np.where(valid_in, d2_in, np.nan)], 1)
+    enough = np.isfinite(pooled).sum(axis=1) >= 5
+    with np.errstate(all="ignore"):
+        scale = 1.4826 * np.nanmedian(np.where(enough[:, None], pooled, 0.0), axis=1)
+    glitch = valid & (d2 > BRIDGE_GLITCH * scale[:, None]) & enough[:, None]
+    # The anchor moves past the glitches next to it, one frame at a time.
+    shift = np.zeros(anchors.size, dtype=np.intp)
+    going = np.ones(anchors.size, dtype=bool)
+    for j in range(min(BRIDGE_GLITCH_SHIFT, glitch.shape[1])):
+        going &= glitch[:, j]
+        shift += going
+    moved = shift > 0
+    pick = vals[:, np.arange(anchors.size), shift]
+    return np.where(moved[None, :], pick, own)
 
 
 def _bridge_rows(frames: NDArray[np.intp], seen: NDArray[np.intp]) -> NDArray[np.intp]:
@@ -400,7 +480,7 @@ def pca_fills(
             # Markers missing in any frame where marker i is missing cannot help there.
             base |= (~obs_pt[gap_i]).any(axis=0)
             base[i] = False
-            prepared: dict[bytes, tuple[_Reconstruction, NDArray[np.intp], NDArray[np.intp]]]
+            prepared: dict[bytes, tuple[_Reconstruction, NDArray[np.intp], _BridgeRows]]
             prepared = {}
             for out, sigma in zip(results, sigmas, strict=True):
                 w = weights_for(d, sigma, np.array([i]))
@@ -426,10 +506,11 @@ def pca_fills(
                 cols = slice(i * dims, (i + 1) * dims)
                 # In the matrix's layout (coordinates x gap frames): bridge, then reference.
                 block = values[: frames.size].T.copy()
-                if bridge and seen.size:
-                    err = (centred[seen, cols] - values[frames.size :]).T
+                if bridge and seen.anchors.size:
+                    err = (centred[seen.read, cols] - values[frames.size :]).T
+                    at = _steady_anchor_errors(err, seen, frames)
                     for c in range(dims):
-                        block[c] += np.interp(frames, seen, err[c])
+                        block[c] += np.interp(frames, seen.anchors, at[c])
                 block += ref[frames].T
                 out[cols, frames] = block
         for out in results:
@@ -455,7 +536,7 @@ def _prepare(
     dims: int,
     max_train_frames: int | None,
     bridge: bool,
-) -> tuple[_Reconstruction, NDArray[np.intp], NDArray[np.intp]]:
+) -> tuple[_Reconstruction, NDArray[np.intp], _BridgeRows]:
     """Strategy R2 for marker ``i`` with the markers ``drop`` left out: its reconstruction,
     the gap frames and the frames the bridge reads."""
     n_frames = centred.shape[0]
@@ -477,13 +558,18 @@ def _prepare(
     gap_cols = np.zeros(kept_cols.size, dtype=bool)
     gap_cols[me * dims : (me + 1) * dims] = True
     frames = np.flatnonzero(gap_i)
-    seen = _bridge_rows(frames, np.flatnonzero(complete & ~gap_i)) if bridge else frames[:0]
+    seen_rows = np.flatnonzero(complete & ~gap_i)
+    anchors = _bridge_rows(frames, seen_rows) if bridge else frames[:0]
+    # The bridge reads its anchors and, to tell a glitch from the error's own course, the
+    # complete frames around them.
+    around = _rows_around(anchors, seen_rows, BRIDGE_GLITCH_ROWS)
+    read = np.unique(np.concatenate([anchors, around[around >= 0]]))
     # Training rows are the complete ones; the reconstruction is wanted at the gap frames and
     # at the frames the bridge reads.
     order = np.flatnonzero(complete | gap_i)
     # One gather of exactly the rows and columns used (taking the rows first copied every
     # column of them: a whole window's matrix when the gap is long).
     train = centred[np.ix_(order, kept_cols)]
-    want = np.searchsorted(order, np.concatenate([frames, seen]))
+    want = np.searchsorted(order, np.concatenate([frames, read]))
     rec = _Reconstruction(train, gap_cols, want)
-    return rec, frames, seen
+    return rec, frames, _BridgeRows(anchors, read, around)
