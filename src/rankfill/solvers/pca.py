@@ -202,6 +202,10 @@ class _Reconstruction:
 BRIDGE_GLITCH = 6.0
 BRIDGE_GLITCH_ROWS = 21
 BRIDGE_GLITCH_SHIFT = 5
+#: ... beside gaps of at least this many frames (shorter ones are their anchors' interpolation:
+#: the fill of a one-frame spike at a serve's impact, where a neighbour glitches a frame later,
+#: left its anchor and no longer confirmed the sample was right).
+BRIDGE_GLITCH_MIN_GAP = 10
 
 
 @dataclass
@@ -237,6 +241,13 @@ def _steady_anchor_errors(err: Array, rows: _BridgeRows, gap: NDArray[np.intp]) 
     after = np.where(nxt < gap.size, gap[np.minimum(nxt, gap.size - 1)] - anchors, np.inf)
     before = np.where(nxt > 0, anchors - gap[np.maximum(nxt - 1, 0)], np.inf)
     step = np.where(after < before, -1, 1)
+    # Only beside a gap long enough that a glitch's error would run far into it: a short gap's
+    # fill is its anchors (a spike's, which clean confirms by it).
+    breaks = np.flatnonzero(np.diff(gap) != 1)
+    starts = gap[np.concatenate([[0], breaks + 1])]
+    stops = gap[np.concatenate([breaks, [gap.size - 1]])] + 1
+    run = np.clip(np.searchsorted(starts, anchors, side="right") - (step > 0), 0, starts.size - 1)
+    long_gap = (stops[run] - starts[run]) >= BRIDGE_GLITCH_MIN_GAP
     cols = k + step[:, None] * np.arange(k + 1)[None, :]  # places 0, 1, ..., k outward
     chain = np.take_along_axis(around, cols, axis=1)  # (anchors, k + 1) frames
     ok = chain >= 0
@@ -257,7 +268,7 @@ def _steady_anchor_errors(err: Array, rows: _BridgeRows, gap: NDArray[np.intp]) 
     enough = np.isfinite(pooled).sum(axis=1) >= 5
     with np.errstate(all="ignore"):
         scale = 1.4826 * np.nanmedian(np.where(enough[:, None], pooled, 0.0), axis=1)
-    glitch = valid & (d2 > BRIDGE_GLITCH * scale[:, None]) & enough[:, None]
+    glitch = valid & (d2 > BRIDGE_GLITCH * scale[:, None]) & (enough & long_gap)[:, None]
     # The anchor moves past the glitches next to it, one frame at a time.
     shift = np.zeros(anchors.size, dtype=np.intp)
     going = np.ones(anchors.size, dtype=bool)
