@@ -190,15 +190,16 @@ class _Reconstruction:
         return np.asarray(self.mean[gap] + rec * self.std[gap] / w[gap])
 
 
-#: The bridge's anchors: a sample whose reconstruction error leaves the error's own course
-#: (its second difference over the frames outward of the gap above this many times its robust
-#: spread over the BRIDGE_GLITCH_ROWS complete frames either side) is a glitch, and the anchor
-#: moves outward past it, by at most BRIDGE_GLITCH_SHIFT frames. Markers going out of view
-#: often give erratic samples first: in the Kinetics Toolkit tennis serve (50 Hz) an upper-arm
-#: marker's last 7 samples before a gap jump by 100-185 mm a frame, and the bridged local PCA
-#: carried their 40-115 mm error into the gap (42 mm against 8.7 unbridged; peer case
-#: n_c_rolling_on_kinematics_tennis_serve_s1, auto 7.04 -> 3.77 mm). On the 227 peer cases 2
-#: others better by more than 2 % and 2 worse (by at most 6 %; docs/method.md).
+#: The bridge's anchors: a sample that leaves the course of both the marker's trajectory and
+#: its reconstruction error (a second difference, over the frames outward of the gap, above
+#: this many times its robust spread over the BRIDGE_GLITCH_ROWS complete frames either side)
+#: is a glitch, and the anchor moves outward past such samples, by at most BRIDGE_GLITCH_SHIFT
+#: frames. Markers going out of view often give erratic samples first: in the Kinetics Toolkit
+#: tennis serve (50 Hz) an upper-arm marker's last 7 samples before a gap jump by 100-185 mm a
+#: frame, and the bridged local PCA carried their 40-115 mm error into the gap (42 mm against
+#: 8.7 unbridged; peer case n_c_rolling_on_kinematics_tennis_serve_s1, auto 7.04 -> 4.40 mm).
+#: The error's course alone also breaks at fast movement and at a donor's glitch: 37 peer cases
+#: changed with it, 22 with both (docs/method.md).
 BRIDGE_GLITCH = 6.0
 BRIDGE_GLITCH_ROWS = 21
 BRIDGE_GLITCH_SHIFT = 5
@@ -227,10 +228,13 @@ def _rows_around(anchors: NDArray[np.intp], rows: NDArray[np.intp], k: int) -> N
     return np.where(inside, rows[np.clip(at, 0, max(rows.size - 1, 0))], -1).astype(np.intp)
 
 
-def _steady_anchor_errors(err: Array, rows: _BridgeRows, gap: NDArray[np.intp]) -> Array:
+def _steady_anchor_errors(
+    err: Array, obs: Array, rows: _BridgeRows, gap: NDArray[np.intp]
+) -> Array:
     """The reconstruction error to bridge at each anchor (dims x anchors), from the errors
-    ``err`` at ``rows.read`` (dims x read): the anchor's own, or where the samples next to the
-    gap are glitches (:data:`BRIDGE_GLITCH`), that of the first steady frame outward."""
+    ``err`` and the observed positions ``obs`` at ``rows.read`` (dims x read): the anchor's own,
+    or where the samples next to the gap are glitches (:data:`BRIDGE_GLITCH`), that of the
+    first steady frame outward."""
     anchors, around = rows.anchors, rows.around
     k = (around.shape[1] - 1) // 2
     own = err[:, np.searchsorted(rows.read, anchors)]
@@ -243,32 +247,42 @@ def _steady_anchor_errors(err: Array, rows: _BridgeRows, gap: NDArray[np.intp]) 
     step = np.where(after < before, -1, 1)
     # Only beside a gap long enough that a glitch's error would run far into it: a short gap's
     # fill is its anchors (a spike's, which clean confirms by it).
-    breaks = np.flatnonzero(np.diff(gap) != 1)
-    starts = gap[np.concatenate([[0], breaks + 1])]
-    stops = gap[np.concatenate([breaks, [gap.size - 1]])] + 1
+    cut = np.flatnonzero(np.diff(gap) != 1)
+    starts = gap[np.concatenate([[0], cut + 1])]
+    stops = gap[np.concatenate([cut, [gap.size - 1]])] + 1
     run = np.clip(np.searchsorted(starts, anchors, side="right") - (step > 0), 0, starts.size - 1)
     long_gap = (stops[run] - starts[run]) >= BRIDGE_GLITCH_MIN_GAP
     cols = k + step[:, None] * np.arange(k + 1)[None, :]  # places 0, 1, ..., k outward
     chain = np.take_along_axis(around, cols, axis=1)  # (anchors, k + 1) frames
-    ok = chain >= 0
-    vals = err[:, np.searchsorted(rows.read, np.where(ok, chain, rows.read[0]))]
-    # A second difference counts where its three frames follow one another.
-    run = ok[:, :-1] & ok[:, 1:] & (np.abs(np.diff(chain, axis=1)) == 1)
-    valid = run[:, :-1] & run[:, 1:]
-    d2 = np.linalg.norm(vals[:, :, :-2] - 2 * vals[:, :, 1:-1] + vals[:, :, 2:], axis=0)
-    # Its spread over the frames on both sides of the anchor, the glitch's included (a median).
-    inward = k - step[:, None] * np.arange(k + 1)[None, :]
-    other = np.take_along_axis(around, inward, axis=1)
-    ok_in = other >= 0
-    vin = err[:, np.searchsorted(rows.read, np.where(ok_in, other, rows.read[0]))]
-    run_in = ok_in[:, :-1] & ok_in[:, 1:] & (np.abs(np.diff(other, axis=1)) == 1)
-    valid_in = run_in[:, :-1] & run_in[:, 1:]
-    d2_in = np.linalg.norm(vin[:, :, :-2] - 2 * vin[:, :, 1:-1] + vin[:, :, 2:], axis=0)
-    pooled = np.concatenate([np.where(valid, d2, np.nan), np.where(valid_in, d2_in, np.nan)], 1)
-    enough = np.isfinite(pooled).sum(axis=1) >= 5
-    with np.errstate(all="ignore"):
-        scale = 1.4826 * np.nanmedian(np.where(enough[:, None], pooled, 0.0), axis=1)
-    glitch = valid & (d2 > BRIDGE_GLITCH * scale[:, None]) & (enough & long_gap)[:, None]
+    inward = np.take_along_axis(around, k - step[:, None] * np.arange(k + 1)[None, :], axis=1)
+    where_out = np.searchsorted(rows.read, np.where(chain >= 0, chain, rows.read[0]))
+    where_in = np.searchsorted(rows.read, np.where(inward >= 0, inward, rows.read[0]))
+
+    def second_differences(frames: NDArray[np.intp], at: NDArray[np.intp], x: Array) -> Array:
+        """|x_j - 2 x_j+1 + x_j+2| along ``frames`` (anchors x places), NaN where the three
+        frames do not follow one another."""
+        ok = frames >= 0
+        step_ok = ok[:, :-1] & ok[:, 1:] & (np.abs(np.diff(frames, axis=1)) == 1)
+        valid = step_ok[:, :-1] & step_ok[:, 1:]
+        v = x[:, at]
+        d2 = np.linalg.norm(v[:, :, :-2] - 2 * v[:, :, 1:-1] + v[:, :, 2:], axis=0)
+        return np.where(valid, d2, np.nan)
+
+    def breaks(x: Array) -> NDArray[np.bool_]:
+        """Where ``x`` (dims x read) leaves its course outward of each anchor: its second
+        difference above BRIDGE_GLITCH times its robust spread on both sides (a median, the
+        glitch's own included)."""
+        out_d2 = second_differences(chain, where_out, x)
+        pooled = np.concatenate([out_d2, second_differences(inward, where_in, x)], axis=1)
+        enough = np.isfinite(pooled).sum(axis=1) >= 5
+        with np.errstate(all="ignore"):
+            scale = 1.4826 * np.nanmedian(np.where(enough[:, None], pooled, 0.0), axis=1)
+            hit = np.nan_to_num(out_d2) > BRIDGE_GLITCH * scale[:, None]
+        return np.asarray(hit & (enough & long_gap)[:, None])
+
+    # A glitch of the marker's own samples breaks both its trajectory's course and the
+    # reconstruction error's; fast movement or a donor's glitch only one of them.
+    glitch = breaks(err) & breaks(obs)
     # The anchor moves past the glitches next to it, one frame at a time.
     shift = np.zeros(anchors.size, dtype=np.intp)
     going = np.ones(anchors.size, dtype=bool)
@@ -276,7 +290,7 @@ def _steady_anchor_errors(err: Array, rows: _BridgeRows, gap: NDArray[np.intp]) 
         going &= glitch[:, j]
         shift += going
     moved = shift > 0
-    pick = vals[:, np.arange(anchors.size), shift]
+    pick = err[:, where_out[np.arange(anchors.size), shift]]
     return np.where(moved[None, :], pick, own)
 
 
@@ -519,7 +533,7 @@ def pca_fills(
                 block = values[: frames.size].T.copy()
                 if bridge and seen.anchors.size:
                     err = (centred[seen.read, cols] - values[frames.size :]).T
-                    at = _steady_anchor_errors(err, seen, frames)
+                    at = _steady_anchor_errors(err, centred[seen.read, cols].T, seen, frames)
                     for c in range(dims):
                         block[c] += np.interp(frames, seen.anchors, at[c])
                 block += ref[frames].T
