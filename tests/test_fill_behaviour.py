@@ -244,6 +244,7 @@ def test_the_bridge_steps_past_glitches_before_a_gap(monkeypatch: pytest.MonkeyP
     the glitch (the Kinetics Toolkit serve: 42 mm against 8.7 mm unbridged). The anchor now
     moves outward past samples that break the error's course; a take without them is filled
     as before, to the bit."""
+    from rankfill.solvers import _glitch
     from rankfill.solvers import pca as pca_module
 
     walk = rankfill.read(data.CMU_07_01_AMC).to_units("mm")
@@ -263,7 +264,7 @@ def test_the_bridge_steps_past_glitches_before_a_gap(monkeypatch: pytest.MonkeyP
         return float(np.sqrt(np.mean((got - truth[3 * point : 3 * point + 3, a:b]) ** 2)))
 
     clean, steady = fill(gapped), fill(glitched)
-    monkeypatch.setattr(pca_module, "BRIDGE_GLITCH", np.inf)
+    monkeypatch.setattr(_glitch, "FACTOR", np.inf)
     assert np.array_equal(fill(gapped), clean)
     anchored = fill(glitched)
     # The glitches also enter the training frames, so even unbridged the fill is worse than on

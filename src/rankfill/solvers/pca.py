@@ -59,7 +59,7 @@ from numpy.typing import NDArray
 
 from ..errors import InputError
 from ..units import conversion_factor
-from . import register, settings_and_findings
+from . import _glitch, register, settings_and_findings
 from .interp import pchip_rows
 from .result import CompletionResult
 
@@ -190,25 +190,6 @@ class _Reconstruction:
         return np.asarray(self.mean[gap] + rec * self.std[gap] / w[gap])
 
 
-#: The bridge's anchors: a sample that leaves the course of both the marker's trajectory and
-#: its reconstruction error (a second difference, over the frames outward of the gap, above
-#: this many times its robust spread over the BRIDGE_GLITCH_ROWS complete frames either side)
-#: is a glitch, and the anchor moves outward past such samples, by at most BRIDGE_GLITCH_SHIFT
-#: frames. Markers going out of view often give erratic samples first: in the Kinetics Toolkit
-#: tennis serve (50 Hz) an upper-arm marker's last 7 samples before a gap jump by 100-185 mm a
-#: frame, and the bridged local PCA carried their 40-115 mm error into the gap (42 mm against
-#: 8.7 unbridged; peer case n_c_rolling_on_kinematics_tennis_serve_s1, auto 7.04 -> 4.40 mm).
-#: The error's course alone also breaks at fast movement and at a donor's glitch: 37 peer cases
-#: changed with it, 22 with both (docs/method.md).
-BRIDGE_GLITCH = 6.0
-BRIDGE_GLITCH_ROWS = 21
-BRIDGE_GLITCH_SHIFT = 5
-#: ... beside gaps of at least this many frames (shorter ones are their anchors' interpolation:
-#: the fill of a one-frame spike at a serve's impact, where a neighbour glitches a frame later,
-#: left its anchor and no longer confirmed the sample was right).
-BRIDGE_GLITCH_MIN_GAP = 10
-
-
 @dataclass
 class _BridgeRows:
     """The frames a marker's bridge reads: ``anchors`` (sorted), every frame whose error it
@@ -233,8 +214,8 @@ def _steady_anchor_errors(
 ) -> Array:
     """The reconstruction error to bridge at each anchor (dims x anchors), from the errors
     ``err`` and the observed positions ``obs`` at ``rows.read`` (dims x read): the anchor's own,
-    or where the samples next to the gap are glitches (:data:`BRIDGE_GLITCH`), that of the
-    first steady frame outward."""
+    or where the samples next to the gap are glitches (:mod:`rankfill.solvers._glitch`), that of
+    the first steady frame outward."""
     anchors, around = rows.anchors, rows.around
     k = (around.shape[1] - 1) // 2
     own = err[:, np.searchsorted(rows.read, anchors)]
@@ -251,47 +232,24 @@ def _steady_anchor_errors(
     starts = gap[np.concatenate([[0], cut + 1])]
     stops = gap[np.concatenate([cut, [gap.size - 1]])] + 1
     run = np.clip(np.searchsorted(starts, anchors, side="right") - (step > 0), 0, starts.size - 1)
-    long_gap = (stops[run] - starts[run]) >= BRIDGE_GLITCH_MIN_GAP
+    long_gap = (stops[run] - starts[run]) >= _glitch.MIN_GAP
     cols = k + step[:, None] * np.arange(k + 1)[None, :]  # places 0, 1, ..., k outward
     chain = np.take_along_axis(around, cols, axis=1)  # (anchors, k + 1) frames
     inward = np.take_along_axis(around, k - step[:, None] * np.arange(k + 1)[None, :], axis=1)
     where_out = np.searchsorted(rows.read, np.where(chain >= 0, chain, rows.read[0]))
     where_in = np.searchsorted(rows.read, np.where(inward >= 0, inward, rows.read[0]))
 
-    def second_differences(frames: NDArray[np.intp], at: NDArray[np.intp], x: Array) -> Array:
-        """|x_j - 2 x_j+1 + x_j+2| along ``frames`` (anchors x places), NaN where the three
-        frames do not follow one another."""
-        ok = frames >= 0
-        step_ok = ok[:, :-1] & ok[:, 1:] & (np.abs(np.diff(frames, axis=1)) == 1)
-        valid = step_ok[:, :-1] & step_ok[:, 1:]
-        v = x[:, at]
-        d2 = np.linalg.norm(v[:, :, :-2] - 2 * v[:, :, 1:-1] + v[:, :, 2:], axis=0)
-        return np.where(valid, d2, np.nan)
-
     def breaks(x: Array) -> NDArray[np.bool_]:
-        """Where ``x`` (dims x read) leaves its course outward of each anchor: its second
-        difference above BRIDGE_GLITCH times its robust spread on both sides (a median, the
-        glitch's own included)."""
-        out_d2 = second_differences(chain, where_out, x)
-        pooled = np.concatenate([out_d2, second_differences(inward, where_in, x)], axis=1)
-        enough = np.isfinite(pooled).sum(axis=1) >= 5
-        with np.errstate(all="ignore"):
-            scale = 1.4826 * np.nanmedian(np.where(enough[:, None], pooled, 0.0), axis=1)
-            hit = np.nan_to_num(out_d2) > BRIDGE_GLITCH * scale[:, None]
-        return np.asarray(hit & (enough & long_gap)[:, None])
+        # The spread is read on both sides of the anchor.
+        out_d2 = _glitch.second_differences(x[:, where_out], chain)
+        in_d2 = _glitch.second_differences(x[:, where_in], inward)
+        return _glitch.breaks(out_d2, np.concatenate([out_d2, in_d2], axis=1))
 
     # A glitch of the marker's own samples breaks both its trajectory's course and the
     # reconstruction error's; fast movement or a donor's glitch only one of them.
-    glitch = breaks(err) & breaks(obs)
-    # The anchor moves past the glitches next to it, one frame at a time.
-    shift = np.zeros(anchors.size, dtype=np.intp)
-    going = np.ones(anchors.size, dtype=bool)
-    for j in range(min(BRIDGE_GLITCH_SHIFT, glitch.shape[1])):
-        going &= glitch[:, j]
-        shift += going
-    moved = shift > 0
+    shift = _glitch.shifts(breaks(err) & breaks(obs) & long_gap[:, None])
     pick = err[:, where_out[np.arange(anchors.size), shift]]
-    return np.where(moved[None, :], pick, own)
+    return np.where((shift > 0)[None, :], pick, own)
 
 
 def _bridge_rows(frames: NDArray[np.intp], seen: NDArray[np.intp]) -> NDArray[np.intp]:
@@ -587,7 +545,7 @@ def _prepare(
     anchors = _bridge_rows(frames, seen_rows) if bridge else frames[:0]
     # The bridge reads its anchors and, to tell a glitch from the error's own course, the
     # complete frames around them.
-    around = _rows_around(anchors, seen_rows, BRIDGE_GLITCH_ROWS)
+    around = _rows_around(anchors, seen_rows, _glitch.ROWS)
     read = np.unique(np.concatenate([anchors, around[around >= 0]]))
     # Training rows are the complete ones; the reconstruction is wanted at the gap frames and
     # at the frames the bridge reads.
