@@ -462,3 +462,37 @@ def test_the_consensus_and_its_rules_on_their_definitions() -> None:
         [Distance(0, 1, 100.0, 1.0, 50, "learned"), Distance(2, 3, 80.0, 1.0, 50, "learned")], gaps
     )
     assert [coupled(g) for g in gaps] == [True, True, False, False]
+
+
+@pytest.mark.parametrize("method", ["rigid", "segment"])
+def test_glitches_beside_a_gap_are_not_carried_into_it(
+    method: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # A rigid body turning and travelling, 0.3 mm of noise; its fifth marker erratic for the
+    # 3 frames before a 40-frame gap (40 mm: a marker going out of view). The fill holds the
+    # marker where it sits in its cluster at the anchor: there, the glitch's offset stayed for
+    # the whole gap (75 mm); the first steady frame outward is taken instead.
+    from rankfill.solvers import _glitch
+
+    rng = np.random.default_rng(1)
+    t = np.arange(400) / 100.0
+    turn = Rotation.from_euler("z", 0.8 * np.sin(2 * np.pi * 0.7 * t)[:, None]).as_matrix()
+    body = np.array([[0, 0, 0], [100, 0, 0], [0, 120, 0], [30, 40, 90.0], [60, 60, 30]])
+    path = np.stack([500 * t, 100 * np.sin(t), 0 * t], axis=-1)
+    truth = np.einsum("fij,pj->fpi", turn, body) + path[:, None, :]
+    truth += rng.normal(0.0, 0.3, truth.shape)
+    gapped = truth.copy()
+    gapped[200:240, 4] = np.nan
+    glitched = gapped.copy()
+    glitched[197:200, 4] += rng.normal(0.0, 40.0, (3, 3))
+
+    def err(pos: np.ndarray) -> float:
+        m = _matrix(pos)
+        out = _points(complete(m, np.isfinite(m), method=method).matrix)
+        return float(np.sqrt(np.mean(np.sum((out[200:240, 4] - truth[200:240, 4]) ** 2, -1))))
+
+    clean, steady = err(gapped), err(glitched)
+    assert steady < 2 * clean
+    monkeypatch.setattr(_glitch, "FACTOR", np.inf)
+    assert err(gapped) == clean
+    assert err(glitched) > 20 * clean

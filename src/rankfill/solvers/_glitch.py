@@ -63,3 +63,29 @@ def shifts(glitch: NDArray[np.bool_]) -> NDArray[np.intp]:
         going &= glitch[:, j]
         shift += going
     return shift
+
+
+def outward(seen: NDArray[np.bool_], start: int, stop: int, anchor: int) -> NDArray[np.intp]:
+    """The frames ``anchor``, then away from the gap ``start:stop``, while ``seen`` (a mask over
+    frames) holds, at most :data:`ROWS` + 1 of them; none beside a gap shorter than
+    :data:`MIN_GAP`."""
+    if stop - start < MIN_GAP:
+        return np.zeros(0, dtype=np.intp)
+    step = -1 if anchor < start else 1
+    idx = anchor + step * np.arange(ROWS + 1)
+    idx = idx[(idx >= 0) & (idx < seen.size)]
+    ok = seen[idx]
+    end = idx.size if ok.all() else int(np.argmin(ok))
+    return np.asarray(idx[:end], dtype=np.intp)
+
+
+def steady_place(series: Array, own: Array) -> int:
+    """How many places ``(places, dims)`` an anchor moves along its outward frames (the first
+    place is the anchor's), from a series that should be steady there and the marker's own
+    positions: 0 unless both break their course at the anchor."""
+    if series.shape[0] < MIN_SAMPLES + 2:
+        return 0
+    frames = np.arange(series.shape[0])[None, :]
+    a = second_differences(series.T[:, None, :], frames)
+    b = second_differences(own.T[:, None, :], frames)
+    return int(shifts(breaks(a, a) & breaks(b, b))[0])

@@ -38,7 +38,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import InputError
-from . import register
+from . import _glitch, register
 from ._donors import Array, Gap, Rigidity, as_points, candidates, donor_table, gaps, ramp, to_matrix
 from .result import CompletionResult
 
@@ -60,11 +60,35 @@ def kabsch(ref: Array, cur: Array) -> tuple[Array, Array, Array]:
     return (u * d[..., None, :]) @ vt, c_ref, c_cur
 
 
+def outward_frames(pos: Array, gap: Gap, cluster: list[int], r: int) -> NDArray[np.intp]:
+    """The frames from anchor ``r`` away from ``gap`` where the point and ``cluster`` are seen
+    (:func:`rankfill.solvers._glitch.outward`)."""
+    # Only the frames within reach are looked at (a long take has thousands of gaps).
+    lo, hi = max(0, r - _glitch.ROWS), min(pos.shape[0], r + _glitch.ROWS + 1)
+    seen = np.asarray(np.isfinite(pos[lo:hi][:, [gap.point, *cluster]]).all(axis=(1, 2)))
+    return np.asarray(lo + _glitch.outward(seen, gap.start - lo, gap.stop - lo, r - lo))
+
+
+def steady_anchor(pos: Array, gap: Gap, cluster: list[int], r: int) -> int:
+    """The frame to take the point's place in its cluster from, for anchor ``r``: ``r``, or
+    where the samples next to the gap are glitches (:mod:`rankfill.solvers._glitch`: the
+    point's trajectory and its place in the cluster's frame both break their course), the
+    first steady frame outward."""
+    idx = outward_frames(pos, gap, cluster, r)
+    if idx.size <= _glitch.MIN_SAMPLES + 1:
+        return r
+    rot, c_ref, c_cur = kabsch(pos[r, cluster], pos[idx][:, cluster])
+    # The point in the anchor's cluster pose: R^T (p - c) + c_ref, as row vectors.
+    local = ((pos[idx, gap.point] - c_cur)[:, None, :] @ rot)[:, 0, :] + c_ref
+    return int(idx[_glitch.steady_place(local, pos[idx, gap.point])])
+
+
 def rigid_fill(pos: Array, gap: Gap, cluster: list[int]) -> Array:
     """The rigid-body fill of ``gap`` from ``cluster`` (module docstring), ``(gap frames, 3)``."""
     cur = pos[gap.start : gap.stop][:, cluster]  # (n, k, 3)
     preds = []
-    for r in gap.anchors:
+    for anchor in gap.anchors:
+        r = steady_anchor(pos, gap, cluster, anchor)
         rot, c_ref, c_cur = kabsch(pos[r, cluster], cur)
         rel = pos[r, gap.point] - c_ref
         preds.append(np.einsum("nij,j->ni", rot, rel) + c_cur)

@@ -36,10 +36,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import InputError
-from . import register
+from . import _glitch, register
 from ._donors import Array, Gap, Rigidity, as_points, candidates, donor_table, gaps, ramp, to_matrix
 from .result import CompletionResult
-from .rigid import kabsch, not_collinear
+from .rigid import kabsch, not_collinear, outward_frames
 
 #: Frames the regression of a gap is fitted on, at most (evenly spaced over those seen).
 TRAIN_FRAMES = 500
@@ -181,6 +181,16 @@ def segment_fill(
     est = _design(shape, fit.mean, fit.basis) @ fit.coef
     n_gap = gap.stop - gap.start
     err = local[n_gap:] - est[n_gap:]
+    for k, anchor in enumerate(gap.anchors):
+        # Glitches next to the gap (rankfill.solvers._glitch): the regression's error there
+        # and the point's trajectory both break their course; the first steady frame's error.
+        idx = outward_frames(pos, gap, cluster, anchor)
+        if idx.size > _glitch.MIN_SAMPLES + 1:
+            loc, shp, _, _ = _in_cluster_frame(pos, idx, gap.point, cluster, fit.ref)
+            res = loc - _design(shp, fit.mean, fit.basis) @ fit.coef
+            j = _glitch.steady_place(res, pos[idx, gap.point])
+            if j:
+                err[k] = res[j]
     inside = est[:n_gap]
     if len(gap.anchors) == 2:
         w = ramp(gap)[:, None]
