@@ -47,10 +47,17 @@ def second_differences(values: Array, frames: NDArray[np.intp]) -> Array:
 def breaks(outward: Array, pooled: Array) -> NDArray[np.bool_]:
     """Where the second differences ``outward`` ``(n, places)`` exceed :data:`FACTOR` times
     the robust spread of ``pooled`` ``(n, m)`` (NaN ignored; False with too few)."""
-    enough = np.isfinite(pooled).sum(axis=1) >= MIN_SAMPLES
-    with np.errstate(all="ignore"):
-        scale = 1.4826 * np.nanmedian(np.where(enough[:, None], pooled, 0.0), axis=1)
-        hit = np.nan_to_num(outward) > FACTOR * scale[:, None]
+    count = np.isfinite(pooled).sum(axis=1)
+    enough = count >= MIN_SAMPLES
+    # Each row's median of its finite entries (NaN sorts last; nanmedian's per-call cost
+    # was a seventh of a long take's fill).
+    ordered = np.sort(pooled, axis=1)
+    rows = np.arange(pooled.shape[0])
+    lo = np.maximum((count - 1) // 2, 0)
+    hi = np.maximum(count // 2, 0)
+    median = 0.5 * (ordered[rows, lo] + ordered[rows, np.minimum(hi, pooled.shape[1] - 1)])
+    scale = 1.4826 * np.where(enough, median, 0.0)
+    hit = np.nan_to_num(outward) > FACTOR * scale[:, None]
     return np.asarray(hit & enough[:, None])
 
 

@@ -63,6 +63,8 @@ def kabsch(ref: Array, cur: Array) -> tuple[Array, Array, Array]:
 def outward_frames(pos: Array, gap: Gap, cluster: list[int], r: int) -> NDArray[np.intp]:
     """The frames from anchor ``r`` away from ``gap`` where the point and ``cluster`` are seen
     (:func:`rankfill.solvers._glitch.outward`)."""
+    if gap.stop - gap.start < _glitch.MIN_GAP:
+        return np.zeros(0, dtype=np.intp)
     # Only the frames within reach are looked at (a long take has thousands of gaps).
     lo, hi = max(0, r - _glitch.ROWS), min(pos.shape[0], r + _glitch.ROWS + 1)
     seen = np.asarray(np.isfinite(pos[lo:hi][:, [gap.point, *cluster]]).all(axis=(1, 2)))
