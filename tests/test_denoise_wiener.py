@@ -96,7 +96,8 @@ def test_refine_counts_the_pilots_divergence_and_is_never_riskier() -> None:
     _, w, div = sure_mix(y, estimators)
     # A refiner that returns the pilot has the first mix's divergence (the same probe);
     # one that ignores it has its own (a quarter of the data: 0.25 N).
-    mix, w2, div2 = sure_mix(y, estimators, refine=lambda v, p: [p, 0.25 * v])
+    # (One mix for all frequencies: the weights reported are then the mix's.)
+    mix, w2, div2 = sure_mix(y, estimators, refine=lambda v, p: [p, 0.25 * v], band_start=None)
     assert div2[:2] == pytest.approx(div)
     assert div2[2] == pytest.approx(float(w @ div), rel=1e-6)
     assert div2[3] == pytest.approx(0.25 * y.size, rel=1e-6)
@@ -163,8 +164,8 @@ def test_weights_per_group_of_rows_follow_what_each_segment_needs() -> None:
     groups = [np.arange(60), np.arange(60, 120)]
     for seed in range(3):
         truth, y = _two_segments(seed)
-        one, w, _ = sure_mix(y, estimators, refine=refine)
-        per, w_per, _ = sure_mix(y, estimators, refine=refine, row_groups=groups)
+        one, w, _ = sure_mix(y, estimators, refine=refine, band_start=None)
+        per, w_per, _ = sure_mix(y, estimators, refine=refine, row_groups=groups, band_start=None)
         assert np.array_equal(w_per, w)  # the whole matrix's weights are reported
         err_one = float(np.mean((one - truth) ** 2))
         err_per = float(np.mean((per - truth) ** 2))
@@ -173,7 +174,41 @@ def test_weights_per_group_of_rows_follow_what_each_segment_needs() -> None:
             own = float(np.mean((per[rows] - truth[rows]) ** 2))
             assert own < float(np.mean((one[rows] - truth[rows]) ** 2))
     # A single group of all rows gives the whole matrix's mix again.
-    assert np.allclose(sure_mix(y, estimators, refine=refine, row_groups=[np.arange(120)])[0], one)
+    whole = sure_mix(y, estimators, refine=refine, row_groups=[np.arange(120)], band_start=None)
+    assert np.allclose(whole[0], one)
+
+
+def test_weights_per_band_of_frequencies_follow_what_each_time_scale_needs() -> None:
+    # Every row moves slowly and, more weakly, fast (a vibration): a wide smoother suits the
+    # slow movement and the noise above the vibration, a narrow one the vibration's band.
+    # One set of weights for all frequencies is a compromise; a mix per band (the whole
+    # matrix's weights a candidate of each) takes each where it is right.
+    def smoother(width: int):
+        kernel = np.ones(width) / width
+        return lambda v: np.stack([np.convolve(r, kernel, mode="same") for r in v])
+
+    wide, narrow = smoother(31), smoother(3)
+
+    def estimators(v: np.ndarray) -> list[np.ndarray]:
+        return [wide(v), narrow(v)]
+
+    def refine(v: np.ndarray, pilot: np.ndarray) -> list[np.ndarray]:
+        return [0.5 * (v + pilot)]
+
+    t = np.arange(600)
+    for seed in range(3):
+        rng = np.random.default_rng(seed)
+        truth = np.outer(rng.standard_normal(60), np.sin(t / 60.0)) * 6.0
+        truth += np.outer(rng.standard_normal(60), np.sin(t / 3.0)) * 2.0
+        y = truth + rng.standard_normal(truth.shape)
+        one, w, _ = sure_mix(y, estimators, refine=refine, band_start=None)
+        per, w_band, _ = sure_mix(y, estimators, refine=refine)
+        assert np.array_equal(w_band, w)  # the whole matrix's weights are reported
+        err_one = float(np.mean((one - truth) ** 2))
+        err_band = float(np.mean((per - truth) ** 2))
+        assert err_band < 0.8 * err_one, (err_band, err_one)
+    # Bands wider than the take: one band, the whole matrix's mix.
+    assert np.allclose(sure_mix(y, estimators, refine=refine, band_start=600)[0], one)
 
 
 def test_rigid_clusters_partition_the_points_within_rigid_bodies() -> None:

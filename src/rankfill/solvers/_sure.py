@@ -15,6 +15,7 @@ estimator, so their differences, which decide the weights, are better than that.
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Callable, Sequence
 
 import numpy as np
@@ -33,6 +34,11 @@ PROBE_STEP = 1e-3
 #: held-out takes and made synthetic takes of rigid clusters, where one mix is right for all
 #: rows, up to 3 % worse; 0.5 at most 0.6 %).
 GROUP_SHARE = 0.5
+#: The second mix's weights are chosen per band of frequencies (the orthonormal DCT of each row
+#: over time, bands of 16 coefficients, then doubling: 16-32, 32-64, ...): the estimates err
+#: differently at different time scales (seventeenth round, docs/denoise.md). ``None``: one
+#: set of weights for every frequency.
+BAND_START: int | None = 16
 
 
 def sure_mix(
@@ -43,6 +49,7 @@ def sure_mix(
     step: float = PROBE_STEP,
     refine: Refiners | None = None,
     row_groups: Sequence[NDArray[np.intp]] | None = None,
+    band_start: int | None = BAND_START,
 ) -> tuple[Array, Array, Array]:
     """The mix of ``estimators(y)`` with the least estimated risk.
 
@@ -65,6 +72,12 @@ def sure_mix(
         second-mix weights a candidate of each; each group's rows move
         :data:`GROUP_SHARE` of the way from the whole matrix's mix to their own (rows in no
         group keep the whole matrix's). Default: one set of weights for all rows.
+    band_start
+        With ``refine``: the second mix is made again in each band of frequencies of the
+        rows' orthonormal DCT over the columns (``0..band_start``, then bands doubling in
+        width), the whole matrix's weights a candidate of each band. The transform is
+        orthonormal and keeps the noise white, so each band's risk is estimated as the whole
+        matrix's is. ``None``: one mix for all frequencies.
     seed
         Seed of the probe (the result is deterministic for a given seed).
 
@@ -86,6 +99,25 @@ def sure_mix(
     moved += [np.asarray(g, dtype=np.float64) for g in refine(probed, pilot_moved)]
     first = np.concatenate([weights, np.zeros(len(fits) - len(weights))])
     mix, weights, div = _mix(y, fits, moved, probe, step, first)
+    edges = _band_edges(y.shape[1], band_start)
+    if len(edges) > 2:
+        # In the DCT's domain: every risk below is the same there (an orthonormal transform of
+        # the rows), and each band's entries are a contiguous block of columns.
+        y, probe = _dct(y), _dct(probe)
+        for arrays in (fits, moved):  # one at a time: a long take's window holds a dozen
+            for k, arr in enumerate(arrays):
+                arrays[k] = _dct(arr)
+        mix = np.empty_like(y)
+        for a, b in itertools.pairwise(edges):
+            band = slice(a, b)
+            mix[:, band] = _mix(
+                y[:, band],
+                [f[:, band] for f in fits],
+                [m[:, band] for m in moved],
+                probe[:, band],
+                step,
+                weights,
+            )[0]
     for rows in row_groups or ():
         # The best mix differs between segments (a golf club, the trunk), so each group
         # chooses its own weights on its own rows, the whole matrix's a candidate. A group's
@@ -95,7 +127,28 @@ def sure_mix(
             y[rows], [f[rows] for f in fits], [m[rows] for m in moved], probe[rows], step, weights
         )[0]
         mix[rows] += GROUP_SHARE * (own - mix[rows])
+    if len(edges) > 2:
+        mix = _dct(mix, inverse=True)
     return mix, weights, div
+
+
+def _band_edges(n: int, start: int | None) -> list[int]:
+    """The bands of :func:`sure_mix`'s ``band_start`` over ``n`` coefficients: ``[0, start,
+    2 start, 4 start, ..., n]`` (``[0, n]`` without bands)."""
+    edges = [0]
+    if start is not None and start > 0:
+        edge = start
+        while edge < n:
+            edges.append(edge)
+            edge *= 2
+    return [*edges, n]
+
+
+def _dct(a: Array, inverse: bool = False) -> Array:
+    """The orthonormal DCT-II of each row (or its inverse)."""
+    from scipy.fft import dct, idct
+
+    return np.asarray((idct if inverse else dct)(a, type=2, norm="ortho", axis=1))
 
 
 def _mix(
@@ -130,4 +183,4 @@ def _mix(
     return mix, weights, div
 
 
-__all__ = ["GROUP_SHARE", "PROBE_STEP", "Refiners", "sure_mix"]
+__all__ = ["BAND_START", "GROUP_SHARE", "PROBE_STEP", "Refiners", "sure_mix"]
