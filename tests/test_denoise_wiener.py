@@ -145,22 +145,25 @@ def _two_segments(seed: int) -> tuple[np.ndarray, np.ndarray]:
     return truth, truth + rng.standard_normal(truth.shape)
 
 
+def _box(v: np.ndarray, width: int) -> np.ndarray:
+    kernel = np.ones(width) / width
+    return np.stack([np.convolve(r, kernel, mode="same") for r in v])
+
+
+def _wide_and_narrow(v: np.ndarray) -> list[np.ndarray]:
+    """Two estimators: a wide moving average (slow movement) and a narrow one (fast)."""
+    return [_box(v, 31), _box(v, 3)]
+
+
+def _towards_pilot(v: np.ndarray, pilot: np.ndarray) -> list[np.ndarray]:
+    return [0.5 * (v + pilot)]
+
+
 def test_weights_per_group_of_rows_follow_what_each_segment_needs() -> None:
     # A wide smoother suits the slow rows, a narrow one the fast rows: one set of weights for
     # all rows is a compromise; each group moving towards its own weights (the whole
     # matrix's a candidate) beats it.
-    def smoother(width: int):
-        kernel = np.ones(width) / width
-        return lambda v: np.stack([np.convolve(r, kernel, mode="same") for r in v])
-
-    wide, narrow = smoother(31), smoother(3)
-
-    def estimators(v: np.ndarray) -> list[np.ndarray]:
-        return [wide(v), narrow(v)]
-
-    def refine(v: np.ndarray, pilot: np.ndarray) -> list[np.ndarray]:
-        return [0.5 * (v + pilot)]
-
+    estimators, refine = _wide_and_narrow, _towards_pilot
     groups = [np.arange(60), np.arange(60, 120)]
     for seed in range(3):
         truth, y = _two_segments(seed)
@@ -183,18 +186,7 @@ def test_weights_per_band_of_frequencies_follow_what_each_time_scale_needs() -> 
     # slow movement and the noise above the vibration, a narrow one the vibration's band.
     # One set of weights for all frequencies is a compromise; a mix per band (the whole
     # matrix's weights a candidate of each) takes each where it is right.
-    def smoother(width: int):
-        kernel = np.ones(width) / width
-        return lambda v: np.stack([np.convolve(r, kernel, mode="same") for r in v])
-
-    wide, narrow = smoother(31), smoother(3)
-
-    def estimators(v: np.ndarray) -> list[np.ndarray]:
-        return [wide(v), narrow(v)]
-
-    def refine(v: np.ndarray, pilot: np.ndarray) -> list[np.ndarray]:
-        return [0.5 * (v + pilot)]
-
+    estimators, refine = _wide_and_narrow, _towards_pilot
     t = np.arange(600)
     for seed in range(3):
         rng = np.random.default_rng(seed)
