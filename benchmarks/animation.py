@@ -63,6 +63,10 @@ def timing(lib: dict[str, list[rankfill.Motion]], tmp: Path) -> None:
         "load prior + complete_from (6 joints)",
         lambda: rankfill.complete_from(take, list(A.SKETCH_KEEP), Prior.load(tmp)),
     )
+    sketch = rankfill.complete_from(take, list(A.SKETCH_KEEP), Prior.load(tmp))
+    if take.source_path is not None and take.source_path.suffix.lower() == ".amc":
+        # every frame changed: the angles are solved for the sketch's positions
+        timed("write the sketch as AMC", lambda: rankfill.write(sketch, tmp.with_suffix(".amc")))
     holed = take.copy()
     holed.positions[:, take.point_names.index("lhumerus")] = np.nan
     timed("load prior + fill_with_prior (1 joint)", lambda: fill_with_prior(holed, Prior.load(tmp)))

@@ -43,6 +43,9 @@ MEASURED_WEIGHT = 1e4
 #: start gets before the best one per frame goes on.
 TWISTS = 8
 TWIST_STEPS = 6
+#: A frame whose points are each placed within this share of its group's size by the file's
+#: twist gets no other start.
+TWIST_TOLERANCE = 1e-3
 
 
 def _apply(rot: Array, v: Array) -> Array:
@@ -263,27 +266,48 @@ def _solve(
             return params[:, :3]
     mask = np.asarray(present[:, :, None] * np.sqrt(weight)[:, :, None], dtype=np.float64)
     goal = np.where(present[:, :, None], targets, 0.0)
+    params, cost = _refine(links, params, goal, mask, _STEPS)
     if len(starts) > 1:
-        # Frames are solved independently, so every start is one more block of frames.
-        many = len(starts)
-        tried, costs = _refine(
-            [_repeated(link, many) for link in links],
-            np.concatenate(starts),
-            np.tile(goal, (many, 1, 1)),
-            np.tile(mask, (many, 1, 1)),
-            TWIST_STEPS,
-        )
-        best = np.argmin(costs.reshape(many, -1), axis=0)
-        params = tried.reshape(many, len(best), -1)[best, np.arange(len(best))]
-    return _refine(links, params, goal, mask, _STEPS)[0][:, :k0]
+        # The other twists only where the file's does not reach: a frame placed within
+        # TWIST_TOLERANCE of its group's size needs no other start, and the twist search (8
+        # starts) was three quarters of the write of a sketch.
+        size = np.abs(goal).reshape(len(goal), -1).max(axis=1)
+        # Every point within the tolerance: the misfit below the least weight's share of it.
+        least = np.where(present, mask[:, :, 0] ** 2, np.inf).min(axis=1)
+        reach = least * (TWIST_TOLERANCE * size) ** 2
+        far = np.flatnonzero(cost > reach)
+        if len(far):
+            # Frames are solved independently, so every start is one more block of frames.
+            many = len(starts) - 1
+            sub = [_taken(link, far, many) for link in links]
+            tried, costs = _refine(
+                sub,
+                np.concatenate([s[far] for s in starts[1:]]),
+                np.tile(goal[far], (many, 1, 1)),
+                np.tile(mask[far], (many, 1, 1)),
+                TWIST_STEPS,
+            )
+            best = np.argmin(costs.reshape(many, -1), axis=0)
+            other = tried.reshape(many, len(far), -1)[best, np.arange(len(far))]
+            other, other_cost = _refine(
+                [_taken(link, far, 1) for link in links],
+                other,
+                goal[far],
+                mask[far],
+                _STEPS,
+            )
+            better = other_cost < cost[far]
+            params[far[better]] = other[better]
+    return params[:, :k0]
 
 
-def _repeated(link: _Link, times: int) -> _Link:
-    """``link`` with its per-frame vectors repeated ``times`` over (for stacked starts)."""
+def _taken(link: _Link, rows: NDArray[np.intp], times: int) -> _Link:
+    """``link`` in the frames ``rows`` only, its per-frame vectors repeated ``times`` over (for
+    stacked starts)."""
     return replace(
         link,
-        own=np.tile(link.own, (times, 1)),
-        fixed=[(i, np.tile(v, (times, 1))) for i, v in link.fixed],
+        own=np.tile(link.own[rows], (times, 1)),
+        fixed=[(i, np.tile(v[rows], (times, 1))) for i, v in link.fixed],
     )
 
 
