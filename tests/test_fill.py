@@ -226,6 +226,7 @@ def test_every_gap_is_reported_with_a_predicted_error() -> None:
     out = rankfill.fill(gapped, max_error=None)
     np.testing.assert_array_equal(gapped.positions, before)
     gaps = {g.point: g for g in out.fill_report.gaps}
+    assert out.report is out.fill_report  # `.report` as after denoise and clean
     names = walk.point_names
     assert set(gaps) == {names[5], names[9], names[20]}
     long = gaps[names[9]]

@@ -425,7 +425,8 @@ def fill(
     Returns
     -------
     Motion
-        A new motion; ``filled`` marks the samples this call produced and ``fill_report`` is a
+        A new motion; ``filled`` marks the samples this call produced and ``fill_report`` (and
+        ``report``, as after :func:`rankfill.denoise` and :func:`rankfill.clean`) is a
         :class:`FillReport` whose ``gaps`` lists every gap, filled or not (with the reason).
 
     Notes
@@ -476,6 +477,8 @@ def fill(
         if earlier.any():
             out = _with_earlier_fills(out, given, earlier)
         out.filled = out.filled | made
+    # `report` is what the last call did, as after denoise and clean (a user reads `.report`).
+    out.report = out.fill_report
     return out
 
 

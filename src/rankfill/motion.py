@@ -167,7 +167,8 @@ class Motion:
         self.first_frame: int = int(first_frame)
         #: Set by :func:`rankfill.fill`: what was filled, how, and what was left missing and why.
         self.fill_report: Any = None
-        #: Set by :func:`rankfill.denoise` and :func:`rankfill.clean`: what they did.
+        #: Set by :func:`rankfill.fill`, :func:`rankfill.denoise` and :func:`rankfill.clean`:
+        #: what the call did (after ``fill``, its ``fill_report``).
         self.report: Any = None
 
     # ------------------------------------------------------------------ shape
