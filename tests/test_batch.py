@@ -662,3 +662,35 @@ def test_staging_folders_of_dead_writers_are_swept(tmp_path: Path) -> None:
     other.write_text("x")
     _sweep_stale_stages(tmp_path)
     assert live.is_dir() and not stale.exists() and other.exists()
+
+
+def test_cli_passes_the_trust_options_to_fill(tmp_path: Path) -> None:
+    # --max-error, --fill-all and --include-unlabelled reach rankfill.fill as in `rankfill fill`:
+    # each file's samples filled and left are the library's for the same options.
+    src = tmp_path / "in" / "tennis_nan.c3d"
+    src.parent.mkdir()
+    shutil.copyfile(data.TENNIS_NAN_C3D, src)
+    motion = rankfill.read(src)
+    runner = CliRunner()
+    for args, options in (
+        (["--max-error", "0.5"], {"max_error": 0.5}),
+        (["--fill-all", "--include-unlabelled"], {"max_error": None, "max_edge_gap": None}),
+    ):
+        out = tmp_path / args[0].strip("-")
+        res = runner.invoke(
+            app, ["batch", str(src), "-o", str(out), "-w", "1", "-m", "pchip", *args]
+        )
+        assert res.exit_code == 0, res.output
+        rec = json.loads((out / REPORT_NAME).read_text())["files"][0]
+        want = rankfill.fill(motion, "pchip", **options)  # type: ignore[arg-type]
+        assert rec["samples_filled"] == int((want.filled & motion.missing).sum())
+        assert rec["samples_unfilled"] == int(want.missing.sum())
+        assert rec["settings"]["options"] == {
+            "max_error": options["max_error"],
+            **(
+                {"max_edge_gap": None, "include_unlabelled": True}
+                if "max_edge_gap" in options
+                else {}
+            ),
+        }
+    assert rankfill.fill(motion, "pchip", max_error=0.5).missing.sum() > 0  # some left at 0.5 mm

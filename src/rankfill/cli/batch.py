@@ -19,6 +19,7 @@ from .common import (
     progress_bar,
     visible,
 )
+from .fill import DEFAULT_MAX_EDGE_SECONDS, DEFAULT_MAX_ERROR_MM
 
 if TYPE_CHECKING:
     from ..batch import BatchReport, FileRecord
@@ -30,6 +31,7 @@ if TYPE_CHECKING:
     "  rankfill batch 'takes/**/*.c3d' -o filled/ --workers 2\n\n"
     "  rankfill batch takes/ -o filled/ --method pchip --max-gap 0.5 --json\n\n"
     "  rankfill batch 'cmu/**/*.amc' -o out/ --max-memory 2000\n\n"
+    "  rankfill batch 'takes/**/*.c3d' -o filled/ --max-error 20 --include-unlabelled\n\n"
     "  rankfill batch 'takes/**/*.c3d' -o filled/ --scheduler tls://cluster:8786",
 )
 @handle_errors
@@ -60,6 +62,28 @@ def batch_command(
     max_gap: float | None = typer.Option(
         None, "--max-gap", help="Leave gaps longer than this many seconds missing.", min=0.0
     ),
+    max_error: float | None = typer.Option(
+        None,
+        "--max-error",
+        help="Leave gaps whose predicted RMS error exceeds this many mm missing (default: "
+        f"{DEFAULT_MAX_ERROR_MM:g}, as rankfill fill).",
+        min=0.0,
+    ),
+    max_edge_gap: float | None = typer.Option(
+        None,
+        "--max-edge-gap",
+        help="Leave gaps at the start or end of a take longer than this many seconds, or than "
+        f"a quarter of the take, missing (default: {DEFAULT_MAX_EDGE_SECONDS:g}).",
+        min=0.0,
+    ),
+    fill_all: bool = typer.Option(
+        False,
+        "--fill-all",
+        help="Fill everything fillable: no --max-error, no --max-edge-gap (as rankfill fill).",
+    ),
+    include_unlabelled: bool = typer.Option(
+        False, "--include-unlabelled", help="Also fill unlabelled trajectories (*12, ...)."
+    ),
     force: bool = typer.Option(
         False, "--force", help="Refill files whose output is already up to date."
     ),
@@ -88,9 +112,19 @@ def batch_command(
     """
     from ..batch import batch
 
+    # Only what was given: a file's recorded settings (what a re-run compares) stay those of
+    # the library's defaults otherwise.
     options: dict[str, Any] = {}
     if max_gap is not None:
         options["max_gap"] = max_gap
+    if max_error is not None:
+        options["max_error"] = max_error
+    if max_edge_gap is not None:
+        options["max_edge_gap"] = max_edge_gap
+    if fill_all:
+        options["max_error"] = options["max_edge_gap"] = None
+    if include_unlabelled:
+        options["include_unlabelled"] = True
     with progress_bar(quiet=quiet or as_json) as prog:
         task = prog.add_task("filling", total=None)
 
