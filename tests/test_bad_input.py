@@ -404,3 +404,37 @@ def test_api_values_of_the_wrong_kind_are_input_errors(tmp_path: Path) -> None:
     walk = rankfill.read(data.CMU_07_01_AMC)
     with pytest.raises(InputError, match="nope"):
         rankfill.complete_from(walk, ["root", "nope"], Prior.build([walk]))
+
+
+@pytest.mark.parametrize("ext", [".trc", ".csv"])
+def test_a_coordinate_beyond_any_capture_volume_is_refused_naming_frame_and_point(
+    samples: dict[str, Path], ext: str, tmp_path: Path
+) -> None:
+    # One stray 1e308 (finite, but its square is not) made `fill` loop in LAPACK's SVD for
+    # minutes, deaf to SIGTERM; a 10 m value beside it is a coordinate like any other.
+    lines = _text_lines(samples, ext)
+    i = _data_line(lines, ext)
+    body = _edit(lines, i, lambda t: [*t[:-2], "1e308", t[-1]], ext)
+    path = _variant(samples, ext, tmp_path, body.encode())
+    with pytest.raises(InputError) as info:
+        rankfill.read(path)
+    names = rankfill.read(samples[ext]).point_names
+    frame = int(lines[i].split("," if ext == ".csv" else "\t")[0])  # the file's own numbering
+    assert path.name in str(info.value) and "1e+308" in str(info.value)
+    assert f"frame {frame}, point {names[-1]!r}" in str(info.value)
+    _cli_refuses(tmp_path, path, "beyond any capture volume")
+    ten_m = _edit(lines, i, lambda t: [*t[:-2], "1e4", t[-1]], ext)
+    assert rankfill.read(_variant(samples, ext, tmp_path, ten_m.encode(), "10m")).n_frames
+
+
+def test_the_matrix_api_refuses_entries_beyond_any_capture_volume() -> None:
+    x = np.arange(60, dtype=float).reshape(6, 10)
+    x[2, 7] = -1e300
+    with pytest.raises(InputError, match=r"row 2, column 7 is -1e\+300"):
+        rankfill.complete(x)
+    with pytest.raises(InputError, match="beyond any capture volume"):
+        rankfill.denoise_matrix(x, sigma_hat=0.1)
+    p = np.zeros((5, 2, 3))
+    p[3, 1, 2] = 2e12
+    with pytest.raises(InputError, match=r"frame 13, point 'b': z = 2e\+12"):
+        rankfill.Motion(p, ["a", "b"], 100.0, first_frame=10)

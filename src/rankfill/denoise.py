@@ -33,7 +33,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .errors import InputError
 from .motion import Motion
-from .solvers import complete, solver_spec
+from .solvers import complete, solver_spec, validate
 from .solvers.result import CompletionResult
 from .units import conversion_factor
 from .windows import span_weights, windows
@@ -206,6 +206,7 @@ def denoise_matrix(
         return complete(m, observed, method=method, **params)
     if sigma_hat is None:
         raise InputError("method 'svt-box' needs sigma_hat, the guessed noise level")
+    validate(m, observed)  # before the data's spread is taken
     check_sigma_hat(sigma_hat, m)
     if confident is None:
         trusted = np.zeros_like(observed)

@@ -27,6 +27,9 @@ from collections.abc import Iterator
 from contextvars import ContextVar
 from pathlib import Path
 
+import numpy as np
+from numpy.typing import NDArray
+
 from .errors import InputError
 
 #: Default limit on the in-memory motion, in MiB.
@@ -35,6 +38,11 @@ DEFAULT_MAX_MB = 4096
 ENV_VAR = "RANKFILL_MAX_MB"
 #: Bytes a motion holds per sample: three float64 coordinates and one filled flag.
 BYTES_PER_SAMPLE = 3 * 8 + 1
+
+#: The largest coordinate rankfill takes, in any unit: beyond any capture volume (a million km
+#: in mm). A stray value near the float64 range (1e308) overflows the squares the solvers take
+#: and sent LAPACK's SVD into a loop that no signal stopped.
+MAX_COORDINATE = 1e12
 
 _MB = 1024 * 1024
 _override: ContextVar[float | None] = ContextVar("rankfill_max_mb", default=None)
@@ -166,3 +174,16 @@ __all__ = [
     "motion_bytes",
     "set_max_mb",
 ]
+
+
+def first_beyond(values: NDArray[np.float64]) -> tuple[int, ...] | None:
+    """The index of the first entry of ``values`` whose magnitude exceeds
+    :data:`MAX_COORDINATE` (NaN entries are not), or None."""
+    if not values.size:
+        return None
+    # fmax / fmin skip NaN and allocate nothing (a long take's |values| would be its size again).
+    peak = max(float(np.fmax.reduce(values, axis=None)), -float(np.fmin.reduce(values, axis=None)))
+    if not peak > MAX_COORDINATE:
+        return None
+    with np.errstate(invalid="ignore"):
+        return tuple(int(i[0]) for i in np.nonzero(np.abs(values) > MAX_COORDINATE))

@@ -19,6 +19,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import InputError
+from ..limits import MAX_COORDINATE, first_beyond
 from .linalg import blas_threads
 from .result import CompletionResult
 
@@ -215,6 +216,13 @@ def validate(
     if not obs.any():
         raise InputError("no observed entries: nothing to complete from")
     m[~obs] = 0.0
+    far = first_beyond(m)
+    if far is not None:
+        r, c = far
+        raise InputError(
+            f"entry at row {r}, column {c} is {m[r, c]:g}: beyond any capture volume "
+            f"(|value| > {MAX_COORDINATE:g}); a stray value: mark it missing (NaN)"
+        )
     return m, obs
 
 
