@@ -438,3 +438,14 @@ def test_the_matrix_api_refuses_entries_beyond_any_capture_volume() -> None:
     p[3, 1, 2] = 2e12
     with pytest.raises(InputError, match=r"frame 13, point 'b': z = 2e\+12"):
         rankfill.Motion(p, ["a", "b"], 100.0, first_frame=10)
+
+
+def test_a_value_put_beyond_any_capture_volume_after_reading_is_not_written(
+    tmp_path: Path,
+) -> None:
+    # A C3D writer raised OverflowError (float32) with a traceback, or wrote the sample missing.
+    motion = rankfill.read(data.SAMPLE_C3D)
+    motion.positions[3, 2, 1] = 1e200
+    with pytest.raises(InputError, match=r"not written: frame \d+, point .*1e\+200"):
+        rankfill.write(motion, tmp_path / "out.c3d")
+    assert not any(tmp_path.iterdir())

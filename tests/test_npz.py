@@ -18,6 +18,7 @@ import rankfill
 from rankfill.errors import FormatError, InputError
 from rankfill.io import npz
 from rankfill.io.csv import TimeBase
+from rankfill.limits import MAX_COORDINATE
 from rankfill.motion import Motion, Skeleton
 
 #: The bundled gait trial's analog channels, events and force plates stay behind in text formats
@@ -29,7 +30,8 @@ pytestmark = pytest.mark.filterwarnings("ignore:.*holds the points only:UserWarn
 def motions(draw: st.DrawFn) -> Motion:
     n_frames = draw(st.integers(0, 6))
     n_points = draw(st.integers(0, 5))
-    values = st.floats(allow_infinity=False, width=64) | st.just(math.nan)
+    # Any coordinate a Motion holds (rankfill.limits.MAX_COORDINATE), to the last digit.
+    values = st.floats(-MAX_COORDINATE, MAX_COORDINATE, width=64) | st.just(math.nan)
     pos = draw(arrays(np.float64, (n_frames, n_points, 3), elements=values))
     filled = draw(arrays(np.bool_, (n_frames, n_points)))
     name = st.text(st.characters(blacklist_categories=("Cs",)), min_size=1, max_size=6).filter(

@@ -84,3 +84,42 @@ def test_cli_plan(tmp_path: Path) -> None:
         app, ["fill", str(src), "-o", str(out), "--plan", str(plan), "--points", "A"]
     )
     assert res.exit_code == 2
+
+
+def test_rows_are_checked_when_read_and_a_prior_is_a_path(tmp_path: Path) -> None:
+    bad = {
+        "progress.toml": "[[fill]]\nprogress = 5\n",  # the caller's callback, not a fill option
+        "option.toml": '[[fill]]\nmethod = "pchip"\nlam = 3\n',  # pchip takes no options
+        "value.csv": "points,max_error\nA,lots\n",
+        "prior.toml": '[[fill]]\nprior = "nowhere.prior"\n',
+    }
+    for name, text in bad.items():
+        (tmp_path / name).write_text(text)
+        with pytest.raises(FormatError, match=r"#1|line 2") as info:
+            read_plan(tmp_path / name)
+        assert name in str(info.value)
+    walk = rankfill.read(rankfill.data.CMU_07_01_AMC)
+    (tmp_path / "lib").mkdir()
+    rankfill.Prior.build([walk]).save(tmp_path / "lib" / "walk.prior")
+    (tmp_path / "p.toml").write_text('[[fill]]\nprior = "lib/walk.prior"\n')
+    rows = read_plan(tmp_path / "p.toml")
+    assert isinstance(rows[0].options["prior"], rankfill.Prior)
+    # A joint missing for the whole take is placed from the plan's prior (not left missing).
+    holed = walk.copy()
+    holed.positions[:, walk.point_names.index("lradius")] = np.nan
+    out, _ = apply_plan(holed, rows)
+    assert not out.missing[:, walk.point_names.index("lradius")].any()
+
+
+def test_cli_refuses_fill_options_beside_a_plan(tmp_path: Path) -> None:
+    # They were silently ignored: --exclude A still filled A, --max-error 1 accepted any error.
+    src, out, plan = tmp_path / "m.npz", tmp_path / "o.npz", tmp_path / "p.csv"
+    rankfill.write(_motion(), src)
+    plan.write_text("points,method\nA;B;C,pchip\n")
+    for extra in (["--exclude", "A"], ["--max-error", "1"], ["-m", "pchip"], ["--fill-all"]):
+        res = CliRunner().invoke(
+            app, ["fill", str(src), "-o", str(out), "--plan", str(plan), *extra]
+        )
+        assert res.exit_code == 2 and not out.exists(), res.output
+        shown = "--method" if extra[0] == "-m" else extra[0]
+        assert shown in res.output and "Traceback" not in res.output

@@ -15,6 +15,7 @@ from hypothesis.extra.numpy import arrays
 import rankfill
 from rankfill.errors import FormatError, InputError
 from rankfill.io import trc
+from rankfill.limits import MAX_COORDINATE
 from rankfill.motion import Motion
 
 #: The bundled gait trial's analog channels, events and force plates stay behind in text formats
@@ -153,7 +154,8 @@ def _names(n: int) -> st.SearchStrategy[list[str]]:
 def motions(draw: st.DrawFn, units: tuple[str, ...] = trc.TRC_UNITS) -> Motion:
     n_frames = draw(st.integers(0, 6))
     n_points = draw(st.integers(0, 4))
-    values = st.floats(allow_infinity=False, width=64) | st.just(math.nan)
+    # Any coordinate a Motion holds (rankfill.limits.MAX_COORDINATE), to the last digit.
+    values = st.floats(-MAX_COORDINATE, MAX_COORDINATE, width=64) | st.just(math.nan)
     pos = draw(arrays(np.float64, (n_frames, n_points, 3), elements=values))
     rate = draw(st.floats(0.01, 1e5))
     return Motion(pos, draw(_names(n_points)), rate, draw(st.sampled_from(units)))

@@ -37,7 +37,6 @@ reported ``"pending"`` (not failed) and filled by a re-run.
 from __future__ import annotations
 
 import contextlib
-import inspect
 import json
 import os
 import re
@@ -916,21 +915,15 @@ def batch(
 def _check_options(method: str, options: dict[str, Any]) -> None:
     """Refuse, before any worker starts, options :func:`rankfill.fill` or the method would
     refuse on every file, and values that cannot travel to a worker."""
-    from .fill import check_fill_arguments, fill
-    from .solvers import check_options
+    from .fill import check_fill_options
 
     try:
         json.dumps(options)
     except (TypeError, ValueError) as exc:
         raise InputError(f"fill options must be plain values to reach the workers: {exc}") from None
-    params = inspect.signature(fill).parameters
-    fill_level = {n for n, p in params.items() if p.kind is inspect.Parameter.KEYWORD_ONLY} - {
-        "progress"
-    }
     if "progress" in options:
         raise InputError("progress is the batch's own argument, not a fill option")
-    check_options(method, [k for k in options if k not in fill_level])
-    check_fill_arguments(**{k: v for k, v in options.items() if k in fill_level})
+    check_fill_options(method, options)
 
 
 _Job = tuple[int, tuple[Any, ...]]

@@ -1273,6 +1273,22 @@ def check_fill_arguments(**kwargs: Any) -> None:
             raise InputError(f"{name} must be a list of point names, got {names!r}")
 
 
+def check_fill_options(method: str, options: dict[str, Any]) -> None:
+    """Refuse, by name, what :func:`fill` with ``method`` and the keywords ``options`` would
+    refuse: options the method does not take, values its keywords cannot use, and ``progress``
+    (the caller's own; :func:`rankfill.batch` and fill plans check their options with this)."""
+    import inspect
+
+    from .solvers import check_options
+
+    if "progress" in options:
+        raise InputError("progress is the caller's own argument, not a fill option")
+    params = inspect.signature(fill).parameters
+    keywords = {n for n, p in params.items() if p.kind is inspect.Parameter.KEYWORD_ONLY}
+    check_options(method, [k for k in options if k not in keywords])
+    check_fill_arguments(**{k: v for k, v in options.items() if k in keywords})
+
+
 def _point_choice(
     motion: Motion,
     points: Sequence[str] | None,

@@ -187,3 +187,21 @@ def first_beyond(values: NDArray[np.float64]) -> tuple[int, ...] | None:
         return None
     with np.errstate(invalid="ignore"):
         return tuple(int(i[0]) for i in np.nonzero(np.abs(values) > MAX_COORDINATE))
+
+
+def beyond_volume(
+    pos: NDArray[np.float64], names: list[str], first_frame: int, units: str
+) -> tuple[str, int] | None:
+    """For positions ``(frames, points, 3)`` with a coordinate beyond :data:`MAX_COORDINATE`:
+    the message naming the first such sample, and its frame in the file's numbering."""
+    far = first_beyond(pos)
+    if far is None:
+        return None
+    t, p, c = far
+    frame = first_frame + t
+    return (
+        f"frame {frame}, point {names[p]!r}: {'xyz'[c]} = {pos[t, p, c]:g} {units} is beyond "
+        f"any capture volume (|coordinate| > {MAX_COORDINATE:g} {units}); a stray value: set "
+        "it missing (NaN)",
+        frame,
+    )

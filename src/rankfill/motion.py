@@ -15,7 +15,7 @@ from numpy.typing import ArrayLike, NDArray
 from .errors import InputError
 from .layout import find_gaps as find_gaps  # re-exported: motion.find_gaps is public
 from .layout import matrix_to_positions, positions_to_matrix
-from .limits import MAX_COORDINATE, first_beyond
+from .limits import beyond_volume
 from .units import conversion_factor
 
 
@@ -166,14 +166,9 @@ class Motion:
         if isinstance(first_frame, bool) or not isinstance(first_frame, numbers.Integral):
             raise InputError(f"first_frame must be an integer frame number, got {first_frame!r}")
         self.first_frame: int = int(first_frame)
-        far = first_beyond(pos)
-        if far is not None:
-            t, p, c = far
-            raise InputError(
-                f"frame {self.first_frame + t}, point {names[p]!r}: {'xyz'[c]} = "
-                f"{pos[t, p, c]:g} {units} is beyond any capture volume (|coordinate| > "
-                f"{MAX_COORDINATE:g} {units}); a stray value: set it missing (NaN)"
-            )
+        beyond = beyond_volume(pos, names, self.first_frame, units)
+        if beyond is not None:
+            raise InputError(beyond[0])
         #: Set by :func:`rankfill.fill`: what was filled, how, and what was left missing and why.
         self.fill_report: Any = None
         #: Set by :func:`rankfill.fill`, :func:`rankfill.denoise` and :func:`rankfill.clean`:

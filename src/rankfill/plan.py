@@ -5,9 +5,14 @@ A plan is a TOML file with ``[[fill]]`` tables or a CSV file with a header row; 
 - ``points``: point names (a TOML list, or ``;``-separated in CSV); empty = every point;
 - ``frames``: ``"FIRST:LAST"`` in the file's frame numbering, both included; empty = all;
 - ``method``: a registered completion method (default ``auto``);
+- ``prior``: a motion-library prior file (``rankfill prior build``), relative to the plan's
+  folder;
 - any other key: a :func:`rankfill.fill` keyword (``max_error``, ``max_gap``, ``constraints``,
   ``include_unlabelled``, ...) or a solver option; in CSV, numbers and ``true``/``false``/``none``
   are converted.
+
+Every row is checked when the plan is read (an option its method does not take, a value a
+keyword cannot use), so a bad row is one error naming the plan and the row before any fill.
 
 :func:`apply_plan` calls :func:`rankfill.fill` once per row, each on the result of the previous
 one, so a later row sees what an earlier one filled as data; only measured samples inform the
@@ -20,13 +25,16 @@ import csv
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .errors import FormatError, InputError
-from .fill import FillReport, fill
+from .fill import FillReport, check_fill_options, fill
 from .motion import Motion
+
+if TYPE_CHECKING:
+    from .prior import Prior
 
 
 @dataclass
@@ -113,8 +121,23 @@ def read_plan(path: str | Path) -> list[PlanRow]:
             raise FormatError(p, f"{where}: points must be a list of names")
         frames = _frames(cells.pop("frames", None), p, where)
         method = str(cells.pop("method", "auto") or "auto")
+        try:
+            if cells.get("prior") is not None:
+                cells["prior"] = _prior(cells["prior"], p)
+            check_fill_options(method, cells)
+        except InputError as exc:
+            raise FormatError(p, f"{where}: {exc}") from None
         rows.append(PlanRow(pts or None, frames, method, cells))
     return rows
+
+
+def _prior(value: Any, plan: Path) -> Prior:
+    """A row's ``prior``: the file it names, relative to the plan's folder."""
+    from .prior import Prior
+
+    if not isinstance(value, str):
+        raise InputError(f"prior must be the path of a prior file, got {value!r}")
+    return Prior.load(plan.parent / value)
 
 
 def apply_plan(motion: Motion, rows: list[PlanRow]) -> tuple[Motion, list[FillReport]]:

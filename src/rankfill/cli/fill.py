@@ -256,9 +256,29 @@ def fill(
     if plan is not None:
         from ..plan import read_plan
 
-        if points is not None or frames is not None:
+        # The plan's rows say how each part is filled: an option given beside it would be
+        # silently overridden, so it is refused (--prior is every row's default prior).
+        beside = [
+            name
+            for name, given in (
+                ("--points", points is not None),
+                ("--frames", frames is not None),
+                ("--method", method != "auto"),
+                ("--max-gap", max_gap is not None),
+                ("--max-error", max_error != DEFAULT_MAX_ERROR_MM),
+                ("--max-edge-gap", max_edge_gap != DEFAULT_MAX_EDGE_SECONDS),
+                ("--fill-all", fill_all),
+                ("--exclude", exclude is not None),
+                ("--include-unlabelled", include_unlabelled),
+                ("--constraints", constraints != "auto"),
+                ("--no-second-pass", not second_pass),
+            )
+            if given
+        ]
+        if beside:
             raise InputError(
-                "--plan gives the points and frames of each row; drop --points/--frames"
+                f"--plan gives the points, frames, method and options of each row; drop "
+                f"{', '.join(beside)} (or put them in the plan's rows)"
             )
         plan_rows = read_plan(plan)
     if report is not None:
@@ -294,6 +314,9 @@ def fill(
             if plan is not None:
                 from ..plan import apply_plan
 
+                if library is not None:
+                    for row in plan_rows:
+                        row.options.setdefault("prior", library)
                 filled, row_reports = apply_plan(motion, plan_rows)
             else:
                 row_reports = []

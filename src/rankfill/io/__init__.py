@@ -9,7 +9,7 @@ from types import ModuleType
 from typing import Any
 
 from ..errors import FormatError, InputError, UnsupportedFormatError
-from ..limits import check_regular_file
+from ..limits import beyond_volume, check_regular_file
 from ..motion import Motion, Skeleton
 from .atomic import atomic_path, check_not_input, create_or_match
 from .csv import time_base
@@ -206,6 +206,10 @@ def write(motion: Motion, path: str | Path, **options: Any) -> Path:
     p = Path(path)
     mod = _module(_WRITERS, p, "write")
     check_not_input(p, [motion.source_path])
+    # A Motion refuses such values when made; these were put into its positions after.
+    beyond = beyond_volume(motion.positions, motion.point_names, motion.first_frame, motion.units)
+    if beyond is not None:
+        raise InputError(f"{p}: not written: {beyond[0]}")
     if p.suffix.lower() in UNIQUE_NAME_FORMATS:
         motion = _with_unique_names(motion, p)
     from ..warning_capture import record_warnings

@@ -78,6 +78,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import FormatError, InputError, OutputError, RankfillError
+from ..limits import beyond_volume
 from ..motion import Motion
 from ..units import conversion_factor
 from ._c3d_format import (
@@ -356,9 +357,13 @@ def _to_motion(raw: RawC3D, path: Path, model_outputs: bool) -> Motion:
     pos[invalid[:, index]] = np.nan
     filled = (~invalid & (word == 0))[:, index] if residuals_known else None
     source = C3DSource(raw, index.astype(np.int64), units, residuals_known)
+    names = [labels[i] for i in index]
+    beyond = beyond_volume(pos, names, raw.header.first_frame, units)
+    if beyond is not None:  # a corrupt sample, or a POINT:SCALE that is not the file's
+        raise FormatError(path, beyond[0], frame=beyond[1])
     return Motion(
         pos,
-        [labels[i] for i in index],
+        names,
         raw.header.frame_rate,
         units,
         filled=filled,
