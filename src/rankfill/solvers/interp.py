@@ -32,7 +32,7 @@ from scipy.interpolate import CubicSpline, PchipInterpolator
 
 from . import register
 from ._auto_core import local_pchip
-from .result import CompletionResult
+from .result import CompletionResult, direct_result
 
 Array = NDArray[np.float64]
 _Interp = Callable[[Array, Array, Array], Array]
@@ -144,14 +144,8 @@ def _result(matrix: Array, mask: NDArray[np.bool_], kind: str) -> CompletionResu
     msg = f"{kind} interpolation over time per row"
     if unfilled:
         msg += f"; {unfilled} entries left NaN (rows with no observed entry)"
-    return CompletionResult(
-        matrix=filled,
-        rank=None,
-        n_iter=0,
-        converged=True,
-        residual=0.0,
-        info={"extrapolation": "hold nearest observed value", "n_unfilled": unfilled},
-        message=msg,
+    return direct_result(
+        filled, {"extrapolation": "hold nearest observed value", "n_unfilled": unfilled}, msg
     )
 
 

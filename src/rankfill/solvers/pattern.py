@@ -26,7 +26,7 @@ from numpy.typing import NDArray
 
 from . import register
 from ._donors import Array, Gap, Rigidity, as_points, candidates, donor_table, gaps, ramp, to_matrix
-from .result import CompletionResult
+from .result import CompletionResult, direct_result
 
 
 def pattern_fill(pos: Array, gap: Gap, donor: int) -> Array:
@@ -61,13 +61,9 @@ def pattern(
         n_served += 1
     filled = np.where(mask, matrix, to_matrix(out))
     unfilled = int(np.isnan(filled).sum())
-    return CompletionResult(
-        matrix=filled,
-        rank=None,
-        n_iter=0,
-        converged=True,
-        residual=0.0,
-        info={"donors_used": used, "n_gaps": n_gaps, "n_unfilled": unfilled},
-        message=f"pattern fill: {n_served} of {n_gaps} gaps from a donor"
+    return direct_result(
+        filled,
+        {"donors_used": used, "n_gaps": n_gaps, "n_unfilled": unfilled},
+        f"pattern fill: {n_served} of {n_gaps} gaps from a donor"
         + (f"; {unfilled} entries left NaN (no donor seen over the gap)" if unfilled else ""),
     )

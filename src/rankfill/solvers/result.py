@@ -82,3 +82,27 @@ class CompletionResult:
             f"n_iter={self.n_iter}, converged={self.converged}, residual={self.residual:.3g}, "
             f"seconds={self.seconds:.3g})"
         )
+
+
+def direct_result(
+    matrix: NDArray[np.float64], info: dict[str, Any], message: str
+) -> CompletionResult:
+    """The record of a direct (non-iterative) fill that keeps the observed entries.
+
+    Parameters
+    ----------
+    matrix
+        The filled matrix (observed entries unchanged, so the residual is 0).
+    info
+        What the fill found on the data.
+    message
+        One line on what it did.
+
+    Returns
+    -------
+    CompletionResult
+        With no rank, no iterations, converged and a zero residual.
+    """
+    return CompletionResult(
+        matrix=matrix, rank=None, n_iter=0, converged=True, residual=0.0, info=info, message=message
+    )

@@ -28,7 +28,7 @@ from scipy.interpolate import make_interp_spline
 
 from . import register
 from .interp import interpolate_rows
-from .result import CompletionResult
+from .result import CompletionResult, direct_result
 
 Array = NDArray[np.float64]
 
@@ -58,17 +58,13 @@ def woltring(matrix: Array, mask: NDArray[np.bool_], **params: Any) -> Completio
     msg = "Woltring natural quintic spline over time per row"
     if unfilled:
         msg += f"; {unfilled} entries left NaN (rows with no observed entry)"
-    return CompletionResult(
-        matrix=filled,
-        rank=None,
-        n_iter=0,
-        converged=True,
-        residual=0.0,
-        info={
+    return direct_result(
+        filled,
+        {
             "degree": 5,
             "end_conditions": "natural (3rd and 4th derivatives zero)",
             "extrapolation": "hold nearest observed value",
             "n_unfilled": unfilled,
         },
-        message=msg,
+        msg,
     )
