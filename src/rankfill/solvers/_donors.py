@@ -1,11 +1,12 @@
-"""What the donor-based fills (``pattern``, ``rigid``) share: points from matrix rows, the gaps
-of a point, the donors that may serve a gap, and how rigidly two points move together."""
+"""What the donor-based fills (``pattern``, ``rigid``, ``segment``) share: points from matrix
+rows, the gaps of a point, the donors that may serve a gap, the checks of their options, and how
+rigidly two points move together."""
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -83,6 +84,60 @@ def donor_table(option: Any, n_points: int, name: str) -> dict[int, list[int]] |
     raise InputError(f"{name}: donors must be a list of point indices or a dict, got {option!r}")
 
 
+def cluster_options(n_donors: Any, fallback: Any, name: str) -> None:
+    """Check the ``n_donors`` and ``fallback`` options of a cluster fill.
+
+    Parameters
+    ----------
+    n_donors
+        The most donors a cluster may have: a whole number >= 3.
+    fallback
+        Whether a gap the named donors cannot serve is served from every point: a bool.
+    name
+        The method's name, which starts the error messages.
+
+    Raises
+    ------
+    InputError
+        Where either option is off.
+    """
+    if isinstance(n_donors, bool) or not isinstance(n_donors, int | np.integer) or n_donors < 3:
+        raise InputError(f"{name}: n_donors must be a whole number >= 3, got {n_donors!r}")
+    if not isinstance(fallback, bool):
+        raise InputError(f"{name}: fallback must be True or False, got {fallback!r}")
+
+
+def wanted_points(wanted: Any, shape: tuple[int, ...], name: str) -> NDArray[np.bool_] | None:
+    """The ``(F, P)`` points wanted by a ``wanted=`` option of a matrix of ``shape``.
+
+    Parameters
+    ----------
+    wanted
+        None (every gap), or a boolean array of the matrix's shape.
+    shape
+        The matrix's shape ``(3P, F)``.
+    name
+        The method's name, which starts the error message.
+
+    Returns
+    -------
+    NDArray[np.bool_] or None
+        Per frame and point, whether any of the point's coordinates is wanted (its rows fill
+        together); None for ``wanted=None``.
+
+    Raises
+    ------
+    InputError
+        Where ``wanted`` has not the matrix's shape.
+    """
+    if wanted is None:
+        return None
+    wanted = np.asarray(wanted, dtype=bool)
+    if wanted.shape != shape:
+        raise InputError(f"{name}: wanted must have the matrix's shape {shape}, got {wanted.shape}")
+    return np.asarray(wanted.reshape(-1, 3, shape[1]).any(axis=1).T)
+
+
 def candidates(
     table: dict[int, list[int]] | list[int] | None, gap: Gap, seen: NDArray[np.bool_]
 ) -> list[int]:
@@ -96,6 +151,46 @@ def candidates(
         pool = table
     ok = np.asarray(seen[gap.span].all(axis=0))
     return [q for q in pool if q != gap.point and ok[q]]
+
+
+_Found = TypeVar("_Found")
+
+
+def serve(
+    choose: Callable[[Array, Rigidity, Gap, list[int], int], _Found | None],
+    pos: Array,
+    rigidity: Rigidity,
+    gap: Gap,
+    seen: NDArray[np.bool_],
+    table: dict[int, list[int]] | list[int] | None,
+    n_donors: int,
+    fallback: bool,
+) -> _Found | None:
+    """The donors ``choose`` picks for ``gap`` among its :func:`candidates`.
+
+    Parameters
+    ----------
+    choose
+        ``(pos, rigidity, gap, pool, n_donors)``: picks the donors from ``pool``, None where
+        the pool cannot serve the gap.
+    pos, rigidity, gap, n_donors
+        Passed on to ``choose``.
+    seen
+        ``(F, P)``: whether each point is seen at each frame.
+    table
+        The checked ``donors=`` option (:func:`donor_table`).
+    fallback
+        Whether a gap the named donors cannot serve is served from every point.
+
+    Returns
+    -------
+    object or None
+        What ``choose`` returned; None where no pool could serve.
+    """
+    found = choose(pos, rigidity, gap, candidates(table, gap, seen), n_donors)
+    if found is None and fallback and table is not None:
+        found = choose(pos, rigidity, gap, candidates(None, gap, seen), n_donors)
+    return found
 
 
 #: The rigidity of a pair is measured over at most this many frames, evenly spaced.

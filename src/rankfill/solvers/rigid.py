@@ -37,10 +37,22 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import InputError
 from . import _glitch, register
-from ._donors import Array, Gap, Rigidity, as_points, candidates, donor_table, gaps, ramp, to_matrix
-from .result import CompletionResult
+from ._donors import (
+    Array,
+    Gap,
+    Rigidity,
+    as_points,
+    candidates,
+    cluster_options,
+    donor_table,
+    gaps,
+    ramp,
+    serve,
+    to_matrix,
+    wanted_points,
+)
+from .result import CompletionResult, direct_result
 
 #: Clusters whose second singular value is below this fraction of the first are collinear.
 COLLINEAR = 1e-3
@@ -255,20 +267,9 @@ def rigid(
     With ``fallback``, a gap the named ``donors`` cannot serve (fewer than 3 seen over it) is
     filled from a cluster chosen among every point, as without ``donors``.
     """
-    if isinstance(n_donors, bool) or not isinstance(n_donors, int | np.integer) or n_donors < 3:
-        raise InputError(f"rigid: n_donors must be a whole number >= 3, got {n_donors!r}")
-    if not isinstance(fallback, bool):
-        raise InputError(f"rigid: fallback must be True or False, got {fallback!r}")
+    cluster_options(n_donors, fallback, "rigid")
     pos, seen = as_points(matrix, mask)
-    wanted_pt = None
-    if wanted is not None:
-        wanted = np.asarray(wanted, dtype=bool)
-        if wanted.shape != matrix.shape:
-            raise InputError(
-                f"rigid: wanted must have the matrix's shape {matrix.shape}, got {wanted.shape}"
-            )
-        # A point's gap is wanted when any of its coordinates is (its rows fill together).
-        wanted_pt = np.asarray(wanted.reshape(-1, 3, matrix.shape[1]).any(axis=1).T)
+    wanted_pt = wanted_points(wanted, matrix.shape, "rigid")
     table = donor_table(donors, pos.shape[1], "rigid")
     out = pos.copy()
     used: dict[str, list[int]] = {}
@@ -279,9 +280,7 @@ def rigid(
         n_gaps += 1
         if wanted_pt is not None and not wanted_pt[gap.start : gap.stop, gap.point].any():
             continue
-        found = choose_cluster(pos, rigidity, gap, candidates(table, gap, seen), int(n_donors))
-        if found is None and fallback and table is not None:
-            found = choose_cluster(pos, rigidity, gap, candidates(None, gap, seen), int(n_donors))
+        found = serve(choose_cluster, pos, rigidity, gap, seen, table, int(n_donors), fallback)
         if found is None:
             continue
         cluster, spread[f"{gap.point}:{gap.start}"] = found
@@ -289,19 +288,15 @@ def rigid(
         used[f"{gap.point}:{gap.start}"] = cluster
     filled = np.where(mask, matrix, to_matrix(out))
     unfilled = int(np.isnan(filled).sum())
-    return CompletionResult(
-        matrix=filled,
-        rank=None,
-        n_iter=0,
-        converged=True,
-        residual=0.0,
-        info={
+    return direct_result(
+        filled,
+        {
             "clusters_used": used,
             "cluster_spread": spread,
             "n_gaps": n_gaps,
             "n_unfilled": unfilled,
         },
-        message=f"rigid-body fill: {len(used)} of {n_gaps} gaps from a cluster"
+        f"rigid-body fill: {len(used)} of {n_gaps} gaps from a cluster"
         + (
             f"; {unfilled} entries left NaN (no rigid cluster seen over the gap)"
             if unfilled

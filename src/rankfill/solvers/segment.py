@@ -37,8 +37,21 @@ from numpy.typing import NDArray
 
 from ..errors import InputError
 from . import _glitch, register
-from ._donors import Array, Gap, Rigidity, as_points, candidates, donor_table, gaps, ramp, to_matrix
-from .result import CompletionResult
+from ._donors import (
+    Array,
+    Gap,
+    Rigidity,
+    as_points,
+    candidates,
+    cluster_options,
+    donor_table,
+    gaps,
+    ramp,
+    serve,
+    to_matrix,
+    wanted_points,
+)
+from .result import CompletionResult, direct_result
 from .rigid import kabsch, not_collinear, outward_frames
 
 #: Frames the regression of a gap is fitted on, at most (evenly spaced over those seen).
@@ -227,19 +240,9 @@ def segment(
         and max_spread >= 0
     ):
         raise InputError(f"segment: max_spread must be a number >= 0, got {max_spread!r}")
-    if isinstance(n_donors, bool) or not isinstance(n_donors, int | np.integer) or n_donors < 3:
-        raise InputError(f"segment: n_donors must be a whole number >= 3, got {n_donors!r}")
-    if not isinstance(fallback, bool):
-        raise InputError(f"segment: fallback must be True or False, got {fallback!r}")
+    cluster_options(n_donors, fallback, "segment")
     pos, seen = as_points(matrix, mask)
-    wanted_pt = None
-    if wanted is not None:
-        wanted = np.asarray(wanted, dtype=bool)
-        if wanted.shape != matrix.shape:
-            raise InputError(
-                f"segment: wanted must have the matrix's shape {matrix.shape}, got {wanted.shape}"
-            )
-        wanted_pt = np.asarray(wanted.reshape(-1, 3, matrix.shape[1]).any(axis=1).T)
+    wanted_pt = wanted_points(wanted, matrix.shape, "segment")
     table = donor_table(donors, pos.shape[1], "segment")
     out = pos.copy()
     used: dict[str, list[int]] = {}
@@ -250,9 +253,7 @@ def segment(
         n_gaps += 1
         if wanted_pt is not None and not wanted_pt[gap.start : gap.stop, gap.point].any():
             continue
-        found = choose_donors(pos, rigidity, gap, candidates(table, gap, seen), int(n_donors))
-        if found is None and fallback and table is not None:
-            found = choose_donors(pos, rigidity, gap, candidates(None, gap, seen), int(n_donors))
+        found = serve(choose_donors, pos, rigidity, gap, seen, table, int(n_donors), fallback)
         if found is None:
             continue
         cluster, to_point = found
@@ -266,19 +267,15 @@ def segment(
         used[f"{gap.point}:{gap.start}"] = cluster
     filled = np.where(mask, matrix, to_matrix(out))
     unfilled = int(np.isnan(filled).sum())
-    return CompletionResult(
-        matrix=filled,
-        rank=None,
-        n_iter=0,
-        converged=True,
-        residual=0.0,
-        info={
+    return direct_result(
+        filled,
+        {
             "clusters_used": used,
             "n_gaps": n_gaps,
             "n_loose": loose,
             "n_unfilled": unfilled,
         },
-        message=f"segment fill: {len(used)} of {n_gaps} gaps from a cluster"
+        f"segment fill: {len(used)} of {n_gaps} gaps from a cluster"
         + (
             f"; {unfilled} entries left NaN (no cluster seen over the gap, or one looser "
             "than max_spread)"
