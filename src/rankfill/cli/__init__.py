@@ -11,6 +11,7 @@ import importlib
 import typer
 
 from .. import __version__
+from .common import MAX_MEMORY_OPT
 
 app = typer.Typer(
     name="rankfill",
@@ -36,13 +37,7 @@ def _root(
     version: bool = typer.Option(
         False, "--version", callback=_version, is_eager=True, help="Print the version and exit."
     ),
-    max_memory: float | None = typer.Option(
-        None,
-        "--max-memory",
-        help="Refuse inputs whose motion would need more than this many MiB (default: "
-        "$RANKFILL_MAX_MB or 4096).",
-        min=1.0,
-    ),
+    max_memory: float | None = MAX_MEMORY_OPT,
 ) -> None:
     """Fill gaps and remove noise in motion-capture data with low-rank matrix completion."""
     if max_memory is not None:

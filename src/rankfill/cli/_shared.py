@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING, Any
 
 import typer
 from rich.progress import Progress
+from rich.table import Table
 from rich.text import Text
 
 from ..errors import InputError
@@ -239,6 +240,25 @@ def motion_summary(motion: Motion) -> dict[str, Any]:
         },
         "points": rows,
     }
+
+
+def summary_table(title: str) -> Table:
+    """The two-column table (what, value) a command's summary is printed in.
+
+    Parameters
+    ----------
+    title
+        The table's title, shown above it on the left.
+
+    Returns
+    -------
+    Table
+        With no header and its values right-aligned; rows are added by the caller.
+    """
+    table = Table(title=title, title_justify="left", show_header=False)
+    table.add_column("what")
+    table.add_column("value", justify="right")
+    return table
 
 
 def warn_not_converged(solves: list[dict[str, Any]]) -> None:

@@ -12,6 +12,7 @@ from rich.text import Text
 from . import app
 from .common import (
     EXIT_SOME_FAILED,
+    MAX_MEMORY_OPT,
     console,
     err_console,
     handle_errors,
@@ -63,13 +64,7 @@ def batch_command(
     force: bool = typer.Option(
         False, "--force", help="Refill files whose output is already up to date."
     ),
-    max_memory: float | None = typer.Option(
-        None,
-        "--max-memory",
-        help="Refuse inputs whose motion would need more than this many MiB (default: "
-        "$RANKFILL_MAX_MB or 4096).",
-        min=1.0,
-    ),
+    max_memory: float | None = MAX_MEMORY_OPT,
     as_json: bool = typer.Option(False, "--json", help="Print the report as JSON on stdout."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar and no summary."),
 ) -> None:

@@ -24,6 +24,7 @@ from ._shared import (
     discard_on_failure,
     read_motion,
     step,
+    summary_table,
     writing,
 )
 from .common import console, handle_errors, print_json, progress_bar
@@ -128,9 +129,7 @@ def clean(
         return
     if quiet:
         return
-    table = Table(title="clean summary", title_justify="left", show_header=False)
-    table.add_column("what")
-    table.add_column("value", justify="right")
+    table = summary_table("clean summary")
     table.add_row("spikes removed", f"{rep['n_spikes']} ({rep['spike_samples']} samples)")
     table.add_row("spike samples filled", str(rep["filled_samples"]))
     if rep["unconfirmed_spikes"]:

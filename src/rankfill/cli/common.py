@@ -32,6 +32,15 @@ EXIT_BAD_INPUT = 2
 #: Exit status for "ran, but some items failed" (batch).
 EXIT_SOME_FAILED = 1
 
+#: ``--max-memory`` of the root command and of ``batch`` (which passes it to every file's fill).
+MAX_MEMORY_OPT = typer.Option(
+    None,
+    "--max-memory",
+    help="Refuse inputs whose motion would need more than this many MiB (default: "
+    "$RANKFILL_MAX_MB or 4096).",
+    min=1.0,
+)
+
 # Characters a terminal acts on (ESC starts sequences that recolour, retitle or rewrite the
 # screen); tab and newline are layout. A marker name or path read from a file is shown, not obeyed.
 _CONTROL = re.compile(r"[\x00-\x08\x0b-\x1f\x7f-\x9f]")

@@ -7,7 +7,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import typer
-from rich.table import Table
 
 from . import app
 from ._shared import (
@@ -22,6 +21,7 @@ from ._shared import (
     check_output,
     read_motion,
     step,
+    summary_table,
     warn_not_converged,
     writing,
 )
@@ -248,9 +248,7 @@ def denoise(
         warn_not_converged([summary])
     if quiet:
         return
-    table = Table(title="denoise summary", title_justify="left", show_header=False)
-    table.add_column("what")
-    table.add_column("value", justify="right")
+    table = summary_table("denoise summary")
     table.add_row("method", method)
     if out["noise_level_mm"] is not None:
         table.add_row("noise level (mm)", f"{out['noise_level_mm']:.3g}")

@@ -27,6 +27,7 @@ from ._shared import (
     parse_frames,
     read_motion,
     step,
+    summary_table,
     warn_not_converged,
     writing,
 )
@@ -39,9 +40,7 @@ DEFAULT_MAX_EDGE_SECONDS = 1.0
 
 
 def _fill_table(report: dict[str, Any], method: str) -> Table:
-    table = Table(title="fill summary", title_justify="left", show_header=False)
-    table.add_column("what")
-    table.add_column("value", justify="right")
+    table = summary_table("fill summary")
     table.add_row("points filled", str(report["n_filled_points"]))
     table.add_row("samples filled", str(report["n_filled_samples"]))
     table.add_row(
