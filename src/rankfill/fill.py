@@ -1465,8 +1465,7 @@ def _fill_positions(
     est = positions if overwrite else positions.copy()
     if solved is None:
         summaries: list[dict[str, Any]] = []
-        blind = _solve_into(
-            est,
+        found, blind = _solve_values(
             positions,
             keep,
             target,
@@ -1478,6 +1477,7 @@ def _fill_positions(
             window_options,
             workers=workers,
         )
+        est[target] = found
     else:
         blind, summaries = solved.blind, solved.summaries
         est[target] = solved.values
@@ -2093,41 +2093,6 @@ def _window_sizes(window_frames: int | None, overlap_frames: int | None) -> tupl
     if win <= 0 or ovl < 0 or ovl >= win:
         raise InputError(f"need 0 <= overlap_frames < window_frames, got {ovl} and {win}")
     return win, ovl
-
-
-def _solve_into(
-    dest: NDArray[np.float64],
-    positions: NDArray[np.float64],
-    keep: NDArray[np.intp],
-    target: NDArray[np.bool_],
-    method: str,
-    options: dict[str, Any],
-    report: list[dict[str, Any]],
-    sizes: tuple[int, int],
-    progress: ProgressCallback | None,
-    window_options: WindowOptions | None = None,
-    *,
-    wanted: NDArray[np.bool_] | None = None,
-    workers: int = 1,
-) -> NDArray[np.bool_]:
-    """Solve ``positions`` window by window; write the blended ``target`` samples into ``dest``
-    (:func:`_solve_values`; ``dest`` may be ``positions`` itself, written once every window is
-    solved). Returns the blind samples."""
-    values, blind = _solve_values(
-        positions,
-        keep,
-        target,
-        method,
-        options,
-        report,
-        sizes,
-        progress,
-        window_options,
-        wanted=wanted,
-        workers=workers,
-    )
-    dest[target] = values
-    return blind
 
 
 def _solve_values(
