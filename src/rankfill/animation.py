@@ -36,7 +36,7 @@ from .constraints import (
 )
 from .errors import InputError
 from .ik import solve_skeleton, weighted_lengths
-from .motion import Motion, Skeleton
+from .motion import Motion, Skeleton, point_indices
 from .prior import (
     SKETCH_ADAPT,
     SKETCH_HEADING_SMOOTH,
@@ -110,14 +110,7 @@ REPAIR_FILL_OPTIONS: dict[str, Any] = {"n_folds": 1}
 
 
 def _point_index(motion: Motion, names: Sequence[str]) -> list[int]:
-    unknown = [n for n in names if n not in motion.point_names]
-    if unknown:
-        raise InputError(
-            f"the motion has no point {', '.join(map(repr, unknown))} "
-            f"(it has {', '.join(motion.point_names[:12])}"
-            f"{', ...' if motion.n_points > 12 else ''})"
-        )
-    return [motion.point_names.index(n) for n in names]
+    return point_indices(motion.point_names, names, "motion")
 
 
 @single_blas_thread

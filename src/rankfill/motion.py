@@ -371,6 +371,38 @@ class GapTable:
         ]
 
 
+def point_indices(point_names: Sequence[str], names: Sequence[str], owner: str) -> list[int]:
+    """The indices of ``names`` among ``point_names``.
+
+    Parameters
+    ----------
+    point_names
+        The points there are, in order.
+    names
+        The points wanted.
+    owner
+        What holds the points ("motion", "prior"), for the error message.
+
+    Returns
+    -------
+    list of int
+        One index per name, in the order of ``names``.
+
+    Raises
+    ------
+    InputError
+        Naming the unknown names and the first points there are.
+    """
+    unknown = [n for n in names if n not in point_names]
+    if unknown:
+        raise InputError(
+            f"the {owner} has no point {', '.join(map(repr, unknown))} "
+            f"(it has {', '.join(point_names[:12])}"
+            f"{', ...' if len(point_names) > 12 else ''})"
+        )
+    return [point_names.index(n) for n in names]
+
+
 def describe_gaps(motion: Motion) -> list[dict[str, Any]]:
     """Every gap of every point, with what is seen around it (what ``rankfill gaps`` lists).
 

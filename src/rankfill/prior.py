@@ -38,7 +38,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .errors import FormatError, InputError, OutputError
-from .motion import Motion, Skeleton
+from .motion import Motion, Skeleton, point_indices
 from .smoothing import gaussian_smooth
 
 Array = NDArray[np.float64]
@@ -694,14 +694,7 @@ class Prior:
 
     def indices(self, names: Sequence[str]) -> list[int]:
         """Indices of ``names`` in the prior; InputError naming the unknown ones."""
-        unknown = [n for n in names if n not in self.point_names]
-        if unknown:
-            raise InputError(
-                f"the prior has no point {', '.join(map(repr, unknown))} "
-                f"(it has {', '.join(self.point_names[:12])}"
-                f"{', ...' if self.n_points > 12 else ''})"
-            )
-        return [self.point_names.index(n) for n in names]
+        return point_indices(self.point_names, names, "prior")
 
     @single_blas_thread
     def conditional(
