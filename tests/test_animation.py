@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import json
 import pickle
+from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -40,6 +42,35 @@ def split(take: rankfill.Motion) -> tuple[Prior, rankfill.Motion]:
 
 def _mm(m: rankfill.Motion) -> float:
     return conversion_factor(m.units, "mm")
+
+
+def _held_out_errors(
+    shared_data: Path, subjects: tuple[str, ...], variants: list[dict[str, Any]]
+) -> Iterator[tuple[str, list[float]]]:
+    """For each CMU subject held out of a prior of the others (two takes a subject): the mean
+    error (mm) of complete_from's produced joints on its first take, one per keyword set of
+    ``variants``; the kept points are checked to come back unchanged."""
+    cmu = shared_data / "cmu" / "asf_amc"
+    if not cmu.is_dir():
+        pytest.skip("no CMU ASF/AMC in the shared data")
+    from rankfill.experiments.animation import load_cmu
+
+    lib = load_cmu(cmu, max_takes_per_subject=2)
+    for subject in subjects:
+        if subject not in lib:
+            pytest.skip(f"no CMU subject {subject} in the shared data")
+        prior = Prior.build([m for s, ms in lib.items() if s != subject for m in ms])
+        m = lib[subject][0]
+        names = [n for n in prior.point_names if n not in KEEP]
+        truth = m.positions[:, [m.point_names.index(n) for n in names]]
+        errors = []
+        for options in variants:
+            got = rankfill.complete_from(m, KEEP, prior, **options)
+            kept = got.positions[:, [got.point_names.index(n) for n in KEEP]]
+            assert np.array_equal(kept, m.positions[:, [m.point_names.index(n) for n in KEEP]])
+            produced = got.positions[:, [got.point_names.index(n) for n in names]]
+            errors.append(float(np.linalg.norm(produced - truth, axis=2).mean() * _mm(m)))
+        yield subject, errors
 
 
 def test_up_axis_and_axis_permutation_round_trip(take: rankfill.Motion) -> None:
@@ -664,26 +695,10 @@ def test_weighted_bone_pass_lowers_the_error_on_held_out_subjects(shared_data: P
     """complete_from's first bone pass moves each produced joint by the variance of the
     regression's error on it (``weighted=True``, the default): on held-out CMU subjects it is
     closer to the captured joints than the same solve with every joint moving alike."""
-    cmu = shared_data / "cmu" / "asf_amc"
-    if not cmu.is_dir():
-        pytest.skip("no CMU ASF/AMC in the shared data")
-    from rankfill.experiments.animation import load_cmu
-
-    lib = load_cmu(cmu, max_takes_per_subject=2)
-    for subject in ("07", "16"):
-        if subject not in lib:
-            pytest.skip(f"no CMU subject {subject} in the shared data")
-        prior = Prior.build([m for s, ms in lib.items() if s != subject for m in ms])
-        m = lib[subject][0]
-        names = [n for n in prior.point_names if n not in KEEP]
-        truth = m.positions[:, [m.point_names.index(n) for n in names]]
-        errors = []
-        for weighted in (True, False):
-            got = rankfill.complete_from(m, KEEP, prior, weighted=weighted)
-            kept = got.positions[:, [got.point_names.index(n) for n in KEEP]]
-            assert np.array_equal(kept, m.positions[:, [m.point_names.index(n) for n in KEEP]])
-            produced = got.positions[:, [got.point_names.index(n) for n in names]]
-            errors.append(float(np.linalg.norm(produced - truth, axis=2).mean() * _mm(m)))
+    held_out = _held_out_errors(
+        shared_data, ("07", "16"), [{"weighted": True}, {"weighted": False}]
+    )
+    for subject, errors in held_out:
         assert errors[0] < errors[1] - 0.2, (subject, errors)
 
 
@@ -765,24 +780,6 @@ def test_adapting_to_the_take_lowers_the_error_on_held_out_subjects(shared_data:
     """complete_from's per-take adaptation (``adapt``, the default) is closer to the captured
     joints of held-out CMU subjects (a walk, a golf swing) than the one fit over the whole
     library (here, with two takes a subject: 09_01 33.1 -> 29.6 mm, 64_01 61.9 -> 59.9)."""
-    cmu = shared_data / "cmu" / "asf_amc"
-    if not cmu.is_dir():
-        pytest.skip("no CMU ASF/AMC in the shared data")
-    from rankfill.experiments.animation import load_cmu
-
-    lib = load_cmu(cmu, max_takes_per_subject=2)
-    for subject in ("09", "64"):
-        if subject not in lib:
-            pytest.skip(f"no CMU subject {subject} in the shared data")
-        prior = Prior.build([m for s, ms in lib.items() if s != subject for m in ms])
-        m = lib[subject][0]
-        names = [n for n in prior.point_names if n not in KEEP]
-        truth = m.positions[:, [m.point_names.index(n) for n in names]]
-        errors = []
-        for adapt in (0.5, 0.0):
-            got = rankfill.complete_from(m, KEEP, prior, adapt=adapt)
-            kept = got.positions[:, [got.point_names.index(n) for n in KEEP]]
-            assert np.array_equal(kept, m.positions[:, [m.point_names.index(n) for n in KEEP]])
-            produced = got.positions[:, [got.point_names.index(n) for n in names]]
-            errors.append(float(np.linalg.norm(produced - truth, axis=2).mean() * _mm(m)))
+    held_out = _held_out_errors(shared_data, ("09", "64"), [{"adapt": 0.5}, {"adapt": 0.0}])
+    for subject, errors in held_out:
         assert errors[0] < errors[1] - 1.0, (subject, errors)

@@ -8,38 +8,7 @@ import pytest
 import rankfill
 from rankfill.solvers import complete
 from rankfill.solvers._auto_core import pchip_start
-
-
-def synthetic_motion(
-    n_points: int = 12, n_frames: int = 240, rank: int = 4, seed: int = 1
-) -> np.ndarray:
-    """Points moving as fixed combinations of a few smooth signals, plus a shared translation.
-
-    With the per-frame centroid removed the matrix has rank ``rank + 1`` (the signals and the
-    mean pose).
-    """
-    rng = np.random.default_rng(seed)
-    t = np.linspace(0, 2 * np.pi, n_frames)
-    signals = np.stack([np.sin((k + 1) * t + rng.uniform(0, 6)) for k in range(rank)])
-    mix = rng.normal(size=(3 * n_points, rank)) * 100.0
-    offset = rng.normal(size=(3 * n_points, 1)) * 300.0
-    walk = np.vstack([np.linspace(0, 2000, n_frames), 50 * np.sin(t), np.zeros(n_frames)])
-    return mix @ signals + offset + np.tile(walk, (n_points, 1))
-
-
-def contiguous_gaps(n_points: int, n_frames: int, seed: int = 2) -> np.ndarray:
-    """Mask (True = observed) with 4 points each missing one 40-70 frame run."""
-    rng = np.random.default_rng(seed)
-    obs = np.ones((n_points, n_frames), dtype=bool)
-    for p in rng.choice(n_points, size=4, replace=False):
-        length = int(rng.integers(40, 70))
-        a = int(rng.integers(10, n_frames - length - 10))
-        obs[p, a : a + length] = False
-    return np.repeat(obs, 3, axis=0)
-
-
-def rmse(x: np.ndarray, truth: np.ndarray, miss: np.ndarray) -> float:
-    return float(np.sqrt(np.mean((x[miss] - truth[miss]) ** 2)))
+from test_auto import contiguous_gaps, rmse, synthetic_motion
 
 
 def test_lowrank_at_true_rank_beats_pchip() -> None:
