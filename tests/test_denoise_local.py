@@ -152,6 +152,18 @@ def test_local_components_denoise_rigid_clusters_and_hold_their_choice() -> None
     np.testing.assert_allclose(again, est, atol=1e-9)
 
 
+def _noisy_serve(sigma_mm: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The bundled tennis serve's markers seen in every frame, in mm, with white noise of
+    ``sigma_mm`` (seed 11): the noisy ``(3P, F)`` matrix, the clean one and an all-True mask."""
+    truth = data.load_tennis_serve()[1].to_units("mm")
+    keep = np.isfinite(truth.positions).all(axis=(0, 2))
+    clean = truth.positions[:, keep]
+    noisy = clean + np.random.default_rng(11).normal(0, sigma_mm, clean.shape)
+    matrix = noisy.transpose(1, 2, 0).reshape(-1, noisy.shape[0])
+    ref = clean.transpose(1, 2, 0).reshape(-1, clean.shape[0])
+    return matrix, ref, np.ones(matrix.shape, dtype=bool)
+
+
 @pytest.mark.parametrize("sigma_mm", [1.0, 3.0])
 def test_local_estimates_lower_the_default_denoisers_error_on_real_markers(
     sigma_mm: float,
@@ -159,13 +171,7 @@ def test_local_estimates_lower_the_default_denoisers_error_on_real_markers(
     # The bundled tennis serve (39 skin markers, 50 Hz): the estimates near each point lower
     # the error against the truth (here to 0.93-0.94 of it; on the denoising bench's 10 s of
     # the take 0.756 -> 0.715 and 0.818 -> 0.767 of the best Butterworth at 1 and 3 mm).
-    truth = data.load_tennis_serve()[1].to_units("mm")
-    keep = np.isfinite(truth.positions).all(axis=(0, 2))
-    clean = truth.positions[:, keep]
-    noisy = clean + np.random.default_rng(11).normal(0, sigma_mm, clean.shape)
-    matrix = noisy.transpose(1, 2, 0).reshape(-1, noisy.shape[0])
-    ref = clean.transpose(1, 2, 0).reshape(-1, clean.shape[0])
-    mask = np.ones(matrix.shape, dtype=bool)
+    matrix, ref, mask = _noisy_serve(sigma_mm)
     errs = {}
     for local in (True, False):
         res = complete(matrix, mask, method="lowrank-smooth", local=local)

@@ -7,12 +7,11 @@ import numpy as np
 import pytest
 from scipy.fft import dct, idct
 
-from rankfill import data
 from rankfill.solvers import complete, filters
 from rankfill.solvers._localpca import rigid_clusters, rigid_partners
 from rankfill.solvers._sure import sure_mix
 from rankfill.solvers._wiener import local_wiener, pca_wiener, windowed_wiener
-from test_denoise_local import _clusters
+from test_denoise_local import _clusters, _noisy_serve
 
 
 def test_one_window_is_the_dct_wiener_filter_with_the_pilots_gains() -> None:
@@ -118,13 +117,7 @@ def test_the_wiener_stage_lowers_the_default_denoisers_error_on_real_markers(
     sigma_mm: float,
 ) -> None:
     # The bundled tennis serve (39 skin markers, 50 Hz), as in test_denoise_local.
-    truth = data.load_tennis_serve()[1].to_units("mm")
-    keep = np.isfinite(truth.positions).all(axis=(0, 2))
-    clean = truth.positions[:, keep]
-    noisy = clean + np.random.default_rng(11).normal(0, sigma_mm, clean.shape)
-    matrix = noisy.transpose(1, 2, 0).reshape(-1, noisy.shape[0])
-    ref = clean.transpose(1, 2, 0).reshape(-1, clean.shape[0])
-    mask = np.ones(matrix.shape, dtype=bool)
+    matrix, ref, mask = _noisy_serve(sigma_mm)
     errs, weights = {}, {}
     for wiener in (True, False):
         res = complete(matrix, mask, method="lowrank-smooth", wiener=wiener)
