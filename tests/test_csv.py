@@ -136,10 +136,10 @@ def test_semicolon_delimiter_and_quoted_names(tmp_path: Path) -> None:
     assert m.point_names == ["knee; left"] and m.frame_rate == 2.0
 
 
-def _names(n: int) -> st.SearchStrategy[list[str]]:
+def _names(n: int, forbidden: str) -> st.SearchStrategy[list[str]]:
     name = (
         st.text(
-            st.characters(blacklist_categories=("Cs",), blacklist_characters="\n\r\x00"),
+            st.characters(blacklist_categories=("Cs",), blacklist_characters=forbidden),
             min_size=1,
             max_size=6,
         )
@@ -149,15 +149,21 @@ def _names(n: int) -> st.SearchStrategy[list[str]]:
     return st.lists(name, min_size=n, max_size=n, unique=True)
 
 
+#: What a motion drawn by :func:`motions` may be in.
+UNITS = ("mm", "cm", "m", "in", "asf")
+
+
 @st.composite
-def motions(draw: st.DrawFn) -> Motion:
+def motions(draw: st.DrawFn, units: tuple[str, ...] = UNITS, forbidden: str = "\n\r\x00") -> Motion:
+    """Small motions (NaN samples among any finite values) whose point names hold none of
+    ``forbidden`` (characters a text format cannot hold in a name), in one of ``units``."""
     n_frames = draw(st.integers(0, 6))
     n_points = draw(st.integers(0, 4))
     values = st.floats(allow_infinity=False, width=64) | st.just(math.nan)
     pos = draw(arrays(np.float64, (n_frames, n_points, 3), elements=values))
     rate = draw(st.floats(0.01, 1e5))
-    units = draw(st.sampled_from(["mm", "cm", "m", "in", "asf"]))
-    return Motion(pos, draw(_names(n_points)), rate, units)
+    unit = draw(st.sampled_from(units))
+    return Motion(pos, draw(_names(n_points, forbidden)), rate, unit)
 
 
 @settings(max_examples=60, deadline=2000)

@@ -9,13 +9,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 from hypothesis import given, settings
-from hypothesis import strategies as st
-from hypothesis.extra.numpy import arrays
 
 import rankfill
 from rankfill.errors import FormatError, InputError
 from rankfill.io import trc
 from rankfill.motion import Motion
+from test_csv import motions
 
 #: The bundled gait trial's analog channels, events and force plates stay behind in text formats
 #: (rankfill.io.write warns; tests/test_c3d_roundtrip.py checks the warning).
@@ -136,33 +135,10 @@ def test_written_file_passes_opensims_reader_checks(tmp_path: Path) -> None:
     np.testing.assert_array_equal(data, m.positions)
 
 
-def _names(n: int) -> st.SearchStrategy[list[str]]:
-    name = (
-        st.text(
-            st.characters(blacklist_categories=("Cs",), blacklist_characters="\t\n\r\x00"),
-            min_size=1,
-            max_size=6,
-        )
-        .map(str.strip)
-        .filter(bool)
-    )
-    return st.lists(name, min_size=n, max_size=n, unique=True)
-
-
-@st.composite
-def motions(draw: st.DrawFn, units: tuple[str, ...] = trc.TRC_UNITS) -> Motion:
-    n_frames = draw(st.integers(0, 6))
-    n_points = draw(st.integers(0, 4))
-    values = st.floats(allow_infinity=False, width=64) | st.just(math.nan)
-    pos = draw(arrays(np.float64, (n_frames, n_points, 3), elements=values))
-    rate = draw(st.floats(0.01, 1e5))
-    return Motion(pos, draw(_names(n_points)), rate, draw(st.sampled_from(units)))
-
-
 # A drawn sample at exactly (0, 0, 0) is read back as a position, with a word about it.
 @pytest.mark.filterwarnings(r"ignore:.*exactly \(0, 0, 0\)")
 @settings(max_examples=60, deadline=2000)
-@given(motion=motions())
+@given(motion=motions(trc.TRC_UNITS, "\t\n\r\x00"))  # a tab separates TRC fields
 def test_round_trip_is_exact(tmp_path_factory: pytest.TempPathFactory, motion: Motion) -> None:
     path = tmp_path_factory.mktemp("trc") / "rt.trc"
     trc.write(motion, path)
