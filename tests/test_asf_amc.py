@@ -491,12 +491,19 @@ _ALPHABET = "0123456789.-+eE \n\r\t:#()_naifrxyzXYZ"
 
 
 @st.composite
-def _mutations(draw: st.DrawFn, base: str) -> str:
+def _mutations(
+    draw: st.DrawFn,
+    base: str,
+    alphabet: str = _ALPHABET,
+    ops: tuple[str, ...] = ("delete", "insert", "replace", "cut", "dup"),
+) -> str:
+    """``base`` after one to four edits of kinds ``ops``, new text drawn from ``alphabet``
+    (``dup`` repeats the line at the edit)."""
     text = base
     for _ in range(draw(st.integers(1, 4))):
         i = draw(st.integers(0, max(len(text) - 1, 0)))
-        op = draw(st.sampled_from(["delete", "insert", "replace", "cut", "dup"]))
-        chunk = draw(st.text(_ALPHABET, min_size=1, max_size=6))
+        op = draw(st.sampled_from(list(ops)))
+        chunk = draw(st.text(alphabet, min_size=1, max_size=6))
         if op == "delete":
             text = text[:i] + text[i + draw(st.integers(1, 12)) :]
         elif op == "insert":

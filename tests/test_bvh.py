@@ -14,6 +14,7 @@ import rankfill
 from rankfill.errors import FormatError
 from rankfill.io import bvh
 from rankfill.units import metres_per_unit
+from test_asf_amc import _mutations
 
 TWO_JOINTS = """HIERARCHY
 ROOT hips
@@ -217,24 +218,7 @@ def test_deep_nesting_is_a_format_error(tmp_path: Path) -> None:
 # ---------------------------------------------------------------------------------- fuzz
 _ALPHABET = "0123456789.-+eE \n\r\t{}:_naifXYZrotpsiJOINTEndSite"
 _BASE = _two_joints("Zrotation Xrotation Yrotation")
-
-
-@st.composite
-def _mutations(draw: st.DrawFn, base: str) -> str:
-    text = base
-    for _ in range(draw(st.integers(1, 4))):
-        i = draw(st.integers(0, max(len(text) - 1, 0)))
-        op = draw(st.sampled_from(["delete", "insert", "replace", "cut"]))
-        chunk = draw(st.text(_ALPHABET, min_size=1, max_size=6))
-        if op == "delete":
-            text = text[:i] + text[i + draw(st.integers(1, 12)) :]
-        elif op == "insert":
-            text = text[:i] + chunk + text[i:]
-        elif op == "replace":
-            text = text[:i] + chunk + text[i + len(chunk) :]
-        else:
-            text = text[:i]
-    return text
+_EDITS = ("delete", "insert", "replace", "cut")
 
 
 @pytest.fixture(scope="module")
@@ -243,7 +227,7 @@ def fuzz_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 @settings(max_examples=100, deadline=2000, suppress_health_check=[HealthCheck.too_slow])
-@given(st.one_of(_mutations(_BASE), st.text(max_size=200)))
+@given(st.one_of(_mutations(_BASE, _ALPHABET, _EDITS), st.text(max_size=200)))
 def test_fuzz_only_format_errors(fuzz_dir: Path, text: str) -> None:
     path = fuzz_dir / "f.bvh"
     path.write_text(text, encoding="utf-8", errors="surrogatepass")
