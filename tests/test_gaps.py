@@ -48,15 +48,19 @@ def test_marker_gaps_lengths_in_range(
 ) -> None:
     rate = 120.0
     hi = lo + span
-    m = gaps.marker_gaps(
-        600,
-        10,
-        frame_rate=rate,
-        n_markers=n_markers,
-        gaps_per_marker=per,
-        length_s=(lo, hi),
-        seed=seed,
-    )
+
+    def draw() -> np.ndarray:
+        return gaps.marker_gaps(
+            600,
+            10,
+            frame_rate=rate,
+            n_markers=n_markers,
+            gaps_per_marker=per,
+            length_s=(lo, hi),
+            seed=seed,
+        )
+
+    m = draw()
     assert m.shape == (600, 10)
     hit = np.flatnonzero(m.any(axis=0))
     assert hit.size == n_markers
@@ -67,16 +71,7 @@ def test_marker_gaps_lengths_in_range(
         for a, b in runs:
             assert fmin <= b - a <= fmax
             assert a >= 1 and b <= 599  # first and last frame kept
-    again = gaps.marker_gaps(
-        600,
-        10,
-        frame_rate=rate,
-        n_markers=n_markers,
-        gaps_per_marker=per,
-        length_s=(lo, hi),
-        seed=seed,
-    )
-    np.testing.assert_array_equal(m, again)
+    np.testing.assert_array_equal(m, draw())  # the same seed, the same gaps
 
 
 def test_marker_gaps_that_cannot_fit_raise() -> None:

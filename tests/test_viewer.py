@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -36,6 +39,25 @@ CHROMIUM_ARGS = [
     "--disable-component-update",
     "--disable-sync",
 ]
+
+
+@contextmanager
+def browser_page(sync_api: Any, height: int) -> Iterator[tuple[Any, list[str]]]:
+    """A page of headless Chromium, 1300 px wide, and the list its script and console errors
+    go to (a viewer that draws but threw must fail its test); closed after the block."""
+    errors: list[str] = []
+    with sync_api.sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+        try:
+            page = browser.new_page(viewport={"width": 1300, "height": height})
+            page.on("pageerror", lambda e: errors.append(f"pageerror: {e}"))
+            page.on(
+                "console",
+                lambda m: errors.append(f"console: {m.text}") if m.type == "error" else None,
+            )
+            yield page, errors
+        finally:
+            browser.close()
 
 
 def _markers(n_frames: int = 30, n_points: int = 12, seed: int = 0) -> rankfill.Motion:
@@ -171,41 +193,30 @@ def test_viewer_in_a_real_browser(tmp_path: Path) -> None:
     filled = rankfill.fill(motion, method="pchip")
     page_path = write_viewer(filled, tmp_path / "view.html", compare=motion)
 
-    errors: list[str] = []
-    with sync_api.sync_playwright() as pw:
-        browser = pw.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
-        try:
-            page = browser.new_page(viewport={"width": 1300, "height": 1500})
-            page.on("pageerror", lambda e: errors.append(f"pageerror: {e}"))
-            page.on(
-                "console",
-                lambda m: errors.append(f"console: {m.text}") if m.type == "error" else None,
-            )
-            page.goto(page_path.resolve().as_uri())
-            page.wait_for_selector("#rankfill-3d .main-svg", timeout=30_000)
-            page.wait_for_selector("#rankfill-trajectories .main-svg", timeout=30_000)
-            page.wait_for_timeout(300)
-            shot = tmp_path / "view.png"
-            page.screenshot(path=str(shot), full_page=True)
-            boxes = {
-                div: page.locator(f"#{div}").bounding_box()
-                for div in ("rankfill-3d", "rankfill-trajectories")
-            }
-            visible = page.evaluate(
-                "() => document.getElementById('rankfill-trajectories').data"
-                ".filter(t => t.visible === true).length"
-            )
-            # Clicks through the DOM: no actionability waits on a page busy with WebGL frames.
-            page.evaluate("() => document.getElementById('rf-play').click()")
-            page.wait_for_timeout(800)
-            page.evaluate("() => document.getElementById('rf-pause').click()")
-            active = page.evaluate("() => parseInt(document.getElementById('rf-frame').value)")
-            shown = page.evaluate(
-                "() => document.getElementById('rankfill-3d').data"
-                ".reduce((n, t) => n + (t.x ? t.x.length : 0), 0)"
-            )
-        finally:
-            browser.close()
+    with browser_page(sync_api, 1500) as (page, errors):
+        page.goto(page_path.resolve().as_uri())
+        page.wait_for_selector("#rankfill-3d .main-svg", timeout=30_000)
+        page.wait_for_selector("#rankfill-trajectories .main-svg", timeout=30_000)
+        page.wait_for_timeout(300)
+        shot = tmp_path / "view.png"
+        page.screenshot(path=str(shot), full_page=True)
+        boxes = {
+            div: page.locator(f"#{div}").bounding_box()
+            for div in ("rankfill-3d", "rankfill-trajectories")
+        }
+        visible = page.evaluate(
+            "() => document.getElementById('rankfill-trajectories').data"
+            ".filter(t => t.visible === true).length"
+        )
+        # Clicks through the DOM: no actionability waits on a page busy with WebGL frames.
+        page.evaluate("() => document.getElementById('rf-play').click()")
+        page.wait_for_timeout(800)
+        page.evaluate("() => document.getElementById('rf-pause').click()")
+        active = page.evaluate("() => parseInt(document.getElementById('rf-frame').value)")
+        shown = page.evaluate(
+            "() => document.getElementById('rankfill-3d').data"
+            ".reduce((n, t) => n + (t.x ? t.x.length : 0), 0)"
+        )
 
     assert not errors, errors
     full = imread(shot)

@@ -24,7 +24,7 @@ from rankfill.viz.viewer import (
     page_data,
     write_viewer,
 )
-from test_viewer import CHROMIUM, CHROMIUM_ARGS
+from test_viewer import CHROMIUM, browser_page
 
 FIRST = 500  # the file numbers its first frame 500: every frame shown must say so
 
@@ -206,52 +206,39 @@ def test_report_pages_in_a_real_browser(
     left = [g for g in filled.fill_report.gaps if not g.filled]
     names = list(filled.point_names)
 
-    errors: list[str] = []
     got: dict[str, object] = {}
-    with sync_api.sync_playwright() as pw:
-        browser = pw.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
-        try:
-            page = browser.new_page(viewport={"width": 1300, "height": 1900})
-            page.on("pageerror", lambda e: errors.append(f"pageerror: {e}"))
-            page.on(
-                "console",
-                lambda m: errors.append(f"console: {m.text}") if m.type == "error" else None,
-            )
-            page.goto(fill_page.resolve().as_uri())
-            page.wait_for_selector("#rankfill-trajectories .main-svg", timeout=30_000)
-            got["gap_rows"] = page.locator("#rf-gaps tr.rf-gap-row").count()
-            got["left_rows"] = page.locator("#rf-gaps tr.rf-left").count()
-            # Click the first left-missing row: its point and first frame are shown.
-            page.evaluate("() => document.querySelector('#rf-gaps tr.rf-left').click()")
-            page.wait_for_timeout(500)
-            got["point"] = page.evaluate("() => document.getElementById('rf-point').value")
-            got["frame"] = page.evaluate("() => document.getElementById('rf-frame').value")
-            got["label"] = page.evaluate(
-                "() => document.getElementById('rf-frame-label').textContent"
-            )
-            got["notes"] = page.evaluate(
-                "() => Array.from(document.querySelectorAll("
-                "'#rankfill-trajectories .annotation-text')).map(n => n.textContent)"
-            )
-            page.screenshot(path=str(tmp_path / "fill.png"), full_page=True)
-            got["fill_box"] = page.locator("#rankfill-trajectories").bounding_box()
+    with browser_page(sync_api, 1900) as (page, errors):
+        page.goto(fill_page.resolve().as_uri())
+        page.wait_for_selector("#rankfill-trajectories .main-svg", timeout=30_000)
+        got["gap_rows"] = page.locator("#rf-gaps tr.rf-gap-row").count()
+        got["left_rows"] = page.locator("#rf-gaps tr.rf-left").count()
+        # Click the first left-missing row: its point and first frame are shown.
+        page.evaluate("() => document.querySelector('#rf-gaps tr.rf-left').click()")
+        page.wait_for_timeout(500)
+        got["point"] = page.evaluate("() => document.getElementById('rf-point').value")
+        got["frame"] = page.evaluate("() => document.getElementById('rf-frame').value")
+        got["label"] = page.evaluate("() => document.getElementById('rf-frame-label').textContent")
+        got["notes"] = page.evaluate(
+            "() => Array.from(document.querySelectorAll("
+            "'#rankfill-trajectories .annotation-text')).map(n => n.textContent)"
+        )
+        page.screenshot(path=str(tmp_path / "fill.png"), full_page=True)
+        got["fill_box"] = page.locator("#rankfill-trajectories").bounding_box()
 
-            page.goto(clean_page.resolve().as_uri())
-            page.wait_for_selector("#rankfill-trajectories .main-svg", timeout=30_000)
-            page.wait_for_timeout(300)
-            got["event_rows"] = page.locator("#rf-events tr.rf-event-row").count()
-            got["clean_label"] = page.evaluate(
-                "() => document.getElementById('rf-frame-label').textContent"
-            )
-            got["rings"] = page.evaluate(
-                "() => document.getElementById('rankfill-3d').data"
-                ".filter(t => t.name === 'spike' || t.name === 'swap')"
-                ".reduce((n, t) => n + t.x.length, 0)"
-            )
-            page.screenshot(path=str(tmp_path / "clean.png"), full_page=True)
-            got["clean_box"] = page.locator("#rankfill-trajectories").bounding_box()
-        finally:
-            browser.close()
+        page.goto(clean_page.resolve().as_uri())
+        page.wait_for_selector("#rankfill-trajectories .main-svg", timeout=30_000)
+        page.wait_for_timeout(300)
+        got["event_rows"] = page.locator("#rf-events tr.rf-event-row").count()
+        got["clean_label"] = page.evaluate(
+            "() => document.getElementById('rf-frame-label').textContent"
+        )
+        got["rings"] = page.evaluate(
+            "() => document.getElementById('rankfill-3d').data"
+            ".filter(t => t.name === 'spike' || t.name === 'swap')"
+            ".reduce((n, t) => n + t.x.length, 0)"
+        )
+        page.screenshot(path=str(tmp_path / "clean.png"), full_page=True)
+        got["clean_box"] = page.locator("#rankfill-trajectories").bounding_box()
 
     assert not errors, errors
     assert got["gap_rows"] == len(filled.fill_report.gaps)
