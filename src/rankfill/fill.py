@@ -797,25 +797,30 @@ def _fill(
         rigid_spread = (
             {r: c.spread for r, c in zip(unique, clusters, strict=True)} if clusters else {}
         )
-        # (For the rigid model: where it won, or its blend with the method may be taken.)
+
+        def won_or_blends(model: str) -> list[tuple[int, int, int]]:
+            """The gaps (as runs) where ``model`` won, or its blend with the method may be
+            taken."""
+            return [
+                shapes[id(g)]
+                for g in todo
+                if model in wins[id(g)]
+                or (
+                    method == "auto"
+                    and any(
+                        _blend_better(
+                            variants, _blend(model, w), "constrained", index_of[shapes[id(g)]]
+                        )
+                        for w in BLEND_WEIGHTS
+                    )
+                )
+            ]
+
         loose = {
             "rigid": _loose_clusters(
                 motion,
                 rigidity,
-                [
-                    shapes[id(g)]
-                    for g in todo
-                    if "rigid" in wins[id(g)]
-                    or (
-                        method == "auto"
-                        and any(
-                            _blend_better(
-                                variants, _blend("rigid", w), "constrained", index_of[shapes[id(g)]]
-                            )
-                            for w in BLEND_WEIGHTS
-                        )
-                    )
-                ],
+                won_or_blends("rigid"),
                 _tightest(unique, clusters),
             ),
             "segment": _looser(
@@ -823,23 +828,7 @@ def _fill(
                 rigidity,
                 unique,
                 seg_clusters,
-                {
-                    shapes[id(g)]
-                    for g in todo
-                    if "segment" in wins[id(g)]
-                    or (
-                        method == "auto"
-                        and any(
-                            _blend_better(
-                                variants,
-                                _blend("segment", w),
-                                "constrained",
-                                index_of[shapes[id(g)]],
-                            )
-                            for w in BLEND_WEIGHTS
-                        )
-                    )
-                },
+                set(won_or_blends("segment")),
             ),
         }
         coupled = _coupled(learned, todo)
