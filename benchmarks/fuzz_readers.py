@@ -337,48 +337,35 @@ def bvh_specific(data: bytes):
 def amc_specific(data: bytes, asf: bytes):
     lines = data.split(b"\n")
     idx = [i for i, ln in enumerate(lines) if ln.strip().isdigit()]
-    L = list(lines)
-    L[idx[2]] = b"2"
-    yield "amc_dupframe", b"\n".join(L)
-    L = list(lines)
-    L[idx[2]] = b"7"
-    yield "amc_outoforder", b"\n".join(L)
-    L = list(lines)
-    L[idx[2]] = b"1000000000"
-    yield "amc_hugeframe", b"\n".join(L)
-    L = list(lines)
-    L[idx[2]] = b"-3"
-    yield "amc_negframe", b"\n".join(L)
-    L = list(lines)
-    L[idx[2]] = b"0"
-    yield "amc_zeroframe", b"\n".join(L)
+
+    def with_line(i: int, line: bytes) -> bytes:
+        return b"\n".join([*lines[:i], line, *lines[i + 1 :]])
+
+    for name, frame in [
+        ("amc_dupframe", b"2"),
+        ("amc_outoforder", b"7"),
+        ("amc_hugeframe", b"1000000000"),
+        ("amc_negframe", b"-3"),
+        ("amc_zeroframe", b"0"),
+    ]:
+        yield name, with_line(idx[2], frame)
     L = list(lines)
     del L[idx[1] + 3]
     yield "amc_missingbone", b"\n".join(L)
-    L = list(lines)
-    L[idx[1] + 3] = L[idx[1] + 3].split(b" ")[0] + b" abc 1 2"
-    yield "amc_nonnumeric", b"\n".join(L)
-    L = list(lines)
-    L[idx[1] + 3] = L[idx[1] + 3] + b" 5"
-    yield "amc_extravalue", b"\n".join(L)
-    L = list(lines)
-    L[idx[1] + 3] = L[idx[1] + 3].rsplit(b" ", 1)[0]
-    yield "amc_fewervalue", b"\n".join(L)
-    L = list(lines)
-    L[idx[1] + 2] = b"nosuchbone 1 2 3"
-    yield "amc_unknownbone", b"\n".join(L)
+    bone = lines[idx[1] + 3]
+    yield "amc_nonnumeric", with_line(idx[1] + 3, bone.split(b" ")[0] + b" abc 1 2")
+    yield "amc_extravalue", with_line(idx[1] + 3, bone + b" 5")
+    yield "amc_fewervalue", with_line(idx[1] + 3, bone.rsplit(b" ", 1)[0])
+    yield "amc_unknownbone", with_line(idx[1] + 2, b"nosuchbone 1 2 3")
     L = list(lines)
     L.insert(idx[1] + 2, L[idx[1] + 2])
     yield "amc_dupbone", b"\n".join(L)
-    L = list(lines)
-    L[idx[1] + 1] = b"root nan 0 0 0 0 0"
-    yield "amc_nanroot", b"\n".join(L)
-    L = list(lines)
-    L[idx[1] + 1] = b"root inf 0 0 0 0 0"
-    yield "amc_infroot", b"\n".join(L)
-    L = list(lines)
-    L[idx[1] + 1] = b"root 1e308 1e308 0 0 0 0"
-    yield "amc_bigroot", b"\n".join(L)
+    for name, root in [
+        ("amc_nanroot", b"root nan 0 0 0 0 0"),
+        ("amc_infroot", b"root inf 0 0 0 0 0"),
+        ("amc_bigroot", b"root 1e308 1e308 0 0 0 0"),
+    ]:
+        yield name, with_line(idx[1] + 1, root)
     yield "amc_header_only", b"\n".join(lines[: idx[0]]) + b"\n"
     yield "amc_frame_no_bones", b"\n".join(lines[: idx[0] + 1]) + b"\n"
     yield "amc_asf_missing", None  # handled in runner: ASF removed
