@@ -22,6 +22,7 @@ from rankfill.solvers._bandsvd import (
 )
 from rankfill.solvers._lengths import project_lengths, rigid_edges
 from rankfill.solvers._sure import sure_mix
+from test_denoise_wiener import _box
 
 
 def _low_rank(m: int, n: int, rank: int, strength: float, seed: int) -> np.ndarray:
@@ -157,13 +158,9 @@ def test_sure_mix_matches_the_exact_risk_of_linear_estimators() -> None:
     rng = np.random.default_rng(8)
     truth = np.outer(rng.standard_normal(20), np.sin(np.arange(500) / 30.0)) * 3.0
     y = truth + rng.standard_normal(truth.shape)
-    kernel = np.ones(9) / 9.0
-
-    def box(v: np.ndarray) -> np.ndarray:
-        return np.stack([np.convolve(r, kernel, mode="same") for r in v])
 
     def estimators(v: np.ndarray) -> list[np.ndarray]:
-        return [0.5 * v, box(v)]
+        return [0.5 * v, _box(v, 9)]
 
     mix, w, div = sure_mix(y, estimators)
     exact = np.array([0.5 * y.size, y.size / 9.0])  # tr(0.5 I); the box's centre weight 1/9
@@ -176,7 +173,7 @@ def test_sure_mix_matches_the_exact_risk_of_linear_estimators() -> None:
     assert np.abs(w - best).max() < 0.03
     assert np.mean((mix - truth) ** 2) < min(np.mean((f - truth) ** 2) for f in fits)
     # Two equal estimates (a singular Gram matrix): still a mix no riskier than either.
-    mix2, w2, _ = sure_mix(y, lambda v: [box(v), box(v), 0.5 * v])
+    mix2, w2, _ = sure_mix(y, lambda v: [_box(v, 9), _box(v, 9), 0.5 * v])
     assert np.isfinite(w2).all() and w2.sum() == pytest.approx(w.sum(), rel=0.05)
     assert np.allclose(mix2, mix, atol=1e-6 * np.abs(mix).max())
 

@@ -84,13 +84,9 @@ def test_refine_counts_the_pilots_divergence_and_is_never_riskier() -> None:
     rng = np.random.default_rng(3)
     truth = np.outer(rng.standard_normal(12), np.sin(np.arange(400) / 25.0)) * 4.0
     y = truth + rng.standard_normal(truth.shape)
-    kernel = np.ones(7) / 7.0
-
-    def box(v: np.ndarray) -> np.ndarray:
-        return np.stack([np.convolve(r, kernel, mode="same") for r in v])
 
     def estimators(v: np.ndarray) -> list[np.ndarray]:
-        return [0.5 * v, box(v)]
+        return [0.5 * v, _box(v, 7)]
 
     _, w, div = sure_mix(y, estimators)
     # A refiner that returns the pilot has the first mix's divergence (the same probe);
