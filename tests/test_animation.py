@@ -44,6 +44,18 @@ def _mm(m: rankfill.Motion) -> float:
     return conversion_factor(m.units, "mm")
 
 
+def _assert_pins_and_bones(
+    got: rankfill.Motion, edited: rankfill.Motion, pins: np.ndarray, original: rankfill.Motion
+) -> None:
+    """A repair of ``edited`` keeps its pinned samples and gives every bone of ``original``'s
+    skeleton its length back, to within 1 mm."""
+    np.testing.assert_array_equal(got.positions[pins], edited.positions[pins])
+    skel = original.skeleton
+    assert skel is not None and skel.lengths is not None
+    dev = np.abs(skel.edge_lengths(got.positions) - np.asarray(skel.lengths)[None])
+    assert dev.max() * _mm(original) < 1.0
+
+
 def _held_out_errors(
     shared_data: Path, subjects: tuple[str, ...], variants: list[dict[str, Any]]
 ) -> Iterator[tuple[str, list[float]]]:
@@ -267,11 +279,7 @@ def test_repair_edit_keeps_pins_restores_bones_and_cuts_error(
 
     edited, pins = make_edit(take, np.random.default_rng(seed))
     got = rankfill.repair_edit(edited, pins)
-    np.testing.assert_array_equal(got.positions[pins], edited.positions[pins])
-    skel = take.skeleton
-    assert skel is not None and skel.lengths is not None
-    dev = np.abs(skel.edge_lengths(got.positions) - np.asarray(skel.lengths)[None])
-    assert dev.max() * _mm(take) < 1.0
+    _assert_pins_and_bones(got, edited, pins, take)
     # measured: 6.2x (seed 1) and 11.9x (seed 5) closer to the original than the edit
     assert _rms(got.positions, take) * 3 <= _rms(edited.positions, take)
     # samples the edit did not touch stay where they were (measured 0.09 and 0.04 mm)
@@ -586,11 +594,7 @@ def test_repair_edit_on_shared_cmu_takes(shared_data: Path) -> None:
         m = takes[0].select_frames(0, min(takes[0].n_frames, 600))
         edited, pins = make_edit(m, rng)
         got = rankfill.repair_edit(edited, pins)
-        np.testing.assert_array_equal(got.positions[pins], edited.positions[pins])
-        skel = m.skeleton
-        assert skel is not None and skel.lengths is not None
-        dev = np.abs(skel.edge_lengths(got.positions) - np.asarray(skel.lengths)[None])
-        assert dev.max() * _mm(m) < 1.0
+        _assert_pins_and_bones(got, edited, pins, m)
         cuts.append(_rms(edited.positions, m) / _rms(got.positions, m))
     assert np.median(cuts) >= 3.0, cuts
 
