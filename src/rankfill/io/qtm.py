@@ -49,6 +49,36 @@ from ._text import (
 _MISSING = frozenset({"null", "nan", "-"})
 
 
+def _check_count(
+    header: dict[str, tuple[list[str], int]], key: str, found: int, p: Path, where: str
+) -> None:
+    """Check a count the header states, where it states one.
+
+    Parameters
+    ----------
+    header
+        The header lines: values and line number by key.
+    key
+        The count's key (``NO_OF_MARKERS``, ``NO_OF_FRAMES``).
+    found
+        The count the file holds.
+    p
+        The file, for the error.
+    where
+        What holds ``found``, for the error ("MARKER_NAMES lists 3").
+
+    Raises
+    ------
+    FormatError
+        Where the header's count is not a number, or is not ``found``.
+    """
+    if key in header:
+        vals, line = header[key]
+        count = parse_number(vals[0] if vals else "", p, line, key, missing_ok=False)
+        if count != found:
+            raise FormatError(p, f"{key} is {count:g} but {where}", line=line)
+
+
 def read(path: str | Path, *, units: str | None = None) -> Motion:
     """Read a QTM 3D TSV export.
 
@@ -93,13 +123,7 @@ def read(path: str | Path, *, units: str | None = None) -> Motion:
     if twice is not None:
         # Columns are found by name: a second marker of that name would get the first's data.
         raise FormatError(p, f"marker name {twice!r} appears twice", line=header["MARKER_NAMES"][1])
-    if "NO_OF_MARKERS" in header:
-        vals, line = header["NO_OF_MARKERS"]
-        count = parse_number(vals[0] if vals else "", p, line, "NO_OF_MARKERS", missing_ok=False)
-        if count != len(names):
-            raise FormatError(
-                p, f"NO_OF_MARKERS is {count:g} but MARKER_NAMES lists {len(names)}", line=line
-            )
+    _check_count(header, "NO_OF_MARKERS", len(names), p, f"MARKER_NAMES lists {len(names)}")
     unit = (units or "mm").strip().lower()
     metres_per_unit(unit)
     n = len(names)
@@ -170,13 +194,7 @@ def read(path: str | Path, *, units: str | None = None) -> Motion:
             time_lines.append(k + 1)
     if not rows:
         raise FormatError(p, "no data rows after the header")
-    if "NO_OF_FRAMES" in header:
-        vals, line = header["NO_OF_FRAMES"]
-        count = parse_number(vals[0] if vals else "", p, line, "NO_OF_FRAMES", missing_ok=False)
-        if count != len(rows):
-            raise FormatError(
-                p, f"NO_OF_FRAMES is {count:g} but the file has {len(rows)} data rows", line=line
-            )
+    _check_count(header, "NO_OF_FRAMES", len(rows), p, f"the file has {len(rows)} data rows")
     first_frame = check_frame_numbers(frame_text, frame_lines, p) if frame_text else 1
     check_times(times, rate, p, time_lines, "FREQUENCY")
     check_motion(p, len(rows), n)
