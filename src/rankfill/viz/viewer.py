@@ -948,6 +948,35 @@ def _summary_html(
     )
 
 
+def _column_label(text: str, x: float, size: int) -> dict[str, Any]:
+    """A plotly annotation naming the column of the figure centred at ``x``.
+
+    Parameters
+    ----------
+    text
+        The column's label (a file name: escaped, not read as markup).
+    x
+        The column's centre, in paper coordinates.
+    size
+        The font size.
+
+    Returns
+    -------
+    dict
+        The annotation, just above the plots.
+    """
+    return {
+        "text": html.escape(text),
+        "showarrow": False,
+        "xref": "paper",
+        "yref": "paper",
+        "x": x,
+        "y": 1.0,
+        "yanchor": "bottom",
+        "font": {"size": size},
+    }
+
+
 def _layout3d(motions: list[Motion], labels: list[str], *, overlay: bool = False) -> dict[str, Any]:
     n = 1 if overlay else len(motions)
     if overlay:
@@ -960,16 +989,7 @@ def _layout3d(motions: list[Motion], labels: list[str], *, overlay: bool = False
         "paper_bgcolor": "white",
         "showlegend": False,
         "annotations": [
-            {
-                "text": html.escape(lbl),
-                "showarrow": False,
-                "xref": "paper",
-                "yref": "paper",
-                "x": k * (width + gap) + width / 2,
-                "y": 1.0,
-                "yanchor": "bottom",
-                "font": {"size": 14},
-            }
+            _column_label(lbl, k * (width + gap) + width / 2, 14)
             for k, lbl in enumerate(labels[:n])
         ],
     }
@@ -1022,16 +1042,5 @@ def _trajectory_layout(motions: list[Motion], labels: list[str]) -> dict[str, An
             }
     if n_cols > 1:
         for col, lbl in enumerate(labels[:n_cols]):
-            layout["annotations"].append(
-                {
-                    "text": html.escape(lbl),
-                    "showarrow": False,
-                    "xref": "paper",
-                    "yref": "paper",
-                    "x": col * (width + gap) + width / 2,
-                    "y": 1.0,
-                    "yanchor": "bottom",
-                    "font": {"size": 13},
-                }
-            )
+            layout["annotations"].append(_column_label(lbl, col * (width + gap) + width / 2, 13))
     return layout
