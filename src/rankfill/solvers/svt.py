@@ -88,6 +88,51 @@ def _check_iter(value: int) -> int:
     return int(value)
 
 
+def svt_result(
+    x: Array,
+    rank: int,
+    history: list[float],
+    converged: bool,
+    params: dict[str, Any],
+    info: dict[str, Any],
+    message: str,
+) -> CompletionResult:
+    """The record of an SVT-type run (``svt``, ``svt-box``) that stopped at iterate ``x``.
+
+    Parameters
+    ----------
+    x
+        The last iterate.
+    rank
+        Its rank.
+    history
+        The relative residual (or violation) of each iteration; empty when none ran.
+    converged
+        Whether the stopping criterion was met.
+    params, info
+        The settings used and what the run found.
+    message
+        How it stopped.
+
+    Returns
+    -------
+    CompletionResult
+        With one iteration per entry of ``history`` and its last value as the residual (0
+        when none ran).
+    """
+    return CompletionResult(
+        matrix=x,
+        rank=int(rank),
+        n_iter=len(history),
+        converged=converged,
+        residual=history[-1] if history else 0.0,
+        history=np.asarray(history),
+        params=params,
+        info=info,
+        message=message,
+    )
+
+
 @register("svt", options=("tau", "delta", "tol", "max_iter", "kick", "svd", "callback"))
 def solve(
     matrix: Array,
@@ -165,16 +210,14 @@ def solve(
         # X = 0 is the exact (and minimum-norm) completion of all-zero observations.
         info["k0"] = 0
         info["rank_history"] = np.zeros(0, dtype=int)
-        return CompletionResult(
+        return svt_result(
             np.zeros_like(matrix),
             0,
-            0,
+            [],
             True,
-            0.0,
-            np.zeros(0),
-            params=params,
-            info=info,
-            message="all observed entries are 0; the completion is 0",
+            params,
+            info,
+            "all observed entries are 0; the completion is 0",
         )
 
     if kick:
@@ -228,17 +271,7 @@ def solve(
             f"> tol {tol_v:g}"
         )
     info["rank_history"] = np.asarray(ranks, dtype=int)
-    return CompletionResult(
-        matrix=x,
-        rank=int(rank),
-        n_iter=len(history),
-        converged=converged,
-        residual=history[-1],
-        history=np.asarray(history),
-        params=params,
-        info=info,
-        message=message,
-    )
+    return svt_result(x, rank, history, converged, params, info, message)
 
 
 __all__ = [

@@ -41,7 +41,15 @@ from ..errors import InputError
 from . import register
 from .linalg import shrink_singular_values
 from .result import CompletionResult
-from .svt import DEFAULT_MAX_ITER, DEFAULT_TOL, _check_iter, _check_positive, default_tau
+from .svt import (
+    _DIVERGED,
+    DEFAULT_MAX_ITER,
+    DEFAULT_TOL,
+    _check_iter,
+    _check_positive,
+    default_tau,
+    svt_result,
+)
 
 Array = NDArray[np.float64]
 
@@ -52,7 +60,6 @@ DELTA_FACTOR = 1.2
 #: the equality multipliers keep CCS's step. Larger box steps oscillate or diverge on real
 #: marker data (seen on c3d.org sample02 at delta 1.3).
 BOX_DELTA_MAX = 0.95
-_DIVERGED = 1e6
 
 
 def _as_box(box: ArrayLike | None, mask: NDArray[np.bool_]) -> NDArray[np.bool_]:
@@ -189,16 +196,14 @@ def solve(
         # X = 0 satisfies every constraint and minimises the objective.
         info["k0"] = 0
         info["kkt"] = {"max_violation": 0.0, "violation": 0.0, "complementarity": 0.0}
-        return CompletionResult(
+        return svt_result(
             np.zeros_like(m),
             0,
-            0,
+            [],
             True,
-            0.0,
-            np.zeros(0),
-            params=params,
-            info=info,
-            message="X = 0 is feasible (every observation lies within its box of 0)",
+            params,
+            info,
+            "X = 0 is feasible (every observation lies within its box of 0)",
         )
     k0 = max(1, math.ceil(tau_v / (delta_v * g_norm)))
     info["k0"] = k0
@@ -249,17 +254,7 @@ def solve(
             f"change {change:.3g} (tol {tol_v:g})"
         )
     info["kkt"] = kkt_report(x, m, in_box, equal, e, s, y, norm_obs)
-    return CompletionResult(
-        matrix=x,
-        rank=int(rank),
-        n_iter=len(history),
-        converged=converged,
-        residual=history[-1],
-        history=np.asarray(history),
-        params=params,
-        info=info,
-        message=message,
-    )
+    return svt_result(x, rank, history, converged, params, info, message)
 
 
 def kkt_report(
