@@ -1608,6 +1608,52 @@ def _prior_values(
     return np.asarray(est[read])
 
 
+def _geometric_ratio(r: NDArray[np.float64], m: NDArray[np.float64]) -> float:
+    """The geometric mean over the runs of ``r / m`` (errors below 1e-6 count as 1e-6).
+
+    Parameters
+    ----------
+    r, m
+        Two models' errors on the same runs.
+
+    Returns
+    -------
+    float
+        Below 1 where ``r``'s model did better on the whole.
+    """
+    return float(np.exp(np.mean(np.log(np.maximum(r, 1e-6)) - np.log(np.maximum(m, 1e-6)))))
+
+
+def _paired_runs(
+    variants: dict[str, tuple[list[float | None], list[list[float]]]], a: str, b: str, k: int
+) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+    """Gap ``k``'s run errors under the variants ``a`` and ``b``, where they can be compared.
+
+    Parameters
+    ----------
+    variants
+        Per validation variant: the gaps' predictions and their runs' errors.
+    a, b
+        The variants compared.
+    k
+        The gap.
+
+    Returns
+    -------
+    tuple of two arrays, or None
+        The errors of ``a`` and of ``b``; None where either variant is missing, or they have
+        not the same number of runs, at least :data:`RIGID_MIN_CHECKS`, all finite.
+    """
+    if a not in variants or b not in variants:
+        return None
+    r, m = np.asarray(variants[a][1][k]), np.asarray(variants[b][1][k])
+    if r.size < RIGID_MIN_CHECKS or r.size != m.size:
+        return None
+    if not (np.isfinite(r).all() and np.isfinite(m).all()):
+        return None
+    return r, m
+
+
 def _clearly_better(
     variants: dict[str, tuple[list[float | None], list[list[float]]]],
     challenger: str,
@@ -1639,7 +1685,7 @@ def _clearly_better(
         return False
     if len(other) < RIGID_MIN_CHECKS and not (r <= EXACT_MM).all():
         return False
-    ratio = np.exp(np.mean(np.log(np.maximum(r, 1e-6)) - np.log(np.maximum(m, 1e-6))))
+    ratio = _geometric_ratio(r, m)
     return bool(ratio < margin and ((r < RUN_MARGIN * m) | (r <= EXACT_MM) & (r < m)).all())
 
 
@@ -1691,14 +1737,11 @@ def _consensus_better(
 ) -> bool:
     """Whether :data:`CONSENSUS` beats ``pick`` on every run of gap ``k`` (at least
     :data:`RIGID_MIN_CHECKS`) and by :data:`CONSENSUS_MARGIN` in geometric mean."""
-    if CONSENSUS not in variants or pick not in variants:
+    runs = _paired_runs(variants, CONSENSUS, pick, k)
+    if runs is None:
         return False
-    r, m = np.asarray(variants[CONSENSUS][1][k]), np.asarray(variants[pick][1][k])
-    if r.size < RIGID_MIN_CHECKS or r.size != m.size:
-        return False
-    if not (np.isfinite(r).all() and np.isfinite(m).all()):
-        return False
-    ratio = np.exp(np.mean(np.log(np.maximum(r, 1e-6)) - np.log(np.maximum(m, 1e-6))))
+    r, m = runs
+    ratio = _geometric_ratio(r, m)
     return bool(ratio < CONSENSUS_MARGIN and (r < m).all())
 
 
@@ -1719,14 +1762,11 @@ def _blend_better(
     :data:`RIGID_MIN_CHECKS`): on every one, or on all but one when there are
     :data:`BLEND_ONE_LOSS_RUNS` or more, never worse than :data:`BLEND_LOSS_LIMIT` times
     ``pick``, and by :data:`BLEND_MARGIN` in geometric mean."""
-    if blend not in variants or pick not in variants:
+    runs = _paired_runs(variants, blend, pick, k)
+    if runs is None:
         return False
-    r, m = np.asarray(variants[blend][1][k]), np.asarray(variants[pick][1][k])
-    if r.size < RIGID_MIN_CHECKS or r.size != m.size:
-        return False
-    if not (np.isfinite(r).all() and np.isfinite(m).all()):
-        return False
-    ratio = np.exp(np.mean(np.log(np.maximum(r, 1e-6)) - np.log(np.maximum(m, 1e-6))))
+    r, m = runs
+    ratio = _geometric_ratio(r, m)
     losses = int(np.sum(r >= m))
     allowed = 1 if r.size >= BLEND_ONE_LOSS_RUNS else 0
     return bool(ratio < BLEND_MARGIN and losses <= allowed and (r <= BLEND_LOSS_LIMIT * m).all())
