@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import json
 import pickle
+from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -40,6 +42,47 @@ def split(take: rankfill.Motion) -> tuple[Prior, rankfill.Motion]:
 
 def _mm(m: rankfill.Motion) -> float:
     return conversion_factor(m.units, "mm")
+
+
+def _assert_pins_and_bones(
+    got: rankfill.Motion, edited: rankfill.Motion, pins: np.ndarray, original: rankfill.Motion
+) -> None:
+    """A repair of ``edited`` keeps its pinned samples and gives every bone of ``original``'s
+    skeleton its length back, to within 1 mm."""
+    np.testing.assert_array_equal(got.positions[pins], edited.positions[pins])
+    skel = original.skeleton
+    assert skel is not None and skel.lengths is not None
+    dev = np.abs(skel.edge_lengths(got.positions) - np.asarray(skel.lengths)[None])
+    assert dev.max() * _mm(original) < 1.0
+
+
+def _held_out_errors(
+    shared_data: Path, subjects: tuple[str, ...], variants: list[dict[str, Any]]
+) -> Iterator[tuple[str, list[float]]]:
+    """For each CMU subject held out of a prior of the others (two takes a subject): the mean
+    error (mm) of complete_from's produced joints on its first take, one per keyword set of
+    ``variants``; the kept points are checked to come back unchanged."""
+    cmu = shared_data / "cmu" / "asf_amc"
+    if not cmu.is_dir():
+        pytest.skip("no CMU ASF/AMC in the shared data")
+    from rankfill.experiments.animation import load_cmu
+
+    lib = load_cmu(cmu, max_takes_per_subject=2)
+    for subject in subjects:
+        if subject not in lib:
+            pytest.skip(f"no CMU subject {subject} in the shared data")
+        prior = Prior.build([m for s, ms in lib.items() if s != subject for m in ms])
+        m = lib[subject][0]
+        names = [n for n in prior.point_names if n not in KEEP]
+        truth = m.positions[:, [m.point_names.index(n) for n in names]]
+        errors = []
+        for options in variants:
+            got = rankfill.complete_from(m, KEEP, prior, **options)
+            kept = got.positions[:, [got.point_names.index(n) for n in KEEP]]
+            assert np.array_equal(kept, m.positions[:, [m.point_names.index(n) for n in KEEP]])
+            produced = got.positions[:, [got.point_names.index(n) for n in names]]
+            errors.append(float(np.linalg.norm(produced - truth, axis=2).mean() * _mm(m)))
+        yield subject, errors
 
 
 def test_up_axis_and_axis_permutation_round_trip(take: rankfill.Motion) -> None:
@@ -236,11 +279,7 @@ def test_repair_edit_keeps_pins_restores_bones_and_cuts_error(
 
     edited, pins = make_edit(take, np.random.default_rng(seed))
     got = rankfill.repair_edit(edited, pins)
-    np.testing.assert_array_equal(got.positions[pins], edited.positions[pins])
-    skel = take.skeleton
-    assert skel is not None and skel.lengths is not None
-    dev = np.abs(skel.edge_lengths(got.positions) - np.asarray(skel.lengths)[None])
-    assert dev.max() * _mm(take) < 1.0
+    _assert_pins_and_bones(got, edited, pins, take)
     # measured: 6.2x (seed 1) and 11.9x (seed 5) closer to the original than the edit
     assert _rms(got.positions, take) * 3 <= _rms(edited.positions, take)
     # samples the edit did not touch stay where they were (measured 0.09 and 0.04 mm)
@@ -555,11 +594,7 @@ def test_repair_edit_on_shared_cmu_takes(shared_data: Path) -> None:
         m = takes[0].select_frames(0, min(takes[0].n_frames, 600))
         edited, pins = make_edit(m, rng)
         got = rankfill.repair_edit(edited, pins)
-        np.testing.assert_array_equal(got.positions[pins], edited.positions[pins])
-        skel = m.skeleton
-        assert skel is not None and skel.lengths is not None
-        dev = np.abs(skel.edge_lengths(got.positions) - np.asarray(skel.lengths)[None])
-        assert dev.max() * _mm(m) < 1.0
+        _assert_pins_and_bones(got, edited, pins, m)
         cuts.append(_rms(edited.positions, m) / _rms(got.positions, m))
     assert np.median(cuts) >= 3.0, cuts
 
@@ -664,26 +699,10 @@ def test_weighted_bone_pass_lowers_the_error_on_held_out_subjects(shared_data: P
     """complete_from's first bone pass moves each produced joint by the variance of the
     regression's error on it (``weighted=True``, the default): on held-out CMU subjects it is
     closer to the captured joints than the same solve with every joint moving alike."""
-    cmu = shared_data / "cmu" / "asf_amc"
-    if not cmu.is_dir():
-        pytest.skip("no CMU ASF/AMC in the shared data")
-    from rankfill.experiments.animation import load_cmu
-
-    lib = load_cmu(cmu, max_takes_per_subject=2)
-    for subject in ("07", "16"):
-        if subject not in lib:
-            pytest.skip(f"no CMU subject {subject} in the shared data")
-        prior = Prior.build([m for s, ms in lib.items() if s != subject for m in ms])
-        m = lib[subject][0]
-        names = [n for n in prior.point_names if n not in KEEP]
-        truth = m.positions[:, [m.point_names.index(n) for n in names]]
-        errors = []
-        for weighted in (True, False):
-            got = rankfill.complete_from(m, KEEP, prior, weighted=weighted)
-            kept = got.positions[:, [got.point_names.index(n) for n in KEEP]]
-            assert np.array_equal(kept, m.positions[:, [m.point_names.index(n) for n in KEEP]])
-            produced = got.positions[:, [got.point_names.index(n) for n in names]]
-            errors.append(float(np.linalg.norm(produced - truth, axis=2).mean() * _mm(m)))
+    held_out = _held_out_errors(
+        shared_data, ("07", "16"), [{"weighted": True}, {"weighted": False}]
+    )
+    for subject, errors in held_out:
         assert errors[0] < errors[1] - 0.2, (subject, errors)
 
 
@@ -765,24 +784,6 @@ def test_adapting_to_the_take_lowers_the_error_on_held_out_subjects(shared_data:
     """complete_from's per-take adaptation (``adapt``, the default) is closer to the captured
     joints of held-out CMU subjects (a walk, a golf swing) than the one fit over the whole
     library (here, with two takes a subject: 09_01 33.1 -> 29.6 mm, 64_01 61.9 -> 59.9)."""
-    cmu = shared_data / "cmu" / "asf_amc"
-    if not cmu.is_dir():
-        pytest.skip("no CMU ASF/AMC in the shared data")
-    from rankfill.experiments.animation import load_cmu
-
-    lib = load_cmu(cmu, max_takes_per_subject=2)
-    for subject in ("09", "64"):
-        if subject not in lib:
-            pytest.skip(f"no CMU subject {subject} in the shared data")
-        prior = Prior.build([m for s, ms in lib.items() if s != subject for m in ms])
-        m = lib[subject][0]
-        names = [n for n in prior.point_names if n not in KEEP]
-        truth = m.positions[:, [m.point_names.index(n) for n in names]]
-        errors = []
-        for adapt in (0.5, 0.0):
-            got = rankfill.complete_from(m, KEEP, prior, adapt=adapt)
-            kept = got.positions[:, [got.point_names.index(n) for n in KEEP]]
-            assert np.array_equal(kept, m.positions[:, [m.point_names.index(n) for n in KEEP]])
-            produced = got.positions[:, [got.point_names.index(n) for n in names]]
-            errors.append(float(np.linalg.norm(produced - truth, axis=2).mean() * _mm(m)))
+    held_out = _held_out_errors(shared_data, ("09", "64"), [{"adapt": 0.5}, {"adapt": 0.0}])
+    for subject, errors in held_out:
         assert errors[0] < errors[1] - 1.0, (subject, errors)

@@ -7,12 +7,11 @@ import numpy as np
 import pytest
 from scipy.fft import dct, idct
 
-from rankfill import data
 from rankfill.solvers import complete, filters
 from rankfill.solvers._localpca import rigid_clusters, rigid_partners
 from rankfill.solvers._sure import sure_mix
 from rankfill.solvers._wiener import local_wiener, pca_wiener, windowed_wiener
-from test_denoise_local import _clusters
+from test_denoise_local import _clusters, _noisy_serve
 
 
 def test_one_window_is_the_dct_wiener_filter_with_the_pilots_gains() -> None:
@@ -85,13 +84,9 @@ def test_refine_counts_the_pilots_divergence_and_is_never_riskier() -> None:
     rng = np.random.default_rng(3)
     truth = np.outer(rng.standard_normal(12), np.sin(np.arange(400) / 25.0)) * 4.0
     y = truth + rng.standard_normal(truth.shape)
-    kernel = np.ones(7) / 7.0
-
-    def box(v: np.ndarray) -> np.ndarray:
-        return np.stack([np.convolve(r, kernel, mode="same") for r in v])
 
     def estimators(v: np.ndarray) -> list[np.ndarray]:
-        return [0.5 * v, box(v)]
+        return [0.5 * v, _box(v, 7)]
 
     _, w, div = sure_mix(y, estimators)
     # A refiner that returns the pilot has the first mix's divergence (the same probe);
@@ -118,13 +113,7 @@ def test_the_wiener_stage_lowers_the_default_denoisers_error_on_real_markers(
     sigma_mm: float,
 ) -> None:
     # The bundled tennis serve (39 skin markers, 50 Hz), as in test_denoise_local.
-    truth = data.load_tennis_serve()[1].to_units("mm")
-    keep = np.isfinite(truth.positions).all(axis=(0, 2))
-    clean = truth.positions[:, keep]
-    noisy = clean + np.random.default_rng(11).normal(0, sigma_mm, clean.shape)
-    matrix = noisy.transpose(1, 2, 0).reshape(-1, noisy.shape[0])
-    ref = clean.transpose(1, 2, 0).reshape(-1, clean.shape[0])
-    mask = np.ones(matrix.shape, dtype=bool)
+    matrix, ref, mask = _noisy_serve(sigma_mm)
     errs, weights = {}, {}
     for wiener in (True, False):
         res = complete(matrix, mask, method="lowrank-smooth", wiener=wiener)

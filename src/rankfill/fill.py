@@ -800,25 +800,30 @@ def _fill(
         rigid_spread = (
             {r: c.spread for r, c in zip(unique, clusters, strict=True)} if clusters else {}
         )
-        # (For the rigid model: where it won, or its blend with the method may be taken.)
+
+        def won_or_blends(model: str) -> list[tuple[int, int, int]]:
+            """The gaps (as runs) where ``model`` won, or its blend with the method may be
+            taken."""
+            return [
+                shapes[id(g)]
+                for g in todo
+                if model in wins[id(g)]
+                or (
+                    method == "auto"
+                    and any(
+                        _blend_better(
+                            variants, _blend(model, w), "constrained", index_of[shapes[id(g)]]
+                        )
+                        for w in BLEND_WEIGHTS
+                    )
+                )
+            ]
+
         loose = {
             "rigid": _loose_clusters(
                 motion,
                 rigidity,
-                [
-                    shapes[id(g)]
-                    for g in todo
-                    if "rigid" in wins[id(g)]
-                    or (
-                        method == "auto"
-                        and any(
-                            _blend_better(
-                                variants, _blend("rigid", w), "constrained", index_of[shapes[id(g)]]
-                            )
-                            for w in BLEND_WEIGHTS
-                        )
-                    )
-                ],
+                won_or_blends("rigid"),
                 _tightest(unique, clusters),
             ),
             "segment": _looser(
@@ -826,23 +831,7 @@ def _fill(
                 rigidity,
                 unique,
                 seg_clusters,
-                {
-                    shapes[id(g)]
-                    for g in todo
-                    if "segment" in wins[id(g)]
-                    or (
-                        method == "auto"
-                        and any(
-                            _blend_better(
-                                variants,
-                                _blend("segment", w),
-                                "constrained",
-                                index_of[shapes[id(g)]],
-                            )
-                            for w in BLEND_WEIGHTS
-                        )
-                    )
-                },
+                set(won_or_blends("segment")),
             ),
         }
         coupled = _coupled(learned, todo)
@@ -1484,8 +1473,7 @@ def _fill_positions(
     est = positions if overwrite else positions.copy()
     if solved is None:
         summaries: list[dict[str, Any]] = []
-        blind = _solve_into(
-            est,
+        found, blind = _solve_values(
             positions,
             keep,
             target,
@@ -1497,6 +1485,7 @@ def _fill_positions(
             window_options,
             workers=workers,
         )
+        est[target] = found
     else:
         blind, summaries = solved.blind, solved.summaries
         est[target] = solved.values
@@ -1638,6 +1627,52 @@ def _prior_values(
     return np.asarray(est[read])
 
 
+def _geometric_ratio(r: NDArray[np.float64], m: NDArray[np.float64]) -> float:
+    """The geometric mean over the runs of ``r / m`` (errors below 1e-6 count as 1e-6).
+
+    Parameters
+    ----------
+    r, m
+        Two models' errors on the same runs.
+
+    Returns
+    -------
+    float
+        Below 1 where ``r``'s model did better on the whole.
+    """
+    return float(np.exp(np.mean(np.log(np.maximum(r, 1e-6)) - np.log(np.maximum(m, 1e-6)))))
+
+
+def _paired_runs(
+    variants: dict[str, tuple[list[float | None], list[list[float]]]], a: str, b: str, k: int
+) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+    """Gap ``k``'s run errors under the variants ``a`` and ``b``, where they can be compared.
+
+    Parameters
+    ----------
+    variants
+        Per validation variant: the gaps' predictions and their runs' errors.
+    a, b
+        The variants compared.
+    k
+        The gap.
+
+    Returns
+    -------
+    tuple of two arrays, or None
+        The errors of ``a`` and of ``b``; None where either variant is missing, or they have
+        not the same number of runs, at least :data:`RIGID_MIN_CHECKS`, all finite.
+    """
+    if a not in variants or b not in variants:
+        return None
+    r, m = np.asarray(variants[a][1][k]), np.asarray(variants[b][1][k])
+    if r.size < RIGID_MIN_CHECKS or r.size != m.size:
+        return None
+    if not (np.isfinite(r).all() and np.isfinite(m).all()):
+        return None
+    return r, m
+
+
 def _clearly_better(
     variants: dict[str, tuple[list[float | None], list[list[float]]]],
     challenger: str,
@@ -1669,7 +1704,7 @@ def _clearly_better(
         return False
     if len(other) < RIGID_MIN_CHECKS and not (r <= EXACT_MM).all():
         return False
-    ratio = np.exp(np.mean(np.log(np.maximum(r, 1e-6)) - np.log(np.maximum(m, 1e-6))))
+    ratio = _geometric_ratio(r, m)
     return bool(ratio < margin and ((r < RUN_MARGIN * m) | (r <= EXACT_MM) & (r < m)).all())
 
 
@@ -1721,14 +1756,11 @@ def _consensus_better(
 ) -> bool:
     """Whether :data:`CONSENSUS` beats ``pick`` on every run of gap ``k`` (at least
     :data:`RIGID_MIN_CHECKS`) and by :data:`CONSENSUS_MARGIN` in geometric mean."""
-    if CONSENSUS not in variants or pick not in variants:
+    runs = _paired_runs(variants, CONSENSUS, pick, k)
+    if runs is None:
         return False
-    r, m = np.asarray(variants[CONSENSUS][1][k]), np.asarray(variants[pick][1][k])
-    if r.size < RIGID_MIN_CHECKS or r.size != m.size:
-        return False
-    if not (np.isfinite(r).all() and np.isfinite(m).all()):
-        return False
-    ratio = np.exp(np.mean(np.log(np.maximum(r, 1e-6)) - np.log(np.maximum(m, 1e-6))))
+    r, m = runs
+    ratio = _geometric_ratio(r, m)
     return bool(ratio < CONSENSUS_MARGIN and (r < m).all())
 
 
@@ -1749,14 +1781,11 @@ def _blend_better(
     :data:`RIGID_MIN_CHECKS`): on every one, or on all but one when there are
     :data:`BLEND_ONE_LOSS_RUNS` or more, never worse than :data:`BLEND_LOSS_LIMIT` times
     ``pick``, and by :data:`BLEND_MARGIN` in geometric mean."""
-    if blend not in variants or pick not in variants:
+    runs = _paired_runs(variants, blend, pick, k)
+    if runs is None:
         return False
-    r, m = np.asarray(variants[blend][1][k]), np.asarray(variants[pick][1][k])
-    if r.size < RIGID_MIN_CHECKS or r.size != m.size:
-        return False
-    if not (np.isfinite(r).all() and np.isfinite(m).all()):
-        return False
-    ratio = np.exp(np.mean(np.log(np.maximum(r, 1e-6)) - np.log(np.maximum(m, 1e-6))))
+    r, m = runs
+    ratio = _geometric_ratio(r, m)
     losses = int(np.sum(r >= m))
     allowed = 1 if r.size >= BLEND_ONE_LOSS_RUNS else 0
     return bool(ratio < BLEND_MARGIN and losses <= allowed and (r <= BLEND_LOSS_LIMIT * m).all())
@@ -2112,41 +2141,6 @@ def _window_sizes(window_frames: int | None, overlap_frames: int | None) -> tupl
     if win <= 0 or ovl < 0 or ovl >= win:
         raise InputError(f"need 0 <= overlap_frames < window_frames, got {ovl} and {win}")
     return win, ovl
-
-
-def _solve_into(
-    dest: NDArray[np.float64],
-    positions: NDArray[np.float64],
-    keep: NDArray[np.intp],
-    target: NDArray[np.bool_],
-    method: str,
-    options: dict[str, Any],
-    report: list[dict[str, Any]],
-    sizes: tuple[int, int],
-    progress: ProgressCallback | None,
-    window_options: WindowOptions | None = None,
-    *,
-    wanted: NDArray[np.bool_] | None = None,
-    workers: int = 1,
-) -> NDArray[np.bool_]:
-    """Solve ``positions`` window by window; write the blended ``target`` samples into ``dest``
-    (:func:`_solve_values`; ``dest`` may be ``positions`` itself, written once every window is
-    solved). Returns the blind samples."""
-    values, blind = _solve_values(
-        positions,
-        keep,
-        target,
-        method,
-        options,
-        report,
-        sizes,
-        progress,
-        window_options,
-        wanted=wanted,
-        workers=workers,
-    )
-    dest[target] = values
-    return blind
 
 
 def _solve_values(
