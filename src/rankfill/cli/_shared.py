@@ -47,6 +47,10 @@ ZEROS_OPT = typer.Option(
     " so). A C3D's zeros are missing already; other formats are read as they are.",
 )
 
+INCLUDE_UNLABELLED_OPT = typer.Option(
+    False, "--include-unlabelled", help="Also fill unlabelled trajectories (*12, ...)."
+)
+
 
 def read_motion(
     path: Path,

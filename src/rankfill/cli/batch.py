@@ -10,6 +10,7 @@ from rich.table import Table
 from rich.text import Text
 
 from . import app
+from ._shared import INCLUDE_UNLABELLED_OPT
 from .common import (
     EXIT_SOME_FAILED,
     MAX_MEMORY_OPT,
@@ -82,9 +83,7 @@ def batch_command(
         "--fill-all",
         help="Fill everything fillable: no --max-error, no --max-edge-gap (as rankfill fill).",
     ),
-    include_unlabelled: bool = typer.Option(
-        False, "--include-unlabelled", help="Also fill unlabelled trajectories (*12, ...)."
-    ),
+    include_unlabelled: bool = INCLUDE_UNLABELLED_OPT,
     force: bool = typer.Option(
         False, "--force", help="Refill files whose output is already up to date."
     ),

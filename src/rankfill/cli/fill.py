@@ -14,6 +14,7 @@ from ..errors import InputError
 from . import app
 from ._shared import (
     HTML_EXTENSIONS,
+    INCLUDE_UNLABELLED_OPT,
     JSON_OPT,
     QUIET_OPT,
     READ_HELP,
@@ -197,9 +198,7 @@ def fill(
         "--frames",
         help="Fill only inside frames FIRST:LAST (the file's frame numbers, both included).",
     ),
-    include_unlabelled: bool = typer.Option(
-        False, "--include-unlabelled", help="Also fill unlabelled trajectories (*12, ...)."
-    ),
+    include_unlabelled: bool = INCLUDE_UNLABELLED_OPT,
     constraints: str = typer.Option(
         "auto",
         "--constraints",
