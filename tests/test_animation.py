@@ -22,6 +22,7 @@ from rankfill.animation import parse_pins, validity
 from rankfill.cli import app
 from rankfill.data import load_cmu_07_01
 from rankfill.errors import FormatError, InputError
+from rankfill.motion import Skeleton
 from rankfill.prior import Prior, fill_with_prior, from_z_up, to_z_up, up_axis
 from rankfill.units import conversion_factor
 
@@ -141,7 +142,7 @@ def test_prior_load_refuses_negative_segments_and_repeated_names(
     meta = json.loads(str(arrays["meta"]))
     names = list(meta["point_names"])
     for what, change in (
-        ("bone_ratio must be positive", {"bone_ratio": -arrays["bone_ratio"]}),
+        ("bone_ratio must be >= 0", {"bone_ratio": -arrays["bone_ratio"]}),
         (
             "'root' twice",
             {"meta": np.array(json.dumps({**meta, "point_names": ["root", *names[:-1]]}))},
@@ -787,3 +788,22 @@ def test_adapting_to_the_take_lowers_the_error_on_held_out_subjects(shared_data:
     held_out = _held_out_errors(shared_data, ("09", "64"), [{"adapt": 0.5}, {"adapt": 0.0}])
     for subject, errors in held_out:
         assert errors[0] < errors[1] - 1.0, (subject, errors)
+
+
+def test_a_prior_with_zero_length_segments_loads(tmp_path: Path) -> None:
+    # CMU's BVH joins hips, spine and shoulders by OFFSET 0 0 0: `prior build` wrote those
+    # segments with length 0, and `Prior.load` (so `sketch`, `prior info`) refused the file.
+    walk = rankfill.read(rankfill.data.CMU_07_01_AMC)
+    root = walk.point_names.index("root")
+    pos = np.concatenate([walk.positions, walk.positions[:, [root]]], axis=1)
+    assert walk.skeleton is not None
+    edges = [*walk.skeleton.edges, (root, walk.n_points)]
+    take = rankfill.Motion(
+        pos, [*walk.point_names, "root_end"], walk.frame_rate, walk.units, Skeleton(edges)
+    )
+    prior = Prior.build([take])
+    assert prior.bone_ratio[-1] == 0
+    back = Prior.load(prior.save(tmp_path / "zero.prior"))
+    np.testing.assert_array_equal(back.bone_ratio, prior.bone_ratio)
+    out = rankfill.complete_from(take, KEEP, back)
+    assert not out.missing.any()

@@ -1021,8 +1021,9 @@ class Prior:
             edges and ratio.shape != (len(edges),)
         ):
             raise FormatError(p, "bad prior: edges or bone_ratio do not match the points")
-        if (ratio <= 0).any():
-            raise FormatError(p, "bad prior: bone_ratio must be positive (segment lengths)")
+        if (ratio < 0).any():
+            # Zero is a length: CMU's BVH joins some joints by offsets of 0 (hips, shoulders).
+            raise FormatError(p, "bad prior: bone_ratio must be >= 0 (segment lengths)")
         if len(set(names)) != n:
             twice = sorted({x for x in names if names.count(x) > 1})
             raise FormatError(p, f"bad prior: point name(s) {', '.join(map(repr, twice))} twice")
