@@ -121,6 +121,29 @@ def test_bench_input_errors(tmp_path: Path) -> None:
     with pytest.raises(InputError, match="unknown method"):
         bench.bench_methods(["pchip", "nope"])
     assert "svt-box" not in bench.bench_methods()
+    with pytest.raises(InputError, match="'butterworth' is a denoiser"):
+        bench.bench_methods(["pchip", "butterworth"])  # it fills nothing: every error NaN
+
+
+def test_bench_json_is_strict_json(tmp_path: Path) -> None:
+    # Methods not measured in a regime (or a take too short for one) have no error: null in the
+    # JSON, not the bare NaN that jq and JSON.parse refuse.
+    from rankfill.cli import app
+
+    sub = tmp_path / "cmu" / "asf_amc" / "07"
+    sub.mkdir(parents=True)
+    for f in (rankfill.data.CMU_07_ASF, rankfill.data.CMU_07_01_AMC):
+        (sub / f.name).write_bytes(f.read_bytes())
+    res = CliRunner().invoke(
+        app, ["bench", "--data", str(tmp_path), "--quick", "--methods", "pchip,linear", "--json"]
+    )
+    assert res.exit_code == 0, res.output
+
+    def refuse(token: str) -> None:
+        raise ValueError(token)
+
+    payload = json.loads(res.stdout, parse_constant=refuse)
+    assert payload["checks"]["auto_vs_pchip_gaps"]["median_ratio"] is None  # auto not run
 
 
 def test_bench_cli(shared_data: Path, tmp_path: Path) -> None:

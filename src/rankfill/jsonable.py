@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+import math
 from pathlib import PurePath
 from typing import Any
 
@@ -36,6 +38,29 @@ def to_jsonable(value: Any, *, max_array: int | None = None) -> Any:
     return repr(value)
 
 
+def strict(value: Any) -> Any:
+    """``value`` with every NaN or infinite float (numpy's too, in arrays as well) made ``None``:
+    JSON has no such numbers, and ``NaN`` tokens break strict parsers (jq, ``JSON.parse``).
+    Anything else is left for :func:`json_default`."""
+    if isinstance(value, np.ndarray):
+        value = value.tolist()
+    elif isinstance(value, np.floating):
+        value = float(value)
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: strict(x) for k, x in value.items()}
+    if isinstance(value, list | tuple):
+        return [strict(x) for x in value]
+    return value
+
+
+def dumps(value: Any, **options: Any) -> str:
+    """Strict JSON of ``value`` (:func:`strict`, :func:`json_default`): what every JSON output
+    of rankfill is written with."""
+    return json.dumps(strict(value), allow_nan=False, default=json_default, **options)
+
+
 def json_default(obj: Any) -> Any:
     """``default=`` hook for :func:`json.dumps`: numpy scalars and arrays, paths.
 
@@ -47,4 +72,4 @@ def json_default(obj: Any) -> Any:
     raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
 
 
-__all__ = ["json_default", "to_jsonable"]
+__all__ = ["dumps", "json_default", "strict", "to_jsonable"]

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import functools
-import json
 import re
 import sys
 from collections.abc import Callable, Iterator
@@ -25,7 +24,7 @@ from rich.progress import (
 from rich.text import Text
 
 from ..errors import InputError, RankfillError
-from ..jsonable import json_default
+from ..jsonable import dumps
 
 #: Exit status for bad input or usage (typer/click also use 2 for usage errors).
 EXIT_BAD_INPUT = 2
@@ -203,7 +202,7 @@ def _terminate_as_interrupt() -> None:
 
 def print_json(obj: Any) -> None:
     """Print one JSON object on stdout (no colour, no wrapping), for scripting."""
-    sys.stdout.write(json.dumps(obj, indent=2, default=json_default) + "\n")
+    sys.stdout.write(dumps(obj, indent=2) + "\n")
     sys.stdout.flush()
 
 

@@ -51,11 +51,10 @@ def paper(
             prog.update(tasks[stage], completed=done, total=total)
 
         result = run_paper(out_dir=out, seeds=seeds, data_dir=data, progress=report)
-    import json
 
-    from ..jsonable import to_jsonable
+    from ..jsonable import dumps, to_jsonable
 
-    (out / "paper.json").write_text(json.dumps(to_jsonable(result), indent=2) + "\n")
+    (out / "paper.json").write_text(dumps(to_jsonable(result), indent=2) + "\n")
     if as_json:
         print_json(result)
         return

@@ -15,9 +15,9 @@ from numpy.typing import NDArray
 from ... import gaps as gp
 from ...errors import InputError, RankfillError
 from ...io import read
-from ...jsonable import json_default
+from ...jsonable import dumps
 from ...motion import Motion
-from ...solvers import available_methods, complete, solver_spec
+from ...solvers import available_methods, complete, require_kind, solver_spec
 from ...solvers.linalg import blas_threads
 from .config import (
     C3D_TAKES,
@@ -192,6 +192,9 @@ def bench_methods(methods: Sequence[str] | None = None) -> list[str]:
     bad = [m for m in methods if m not in known]
     if bad:
         raise InputError(f"unknown method(s) {', '.join(bad)}; available: {', '.join(known)}")
+    for m in methods:
+        # A denoiser fills no gap: its every error would be NaN (as `fill -m` refuses it).
+        require_kind(m, "completion")
     return list(methods)
 
 
@@ -405,7 +408,6 @@ def _case_seed(seed: int, name: str, regime_index: int, rep: int) -> int:
 
 def write_outputs(result: dict[str, Any], out_dir: Path) -> list[str]:
     """Write ``benchmark.md``, ``benchmark.json`` and ``benchmark.png`` into ``out_dir``."""
-    import json
 
     from ...io import atomic_path
 
@@ -416,7 +418,7 @@ def write_outputs(result: dict[str, Any], out_dir: Path) -> list[str]:
     js = out_dir / "benchmark.json"
     with atomic_path(js) as tmp:
         payload = {k: v for k, v in result.items() if k != "markdown"}
-        Path(tmp).write_text(json.dumps(payload, indent=1, default=json_default), "utf-8")
+        Path(tmp).write_text(dumps(payload, indent=1), "utf-8")
     png = out_dir / "benchmark.png"
     plot(result, png)
     return [str(md), str(js), str(png)]
