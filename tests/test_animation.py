@@ -807,3 +807,15 @@ def test_a_prior_with_zero_length_segments_loads(tmp_path: Path) -> None:
     np.testing.assert_array_equal(back.bone_ratio, prior.bone_ratio)
     out = rankfill.complete_from(take, KEEP, back)
     assert not out.missing.any()
+
+
+def test_repair_of_an_unedited_marker_take_moves_nothing() -> None:
+    # Skin markers' learned distances leave their bands in real motion: the repair settled
+    # them anyway and wrote measured samples back moved (up to 1.3 mm on 85_02) and flagged
+    # as filled, while saying the motion was valid before and after.
+    take = rankfill.read(rankfill.data.TENNIS_C3D)
+    pins = np.zeros(take.missing.shape, dtype=bool)
+    pins[0, 0] = True
+    out = rankfill.repair_edit(take, pins)
+    np.testing.assert_array_equal(out.positions, take.positions)
+    assert not out.filled.any() and out.fill_report.n_adjusted == 0

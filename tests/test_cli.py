@@ -376,7 +376,10 @@ def test_view_frames_and_a_large_page(tmp_path: Path, monkeypatch: pytest.Monkey
     assert code == 0
     info = json.loads(stdout)
     assert info["animation_frames"] == info["n_frames"] == 31
-    code, _, err = invoke("view", data.SAMPLE_C3D, "--frames", "10:400", "-o", out)
+    # A span running past the take shows the part the take has, as `fill --frames` fills it.
+    code, stdout, _ = invoke("view", data.SAMPLE_C3D, "--frames", "80:400", "-o", out, "--json")
+    assert code == 0 and json.loads(stdout)["n_frames"] == 10
+    code, _, err = invoke("view", data.SAMPLE_C3D, "--frames", "100:400", "-o", out)
     assert code == 2 and "outside the take's frames 1-89" in err
     monkeypatch.setattr(sys.modules["rankfill.cli.view"], "LARGE_PAGE_BYTES", 1000)
     code, _, err = invoke("view", data.SAMPLE_C3D, "-o", tmp_path / "all.html")

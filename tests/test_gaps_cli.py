@@ -158,3 +158,18 @@ def test_every_writer_keeps_the_file_numbering(tmp_path: Path, ext: str) -> None
     assert back.first_frame == 695
     crop = rankfill.read(rankfill.write(m.select_frames(5, 50), tmp_path / f"crop{ext}"))
     assert crop.first_frame == 700 and crop.n_frames == 45
+
+
+def test_gaps_csv_cells_a_spreadsheet_would_run_are_text(tmp_path: Path) -> None:
+    # A label from a file is the user's data, not a formula: "=HYPERLINK(...)" opened in a
+    # spreadsheet would run. It gets a leading "'" (shown as text); numbers stay numbers.
+    pos = np.ones((20, 2, 3))
+    pos[5:9, 0] = np.nan
+    pos[2:4, 1] = np.nan
+    path = tmp_path / "odd.npz"
+    rankfill.write(rankfill.Motion(pos, ['=HYPERLINK("http://x")', "RKNE"], 100.0), path)
+    res = runner.invoke(app, ["gaps", str(path), "--csv"])
+    assert res.exit_code == 0, res.output
+    rows = {r["point"]: r for r in csv.DictReader(io.StringIO(res.stdout))}
+    assert set(rows) == {'\'=HYPERLINK("http://x")', "RKNE"}
+    assert rows["RKNE"]["first_frame"] == "2" and float(rows["RKNE"]["seconds"]) == 0.02

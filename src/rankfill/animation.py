@@ -103,6 +103,8 @@ VALIDITY_BONE_ITERATIONS = 20
 REPAIR_RANK = 12
 #: Frames released on each side of a sample found off the valid structure.
 DILATE_FRAMES = 3
+#: A learned pair whose length varies by more than this (robust spread, mm) is of skin markers.
+SOFT_SPREAD_MM = 0.05
 #: Options of the ``auto`` fill that re-makes released samples: one validation split instead of
 #: two. Edit bench (57 CMU takes, seed 0): median cut 13.2x -> 13.0x, takes at 3x or more
 #: 50 -> 49; CPU time for a 1000-frame take (CMU 01_01) 0.84 s -> 0.60 s (best of 3).
@@ -549,8 +551,18 @@ def repair_edit(
     # Kept samples move only for what the release test calls stretched: a learned pair's
     # length varies in real motion, and its own band is crossed in a few % of frames.
     loose = [_widened(c) for c in pairs]
-    off = _pair_violation(current, loose).max(axis=1, initial=0.0)
-    _project_frames(current, ~pin, loose, np.flatnonzero(off > SETTLE_EDIT * scale), edited.units)
+    off = _pair_violation(current, loose) > SETTLE_EDIT * scale
+    # Pairs of skin markers leave even their widened bands in frames nobody edited: those are
+    # settled only around what the edit changed, so that measured samples elsewhere stay as
+    # they are (an unedited take came back moved by up to 1.3 mm). Bones and exact pairs
+    # (joints) are settled wherever they are off.
+    soft = np.array(
+        [c.spread > SOFT_SPREAD_MM * conversion_factor("mm", edited.units) for c in pairs],
+        dtype=bool,
+    )
+    if soft.any():
+        off[:, soft] &= _dilate(released, 2 * DILATE_FRAMES).any(axis=1)[:, None]
+    _project_frames(current, ~pin, loose, np.flatnonzero(off.any(axis=1)), edited.units)
     current[pin] = x0[pin]
     # Every sample the repair moved is one it made: the released ones and those the lengths'
     # restoration carried along.

@@ -72,7 +72,8 @@ def clean(
     report_html: Path | None = typer.Option(
         None,
         "--report",
-        help="Also write an HTML viewer of the result beside the input, its repairs marked "
+        help="Also write an HTML viewer of the result to this path, the input beside it and "
+        "its repairs marked "
         "(an events table; spikes and swaps banded in the trajectories, ringed in 3-D).",
     ),
     skeleton: Path | None = SKELETON_OPT,

@@ -163,17 +163,19 @@ def denoise(
     sigma_mm: float | None = typer.Option(
         None,
         "--sigma-mm",
-        help="Known noise level (standard deviation) in mm, for auto and tsvd-denoise "
+        help="Known noise level (standard deviation, > 0) in mm, for auto and tsvd-denoise "
         "(default: estimated from the data).",
-        min=0.0,
     ),
     sigma: float | None = typer.Option(
-        None, "--sigma", help="The same in the file's units.", min=0.0
+        None,
+        "--sigma",
+        help="The same in the motion's units: the file's, or those of --units when given.",
     ),
     sigma_hat: float | None = typer.Option(
         None,
         "--sigma-hat",
-        help="svt-box: guessed noise level in the file's units; every sample that may be noisy "
+        help="svt-box: guessed noise level in the motion's units (the file's, or --units); "
+        "every sample that may be noisy "
         "stays within +- this of its value (the paper uses twice the noise's standard deviation). "
         "Given alone it selects svt-box.",
         min=0.0,

@@ -110,7 +110,7 @@ def gaps(
     if as_csv:
         writer = csv.DictWriter(sys.stdout, fieldnames=columns, extrasaction="ignore")
         writer.writeheader()
-        writer.writerows(rows)
+        writer.writerows([{k: _inert(v) for k, v in r.items()} for r in rows])
         return
     if not rows:
         console.print(f"{file}: no gaps" + (f" of {min_frames}+ frames" if min_frames > 1 else ""))
@@ -144,3 +144,11 @@ def _cell(v: Any) -> str:
     if isinstance(v, float):
         return f"{v:.3f}" if abs(v) < 100 else f"{v:.1f}"
     return "" if v is None else str(v)
+
+
+def _inert(value: object) -> object:
+    """A text cell a spreadsheet would run as a formula (a label ``=HYPERLINK(...)`` from a
+    file) with a leading ``'``, which spreadsheets show as text; numbers as they are."""
+    if isinstance(value, str) and value[:1] in ("=", "+", "-", "@", "\t", "\r"):
+        return "'" + value
+    return value

@@ -36,14 +36,15 @@ LARGE_PAGE_BYTES = 50_000_000
 
 
 def _crop(motion: Motion, span: tuple[int, int], path: Path) -> Motion:
-    """Frames ``FIRST:LAST`` (the file's numbering, both included) of ``motion``."""
+    """Frames ``FIRST:LAST`` (the file's numbering, both included) of ``motion``: the part of
+    them the take has, as ``rankfill fill --frames`` takes them."""
     first, last = span
     lo, hi = motion.first_frame, motion.first_frame + motion.n_frames - 1
     if first > last:
         raise InputError(f"--frames {first}:{last} is reversed")
-    if first < lo or last > hi:
+    if last < lo or first > hi:
         raise InputError(f"{path}: --frames {first}:{last} is outside the take's frames {lo}-{hi}")
-    return motion.select_frames(first - lo, last - lo + 1)
+    return motion.select_frames(max(first, lo) - lo, min(last, hi) - lo + 1)
 
 
 @app.command(
