@@ -1116,8 +1116,9 @@ def skeleton_for(motion: Motion, amc_path: str | Path) -> tuple[Path, bytes] | N
             raise OutputError(f"{f}: cannot read the ASF already there ({exc})") from None
         if not same:
             raise OutputError(
-                f"{f}: another skeleton is already there, and {amc.name} would be read with "
-                "it; write the AMC to another folder"
+                f"{f}: another skeleton is already there (an earlier output's, from another "
+                f"ASF?), and {amc.name} would be read with it; delete it to write this one, or "
+                "write the AMC to another folder"
             )
     return None if there else (target, src.asf_bytes)
 
