@@ -102,7 +102,9 @@ def test_another_skeleton_beside_the_output_is_never_overwritten(
 ) -> None:
     other = tmp_path / "07.asf"
     other.write_text("# another subject's skeleton\n")
-    with pytest.raises(OutputError, match=r"07\.asf: another skeleton.*delete it to write this one"):
+    with pytest.raises(
+        OutputError, match=r"07\.asf: another skeleton.*delete it to write this one"
+    ):
         rankfill.write(walk, tmp_path / "07_01.amc")
     assert other.read_text() == "# another subject's skeleton\n"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["07.asf"]
