@@ -102,6 +102,7 @@ def test_prior_file_round_trip(split: tuple[Prior, rankfill.Motion], tmp_path: P
     back = Prior.load(path)
     assert back.point_names == prior.point_names
     assert back.edges == prior.edges
+    assert repr(back) == repr(prior) and "\n" not in repr(back)  # not every library frame
     np.testing.assert_array_equal(back.frames, prior.frames)
     np.testing.assert_array_equal(back.reference, prior.reference)
     a = rankfill.complete_from(test, KEEP, prior)

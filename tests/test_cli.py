@@ -558,3 +558,18 @@ def test_zeros_missing_reads_a_trcs_zero_samples_as_gaps_and_fills_them(tmp_path
         invoke("info", c3d_src, "--json", "--zeros-missing"),
     )
     assert plain[0] == flagged[0] == 0 and json.loads(plain[1]) == json.loads(flagged[1])
+
+
+def test_view_compare_says_what_differs(tmp_path: Path) -> None:
+    # Same frames and rate, the points in another order: the message said only the shapes,
+    # which were the same.
+    take = rankfill.read(data.SAMPLE_C3D)
+    order = list(range(take.n_points))[::-1]
+    flipped = take.replace(
+        positions=take.positions[:, order], point_names=[take.point_names[i] for i in order]
+    )
+    rankfill.write(flipped, tmp_path / "rev.npz")
+    code, _, err = invoke(
+        "view", data.SAMPLE_C3D, "--compare", tmp_path / "rev.npz", "-o", tmp_path / "x.html"
+    )
+    assert code == 2 and "the same points in another order" in err

@@ -551,6 +551,15 @@ class Prior:
     frame_rate: float | None = None  # of the stored frames (after subsampling); None: unknown
     _cache: dict[tuple[Any, ...], Conditional] = field(default_factory=dict, repr=False)
 
+    def __repr__(self) -> str:
+        # The dataclass's own repr prints every library frame: hundreds of lines in a REPL.
+        takes = len(self.take_start) - 1
+        return (
+            f"Prior({len(self.point_names)} points, {len(self.frames)} frames from {takes} "
+            f"take{'s' if takes != 1 else ''}, {len(self.components)} components, "
+            f"{len(self.edges)} segments)"
+        )
+
     # ------------------------------------------------------------------ building
     @classmethod
     @single_blas_thread

@@ -223,9 +223,17 @@ def comparable(motion: Motion, compare: Motion) -> Motion:
         and list(compare.point_names) == list(motion.point_names)
     )
     if not same:
+        a, b = list(motion.point_names), list(compare.point_names)
+        if compare.n_frames != motion.n_frames or compare.frame_rate != motion.frame_rate:
+            differs = "the frames or the rate differ"
+        elif sorted(a) == sorted(b):
+            differs = "the same points in another order"
+        else:
+            only = [n for n in a if n not in b][:3] or [n for n in b if n not in a][:3]
+            differs = f"other points ({', '.join(map(repr, only))}, ...)"
         raise InputError(
-            f"cannot compare {_shape(motion)} with {_shape(compare)}: the viewer compares two "
-            "versions of one take (same frames, rate and points)"
+            f"cannot compare {_shape(motion)} with {_shape(compare)}: {differs}; the viewer "
+            "compares two versions of one take (same frames, rate and points, in one order)"
         )
     return compare if compare.units == motion.units else compare.to_units(motion.units)
 
