@@ -177,7 +177,8 @@ def test_units_are_converted_when_trc_cannot_hold_them(tmp_path: Path) -> None:
     pos = np.array([[[1.0, 2.0, 3.0]]])
     m = Motion(pos, ["a"], 10.0, "in")
     out = tmp_path / "in.trc"
-    trc.write(m, out)
+    with pytest.warns(UserWarning, match="in in, is written in mm"):
+        trc.write(m, out)
     back = trc.read(out)
     assert back.units == "mm"
     np.testing.assert_allclose(back.positions, pos * 25.4)

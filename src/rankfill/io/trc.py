@@ -417,7 +417,18 @@ def _target_units(motion_units: str, requested: str | None) -> str:
             raise InputError(f"TRC units must be one of {', '.join(TRC_UNITS)}, got {requested!r}")
         return key
     key = motion_units.strip().lower()
-    return key if key in TRC_UNITS else "mm"
+    if key in TRC_UNITS:
+        return key
+    # The values stay right; the unit is not the one the motion (or --units) is in. (An AMC's
+    # ASF units, a skeleton file's own, are written in mm without a word, as every TRC tool
+    # expects.)
+    if key != "asf":
+        warnings.warn(
+            f"TRC holds {', '.join(TRC_UNITS)} only: the motion, in {motion_units}, is written "
+            "in mm",
+            stacklevel=3,
+        )
+    return "mm"
 
 
 def _check_names(names: list[str]) -> None:
