@@ -309,3 +309,24 @@ def test_a_joint_that_never_moves_is_not_part_of_the_figures_height() -> None:
     assert bvh.guess_units(bvh.figure_height(with_root)) == ("cm", True)
     # Without a reference joint nothing changes.
     assert bvh.figure_height(pos) == pytest.approx(165.0)
+
+
+def test_a_rotation_no_capture_makes_is_refused_naming_the_line(tmp_path: Path) -> None:
+    # 1e300 degrees is finite, so it was taken as a turn: the joint pointed anywhere. Unwrapped
+    # angles past 360 (a spinning figure) still read.
+    joints = "ROOT hips\n{\n  OFFSET 0 0 0\n  CHANNELS 6 Xposition Yposition Zposition "
+    joints += "Zrotation Xrotation Yrotation\n  End Site\n  {\n    OFFSET 0 20 0\n  }\n}\n"
+    frames = [f"{i} 0 0 {720 * i} 0 0" for i in range(5)]
+    good = tmp_path / "spin.bvh"
+    good.write_text(
+        f"HIERARCHY\n{joints}MOTION\nFrames: 5\nFrame Time: 0.04\n" + "\n".join(frames) + "\n"
+    )
+    assert rankfill.read(good, units="cm").n_frames == 5
+    frames[3] = "3 0 0 1e300 0 0"
+    bad = tmp_path / "stray.bvh"
+    bad.write_text(
+        f"HIERARCHY\n{joints}MOTION\nFrames: 5\nFrame Time: 0.04\n" + "\n".join(frames) + "\n"
+    )
+    with pytest.raises(FormatError, match="hips Zrotation = 1e\\+300 degrees") as info:
+        rankfill.read(bad, units="cm")
+    assert info.value.line == 17 and bad.name in str(info.value)  # frame 3 of 0-4

@@ -45,6 +45,9 @@ from ._kinematics import axis_rotation, report_departures
 from ._text import check_frame_rate, parse_number, read_text
 
 _CHANNELS = ("xposition", "yposition", "zposition", "xrotation", "yrotation", "zrotation")
+#: The largest rotation a channel may hold: a thousand turns (unwrapped angles of a spinning
+#: figure pass 360; 1e300 is a stray value that turns a joint arbitrarily).
+MAX_ANGLE_DEGREES = 360_000.0
 #: Frame number of a BVH's first frame (the format does not number its frames).
 DEFAULT_FIRST_FRAME = 0
 
@@ -269,6 +272,24 @@ def _parse(text: str, path: Path) -> BvhFile:
         raise FormatError(
             path, "channel value is not a finite number", line=data[row][0], frame=row
         )
+    turns = [
+        (j.channel_start + k, f"{j.name} {c}")
+        for j in joints
+        for k, c in enumerate(j.channels)
+        if c.lower().endswith("rotation")
+    ]
+    if turns:
+        cols = np.array([c for c, _ in turns], dtype=np.intp)
+        far = np.abs(values[:, cols]) > MAX_ANGLE_DEGREES
+        if far.any():
+            row, k = (int(i[0]) for i in np.nonzero(far))
+            raise FormatError(
+                path,
+                f"{turns[k][1]} = {values[row, cols[k]]:g} degrees: more than "
+                f"{MAX_ANGLE_DEGREES:g} degrees (a stray value, not a rotation a capture makes)",
+                line=data[row][0],
+                frame=row,
+            )
     return BvhFile(joints, frame_time, frame_time_text, values, path)
 
 
