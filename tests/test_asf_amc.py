@@ -556,3 +556,16 @@ def test_fuzz_asf_only_format_errors(fuzz_dir: Path, text: str) -> None:
 
 
 _FUZZ_ASF = asf_amc.read_asf(CMU_07_ASF)
+
+
+def test_an_angle_no_capture_makes_is_refused_naming_the_line(tmp_path: Path) -> None:
+    # 1e300 degrees is finite: it was read as a turn that points the femur anywhere.
+    lines = rankfill.data.CMU_07_01_AMC.read_text().splitlines()
+    i = next(k for k, ln in enumerate(lines) if ln.startswith("lfemur ") and k > 40)
+    tokens = lines[i].split()
+    lines[i] = " ".join([tokens[0], "1e300", *tokens[2:]])
+    shutil.copyfile(rankfill.data.CMU_07_ASF, tmp_path / "07.asf")
+    (tmp_path / "07_01.amc").write_text("\n".join(lines) + "\n")
+    with pytest.raises(FormatError, match=r"lfemur rx = 1e\+300 deg") as info:
+        rankfill.read(tmp_path / "07_01.amc")
+    assert info.value.line == i + 1

@@ -551,7 +551,7 @@ def repair_edit(
     # Kept samples move only for what the release test calls stretched: a learned pair's
     # length varies in real motion, and its own band is crossed in a few % of frames.
     loose = [_widened(c) for c in pairs]
-    off = _pair_violation(current, loose) > SETTLE_EDIT * scale
+    off = np.asarray(_pair_violation(current, loose) > SETTLE_EDIT * scale)
     # Pairs of skin markers leave even their widened bands in frames nobody edited: those are
     # settled only around what the edit changed, so that measured samples elsewhere stay as
     # they are (an unedited take came back moved by up to 1.3 mm). Bones and exact pairs
@@ -561,7 +561,8 @@ def repair_edit(
         dtype=bool,
     )
     if soft.any():
-        off[:, soft] &= _dilate(released, 2 * DILATE_FRAMES).any(axis=1)[:, None]
+        near = np.asarray(_dilate(released, 2 * DILATE_FRAMES).any(axis=1))
+        off[:, soft] &= near[:, None]
     _project_frames(current, ~pin, loose, np.flatnonzero(off.any(axis=1)), edited.units)
     current[pin] = x0[pin]
     # Every sample the repair moved is one it made: the released ones and those the lengths'

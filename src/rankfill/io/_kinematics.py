@@ -9,6 +9,11 @@ from numpy.typing import NDArray
 Array = NDArray[np.float64]
 
 
+#: The largest rotation a BVH channel or AMC DOF may hold: a thousand turns (unwrapped angles
+#: of a spinning figure pass 360; 1e300 is a stray value that turns a joint anywhere).
+MAX_ANGLE_DEGREES = 360_000.0
+
+
 def axis_rotation(axis: int, angles: NDArray[np.float64]) -> NDArray[np.float64]:
     """Right-handed rotations about coordinate axis ``axis`` (0 = x) by ``angles`` radians.
 

@@ -49,7 +49,7 @@ from ..limits import check_motion
 from ..motion import Motion, Skeleton
 from ..units import conversion_factor, metres_per_unit
 from ._amc_pose import solve_values
-from ._kinematics import axis_rotation, order_rotation, report_departures
+from ._kinematics import MAX_ANGLE_DEGREES, axis_rotation, order_rotation, report_departures
 from ._text import parse_number, read_text
 
 #: Inches per file length unit is ``1 / length_factor`` (CMU convention, see module docstring).
@@ -833,6 +833,17 @@ def _parse_amc(text: str, path: Path, asf: AsfSkeleton) -> AmcFrames:
                 line = row_lines[name][bad]
                 _raise_bad_number([lines[line - 1].split("#", 1)[0].split()[1:]], [line], path)
             rot = np.array([d in _ROT_DOFS for d in dofs])
+            far = np.abs(arr[:, rot]) * (to_rad * 180.0 / math.pi) > MAX_ANGLE_DEGREES
+            if far.any():
+                bad, k = (int(i[0]) for i in np.nonzero(far))
+                dof = [d for d in dofs if d in _ROT_DOFS][k]
+                raise FormatError(
+                    path,
+                    f"{name} {dof} = {arr[bad, rot][k]:g} {angle_unit}: more than "
+                    f"{MAX_ANGLE_DEGREES:g} degrees (a stray value, not a rotation a capture "
+                    "makes)",
+                    line=row_lines[name][bad],
+                )
             arr[:, rot] *= to_rad
             out[idx] = arr
         values[name] = out

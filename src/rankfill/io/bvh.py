@@ -41,13 +41,10 @@ from ..limits import check_motion
 from ..motion import Motion, Skeleton
 from ..units import conversion_factor, metres_per_unit
 from ._bvh_pose import solve_channels
-from ._kinematics import axis_rotation, report_departures
+from ._kinematics import MAX_ANGLE_DEGREES, axis_rotation, report_departures
 from ._text import check_frame_rate, parse_number, read_text
 
 _CHANNELS = ("xposition", "yposition", "zposition", "xrotation", "yrotation", "zrotation")
-#: The largest rotation a channel may hold: a thousand turns (unwrapped angles of a spinning
-#: figure pass 360; 1e300 is a stray value that turns a joint arbitrarily).
-MAX_ANGLE_DEGREES = 360_000.0
 #: Frame number of a BVH's first frame (the format does not number its frames).
 DEFAULT_FIRST_FRAME = 0
 
