@@ -296,6 +296,13 @@ def test_a_label_used_twice_survives_c3d_and_gets_a_suffix_where_names_are_colum
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         rio.write(m.replace(point_names=["a", "b", "c", "d"]), tmp_path / "plain.trc")
+    # TRC and CSV hold names without their surrounding spaces: "a " repeats "a" there (it was
+    # refused as a repeated name instead of renamed).
+    spaced = m.replace(point_names=["a", "a ", "c", "d"])
+    for ext in (".trc", ".csv"):
+        with pytest.warns(UserWarning, match=r"'a ' -> 'a_2'"):
+            out = rio.write(spaced, tmp_path / f"spaced{ext}")
+        assert rankfill.read(out).point_names == ["a", "a_2", "c", "d"]
 
 
 def test_a_points_only_file_is_read_alike_by_both_libraries(tmp_path: Path) -> None:

@@ -177,11 +177,17 @@ def unique_names(names: list[str]) -> list[str]:
 def _with_unique_names(motion: Motion, path: Path) -> Motion:
     """``motion`` itself when its point names are unique, else a copy with
     :func:`unique_names` and a warning naming ``path`` and each renamed point."""
-    names = list(motion.point_names)
+    # TRC and CSV columns hold names without the spaces around them: "RFT1 " is "RFT1" there.
+    stripped = path.suffix.lower() in (".trc", ".csv")
+    names = [n.strip() if stripped else n for n in motion.point_names]
     if len(set(names)) == len(names):
         return motion
     renamed = unique_names(names)
-    changes = ", ".join(f"{a!r} -> {b!r}" for a, b in zip(names, renamed, strict=True) if a != b)
+    changes = ", ".join(
+        f"{a!r} -> {b!r}"
+        for a, n, b in zip(motion.point_names, names, renamed, strict=True)
+        if n != b
+    )
     warnings.warn(
         f"{path}: point names used more than once are written with a suffix "
         f"({path.suffix.lower()} columns are found by name): {changes}",
