@@ -229,3 +229,12 @@ def test_nexus_long_rows_and_mixed_units_are_refused(tmp_path: Path) -> None:
     )
     with pytest.raises(FormatError, match="second 'Trajectories'"):
         rankfill.read(twice)
+
+
+def test_qtm_events_left_behind_are_said(tmp_path: Path) -> None:
+    # They were dropped without a word (the README warns for a C3D's events only).
+    rows = "1501.1\t2073.9\t102.8\t1440.8\t2052.8\t474.6\n" * 3
+    text = QTM + "EVENT\tstart\t1\t0.0\nEVENT\tstop\t3\t0.0167\n" + rows
+    with pytest.warns(UserWarning, match="its 2 EVENT lines are not read"):
+        m = rankfill.read(_write(tmp_path, "ev.tsv", text))
+    assert m.n_frames == 3

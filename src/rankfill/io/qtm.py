@@ -29,6 +29,7 @@ Z of every marker, or ``Frame`` and ``Time`` first (told apart by the column cou
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -100,14 +101,21 @@ def read(path: str | Path, *, units: str | None = None) -> Motion:
     p = Path(path)
     lines = read_text(p).split("\n")
     header: dict[str, tuple[list[str], int]] = {}
-    no = 0
+    no = events = 0
     while no < len(lines):
         cells = lines[no].rstrip("\r").split("\t")
         key = cells[0].strip()
         if not key or not key.replace("_", "").isalpha() or key != key.upper():
             break
         header.setdefault(key, ([c.strip() for c in cells[1:]], no + 1))
+        events += key == "EVENT"
         no += 1
+    if events:
+        warnings.warn(
+            f"{p}: its {events} EVENT line{'s are' if events > 1 else ' is'} not read (a motion "
+            "holds points only; no output of this take keeps them)",
+            stacklevel=2,
+        )
     for need in ("FREQUENCY", "MARKER_NAMES"):
         if need not in header:
             raise FormatError(p, f"no {need} header line (is this a QTM 3D TSV export?)")
