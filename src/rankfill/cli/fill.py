@@ -215,7 +215,8 @@ def fill(
         None,
         "--plan",
         help="A fill plan (.toml with [[fill]] tables or .csv): rows of points, frames, method "
-        "and options, applied in order (see rankfill.plan).",
+        "and options, applied in order (see rankfill.plan). The rows hold the fill options: "
+        "given beside --plan they are refused; --prior is every row's default prior.",
     ),
     skeleton: Path | None = SKELETON_OPT,
     units: str | None = UNITS_OPT,
