@@ -271,6 +271,7 @@ class Motion:
         args.update(changes)
         out = Motion(**args)
         out.fill_report = self.fill_report
+        out.report = self.report
         return out
 
     def _filled_for(self, positions: ArrayLike, names: Sequence[str] | None) -> Any:
@@ -294,6 +295,9 @@ class Motion:
         """A deep copy (the opaque ``source`` included)."""
         out = self.replace(source=_copy.deepcopy(self.source))
         out.fill_report = _copy.deepcopy(self.fill_report)
+        out.report = (
+            out.fill_report if self.report is self.fill_report else _copy.deepcopy(self.report)
+        )
         return out
 
     def to_units(self, units: str) -> Motion:
