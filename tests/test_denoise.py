@@ -47,11 +47,11 @@ def test_denoise_motion_with_per_sample_mask_and_missing_samples() -> None:
         motion, method="svt-box", sigma_hat=0.4, confident=confident, max_iter=2000
     )
     assert isinstance(out, Motion)
-    assert out.filled[5, 2] and out.filled.sum() == 1
-    assert np.isfinite(out.positions).all()
+    # The gap stays a gap (the SVT iterate put long gaps near the origin): fill fills it.
+    assert out.missing[5, 2] and out.missing.sum() == 1 and not out.filled.any()
     kept = np.abs(out.positions[:, :4] - motion.positions[:, :4])
     assert np.nanmax(kept) < 0.05
-    assert out.report.method == "svt-box" and out.report.filled_samples == 1
+    assert out.report.method == "svt-box" and out.report.filled_samples == 0
 
 
 def test_denoise_other_methods_and_bad_input() -> None:

@@ -170,7 +170,8 @@ def denoise_matrix(
     Parameters
     ----------
     matrix
-        ``(n1, n2)``; NaN entries are missing: they carry no constraint (``svt-box`` fills them).
+        ``(n1, n2)``; NaN entries are missing: they carry no constraint (``svt-box`` gives its
+        iterate there, which for a long run or a whole missing column shrinks towards 0).
     sigma_hat
         ``svt-box`` only (required there): every entry that may be noisy is kept within
         ``+- sigma_hat`` of its value (the paper uses twice the noise's standard deviation). A
@@ -236,8 +237,8 @@ def denoise(
     Parameters
     ----------
     motion
-        The motion; NaN samples are gaps and stay gaps (``svt-box`` alone fills them, marking
-        them in ``filled``).
+        The motion; NaN samples are gaps and stay gaps, with every method (``svt-box``'s
+        iterate would put a long gap near the origin: :func:`rankfill.fill` fills them).
     method
         ``"auto"`` (rankfill's ``lowrank-smooth``), ``"butterworth"`` (zero-lag, Winter's
         cutoff; the motion's frame rate is passed), ``"gcvspl"``, ``"savgol"``,
@@ -476,7 +477,11 @@ def _svt_box(
     moved = np.abs(projected - values)[observed]
     result.info["projected_entries"] = int(np.count_nonzero(moved > 0))
     result.info["max_projection"] = float(moved.max()) if moved.size else 0.0
-    out = Motion.from_matrix(projected, motion, filled=motion.filled | motion.missing)
+    # The input's gaps stay gaps: nothing boxes them, and the SVT iterate of the uncentred
+    # matrix shrinks them towards 0 (a frame missing for every point came back at the origin,
+    # a 20-frame gap 1.8 m off); `rankfill.fill` fills them, with an error predicted for each.
+    projected[~observed] = np.nan
+    out = Motion.from_matrix(projected, motion, filled=motion.filled & ~motion.missing)
     out.report = _report("svt-box", motion, out, result, None, t0)
     return out
 

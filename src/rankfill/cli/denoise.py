@@ -194,7 +194,7 @@ def denoise(
 ) -> None:
     """Remove noise (default: rankfill's guarded low-rank + smooth denoiser).
 
-    Gaps stay gaps, except with svt-box, which fills them and marks them as filled.
+    Gaps stay gaps, with every method (rankfill fill fills them).
     """
     from .. import io
     from ..denoise import denoise as denoise_motion
