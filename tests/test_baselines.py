@@ -159,3 +159,15 @@ def test_baselines_work_through_fill() -> None:
         out = rankfill.fill(g, method=method, max_error=None)
         np.testing.assert_array_equal(out.filled, miss)
         assert not np.isnan(out.positions).any()
+
+
+def test_woltring_fills_a_row_seen_only_twice() -> None:
+    # Two samples 16 frames apart made the quintic's collocation singular: a scipy traceback
+    # from `rankfill fill --method woltring`. Two samples give the line through them.
+    x = np.full((3, 60), np.nan)
+    x[:, 22] = [1.0, 22.0, 2.0]
+    x[:, 38] = [3.0, 38.0, 2.0]
+    got = rankfill.complete(x, method="woltring").matrix
+    t = np.arange(22, 39)
+    line = np.stack([1 + (t - 22) / 8, t.astype(float), np.full(t.size, 2.0)])
+    np.testing.assert_allclose(got[:, 22:39], line, atol=1e-9)

@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.interpolate import make_interp_spline
+from scipy.interpolate import CubicSpline, make_interp_spline
 
 from . import register
 from .interp import interpolate_rows
@@ -38,9 +38,17 @@ def natural_quintic(t: Array, y: Array, tq: Array) -> Array:
 
     Natural end conditions of a quintic: third and fourth derivatives zero at both ends.
     """
+    if t.size == 2:
+        # Two samples do not fix a quintic (its natural end conditions leave a family of
+        # curves, and the collocation came out singular for some spacings): the line.
+        return np.asarray(y[0] + (y[1] - y[0]) * ((tq - t[0]) / (t[1] - t[0]))[:, None])
     zero = np.zeros(y.shape[1:])
     ends = [(3, zero), (4, zero)]
-    spline = make_interp_spline(t, y, k=5, bc_type=(ends, ends), axis=0)
+    try:
+        spline = make_interp_spline(t, y, k=5, bc_type=(ends, ends), axis=0)
+    except np.linalg.LinAlgError:
+        # A collocation few samples leave singular: the natural cubic through them.
+        return np.asarray(CubicSpline(t, y, axis=0, bc_type="natural")(tq))
     return np.asarray(spline(tq))
 
 
