@@ -817,6 +817,25 @@ def test_repair_of_an_unedited_marker_take_moves_nothing() -> None:
     take = rankfill.read(rankfill.data.TENNIS_C3D)
     pins = np.zeros(take.missing.shape, dtype=bool)
     pins[0, 0] = True
-    out = rankfill.repair_edit(take, pins)
+    with pytest.warns(UserWarning, match="nothing was repaired"):
+        out = rankfill.repair_edit(take, pins)
     np.testing.assert_array_equal(out.positions, take.positions)
     assert not out.filled.any() and out.fill_report.n_adjusted == 0
+
+
+def test_repair_edit_refuses_what_is_not_a_motion_a_prior_or_a_pin(
+    take: rankfill.Motion, tmp_path: Path
+) -> None:
+    pins = np.zeros(take.missing.shape, dtype=bool)
+    with pytest.raises(InputError, match=r"takes a rankfill\.Motion"):
+        rankfill.repair_edit(take.positions, pins)  # type: ignore[arg-type]
+    with pytest.raises(InputError, match=r"prior must be a rankfill.Prior \(rankfill.Prior.load"):
+        rankfill.repair_edit(take, pins, prior=str(tmp_path / "walk.prior"))  # type: ignore[arg-type]
+    with pytest.raises(InputError, match=r"prior must be a rankfill\.Prior"):
+        rankfill.complete_from(take, KEEP, None)  # type: ignore[arg-type]
+    with pytest.raises(InputError, match="boolean"):
+        rankfill.repair_edit(take, np.full(take.missing.shape, 0.5))  # 0.5 was "pinned"
+    with pytest.raises(InputError, match="rank"):
+        rankfill.repair_edit(take, pins, rank=0)
+    with pytest.raises(InputError, match="bone_tolerance"):
+        rankfill.repair_edit(take, pins, bone_tolerance=-1)

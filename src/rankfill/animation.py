@@ -17,6 +17,7 @@ repaired back into a valid motion.
 
 from __future__ import annotations
 
+import numbers
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -194,6 +195,7 @@ def complete_from(
         The prior's points in the prior's order, the kept ones bit-for-bit as given, the others
         produced (flagged in ``filled``).
     """
+    _check_arguments("complete_from", motion, prior, required=True)
     if isinstance(keep, str):
         raise InputError(f"keep must be a list of joint names, got the string {keep!r}")
     keep = list(dict.fromkeys(keep))
@@ -470,6 +472,22 @@ def parse_pins(spec: str, motion: Motion) -> NDArray[np.bool_]:
 
 
 @single_blas_thread
+def _check_arguments(what: str, motion: Any, prior: Any, *, required: bool) -> None:
+    """Refuse, by name, a motion that is not a :class:`Motion` and a prior that is not a
+    :class:`~rankfill.prior.Prior` (a path is loaded with ``Prior.load``), at the boundary."""
+    from .prior import Prior
+
+    if not isinstance(motion, Motion):
+        raise InputError(
+            f"{what} takes a rankfill.Motion (rankfill.read(path)), got {type(motion).__name__}"
+        )
+    if (prior is not None or required) and not isinstance(prior, Prior):
+        raise InputError(
+            f"{what}: prior must be a rankfill.Prior (rankfill.Prior.load(path)), got "
+            f"{type(prior).__name__}"
+        )
+
+
 def repair_edit(
     edited: Motion,
     pins: ArrayLike,
@@ -523,10 +541,23 @@ def repair_edit(
         Missing samples, pins of the wrong shape, or nothing rigid to tell an edit by (no
         skeleton and no point pair of near-constant distance).
     """
+    _check_arguments("repair_edit", edited, prior, required=False)
+    if rank is not None and not (
+        isinstance(rank, numbers.Integral) and not isinstance(rank, bool) and rank >= 1
+    ):
+        raise InputError(f"rank must be a whole number >= 1 (or None), got {rank!r}")
+    if not (isinstance(bone_tolerance, numbers.Real) and 0 < float(bone_tolerance) < 1):
+        raise InputError(f"bone_tolerance must be a fraction in (0, 1), got {bone_tolerance!r}")
     x0 = edited.positions
     if not np.isfinite(x0).all():
         raise InputError("repair_edit needs an edited motion without missing samples")
-    pin = np.asarray(pins, dtype=bool)
+    given = np.asarray(pins)
+    if given.dtype != bool and not (
+        np.issubdtype(given.dtype, np.number) and np.isin(given, (0, 1)).all()
+    ):
+        # 0.5 or NaN would be "pinned" to numpy: a pin is kept exactly or not at all.
+        raise InputError("pins must be boolean (True where kept), or of 0s and 1s")
+    pin = np.asarray(given, dtype=bool)
     if pin.shape != x0.shape[:2]:
         raise InputError(f"pins must be (n_frames, n_points) = {x0.shape[:2]}, got {pin.shape}")
     pairs = _rigid_pairs(edited)
@@ -539,9 +570,9 @@ def repair_edit(
     before = validity(edited, rank=rank)
     r = REPAIR_RANK if rank is None else int(rank)
     scale = float(np.median([c.length for c in pairs]))
-    released = _stretched(x0, pairs, bone_tolerance * scale)
+    found = _stretched(x0, pairs, bone_tolerance * scale)
     # An edit rises and falls smoothly: release a few frames around what was caught.
-    released = _dilate(released & ~pin, DILATE_FRAMES) & ~pin
+    released = _dilate(found & ~pin, DILATE_FRAMES) & ~pin
     current = _rebuild(edited, released, prior, method, r)
     current[pin] = x0[pin]
     # Re-made samples take the length corrections first; what is left (a pair between two kept
@@ -580,6 +611,15 @@ def repair_edit(
             f"{int((held > PINNED_OFF_MM).any(axis=1).sum())} frames pin both ends of a segment "
             f"or rigid pair whose length is off by up to {held.max():.3g} mm: the pins are "
             "kept, so those lengths stay as the edit made them",
+            stacklevel=2,
+        )
+    if not found.any() and not adjusted.any():
+        # Said, not left to a table whose two rows agree: an edit made through joint angles
+        # (an AMC or BVH edit) keeps every bone's length, and nothing breaks rigidity.
+        warnings.warn(
+            f"no sample breaks the motion's {len(pairs)} segment(s) or rigid pair(s): nothing "
+            "was repaired (an edit through joint angles keeps every length; repair_edit "
+            "repairs what stretches them)",
             stacklevel=2,
         )
     out = edited.replace(positions=current, filled=released | adjusted)
