@@ -193,3 +193,13 @@ def test_a_motion_with_nothing_observed_is_refused_as_such(method: str) -> None:
     m = Motion(np.full((50, 3, 3), np.nan), ["a", "b", "c"], 100.0)
     with pytest.raises(InputError, match="nothing to denoise"):
         rankfill.denoise(m, method)
+
+
+def test_denoise_matrix_refuses_svt_box_settings_it_makes_itself() -> None:
+    # eps= and box= gave "got multiple values for keyword argument"; a text sigma_hat a raw
+    # ValueError.
+    _truth, noisy, _ = _case(2)
+    with pytest.raises(InputError, match="sets svt-box's eps from sigma_hat"):
+        rankfill.denoise_matrix(noisy, sigma_hat=0.4, eps=0.4)
+    with pytest.raises(InputError, match="sigma_hat must be a number"):
+        rankfill.denoise_matrix(noisy, sigma_hat="x")

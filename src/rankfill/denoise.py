@@ -136,7 +136,12 @@ def check_sigma_hat(
     """Refuse a ``sigma_hat`` (or, with ``name``, another noise level such as ``sigma``) that
     cannot be a noise level of this data (negative, or wider than
     :data:`MAX_SIGMA_HAT_SPREAD` of the data's spread)."""
-    eps = np.asarray(sigma_hat, dtype=np.float64)
+    try:
+        eps = np.asarray(sigma_hat, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InputError(
+            f"{name} must be a number or an array of numbers, got {sigma_hat!r}"
+        ) from None
     if not np.isfinite(eps).all() or (eps < 0).any():
         raise InputError(f"{name} must be finite and >= 0")
     m = np.asarray(matrix, dtype=np.float64)
@@ -207,6 +212,12 @@ def denoise_matrix(
         return complete(m, observed, method=method, **params)
     if sigma_hat is None:
         raise InputError("method 'svt-box' needs sigma_hat, the guessed noise level")
+    taken = sorted({"eps", "box"} & set(params))
+    if taken:
+        raise InputError(
+            f"denoise_matrix sets svt-box's {' and '.join(taken)} from sigma_hat and confident; "
+            "give those (or call rankfill.complete(method='svt-box', eps=..., box=...))"
+        )
     validate(m, observed)  # before the data's spread is taken
     check_sigma_hat(sigma_hat, m)
     if confident is None:
