@@ -25,6 +25,7 @@ to use them: they implement ``get_params``/``set_params``/``fit``/``transform``/
 from __future__ import annotations
 
 import inspect
+import warnings
 from typing import Any, ClassVar
 
 import numpy as np
@@ -133,7 +134,16 @@ class _CompletionImputer:
         from .solvers import complete
 
         opts = {k: v for k, v in self._solver_options().items() if v is not None}
-        return complete(arr.T, np.isfinite(arr.T), method=self.method, **opts)
+        result = complete(arr.T, np.isfinite(arr.T), method=self.method, **opts)
+        if not result.converged and result.message.startswith("diverged"):
+            # A diverged SVT moved observed entries by 1e8 and the imputer said nothing (its
+            # other stops, the iteration cap, are in result_ as scikit-learn's n_iter_ is).
+            warnings.warn(
+                f"{type(self).__name__}: the {self.method} solve {result.message}",
+                UserWarning,
+                stacklevel=3,
+            )
+        return result
 
     def fit(self, X: ArrayLike, y: Any = None) -> _CompletionImputer:
         """Check ``X``, complete it and keep its rows for :meth:`transform`."""
@@ -144,6 +154,15 @@ class _CompletionImputer:
         arr = self._check_X(X, fitting=True)
         if not np.isfinite(arr).any():
             raise InputError("X has no observed entries")
+        empty = np.flatnonzero(~np.isfinite(arr).any(axis=0))
+        if empty.size:
+            # Nothing of them was seen: their values are the model's guess alone.
+            warnings.warn(
+                f"{type(self).__name__}: feature(s) {empty[:10].tolist()} have no observed "
+                "value; they are imputed from the other features alone",
+                UserWarning,
+                stacklevel=2,
+            )
         self.result_ = self._solve(arr)
         self.X_fit_ = arr
         self.n_features_in_ = arr.shape[1]
