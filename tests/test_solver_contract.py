@@ -188,3 +188,25 @@ def test_required_option_refused_when_missing(method: str) -> None:
     matrix, mask = _inputs(method)
     with pytest.raises(InputError, match="needs option"):
         complete(matrix, mask, method=method)
+
+
+def test_option_values_no_method_can_use_are_refused_by_name() -> None:
+    # Names were checked, values not: max_iter=0 gave an AssertionError, n_folds=10**9 ran
+    # without end, lam=nan a rank-0 fill, center="no" centring on.
+    from rankfill.solvers import OPTION_RULES
+
+    m = np.arange(60, dtype=float).reshape(6, 10) + np.random.default_rng(0).normal(size=(6, 10))
+    m[2, 3] = np.nan
+    checked = 0
+    for method in available_methods():
+        for name in sorted(solver_spec(method).options & set(OPTION_RULES)):
+            extra = {"eps": 1.0} if method == "svt-box" and name != "eps" else {}
+            with pytest.raises(InputError, match=f"{name} must be"):
+                complete(m, method=method, **extra, **{name: "x"})
+            checked += 1
+    assert checked > 40
+    for bad in ({"max_iter": 0}, {"tol": float("nan")}, {"center": "no"}):
+        with pytest.raises(InputError, match="must be"):
+            complete(m, method="lowrank", **bad)
+    with pytest.raises(InputError, match="n_folds must be"):
+        complete(m, method="auto", n_folds=10**9)

@@ -8,7 +8,11 @@ matrix whose unobserved entries are 0 and a boolean mask (True = observed) that
 from __future__ import annotations
 
 import contextlib
+import functools
 import importlib
+import inspect
+import math
+import numbers
 import pkgutil
 import time
 from collections.abc import Callable, Iterable
@@ -176,6 +180,141 @@ def check_options(method: str, options: Iterable[str]) -> None:
         raise InputError(f"method {method!r} needs option(s) {', '.join(missing)}")
 
 
+def _whole(low: int, high: int) -> Callable[[Any], bool]:
+    return lambda v: (
+        isinstance(v, numbers.Integral) and not isinstance(v, bool) and low <= int(v) <= high
+    )
+
+
+def _real(low: float, high: float = math.inf, *, open_low: bool = False) -> Callable[[Any], bool]:
+    def ok(v: Any) -> bool:
+        if not isinstance(v, numbers.Real) or isinstance(v, bool):
+            return False
+        x = float(v)
+        return math.isfinite(x) and (x > low if open_low else x >= low) and x <= high
+
+    return ok
+
+
+def _listed(item: Callable[[Any], bool]) -> Callable[[Any], bool]:
+    return lambda v: isinstance(v, list | tuple) and len(v) > 0 and all(item(x) for x in v)
+
+
+def _fit_range(v: Any) -> bool:
+    # Shares of the frame rate between the grid's 0.005 and 0.45: at least two cutoffs inside.
+    fraction = _real(0.005, 0.45)
+    return isinstance(v, list | tuple) and len(v) == 2 and all(map(fraction, v)) and v[0] < v[1]
+
+
+def _flag(v: Any) -> bool:
+    return isinstance(v, bool | np.bool_)
+
+
+def _levels(v: Any) -> bool:
+    try:
+        a = np.asarray(v, dtype=np.float64)
+    except (TypeError, ValueError):
+        return False
+    return a.ndim <= 1 and a.size > 0 and bool(np.isfinite(a).all() and (a > 0).all())
+
+
+def _bounds(v: Any) -> bool:
+    try:
+        a = np.asarray(v, dtype=np.float64)
+    except (TypeError, ValueError):
+        return False
+    return a.size > 0 and bool(np.isfinite(a).all() and (a >= 0).all())
+
+
+def _unit(v: Any) -> bool:
+    from ..units import conversion_factor
+
+    try:
+        conversion_factor(v, "m")
+    except (InputError, TypeError, AttributeError):
+        return False
+    return isinstance(v, str)
+
+
+#: What an option of that name must be, whichever method takes it (a solver may check more):
+#: values checked once here, so that 0 iterations, a NaN tolerance or 1e9 folds are one named
+#: error and not an AssertionError, a ZeroDivisionError or an endless loop deep in a solver.
+OPTION_RULES: dict[str, tuple[str, Callable[[Any], bool]]] = {
+    "max_iter": ("a whole number from 1 to 10000000", _whole(1, 10_000_000)),
+    "n_folds": ("a whole number from 1 to 1000", _whole(1, 1000)),
+    "n_lambdas": ("a whole number from 1 to 10000", _whole(1, 10_000)),
+    "max_models": ("a whole number from 1 to 100", _whole(1, 100)),
+    "max_train_frames": ("a whole number >= 1", _whole(1, 2**62)),
+    "max_markers": ("a whole number >= 1", _whole(1, 2**62)),
+    "seed": ("a whole number >= 0", _whole(0, 2**63 - 1)),
+    "tol": ("a finite number > 0", _real(0.0, open_low=True)),
+    "lam": ("a finite number >= 0", _real(0.0)),
+    "lam_min_ratio": ("a number in (0, 1]", _real(0.0, 1.0, open_low=True)),
+    "holdout_fraction": ("a fraction in (0, 1)", _real(0.0, 1.0 - 1e-12, open_low=True)),
+    "validation_fraction": ("a fraction in (0, 1)", _real(0.0, 1.0 - 1e-12, open_low=True)),
+    "mm_weight": ("a finite number > 0", _real(0.0, open_low=True)),
+    "weight_scale": ("a finite number > 0", _real(0.0, open_low=True)),
+    "guard": ("a finite number > 0", _real(0.0, open_low=True)),
+    "center": ("True or False", _flag),
+    "accelerate": ("True or False", _flag),
+    "kick": ("True or False", _flag),
+    "constraints": ("True or False", _flag),
+    "bands": ("True or False", _flag),
+    "local": ("True or False", _flag),
+    "wiener": ("True or False", _flag),
+    "bridge": ("True or False", _flag),
+    "per_gap": ("True or False", _flag),
+    "fallback": ("True or False", _flag),
+    "order": ("a whole number from 1 to 10", _whole(1, 10)),
+    "polyorder": ("a whole number from 0 to 10", _whole(0, 10)),
+    "window": ("a whole number of frames >= 3", _whole(3, 2**62)),
+    "dims": ("a whole number >= 1", _whole(1, 2**62)),
+    "cutoff": ("a finite number of Hz > 0", _real(0.0, open_low=True)),
+    "frame_rate": ("a finite number of Hz > 0", _real(0.0, open_low=True)),
+    "tau": ("a finite number > 0", _real(0.0, open_low=True)),
+    "delta": ("a finite number > 0", _real(0.0, open_low=True)),
+    "distal_threshold": ("a finite number >= 0", _real(0.0)),
+    "min_cum_sv": ("a number in (0, 1]", _real(0.0, 1.0, open_low=True)),
+    "sigma": ("a finite number > 0, or one per row", _levels),
+    "rank": ("a whole number >= 1", _whole(1, 2**62)),
+    "energy": ("a share in (0, 1]", _real(0.0, 1.0, open_low=True)),
+    "eps": ("a finite number >= 0, or an array of them", _bounds),
+    "units": ("a length unit such as 'mm'", _unit),
+    "callback": ("a function", callable),
+    "models": ("a list of model names", _listed(lambda x: isinstance(x, str))),
+    "edge_models": ("a list of model names", _listed(lambda x: isinstance(x, str))),
+    "ranks": ("a list of whole numbers >= 1", _listed(_whole(1, 10**6))),
+    "pca_widths": ("a list of numbers > 0", _listed(_real(0.0, open_low=True))),
+    "fit_range": (
+        "a pair (low, high) of shares of the frame rate, 0.005 <= low < high <= 0.45",
+        _fit_range,
+    ),
+}
+
+
+def check_option_values(method: str, options: dict[str, Any]) -> None:
+    """Refuse, by name, option values that :data:`OPTION_RULES` says no method can use; None
+    stands for the method's default where that default is None."""
+    defaults = _option_defaults(method)
+    for name, value in options.items():
+        rule = OPTION_RULES.get(name)
+        if rule is None or (value is None and defaults.get(name, 0) is None):
+            continue
+        what, ok = rule
+        if not ok(value):
+            raise InputError(f"method {method!r}: {name} must be {what}, got {value!r}")
+
+
+@functools.cache
+def _option_defaults(method: str) -> dict[str, Any]:
+    fn = get_solver(method)
+    return {
+        k: p.default
+        for k, p in inspect.signature(fn).parameters.items()
+        if p.default is not inspect.Parameter.empty
+    }
+
+
 def validate(
     matrix: ArrayLike, mask: ArrayLike | None
 ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
@@ -267,6 +406,7 @@ def complete(
         (to the reported ``residual``).
     """
     check_options(method, params)
+    check_option_values(method, params)
     solver = get_solver(method)
     m, obs = validate(matrix, mask)
     t0 = time.perf_counter()
@@ -278,9 +418,11 @@ def complete(
 
 
 __all__ = [
+    "OPTION_RULES",
     "CompletionResult",
     "SolverSpec",
     "available_methods",
+    "check_option_values",
     "check_options",
     "complete",
     "get_solver",
