@@ -839,3 +839,16 @@ def test_repair_edit_refuses_what_is_not_a_motion_a_prior_or_a_pin(
         rankfill.repair_edit(take, pins, rank=0)
     with pytest.raises(InputError, match="bone_tolerance"):
         rankfill.repair_edit(take, pins, bone_tolerance=-1)
+
+
+def test_repair_refuses_a_prior_of_another_body_and_an_open_pin_range(
+    take: rankfill.Motion,
+) -> None:
+    # Both were accepted: the prior was looked at only if a point had to be rebuilt from it,
+    # and "lhand:5-" pinned frame 5 alone.
+    markers = Prior.build([rankfill.read(rankfill.data.TENNIS_C3D)])
+    pins = np.zeros(take.missing.shape, dtype=bool)
+    with pytest.raises(InputError, match="not this motion's"):
+        rankfill.repair_edit(take, pins, prior=markers)
+    with pytest.raises(InputError, match="is not A-B"):
+        parse_pins("lhand:5-", take)

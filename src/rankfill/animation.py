@@ -455,8 +455,10 @@ def parse_pins(spec: str, motion: Motion) -> NDArray[np.bool_]:
             if part == "*":
                 pins[:, idx] = True
                 continue
-            a, _, b = part.partition("-")
+            a, dash, b = part.partition("-")
             try:
+                if dash and not b.strip():
+                    raise ValueError  # "5-" was frame 5 alone: say A-B
                 lo = int(a)
                 hi = int(b) if b else lo
             except ValueError:
@@ -542,6 +544,12 @@ def repair_edit(
         skeleton and no point pair of near-constant distance).
     """
     _check_arguments("repair_edit", edited, prior, required=False)
+    if prior is not None and not set(prior.point_names) & set(edited.point_names):
+        # It would be used only where a point is released in every frame: say it now.
+        raise InputError(
+            f"the prior's points ({', '.join(prior.point_names[:4])}, ...) are not this "
+            "motion's: a prior of another skeleton or marker set"
+        )
     if rank is not None and not (
         isinstance(rank, numbers.Integral) and not isinstance(rank, bool) and rank >= 1
     ):
