@@ -210,3 +210,13 @@ def test_option_values_no_method_can_use_are_refused_by_name() -> None:
             complete(m, method="lowrank", **bad)
     with pytest.raises(InputError, match="n_folds must be"):
         complete(m, method="auto", n_folds=10**9)
+
+
+def test_donor_fills_record_their_settings() -> None:
+    # Their params were empty although n_donors, fallback, max_spread shape the fill.
+    m = np.arange(120, dtype=float).reshape(12, 10) + np.random.default_rng(1).normal(size=(12, 10))
+    m[0:3, 4:6] = np.nan
+    for method in ("rigid", "segment", "pattern"):
+        res = complete(m, method=method)
+        assert set(res.params) == solver_spec(method).options, method
+    assert complete(m, method="rigid", n_donors=4).params["n_donors"] == 4

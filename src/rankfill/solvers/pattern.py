@@ -66,4 +66,5 @@ def pattern(
         {"donors_used": used, "n_gaps": n_gaps, "n_unfilled": unfilled},
         f"pattern fill: {n_served} of {n_gaps} gaps from a donor"
         + (f"; {unfilled} entries left NaN (no donor seen over the gap)" if unfilled else ""),
+        {"donors": donors},
     )

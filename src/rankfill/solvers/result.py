@@ -85,7 +85,10 @@ class CompletionResult:
 
 
 def direct_result(
-    matrix: NDArray[np.float64], info: dict[str, Any], message: str
+    matrix: NDArray[np.float64],
+    info: dict[str, Any],
+    message: str,
+    params: dict[str, Any] | None = None,
 ) -> CompletionResult:
     """The record of a direct (non-iterative) fill that keeps the observed entries.
 
@@ -97,6 +100,8 @@ def direct_result(
         What the fill found on the data.
     message
         One line on what it did.
+    params
+        The options that shaped it, defaults resolved.
 
     Returns
     -------
@@ -104,5 +109,12 @@ def direct_result(
         With no rank, no iterations, converged and a zero residual.
     """
     return CompletionResult(
-        matrix=matrix, rank=None, n_iter=0, converged=True, residual=0.0, info=info, message=message
+        matrix=matrix,
+        rank=None,
+        n_iter=0,
+        converged=True,
+        residual=0.0,
+        params=dict(params or {}),
+        info=info,
+        message=message,
     )

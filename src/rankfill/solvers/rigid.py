@@ -302,4 +302,10 @@ def rigid(
             if unfilled
             else ""
         ),
+        {
+            "donors": donors,
+            "n_donors": int(n_donors),
+            "fallback": fallback,
+            "wanted": None if wanted is None else int(np.count_nonzero(wanted)),
+        },
     )

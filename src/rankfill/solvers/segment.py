@@ -282,4 +282,11 @@ def segment(
             if unfilled
             else ""
         ),
+        {
+            "donors": donors,
+            "n_donors": int(n_donors),
+            "fallback": fallback,
+            "max_spread": max_spread,
+            "wanted": None if wanted is None else int(np.count_nonzero(wanted)),
+        },
     )
