@@ -113,6 +113,12 @@ def test_prior_file_round_trip(split: tuple[Prior, rankfill.Motion], tmp_path: P
         assert all(z[k].dtype != object for k in z.files)
 
 
+def test_a_motion_file_given_as_a_prior_is_not_called_pickled() -> None:
+    # numpy takes any non-NPZ for a pickle: an AMC given as the prior "held pickled objects".
+    with pytest.raises(FormatError, match="not a rankfill prior"):
+        Prior.load(rankfill.data.CMU_07_01_AMC)
+
+
 def test_prior_load_refuses_pickle_and_garbage(tmp_path: Path) -> None:
     pick = tmp_path / "evil.prior"
     with open(pick, "wb") as fh:

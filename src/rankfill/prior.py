@@ -647,7 +647,10 @@ class Prior:
             takes.append((x - x.mean(axis=(0, 1))) / size)
             sources.append(str(m.source_path) if m.source_path is not None else f"take{len(takes)}")
         if not takes:
-            raise InputError("no take has a frame where every shared point is present")
+            raise InputError(
+                "no take has 2 or more frames where every shared point is present (a prior "
+                "learns from at least 2)"
+            )
         if unused:
             warnings.warn(
                 f"{len(unused)} take(s) left out of the prior (no frame where every shared point "
@@ -962,7 +965,9 @@ class Prior:
         except FileNotFoundError:
             raise InputError(f"{p}: no such file") from None
         except ValueError as exc:
-            if "allow_pickle" not in str(exc):
+            # numpy takes any file that is not an NPY/NPZ for a pickle: an AMC or C3D given as
+            # the prior is not "pickled objects".
+            if "allow_pickle" not in str(exc) or not _npy_or_npz(p):
                 raise FormatError(
                     p,
                     "not a rankfill prior (not an NPZ file, or one cut short; write one with "
@@ -1327,3 +1332,13 @@ def _ordered(x: Array, obs: list[int], pidx: dict[int, int]) -> Array:
     """Observed columns in the prior's (sorted) index order, as :class:`Conditional` expects."""
     order = np.argsort([pidx[i] for i in obs])
     return x[:, order]
+
+
+def _npy_or_npz(path: Path) -> bool:
+    """Whether ``path`` starts as an NPZ (a zip) or an NPY file does."""
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(6)
+    except OSError:
+        return False
+    return head.startswith(b"PK\x03\x04") or head.startswith(b"\x93NUMPY")
