@@ -211,7 +211,7 @@ def load_pins(spec: str, motion: Any) -> Any:
     if path.suffix.lower() in (".npy", ".npz", ".csv", ".txt"):
         from .denoise import load_mask
 
-        mask = load_mask(path, motion)
+        mask = load_mask(path, motion, key="pins")
         if mask.shape != (motion.n_frames, motion.n_points):
             # matrix layout: a sample is pinned when all three coordinates are
             return np.asarray(mask.reshape(motion.n_points, 3, motion.n_frames).all(axis=1).T)

@@ -34,15 +34,16 @@ if TYPE_CHECKING:
     from ..motion import Motion
 
 
-def load_mask(path: Path, motion: Motion) -> NDArray[np.bool_]:
-    """Read a ``--confident`` mask file: True where a sample is known to be clean.
+def load_mask(path: Path, motion: Motion, key: str = "confident") -> NDArray[np.bool_]:
+    """Read a ``--confident`` mask file (``repair --pin``'s too, ``key="pins"``): True where a
+    sample is known to be clean (pinned).
 
     Formats
     -------
     ``.npy``
         One boolean (or 0/1) array.
     ``.npz``
-        The array named ``confident``, or the only array in the file.
+        The array named ``key`` (``confident``), or the only array in the file.
     ``.csv`` / ``.txt``
         One row per frame, one column per point, values ``1``/``0`` or ``true``/``false``,
         comma-separated. An optional first row of point names puts columns in any order.
@@ -63,13 +64,13 @@ def load_mask(path: Path, motion: Motion) -> NDArray[np.bool_]:
         elif ext == ".npz":
             with np.load(path, allow_pickle=False) as z:
                 keys = list(z.keys())
-                if "confident" in keys:
-                    arr = z["confident"]
+                if key in keys:
+                    arr = z[key]
                 elif len(keys) == 1:
                     arr = z[keys[0]]
                 else:
                     raise FormatError(
-                        path, f"holds {len(keys)} arrays ({', '.join(keys)}); name one 'confident'"
+                        path, f"holds {len(keys)} arrays ({', '.join(keys)}); name one {key!r}"
                     )
         elif ext in (".csv", ".txt"):
             arr = _mask_from_csv(path, motion)
