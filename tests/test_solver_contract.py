@@ -220,3 +220,11 @@ def test_donor_fills_record_their_settings() -> None:
         res = complete(m, method=method)
         assert set(res.params) == solver_spec(method).options, method
     assert complete(m, method="rigid", n_donors=4).params["n_donors"] == 4
+
+
+def test_a_noise_level_per_row_of_the_wrong_length_is_refused() -> None:
+    m = np.random.default_rng(2).normal(size=(6, 50))
+    for method in ("lowrank-smooth", "tsvd-denoise"):
+        with pytest.raises(InputError, match="sigma gives 2 levels for a matrix of 6 rows"):
+            complete(m, method=method, sigma=[1.0, 2.0])  # was an IndexError
+        assert np.isfinite(complete(m, method=method, sigma=np.full(6, 0.1)).matrix).all()

@@ -618,6 +618,20 @@ def gavish_donoho_rank(s: Array, shape: tuple[int, int], sigma: float = 1.0) -> 
     return int(np.count_nonzero(s > lam * math.sqrt(n) * sigma))
 
 
+def _given_rows(sigma: ArrayLike | None, rows: NDArray[np.bool_]) -> ArrayLike | None:
+    """A given noise level for the rows ``rows`` keeps: a number as it is, one per row taken
+    at those rows (a list of another length was an IndexError)."""
+    if sigma is None or not np.ndim(sigma):
+        return sigma
+    levels = np.asarray(sigma, dtype=np.float64)
+    if levels.shape != rows.shape:
+        raise InputError(
+            f"sigma gives {levels.size} levels for a matrix of {rows.size} rows: give one "
+            "number, or one per row"
+        )
+    return levels[rows]
+
+
 def _row_sigma(matrix: Array, mask: Mask, sigma: ArrayLike | None) -> Array:
     """Per-row noise level: given, or estimated, floored so that whitening stays finite."""
     n_rows = matrix.shape[0]
@@ -668,7 +682,7 @@ def tsvd_denoise(
     sig = _row_sigma(
         sub,
         sub_mask,
-        None if sigma is None else np.asarray(sigma)[rows] if np.ndim(sigma) else sigma,
+        _given_rows(sigma, np.asarray(rows)),
     )
     z = (x - mean) / sig[:, None]
     u, s, vt = thin_svd(z)
@@ -919,11 +933,7 @@ def lowrank_smooth(
         raise InputError(f"order must be an integer in 1..5, got {order!r}")
     rows = mask.any(axis=1)
     sub, sub_mask = matrix[rows], mask[rows]
-    sig_in = None
-    if sigma is not None:
-        sig_arr = np.asarray(sigma, dtype=np.float64)
-        sig_in = sig_arr[rows] if sig_arr.ndim else sig_arr
-    sig = _row_sigma(sub, sub_mask, sig_in)
+    sig = _row_sigma(sub, sub_mask, _given_rows(sigma, np.asarray(rows)))
     x = _prefill(sub, sub_mask)
     mean = x.mean(axis=1, keepdims=True)
     z = (x - mean) / sig[:, None]
