@@ -207,7 +207,36 @@ def test_provenance_group(tmp_path: Path) -> None:
     # A rewrite replaces the group instead of adding a second one.
     again = _ezc3d(rio.write(rio.read(out), tmp_path / "again.c3d"))
     assert list(again["parameters"]).count("RANKFILL") == 1
-    assert again["parameters"]["RANKFILL"]["METHOD"]["value"] == ["none"]
+    # The rewrite filled nothing, but its marks are still that fill's.
+    assert again["parameters"]["RANKFILL"]["METHOD"]["value"] == [filled.fill_report.method]
+    # A motion rankfill did not fill says so.
+    plain = _ezc3d(rio.write(m, tmp_path / "plain.c3d"))
+    assert plain["parameters"]["RANKFILL"]["METHOD"]["value"] == ["none"]
+
+
+def test_rewrites_keep_the_fill_method_so_fills_stay_rankfills(tmp_path: Path) -> None:
+    from rankfill.viz.viewer import FILLED, INTERPOLATED, sample_status
+
+    m = c3d.read(SAMPLE_C3D)
+    filled = rankfill.fill(m, method="pchip")
+    n = int((filled.filled & ~filled.missing).sum())
+    back = rio.read(rio.write(filled, tmp_path / "filled.c3d"))
+    # A crop and a conversion through TRC (its side file lists the fills) rewrite the marks
+    # without filling: ezc3d must still read who filled them, and the viewer call them fills.
+    crop = back.select_frames(10, 60)
+    n_crop = int((crop.filled & ~crop.missing).sum())
+    with pytest.warns(UserWarning, match="TRC holds the points only"):
+        trc = rio.read(rio.write(back, tmp_path / "filled.trc"))
+    for motion, name, method, count in (
+        (crop, "crop.c3d", "pchip", n_crop),
+        (trc, "from_trc.c3d", "unrecorded", n),
+    ):
+        out = rio.write(motion, tmp_path / name)
+        grp = _ezc3d(out)["parameters"]["RANKFILL"]
+        assert grp["METHOD"]["value"] == [method], name
+        assert grp["FILLED"]["value"][0] == count > 0
+        status = sample_status(rio.read(out))
+        assert (status == FILLED).sum() == count and not (status == INTERPOLATED).any(), name
 
 
 def test_fewer_markers_keep_the_rest_of_the_file(shared_data: Path, tmp_path: Path) -> None:

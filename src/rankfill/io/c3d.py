@@ -40,7 +40,9 @@ Provenance
     ("rankfill"), ``VERSION``, ``METHOD`` (the fill method of ``Motion.fill_report``, "none"
     without one), ``DATE`` (UTC, ISO 8601), ``FILLED`` (samples marked filled) and
     ``ZERO_IS_DATA`` (1: every missing sample has a negative word). A file rewritten by
-    rankfill gets a fresh group.
+    rankfill gets a fresh group; one that keeps an earlier rankfill fill's marks without filling
+    again (a crop, a denoise, a conversion) keeps that fill's ``METHOD`` (``"unrecorded"`` when
+    it comes from a TRC, CSV, BVH or AMC with rankfill's side file, which names none).
 
 Frames and cropping
     ``Motion.first_frame`` is the header's first frame (0 in some files, e.g. Kinetics
@@ -624,10 +626,19 @@ def _set_provenance(raw: RawC3D, motion: Motion) -> None:
     method = str(getattr(report, "method", "") or "")
     group = Group(gid, PROVENANCE_GROUP, "Written by rankfill (motion-capture gap filling)")
     n_filled = int((motion.filled & ~motion.missing).sum())
+    if not method and n_filled:
+        # A rewrite (a crop, a denoise, a conversion) keeps an earlier fill's marks: "none" would
+        # say they are the capture software's, and the viewer would show rankfill's fills as
+        # the input's own interpolation.
+        method = _earlier_method(motion)
     values: list[tuple[str, object, str]] = [
         ("SOFTWARE", "rankfill", "Software that wrote this file"),
         ("VERSION", __version__, "rankfill version"),
-        ("METHOD", method or "none", "Fill method (none: not filled by rankfill)"),
+        (
+            "METHOD",
+            method or "none",
+            "Fill method (none: not filled by rankfill; unrecorded: its method is not known)",
+        ),
         ("DATE", datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ"), "Date written (UTC)"),
         # A float: a 16-bit integer parameter cannot count past 32767.
         ("FILLED", float(n_filled), "Samples marked filled (residual word 0)"),
@@ -636,6 +647,23 @@ def _set_provenance(raw: RawC3D, motion: Motion) -> None:
     for name, value, desc in values:
         group.params[name] = make_param(name, gid, value, description=desc)
     raw.groups[PROVENANCE_GROUP] = group
+
+
+def _earlier_method(motion: Motion) -> str:
+    """The method of the rankfill fill whose marks ``motion`` carries from the file it was read
+    from: the METHOD of a rankfill C3D, ``"unrecorded"`` for a text file with rankfill's side
+    file of filled samples (it names no method), else ``""`` (the marks are the file's own)."""
+    from .filled_flags import is_ours, side_path
+
+    src = motion.source
+    if isinstance(src, C3DSource):
+        prm = src.raw.param(PROVENANCE_GROUP, "METHOD")
+        text = prm.strings() if prm is not None else []
+        return text[0] if text and text[0] not in ("", "none") else ""
+    path = motion.source_path
+    if path is not None and is_ours(side_path(path)):
+        return "unrecorded"
+    return ""
 
 
 def source_summary(motion: Motion) -> dict[str, Any]:

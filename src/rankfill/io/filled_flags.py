@@ -55,7 +55,7 @@ def write_side_file(
     side = side_path(path)
     filled = motion.filled & ~motion.missing
     if not filled.any():
-        if side.exists() and _is_ours(side):
+        if side.exists() and is_ours(side):
             with contextlib.suppress(OSError):
                 side.unlink()
         return None
@@ -70,7 +70,8 @@ def write_side_file(
     return side
 
 
-def _is_ours(side: Path) -> bool:
+def is_ours(side: Path) -> bool:
+    """True when ``side`` is a side file rankfill wrote (its first line says so)."""
     try:
         with open(side, encoding="utf-8", errors="replace") as fh:
             return fh.readline().startswith(_MAGIC)
