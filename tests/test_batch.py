@@ -694,3 +694,27 @@ def test_cli_passes_the_trust_options_to_fill(tmp_path: Path) -> None:
             ),
         }
     assert rankfill.fill(motion, "pchip", max_error=0.5).missing.sum() > 0  # some left at 0.5 mm
+
+
+def test_quiet_batch_still_names_the_files_that_failed(tmp_path: Path) -> None:
+    # --quiet drops the table; the failures must still be said (they were not, while the
+    # warnings were): exit status 1 alone does not say which take to look at.
+    src = tmp_path / "in"
+    src.mkdir()
+    shutil.copyfile(data.SAMPLE_C3D, src / "good.c3d")
+    (src / "cut.c3d").write_bytes(data.SAMPLE_C3D.read_bytes()[:3000])
+    (src / "bad.bvh").write_text("not a bvh\n")
+    res = subprocess.run(
+        _cli("batch", str(src), "-o", str(tmp_path / "out"), "-m", "pchip", "-w", "1", "-q"),
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert res.returncode == 1, res.stderr
+    assert res.stdout == ""  # no table
+    failed = [line for line in res.stderr.splitlines() if line.startswith("failed: ")]
+    report = json.loads((tmp_path / "out" / "rankfill-batch.json").read_text())
+    assert len(failed) == report["n_failed"] == 2
+    assert any(str(src / "cut.c3d") in line for line in failed)
+    assert any(str(src / "bad.bvh") in line for line in failed)
+    assert "Traceback" not in res.stderr

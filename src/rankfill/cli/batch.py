@@ -140,6 +140,13 @@ def batch_command(
         print_json(report.as_dict())
     elif not quiet:
         _summary(report)
+    else:
+        # Quiet drops the table, not the failures: an exit status of 1 with nothing said would
+        # leave the files to be found in the JSON report (the warnings below are printed too).
+        for _file, error in report.failed:
+            err_console.print(Text.assemble(("failed: ", "red"), visible(str(error))))
+        for _file, reason in report.pending:
+            err_console.print(Text.assemble(("not run: ", "yellow"), visible(reason)))
     for pattern in report.unmatched_patterns:
         err_console.print(
             Text.assemble(("warning: ", "yellow"), visible(f"no motion files match {pattern!r}"))
