@@ -718,3 +718,24 @@ def test_quiet_batch_still_names_the_files_that_failed(tmp_path: Path) -> None:
     assert any(str(src / "cut.c3d") in line for line in failed)
     assert any(str(src / "bad.bvh") in line for line in failed)
     assert "Traceback" not in res.stderr
+
+
+def test_nothing_to_do_says_what_would_help(tmp_path: Path) -> None:
+    # Outputs of an earlier batch are refused as inputs by the record beside them, in whatever
+    # output folder: "choose another output folder" (the only advice given) did not help.
+    first = tmp_path / "filled"
+    rankfill.batch(str(data.SAMPLE_C3D), first, method="pchip", workers=1)
+    outputs = f"{first}/*.c3d"
+    with pytest.raises(InputError) as err:
+        plan([outputs], tmp_path / "again")
+    assert "1 written by an earlier batch" in str(err.value)
+    assert "choose another output folder" not in str(err.value)
+    # Copied without its record, the output is a take like any other.
+    copy = tmp_path / "copy"
+    copy.mkdir()
+    shutil.copyfile(first / data.SAMPLE_C3D.name, copy / data.SAMPLE_C3D.name)
+    pairs, _ = plan([f"{copy}/*.c3d"], tmp_path / "again")
+    assert [s.name for s, _ in pairs] == [data.SAMPLE_C3D.name]
+    # Files inside the output folder itself: there another folder is the answer.
+    with pytest.raises(InputError, match=r"1 inside the output folder .*choose another"):
+        plan([outputs], first)

@@ -299,6 +299,7 @@ def plan(patterns: Sequence[str], out_dir: str | Path) -> tuple[list[tuple[Path,
     pairs: list[tuple[Path, Path]] = []
     seen: set[Path] = set()
     inside_out = 0
+    earlier_outputs = 0
     unmatched: list[str] = []
     for pattern in patterns:
         literal = Path(pattern)
@@ -326,8 +327,11 @@ def plan(patterns: Sequence[str], out_dir: str | Path) -> tuple[list[tuple[Path,
             # An earlier batch's output (its record beside it, in this output folder or in
             # another one inside the input tree) is never an input: re-runs would fill their
             # own outputs again, and the tree would grow with every run.
-            if real.is_relative_to(out) or sidecar_path(src).is_file():
+            if real.is_relative_to(out):
                 inside_out += 1
+                continue
+            if sidecar_path(src).is_file():
+                earlier_outputs += 1
                 continue
             if real in seen:
                 already += 1  # an earlier pattern's file: matched, not new
@@ -342,14 +346,23 @@ def plan(patterns: Sequence[str], out_dir: str | Path) -> tuple[list[tuple[Path,
         if len(pairs) == n_before and not already:
             unmatched.append(pattern)
     if not pairs:
+        # Each reason says what would help: another output folder does not make an earlier
+        # batch's outputs inputs (their records beside them do that).
+        why = []
+        if inside_out:
+            why.append(
+                f"{inside_out} inside the output folder {out_dir}, never inputs: choose another"
+                " output folder"
+            )
+        if earlier_outputs:
+            why.append(
+                f"{earlier_outputs} written by an earlier batch (a .NAME{SIDECAR_SUFFIX} record"
+                " beside each), never inputs: batch their inputs again, or copy them elsewhere"
+                " without the records"
+            )
         raise InputError(
             f"no motion files match {' '.join(repr(p) for p in patterns)}"
-            + (
-                f" outside the output folder {out_dir} ({inside_out} inside it or written by an"
-                " earlier batch are never inputs: choose another output folder)"
-                if inside_out
-                else ""
-            )
+            + (f" ({'; '.join(why)})" if why else "")
         )
     return pairs, unmatched
 
