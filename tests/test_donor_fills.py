@@ -194,6 +194,35 @@ def test_rigid_takes_a_cluster_rigid_with_itself_not_only_with_the_point() -> No
     assert found is not None and found[1] > 1.0
 
 
+def test_shared_spreads_are_those_of_the_data() -> None:
+    """``Rigidity.shared`` hands the same spreads to every caller with equal data (a copy, or
+    other values where unseen), new ones for other data, and each is the standard deviation of
+    the pair's distance over the frames both are seen (numpy's nanstd, the definition)."""
+    from rankfill.solvers import _donors
+    from rankfill.solvers._donors import Rigidity
+
+    rng = np.random.default_rng(3)
+    pos = rng.normal(size=(60, 6, 3)).cumsum(axis=0)
+    seen = rng.random((60, 6)) > 0.2
+    pos[~seen] = np.nan
+    first = Rigidity.shared(pos, seen)
+    other = pos.copy()
+    other[~seen] = 1e3  # unseen values do not enter the spreads
+    assert Rigidity.shared(other, seen.copy()) is first
+    moved = pos.copy()
+    moved[seen[:, 2].argmax(), 2] += 1.0
+    assert Rigidity.shared(moved, seen) is not first
+    d = np.linalg.norm(pos[:, :1] - pos[:, 1:], axis=2)  # NaN where either is unseen
+    np.testing.assert_allclose(first.row(0)[1:], np.nanstd(d, axis=0), rtol=1e-12)
+    assert first.row(0)[0] == np.inf
+    np.testing.assert_array_equal(first.row(3), Rigidity(pos, seen).row(3))
+    # Bounded: the oldest are let go.
+    for k in range(_donors.SHARED_TAKES + 1):
+        Rigidity.shared(pos + k + 1.0, seen)
+    assert len(Rigidity._cache) <= _donors.SHARED_TAKES
+    assert Rigidity.shared(pos, seen) is not first
+
+
 def test_fill_does_not_trust_a_rigid_cluster_missing_a_donor_during_the_gap() -> None:
     """Validation hides runs of the point where all its rigid partners are seen and the rigid
     model reproduces them exactly; if one partner is missing during the real gap the model fills

@@ -627,7 +627,9 @@ def _fill(
         # The same for the segment model, from its own clusters (the donors least varying in
         # distance to the point).
         # One measure of how rigidly the points move together, for both (the costly part).
-        rigidity = Rigidity(motion.positions, np.asarray(~np.isnan(motion.positions).any(axis=2)))
+        rigidity = Rigidity.shared(
+            motion.positions, np.asarray(~np.isnan(motion.positions).any(axis=2))
+        )
         clusters = (
             gap_clusters(motion.positions, unique, best=False, rigidity=rigidity)
             if "rigid" in alts

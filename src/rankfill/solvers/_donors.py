@@ -4,9 +4,12 @@ rigidly two points move together."""
 
 from __future__ import annotations
 
+import hashlib
+import threading
+from collections import OrderedDict
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
-from typing import Any, TypeVar
+from typing import Any, ClassVar, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -195,6 +198,13 @@ def serve(
 
 #: The rigidity of a pair is measured over at most this many frames, evenly spaced.
 RIGIDITY_FRAMES = 3000
+#: :meth:`Rigidity.shared` keeps the spreads of this many recent takes (or windows), and of
+#: fewer when their arrays exceed SHARED_BYTES: one fill asks for the same observed data's
+#: spreads many times (the rigid and segment models, their validation runs, the disagreement
+#: models and the second pass): on 300 markers x 6000 frames, 17 times for 3 distinct data, and
+#: the pairs computed again were 13 % of the fill's time.
+SHARED_TAKES = 4
+SHARED_BYTES = 256 * 2**20
 
 
 class Rigidity:
@@ -224,6 +234,50 @@ class Rigidity:
         self._order: dict[int, NDArray[np.intp]] = {}
         #: Results of callers that depend only on these spreads, kept for the next gap.
         self.memo: dict[Any, Any] = {}
+
+    _cache: ClassVar[OrderedDict[bytes, Rigidity]] = OrderedDict()
+    _cache_lock: ClassVar[threading.Lock] = threading.Lock()
+
+    @classmethod
+    def shared(cls, pos: Array, seen: NDArray[np.bool_]) -> Rigidity:
+        """The spreads of this observed data: the one already made for the same ``pos`` and
+        ``seen`` (equal bytes) in this process, if it is among the recent ones, else a new one.
+
+        The spreads are a function of the data alone, so every caller may share them (and
+        the memo of results that depend only on them); pairs are computed when first asked,
+        by whichever caller asks first.
+        """
+        if seen.shape[0] > RIGIDITY_FRAMES:
+            step = int(np.ceil(seen.shape[0] / RIGIDITY_FRAMES))
+            pos, seen = pos[::step], seen[::step]
+        digest = hashlib.blake2b(digest_size=16)
+        digest.update(repr((pos.shape, seen.shape)).encode())
+        digest.update(np.ascontiguousarray(seen).tobytes())
+        digest.update(np.ascontiguousarray(np.where(seen[:, :, None], pos, 0.0)).tobytes())
+        key = digest.digest()
+        with cls._cache_lock:
+            got = cls._cache.get(key)
+            if got is not None:
+                cls._cache.move_to_end(key)
+                return got
+        made = cls(pos, seen)
+        with cls._cache_lock:
+            cls._cache[key] = made
+            total = sum(r.nbytes for r in cls._cache.values())
+            while len(cls._cache) > 1 and (len(cls._cache) > SHARED_TAKES or total > SHARED_BYTES):
+                _, old = cls._cache.popitem(last=False)
+                total -= old.nbytes
+        return made
+
+    @property
+    def nbytes(self) -> int:
+        """Memory held by the coordinates and the spreads."""
+        return (
+            sum(c.nbytes for c in self._coords)
+            + self._seen.nbytes
+            + self._spread.nbytes
+            + self._known.nbytes
+        )
 
     def __call__(self, p: int, others: list[int]) -> Array:
         return np.asarray(self.row(p)[others])

@@ -49,7 +49,7 @@ def pattern(
     out = pos.copy()
     used: dict[str, int] = {}
     n_gaps = n_served = 0
-    rigidity = Rigidity(pos, seen)
+    rigidity = Rigidity.shared(pos, seen)
     for gap in gaps(seen):
         n_gaps += 1
         pool = candidates(table, gap, seen)

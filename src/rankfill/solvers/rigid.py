@@ -229,7 +229,7 @@ def gap_clusters(
     """
     seen = np.asarray(~np.isnan(positions).any(axis=2))
     if rigidity is None:
-        rigidity = Rigidity(positions, seen)
+        rigidity = Rigidity.shared(positions, seen)
     n_frames = seen.shape[0]
     out = []
     for p, a, b in gaps:
@@ -275,7 +275,7 @@ def rigid(
     used: dict[str, list[int]] = {}
     spread: dict[str, float] = {}
     n_gaps = 0
-    rigidity = Rigidity(pos, seen)
+    rigidity = Rigidity.shared(pos, seen)
     for gap in gaps(seen):
         n_gaps += 1
         if wanted_pt is not None and not wanted_pt[gap.start : gap.stop, gap.point].any():

@@ -102,7 +102,7 @@ def segment_clusters(
     sought, inf). ``rigidity``: the take's :class:`Rigidity`, when the caller has it."""
     seen = np.asarray(~np.isnan(positions).any(axis=2))
     if rigidity is None:
-        rigidity = Rigidity(positions, seen)
+        rigidity = Rigidity.shared(positions, seen)
     out: list[tuple[list[int] | None, float, float]] = []
     for p, a, b in gaps:
         gap = Gap(p, a, b, seen.shape[0])
@@ -247,7 +247,7 @@ def segment(
     out = pos.copy()
     used: dict[str, list[int]] = {}
     n_gaps = loose = 0
-    rigidity = Rigidity(pos, seen)
+    rigidity = Rigidity.shared(pos, seen)
     fits: dict[tuple[int, tuple[int, ...]], SegmentFit] = {}
     for gap in gaps(seen):
         n_gaps += 1
