@@ -146,14 +146,15 @@ def candidates(
 ) -> list[int]:
     """Donors that may serve ``gap``: seen on every frame of the gap and at its anchors."""
     n_points = seen.shape[1]
+    ok = np.asarray(seen[gap.span].all(axis=0))
+    ok[gap.point] = False
     if table is None:
-        pool = list(range(n_points))
-    elif isinstance(table, dict):
+        return [int(q) for q in np.flatnonzero(ok)]
+    if isinstance(table, dict):
         pool = table.get(gap.point, list(range(n_points)) if not table else [])
     else:
         pool = table
-    ok = np.asarray(seen[gap.span].all(axis=0))
-    return [q for q in pool if q != gap.point and ok[q]]
+    return [q for q in pool if ok[q]]
 
 
 _Found = TypeVar("_Found")

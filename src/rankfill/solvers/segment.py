@@ -76,7 +76,7 @@ def choose_donors(
     pool_a = np.asarray(pool, dtype=np.intp)
     spread = rigidity.row(gap.point)[pool_a]
     ranked = np.argsort(spread, kind="stable")
-    order = [int(pool_a[i]) for i in ranked if np.isfinite(spread[i])]
+    order = pool_a[ranked[np.isfinite(spread[ranked])]].tolist()
     if len(order) < 3:
         return None
     cluster = order[:n_donors]
