@@ -135,6 +135,20 @@ def test_batch_with_a_corrupt_file_then_resume(tmp_path: Path, shared_data: Path
     assert {p: p.stat().st_mtime_ns for p in mtimes} == mtimes  # nothing rewritten
 
 
+def test_an_amc_without_its_skeleton_says_what_batch_needs(tmp_path: Path) -> None:
+    """batch has no --skeleton: its message for an AMC with no ASF beside it says where the
+    skeleton must be (beside the AMC, named after the subject), and that is enough."""
+    src = tmp_path / "in"
+    src.mkdir()
+    shutil.copyfile(data.CMU_07_01_AMC, src / "07_01.amc")
+    rep = rankfill.batch(str(src / "*.amc"), tmp_path / "out", method="pchip", workers=1)
+    assert not rep.done and len(rep.failed) == 1
+    assert "for rankfill batch, put it beside the AMC as 07.asf" in rep.failed[0][1]
+    shutil.copyfile(data.CMU_07_ASF, src / "07.asf")
+    again = rankfill.batch(str(src / "*.amc"), tmp_path / "out", method="pchip", workers=1)
+    assert len(again.done) == 1 and not again.failed
+
+
 def test_cli_usage_errors_exit_2(tmp_path: Path) -> None:
     runner = CliRunner()
     src = tmp_path / "t.c3d"

@@ -983,12 +983,13 @@ def find_asf(amc_path: str | Path) -> Path:
         found = ", ".join(f.name for f in candidates)
         raise InputError(
             f"{amc}: several ASF skeletons beside it ({found}) and none is named "
-            f"{subject}.asf; pass the one to use with --skeleton PATH (skeleton= in Python)"
+            f"{subject}.asf; pass the one to use with --skeleton PATH (skeleton= in Python; "
+            f"for rankfill batch, name it {subject}.asf)"
         )
     raise InputError(
         f"{amc}: no ASF skeleton found (looked for {subject}.asf in {folder}); an AMC file "
         "holds joint angles only, pass its subject's skeleton with --skeleton PATH.asf "
-        "(skeleton= in Python)"
+        f"(skeleton= in Python; for rankfill batch, put it beside the AMC as {subject}.asf)"
     )
 
 
