@@ -573,3 +573,21 @@ def test_view_compare_says_what_differs(tmp_path: Path) -> None:
         "view", data.SAMPLE_C3D, "--compare", tmp_path / "rev.npz", "-o", tmp_path / "x.html"
     )
     assert code == 2 and "the same points in another order" in err
+
+
+@pytest.mark.parametrize("fmt", ["--csv", "--json"])
+def test_a_closed_output_pipe_is_not_reported_as_bad_input(fmt: str) -> None:
+    # `rankfill gaps take.c3d --csv | head -1`: the reader closes the pipe. That printed
+    # "error: Broken pipe" and exit status 2 (bad input); now quiet, status 1 (as click's).
+    with subprocess.Popen(
+        [sys.executable, "-m", "rankfill", "gaps", str(data.SAMPLE_C3D), fmt],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        env={**os.environ, "COLUMNS": "200"},
+    ) as proc:
+        assert proc.stdout is not None and proc.stderr is not None
+        proc.stdout.close()  # before the command writes anything: every write meets EPIPE
+        err = proc.stderr.read().decode()
+        status = proc.wait(timeout=120)
+    assert status == 1
+    assert "error" not in err and "Traceback" not in err

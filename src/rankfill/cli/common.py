@@ -72,7 +72,7 @@ F = TypeVar("F", bound=Callable[..., Any])
 
 def handle_errors(func: F) -> F:
     """Turn a :class:`RankfillError`, ``MemoryError`` or ``OSError`` into one line on stderr and
-    exit status 2 (never a traceback)."""
+    exit status 2 (never a traceback); a closed stdout (a pipe into ``head``) exits 1 quietly."""
 
     @functools.wraps(func)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
@@ -114,6 +114,11 @@ def handle_errors(func: F) -> F:
                 highlight=False,
             )
             raise typer.Exit(EXIT_BAD_INPUT) from None
+        except BrokenPipeError:
+            # stdout closed by its reader (`rankfill gaps take.c3d --csv | head`): not an
+            # error of the input. Click silences the stream and exits 1, as it does for the
+            # commands whose output fails outside this wrapper.
+            raise
         except OSError as exc:
             # An output that cannot be written (read-only folder, full disk) after the work.
             where = f"{_target_of(exc.filename)}: " if exc.filename else ""
