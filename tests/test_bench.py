@@ -201,3 +201,17 @@ def test_bench_svt_timing(shared_data: Path) -> None:
     assert sec["holds"] == (ratio >= 100)
     md = res["markdown"]
     assert "`svt` runs only in `random50`" in md and f"`{bench.SVT_PAPER}` / auto" in md
+
+
+def test_bench_help_states_the_quick_runs_settings(shared_data: Path) -> None:
+    # `--max-seconds` said "(default 20)" while `--quick` crops to 5 s.
+    from rankfill.cli import app
+
+    res = bench.run_bench(shared_data, methods=["linear"], regimes=["whole_marker"], quick=True)
+    s = res["settings"]
+    n_cmu = sum(t["take"].startswith("cmu_") for t in res["takes"])
+    out = CliRunner().invoke(app, ["bench", "--help"], env={"COLUMNS": "300"}).stdout
+    text = " ".join(out.replace("│", " ").split())
+    assert (n_cmu, len(res["takes"]) - n_cmu, s["max_seconds"], s["repeats"]) == (6, 2, 5.0, 1)
+    assert "6 CMU trials and 2 C3D takes of 5 s, 1 repeat" in text
+    assert "(default 20; 5 with --quick)" in text and "(default 2; 1 with --quick)" in text

@@ -29,7 +29,12 @@ def bench(
         ),
     ] = None,
     quick: Annotated[
-        bool, typer.Option("--quick", help="Fewer, shorter takes (about a minute).")
+        bool,
+        typer.Option(
+            "--quick",
+            help="Fewer, shorter takes: 6 CMU trials and 2 C3D takes of 5 s, 1 repeat (about two "
+            "minutes on 2 cores).",
+        ),
     ] = False,
     out: Annotated[
         Path | None,
@@ -63,7 +68,9 @@ def bench(
     max_seconds: Annotated[
         float | None,
         typer.Option(
-            "--max-seconds", min=0.1, help="Crop each take to its middle S seconds (default 20)."
+            "--max-seconds",
+            min=0.1,
+            help="Crop each take to its middle S seconds (default 20; 5 with --quick).",
         ),
     ] = None,
     slow_everywhere: Annotated[
