@@ -26,3 +26,27 @@ def test_readme_quick_start_matches_ci() -> None:
     assert len(commands) == 2 and commands[0].endswith("rankfill demo")
     ci = (README.parent / ".ci" / "run").read_text(encoding="utf-8")
     assert commands[1] in ci.splitlines(), "CI runs the README's test command exactly"
+
+
+def test_every_public_name_has_a_numpy_style_docstring() -> None:
+    # FillReport, CleanReport, GapTable, available_methods and write had one line or no
+    # Parameters section; the README points at them as the API.
+    import inspect
+
+    import rankfill
+
+    def sections(obj: object) -> set[str]:
+        doc = inspect.getdoc(obj) or ""
+        return set(re.findall(r"^(\w+)\n-{3,}$", doc, re.M))
+
+    for name in rankfill.__all__:
+        if name == "__version__":
+            continue
+        obj = getattr(rankfill, name)
+        assert (inspect.getdoc(obj) or "").strip(), name
+        if isinstance(obj, type) and issubclass(obj, Exception):
+            continue  # a sentence; FormatError's arguments have their section
+        if isinstance(obj, type):
+            assert sections(obj) & {"Attributes", "Parameters"}, name
+        else:
+            assert {"Parameters", "Returns"} <= sections(obj), name

@@ -127,7 +127,29 @@ class CleanEvent:
 
 @dataclass
 class CleanReport:
-    """What :func:`clean` did (``motion.report`` of its result)."""
+    """What :func:`clean` did (``motion.report`` of its result).
+
+    Attributes
+    ----------
+    events
+        Every spike and swap found and repaired (:class:`CleanEvent`, in the file's frames).
+    spike_samples, swapped_samples
+        Samples removed as spikes, and samples whose labels were swapped back.
+    filled_samples
+        Samples filled where spikes were removed.
+    fill, denoise
+        The :func:`rankfill.fill` and :func:`rankfill.denoise` reports (``as_dict()``), or
+        None when not run.
+    seconds
+        Wall time.
+    reference_frames
+        Frames (the file's numbering) at the start or end holding a reference pose (a T-pose),
+        left as they are and not searched.
+    unconfirmed_spikes
+        Spikes found but not confirmed by their fill, left as they were.
+    n_spikes, n_swaps
+        Numbers of spike and swap events (properties).
+    """
 
     events: list[CleanEvent] = field(default_factory=list)
     spike_samples: int = 0

@@ -66,6 +66,30 @@ class DenoiseReport:
     before and after; ``max_change`` the largest 3-D distance a sample moved, in memory (a C3D
     written with integer storage rounds it again to its scale). ``guarded_points`` are the
     points whose RMS change the guard pulled back to twice their noise level.
+
+    Attributes
+    ----------
+    method
+        The method that ran (``"lowrank-smooth"`` for ``auto``, ``"butterworth"``, ...).
+    units
+        The motion's length unit.
+    noise_level, noise_level_mm
+        Median estimated (or given) noise standard deviation, in ``units`` and in mm; None
+        for methods that use none.
+    noise_level_per_point
+        Each point's noise level (RMS of its coordinates' estimates), keyed by name.
+    rms_change, rms_change_mm
+        RMS change per coordinate over the samples observed before and after.
+    max_change
+        Largest 3-D distance a sample moved, in ``units``.
+    changed_samples, filled_samples
+        Samples that changed; samples filled (0: gaps stay gaps).
+    guarded_points
+        Points the guard pulled back.
+    solver
+        What the solver reported.
+    seconds
+        Wall time.
     """
 
     method: str

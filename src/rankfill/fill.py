@@ -277,7 +277,36 @@ class UnfilledGap:
 
 @dataclass
 class FillReport:
-    """What :func:`fill` did to a motion."""
+    """What :func:`fill` did to a motion (``fill_report`` of its result).
+
+    Attributes
+    ----------
+    method
+        The method asked for (``"auto"``, ``"pchip"``, ...).
+    n_filled_samples
+        Samples (point x frame) this fill produced.
+    filled_points
+        Names of the points with at least one filled sample.
+    longest_gap_filled_frames, longest_gap_filled_seconds
+        The longest gap filled, in frames and in seconds.
+    unfilled
+        The runs left missing on purpose (:class:`UnfilledGap`, each with its ``reason``).
+    gaps
+        Every gap, filled or not: one :class:`GapReport` each, with its predicted error.
+    constraints
+        The distances the filled samples were held to (how many, learned or skeleton).
+    settings
+        The options the fill ran with.
+    solver
+        What the solver reported, one dict per window.
+    prior
+        Points missing for the whole take that a motion-library prior placed, and their samples.
+    second_pass
+        What the second pass did (``second_pass=``): gaps refilled, gaps changed, refill
+        calls, or why it was not run.
+    seconds
+        Wall time of the fill.
+    """
 
     method: str
     n_filled_samples: int = 0

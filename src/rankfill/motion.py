@@ -343,7 +343,22 @@ class GapInfo:
 
 @dataclass
 class GapTable:
-    """Per-point gap statistics of a motion (what ``rankfill info`` prints)."""
+    """Per-point gap statistics of a motion (what ``rankfill info`` prints).
+
+    Made by :meth:`GapTable.of`; :meth:`per_point` gives one row per point.
+
+    Attributes
+    ----------
+    point_names
+        The motion's point names, in order.
+    frame_rate
+        Frames per second.
+    n_frames
+        Frames in the motion.
+    gaps
+        Every run of consecutive missing frames of one point (``GapInfo``: 0-based ``point``
+        index, ``start``, ``stop`` exclusive).
+    """
 
     point_names: list[str]
     frame_rate: float

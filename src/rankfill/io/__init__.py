@@ -74,6 +74,11 @@ def read(
         (BVH otherwise guesses it from the figure's height); TRC: overrides the header; C3D,
         AMC and NPZ: positions are converted to it.
 
+    Returns
+    -------
+    Motion
+        Positions ``(n_frames, n_points, 3)``, NaN where a sample is missing.
+
     Raises
     ------
     FormatError
@@ -200,9 +205,19 @@ def write(motion: Motion, path: str | Path, **options: Any) -> Path:
     """Write ``motion`` to ``path`` atomically, choosing the writer from the extension.
 
     Missing samples are written in the format's own convention. The motion's source file is never
-    overwritten. TRC and CSV outputs of a motion with filled samples get a side file
+    overwritten. TRC, CSV, BVH and AMC outputs of a motion with filled samples get a side file
     ``PATH.filled`` listing them (see :mod:`rankfill.io.filled_flags`); :func:`read` restores
     ``Motion.filled`` from it.
+
+    Parameters
+    ----------
+    motion
+        The motion to write.
+    path
+        ``.c3d``, ``.trc``, ``.csv`` or ``.npz``; ``.bvh`` or ``.amc`` for a motion read from
+        that format (``.amc`` also writes its ``.asf`` beside it).
+    **options
+        Passed to the format's writer.
 
     Returns
     -------

@@ -114,7 +114,19 @@ def _load_all() -> None:
 
 
 def available_methods(kind: Kind | None = None) -> list[str]:
-    """Names of the registered methods, of one ``kind`` when given."""
+    """Names of the registered methods, of one ``kind`` when given.
+
+    Parameters
+    ----------
+    kind
+        ``"completion"`` (gap fillers, for :func:`complete` and :func:`rankfill.fill`) or
+        ``"denoiser"`` (for :func:`rankfill.denoise`); None for every method.
+
+    Returns
+    -------
+    list of str
+        The names, sorted.
+    """
     _load_all()
     return sorted(n for n, s in _REGISTRY.items() if kind is None or s.kind == kind)
 
