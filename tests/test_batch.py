@@ -739,3 +739,22 @@ def test_nothing_to_do_says_what_would_help(tmp_path: Path) -> None:
     # Files inside the output folder itself: there another folder is the answer.
     with pytest.raises(InputError, match=r"1 inside the output folder .*choose another"):
         plan([outputs], first)
+
+
+def test_a_rerun_skips_by_the_record_beside_each_output(tmp_path: Path) -> None:
+    # `batch --help` said a re-run skips a file when "the last report" shows it up to date; the
+    # record beside each output decides, with or without OUT_DIR/rankfill-batch.json.
+    from rankfill.cli import app
+
+    src = tmp_path / "takes"
+    src.mkdir()
+    shutil.copy(data.SAMPLE_C3D, src / "a.c3d")
+    out = tmp_path / "out"
+    args = ["batch", str(src), "-o", str(out), "--workers", "1", "--method", "pchip", "--json"]
+    assert json.loads(CliRunner().invoke(app, args).stdout)["n_done"] == 1
+    assert (out / ".a.c3d.rankfill.json").is_file()
+    (out / "rankfill-batch.json").unlink()
+    again = json.loads(CliRunner().invoke(app, args).stdout)
+    assert (again["n_done"], again["n_skipped"]) == (0, 1)
+    help_text = CliRunner().invoke(app, ["batch", "--help"], env={"COLUMNS": "300"}).stdout
+    assert "the record beside its output" in " ".join(help_text.replace("│", " ").split())

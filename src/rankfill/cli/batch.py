@@ -95,8 +95,9 @@ def batch_command(
 
     Outputs keep the input format (an AMC with its ASF beside it; QTM .tsv becomes .npz) and
     always land inside OUT_DIR. A take that fails is listed in OUT_DIR/rankfill-batch.json and
-    the others go on. Re-running skips a file only when the last report shows its output was
-    made from the same input (size and times) with the same method and options. Patterns match
+    the others go on. Re-running skips a file only when the record beside its output
+    (.NAME.rankfill.json) shows it was made from the same input (size and times) with the same
+    method and options. Patterns match
     extensions in any case (*.c3d matches .C3D) and ** never follows links to folders. Local
     workers are processes joined by pipes (no network port); --scheduler hands the work to a
     Dask cluster, which runs whatever its clients send: secure it (TLS, private network). Files
