@@ -46,6 +46,14 @@ def test_lowrank_non_triplet_rows_and_rank_clipping() -> None:
     obs[1, 20:40] = False
     res = complete(np.where(obs, m, np.nan), obs, method="lowrank", rank=50)
     assert res.rank == 5 and res.params["center"] is False
+    # What it did is said: the rank asked, and that a full-rank model infers nothing (the
+    # gap keeps its PCHIP start, scipy's interpolation of the row's observed samples).
+    assert res.info["rank_requested"] == 50 and "capped to 5" in res.message
+    from scipy.interpolate import PchipInterpolator
+
+    t = np.flatnonzero(obs[1])
+    start = PchipInterpolator(t, m[1, t])(np.arange(20, 40))
+    np.testing.assert_allclose(res.matrix[1, 20:40], start, atol=1e-9)
     res2 = complete(np.where(obs, m, np.nan), obs, method="lowrank", rank=2, tol=1e-10)
     assert rmse(res2.matrix, m, ~obs) < 1e-3
 

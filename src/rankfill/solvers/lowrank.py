@@ -52,6 +52,7 @@ def solve(
     """
     if isinstance(rank, bool) or not isinstance(rank, numbers.Integral) or rank < 1:
         raise InputError(f"rank must be an integer >= 1, got {rank!r}")
+    asked = int(rank)
     rank = int(min(rank, min(matrix.shape)))
     if center is None:
         center = is_triplets(matrix.shape[0])
@@ -62,6 +63,15 @@ def solve(
         matrix, mask, rank, z0, center=center, max_iter=max_iter, tol=tol, accelerate=accelerate
     )
     out = np.where(mask, matrix, res.z)
+    # A model as wide as the matrix is the matrix: nothing is inferred, the start stays.
+    note = (
+        f"; rank {asked} capped to {rank}, the matrix's smaller side: a full-rank model "
+        "leaves the missing entries at their PCHIP start"
+        if asked > rank
+        else "; a full-rank model leaves the missing entries at their PCHIP start"
+        if rank == min(matrix.shape) and not mask.all()
+        else ""
+    )
     return CompletionResult(
         matrix=out,
         rank=rank,
@@ -80,5 +90,7 @@ def solve(
             f"converged in {res.n_iter} iterations"
             if res.converged
             else f"stopped at max_iter={max_iter} (last change {res.history[-1]:.2g})"
-        ),
+        )
+        + note,
+        info={"rank_requested": asked} if asked > rank else {},
     )
