@@ -98,9 +98,10 @@ def motion_bytes(n_frames: int, n_points: int) -> int:
 
 
 def format_bytes(n: float) -> str:
-    """``n`` bytes for a person: ``512 B``, ``3.2 MB``, ``2.4 GB`` (powers of 1024)."""
-    for unit in ("B", "KB", "MB", "GB", "TB", "PB"):
-        if abs(n) < 1024 or unit == "PB":
+    """``n`` bytes for a person: ``512 B``, ``3.2 MiB``, ``2.4 GiB`` (powers of 1024, named
+    as such: the limits they are compared with are given in MiB)."""
+    for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
+        if abs(n) < 1024 or unit == "PiB":
             return f"{n:.0f} {unit}" if unit == "B" else f"{n:.1f} {unit}"
         n /= 1024
     raise AssertionError("unreachable")  # pragma: no cover
@@ -120,7 +121,7 @@ def check_bytes(path: str | Path | None, needed: int, what: str) -> None:
     prefix = f"{path}: " if path is not None else ""
     raise InputError(
         f"{prefix}{what} would need {format_bytes(needed)} of memory, over the limit of "
-        f"{format_bytes(limit)} (raise it with --max-memory MB or {ENV_VAR})"
+        f"{format_bytes(limit)} (raise it with --max-memory MIB or {ENV_VAR})"
     )
 
 

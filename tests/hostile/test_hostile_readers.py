@@ -54,7 +54,7 @@ def test_bvh_siblings_over_the_limit_refused_in_one_line(tmp_path: Path) -> None
     assert res.rc == 2
     line = measure.one_line_error(res)
     assert "siblings.bvh" in line and "10,000 frames x 10,001 points" in line
-    assert format_bytes(motion_bytes(10_000, 10_001)) in line and "500.0 MB" in line
+    assert format_bytes(motion_bytes(10_000, 10_001)) in line and "500.0 MiB" in line
     assert res.maxrss_mb < 500
 
 
@@ -275,7 +275,7 @@ def test_root_max_memory_option(tmp_path: Path) -> None:
     assert measure.cli("info", path).rc == 0
     res = measure.cli("--max-memory", "2", "info", path)
     assert res.rc == 2
-    assert "over the limit of 2.0 MB" in measure.one_line_error(res)
+    assert "over the limit of 2.0 MiB" in measure.one_line_error(res)
 
 
 def test_sigterm_mid_write_leaves_no_temporary_file(tmp_path: Path) -> None:
