@@ -194,10 +194,11 @@ def test_rigid_takes_a_cluster_rigid_with_itself_not_only_with_the_point() -> No
     assert found is not None and found[1] > 1.0
 
 
-def test_shared_spreads_are_those_of_the_data() -> None:
-    """``Rigidity.shared`` hands the same spreads to every caller with equal data (a copy, or
-    other values where unseen), new ones for other data, and each is the standard deviation of
-    the pair's distance over the frames both are seen (numpy's nanstd, the definition)."""
+def test_shared_spreads_are_those_of_the_data(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Within ``Rigidity.sharing`` (one fill), ``Rigidity.shared`` hands the same spreads to
+    every caller with equal data (a copy, or other values where unseen), new ones for other
+    data, each the standard deviation of the pair's distance over the frames both are seen
+    (numpy's nanstd, the definition); outside, and once the fill is over, nothing is kept."""
     from rankfill.solvers import _donors
     from rankfill.solvers._donors import Rigidity
 
@@ -205,22 +206,39 @@ def test_shared_spreads_are_those_of_the_data() -> None:
     pos = rng.normal(size=(60, 6, 3)).cumsum(axis=0)
     seen = rng.random((60, 6)) > 0.2
     pos[~seen] = np.nan
-    first = Rigidity.shared(pos, seen)
-    other = pos.copy()
-    other[~seen] = 1e3  # unseen values do not enter the spreads
-    assert Rigidity.shared(other, seen.copy()) is first
-    moved = pos.copy()
-    moved[seen[:, 2].argmax(), 2] += 1.0
-    assert Rigidity.shared(moved, seen) is not first
-    d = np.linalg.norm(pos[:, :1] - pos[:, 1:], axis=2)  # NaN where either is unseen
-    np.testing.assert_allclose(first.row(0)[1:], np.nanstd(d, axis=0), rtol=1e-12)
-    assert first.row(0)[0] == np.inf
-    np.testing.assert_array_equal(first.row(3), Rigidity(pos, seen).row(3))
-    # Bounded: the oldest are let go.
-    for k in range(_donors.SHARED_TAKES + 1):
-        Rigidity.shared(pos + k + 1.0, seen)
-    assert len(Rigidity._cache) <= _donors.SHARED_TAKES
-    assert Rigidity.shared(pos, seen) is not first
+    assert Rigidity.shared(pos, seen) is not Rigidity.shared(pos, seen)  # not sharing
+    with Rigidity.sharing():
+        first = Rigidity.shared(pos, seen)
+        other = pos.copy()
+        other[~seen] = 1e3  # unseen values do not enter the spreads
+        assert Rigidity.shared(other, seen.copy()) is first
+        moved = pos.copy()
+        moved[seen[:, 2].argmax(), 2] += 1.0
+        assert Rigidity.shared(moved, seen) is not first
+        d = np.linalg.norm(pos[:, :1] - pos[:, 1:], axis=2)  # NaN where either is unseen
+        np.testing.assert_allclose(first.row(0)[1:], np.nanstd(d, axis=0), rtol=1e-12)
+        assert first.row(0)[0] == np.inf
+        np.testing.assert_array_equal(first.row(3), Rigidity(pos, seen).row(3))
+        # Bounded: the oldest are let go.
+        for k in range(_donors.SHARED_TAKES + 1):
+            Rigidity.shared(pos + k + 1.0, seen)
+        assert len(Rigidity._cache) <= _donors.SHARED_TAKES
+        assert Rigidity.shared(pos, seen) is not first
+    assert not Rigidity._cache
+    # A fill shares them among its models (fewer made than asked for), and keeps none after.
+    made, asked = [], []
+    init, shared = Rigidity.__init__, Rigidity.shared.__func__  # type: ignore[attr-defined]
+    monkeypatch.setattr(Rigidity, "__init__", lambda self, *a: made.append(1) or init(self, *a))
+    monkeypatch.setattr(
+        Rigidity, "shared", classmethod(lambda cls, *a: asked.append(1) or shared(cls, *a))
+    )
+    truth = _rigid_take()
+    gapped = truth.copy()
+    gapped[40:80, 0] = np.nan
+    gapped[60:90, 6] = np.nan
+    rankfill.fill(Motion(gapped, [f"p{i}" for i in range(truth.shape[1])], 100.0))
+    assert 0 < len(made) < len(asked)
+    assert not Rigidity._cache
 
 
 def test_fill_does_not_trust_a_rigid_cluster_missing_a_donor_during_the_gap() -> None:

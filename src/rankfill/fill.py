@@ -480,28 +480,29 @@ def fill(
             positions=np.where(earlier[..., None], np.nan, motion.positions),
             filled=np.zeros_like(flagged),
         )
-    out = _fill(
-        motion,
-        method,
-        max_gap=max_gap,
-        max_error=max_error,
-        max_edge_gap=max_edge_gap,
-        points=points,
-        exclude=exclude,
-        frames=frames,
-        include_unlabelled=include_unlabelled,
-        constraints=constraints,
-        validation_rounds=validation_rounds,
-        seed=seed,
-        prior=prior,
-        window_frames=window_frames,
-        overlap_frames=overlap_frames,
-        progress=progress,
-        workers=workers,
-        second_pass=second_pass,
-        only=None,
-        options=options,
-    )
+    with Rigidity.sharing():
+        out = _fill(
+            motion,
+            method,
+            max_gap=max_gap,
+            max_error=max_error,
+            max_edge_gap=max_edge_gap,
+            points=points,
+            exclude=exclude,
+            frames=frames,
+            include_unlabelled=include_unlabelled,
+            constraints=constraints,
+            validation_rounds=validation_rounds,
+            seed=seed,
+            prior=prior,
+            window_frames=window_frames,
+            overlap_frames=overlap_frames,
+            progress=progress,
+            workers=workers,
+            second_pass=second_pass,
+            only=None,
+            options=options,
+        )
     if flagged is not None and flagged.any():
         if earlier.any():
             out = _with_earlier_fills(out, given, earlier)

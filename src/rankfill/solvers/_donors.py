@@ -8,6 +8,7 @@ import hashlib
 import threading
 from collections import OrderedDict
 from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any, ClassVar, TypeVar
 
@@ -199,11 +200,12 @@ def serve(
 
 #: The rigidity of a pair is measured over at most this many frames, evenly spaced.
 RIGIDITY_FRAMES = 3000
-#: :meth:`Rigidity.shared` keeps the spreads of this many recent takes (or windows), and of
-#: fewer when their arrays exceed SHARED_BYTES: one fill asks for the same observed data's
-#: spreads many times (the rigid and segment models, their validation runs, the disagreement
-#: models and the second pass): on 300 markers x 6000 frames, 17 times for 3 distinct data, and
-#: the pairs computed again were 13 % of the fill's time.
+#: Within :meth:`Rigidity.sharing` (one :func:`rankfill.fill`), :meth:`Rigidity.shared` keeps
+#: the spreads of this many recent takes (or windows), and of fewer when their arrays exceed
+#: SHARED_BYTES: one fill asks for the same observed data's spreads many times (the rigid and
+#: segment models, their validation runs, the disagreement models and the second pass): on 300
+#: markers x 6000 frames, 17 times for 3 distinct data, and the pairs computed again were 13 %
+#: of the fill's time. They are let go when the last fill ends.
 SHARED_TAKES = 4
 SHARED_BYTES = 256 * 2**20
 
@@ -238,16 +240,35 @@ class Rigidity:
 
     _cache: ClassVar[OrderedDict[bytes, Rigidity]] = OrderedDict()
     _cache_lock: ClassVar[threading.Lock] = threading.Lock()
+    _sharers: ClassVar[int] = 0
+
+    @classmethod
+    @contextmanager
+    def sharing(cls) -> Iterator[None]:
+        """While inside (in any thread), :meth:`shared` keeps what it makes for the next
+        caller; when the last one leaves, everything kept is let go."""
+        with cls._cache_lock:
+            cls._sharers += 1
+        try:
+            yield
+        finally:
+            with cls._cache_lock:
+                cls._sharers -= 1
+                if cls._sharers == 0:
+                    cls._cache.clear()
 
     @classmethod
     def shared(cls, pos: Array, seen: NDArray[np.bool_]) -> Rigidity:
-        """The spreads of this observed data: the one already made for the same ``pos`` and
-        ``seen`` (equal bytes) in this process, if it is among the recent ones, else a new one.
+        """The spreads of this observed data: within :meth:`sharing`, the one already made for
+        the same ``pos`` and ``seen`` (equal bytes, unseen values aside) if it is among the
+        recent ones, else a new one, kept; outside, a new one.
 
         The spreads are a function of the data alone, so every caller may share them (and
         the memo of results that depend only on them); pairs are computed when first asked,
         by whichever caller asks first.
         """
+        if not cls._sharers:
+            return cls(pos, seen)
         if seen.shape[0] > RIGIDITY_FRAMES:
             step = int(np.ceil(seen.shape[0] / RIGIDITY_FRAMES))
             pos, seen = pos[::step], seen[::step]
@@ -263,6 +284,8 @@ class Rigidity:
                 return got
         made = cls(pos, seen)
         with cls._cache_lock:
+            if not cls._sharers:
+                return made
             cls._cache[key] = made
             total = sum(r.nbytes for r in cls._cache.values())
             while len(cls._cache) > 1 and (len(cls._cache) > SHARED_TAKES or total > SHARED_BYTES):
