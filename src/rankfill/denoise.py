@@ -318,6 +318,10 @@ def denoise(
     opts = dict(options)
     if "frame_rate" in spec.options:
         opts.setdefault("frame_rate", motion.frame_rate)
+    if "units" in spec.options:
+        # The gaps' completion before denoising holds distances to a tolerance in mm: a
+        # guess from the matrix alone takes a take in cm or inches for mm.
+        opts.setdefault("units", motion.units)
     if (
         spec.uses_constraints
         and motion.skeleton is not None

@@ -651,18 +651,28 @@ def _row_sigma(matrix: Array, mask: Mask, sigma: ArrayLike | None) -> Array:
     return np.where(good, np.maximum(s, 1e-3 * ref), 1e-3 * ref)
 
 
-def _prefill(matrix: Array, mask: Mask) -> Array:
-    """Observed entries as given, unobserved ones completed by rankfill's default fill."""
+def _prefill(matrix: Array, mask: Mask, units: str | None = None) -> Array:
+    """Observed entries as given, unobserved ones completed by rankfill's default fill (in
+    ``units``, which sets the tolerance of the distances it holds; default: guessed by
+    ``auto``, mm or m)."""
     if mask.all():
         return matrix.copy()
     from . import complete
 
-    return np.where(mask, matrix, complete(matrix, mask, method="auto", per_gap=False).matrix)
+    unit = {} if units is None else {"units": units}
+    return np.where(
+        mask, matrix, complete(matrix, mask, method="auto", per_gap=False, **unit).matrix
+    )
 
 
-@register("tsvd-denoise", kind="denoiser", options=["rank", "sigma"])
+@register("tsvd-denoise", kind="denoiser", options=["rank", "sigma", "units"])
 def tsvd_denoise(
-    matrix: Array, mask: Mask, *, rank: int | None = None, sigma: ArrayLike | None = None
+    matrix: Array,
+    mask: Mask,
+    *,
+    rank: int | None = None,
+    sigma: ArrayLike | None = None,
+    units: str | None = None,
 ) -> CompletionResult:
     """Truncated SVD of the row-centred matrix (gaps completed first, then left as gaps).
 
@@ -674,10 +684,13 @@ def tsvd_denoise(
     sigma
         Noise level, a number or one per row, in the matrix's units. Default: estimated
         (:func:`noise_level`).
+    units
+        Length unit of the matrix, for the completion of its gaps (``auto``'s ``units``);
+        ``rankfill.denoise`` passes the motion's. Default: guessed, mm or m.
     """
     rows = mask.any(axis=1)
     sub, sub_mask = matrix[rows], mask[rows]
-    x = _prefill(sub, sub_mask)
+    x = _prefill(sub, sub_mask, units)
     mean = x.mean(axis=1, keepdims=True)
     sig = _row_sigma(
         sub,
@@ -847,7 +860,7 @@ def _edge_index(edges: NDArray[np.intp], chosen: NDArray[np.intp]) -> NDArray[np
 @register(
     "lowrank-smooth",
     kind="denoiser",
-    options=["sigma", "guard", "order", "bands", "local", "wiener", "edges", "lengths"],
+    options=["sigma", "guard", "order", "bands", "local", "wiener", "edges", "lengths", "units"],
     uses_constraints=True,
 )
 def lowrank_smooth(
@@ -862,6 +875,7 @@ def lowrank_smooth(
     wiener: bool = True,
     edges: ArrayLike | None = None,
     lengths: ArrayLike | None = None,
+    units: str | None = None,
 ) -> CompletionResult:
     """rankfill's default denoiser: smooth in time along the principal components across rows.
 
@@ -917,6 +931,10 @@ def lowrank_smooth(
         The bones' lengths in the matrix's units. Default: each bone's median length in the
         estimate (no units to get wrong); a bone whose length varies in the estimate by more
         than its ends' noise level is not projected either way.
+    units
+        Length unit of the matrix, for the completion of its gaps before the rotation
+        (``auto``'s ``units``: the tolerance of the distances it holds); ``rankfill.denoise``
+        passes the motion's. Default: guessed, mm or m.
 
     Returns
     -------
@@ -934,7 +952,7 @@ def lowrank_smooth(
     rows = mask.any(axis=1)
     sub, sub_mask = matrix[rows], mask[rows]
     sig = _row_sigma(sub, sub_mask, _given_rows(sigma, np.asarray(rows)))
-    x = _prefill(sub, sub_mask)
+    x = _prefill(sub, sub_mask, units)
     mean = x.mean(axis=1, keepdims=True)
     z = (x - mean) / sig[:, None]
     orders_tried = AUTO_ORDERS if order is None else (int(order),)
