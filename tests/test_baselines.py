@@ -138,6 +138,33 @@ def test_pca_weight_scale_follows_units() -> None:
         rankfill.complete(in_m.matrix, method="pca", units="parsec")
 
 
+def test_pca_fill_does_not_hang_on_the_eigensolvers_signs(monkeypatch: pytest.MonkeyPatch) -> None:
+    """An eigenvector's sign is arbitrary (a rounding-level change of the input flips it), so
+    the fill must not depend on it: the bundled Vicon trial filled with every component's sign
+    drawn at random is the same fill. (Federolf's product pairs components by index; with
+    the signs as the solver gave them, a relative 1e-15 change of the input moved LFT3's fill
+    by 48 mm.)"""
+    from rankfill.data import SAMPLE_C3D
+    from rankfill.solvers import pca as pca_module
+
+    m = rankfill.read(SAMPLE_C3D)
+    x = m.to_matrix()
+    base = rankfill.complete(x, method="pca").matrix
+    tiny = rankfill.complete(
+        x * (1 + 1e-15 * np.random.default_rng(0).standard_normal(x.shape)), method="pca"
+    )
+    np.testing.assert_allclose(tiny.matrix, base, atol=1e-6)
+    solve = pca_module._pca
+    rng = np.random.default_rng(1)
+
+    def flipped(y: np.ndarray, gram: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        v, s = solve(y, gram)
+        return v * rng.choice([-1.0, 1.0], size=v.shape[1]), s
+
+    monkeypatch.setattr(pca_module, "_pca", flipped)
+    np.testing.assert_allclose(rankfill.complete(x, method="pca").matrix, base, atol=1e-6)
+
+
 def test_softimpute_recovers_a_low_rank_matrix() -> None:
     rng = np.random.default_rng(0)
     truth = rng.normal(size=(30, 3)) @ rng.normal(size=(3, 200)) + rng.normal(size=(30, 1)) * 5

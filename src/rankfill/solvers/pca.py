@@ -186,6 +186,12 @@ class _Reconstruction:
         k = max(_n_components(s_full, min_cum_sv), _n_components(s_zero, min_cum_sv))
         k = min(k, v_full.shape[1], v_zero.shape[1])
         v_full, v_zero = v_full[:, :k], v_zero[:, :k]
+        # Federolf's product pairs the i-th zeroed component with the i-th full one, so it
+        # depends on their signs, which an eigensolver picks at random: a change of 1e-15 in
+        # the input flipped one and moved a fill by 48 mm. Each zeroed component takes the
+        # sign that points it along its full twin (the pairing the formula means).
+        twin = np.einsum("ij,ij->j", v_full, v_zero)
+        v_zero = v_zero * np.where(twin < 0, -1.0, 1.0)
         rec = (self.z_want * w) @ v_zero @ (v_full.T @ v_zero) @ v_full[gap].T
         return np.asarray(self.mean[gap] + rec * self.std[gap] / w[gap])
 
