@@ -24,7 +24,10 @@ transpose of the paper's frames-by-coordinates matrix.
    ``min_cum_sv`` (0.99) of the total, the larger of the two counts. Then
    ``R = M_zeros @ V0 @ (V.T @ V0) @ V.T``: project onto the zeroed basis, map into the full
    basis, back to coordinates. The normalisation is undone (``mean + R * std / weight``) and R
-   replaces the gapped entries.
+   replaces the gapped entries. The product pairs the i-th component of ``V0`` with the i-th
+   of ``V``, so it depends on their signs, which an eigensolver leaves arbitrary; here each
+   component of ``V0`` is given the sign that makes it point along its twin in ``V`` (the
+   published code takes whatever MATLAB's ``svd`` returns).
 5. **Strategy R2** (the paper's default, ``algorithm=2``): every marker with gaps is
    reconstructed on its own. Markers farther than ``distal_threshold`` (0.5) times the mean
    distance from it *and* having gaps are zeroed, as are markers whose gaps overlap its gaps; the
