@@ -165,6 +165,39 @@ def test_pca_fill_does_not_hang_on_the_eigensolvers_signs(monkeypatch: pytest.Mo
     np.testing.assert_allclose(rankfill.complete(x, method="pca").matrix, base, atol=1e-6)
 
 
+def test_pca_fill_does_not_hang_on_a_null_space_basis(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Donors that move as one (a marker and a copy of it at a fixed offset) leave the
+    zeroed basis rank-deficient; any orthonormal basis of its null space is as good an
+    eigendecomposition, so the fill must not depend on which the solver returns."""
+    from rankfill.solvers import pca as pca_module
+
+    t = np.linspace(0, 6, 300)
+    a = np.stack([300 * np.sin(t), 200 * np.cos(1.3 * t), 900 + 50 * np.sin(2.1 * t)], axis=1)
+    b = a + np.array([120.0, -40.0, 15.0])  # moves exactly with a where c is seen ...
+    b[120:170] += np.linspace(0, 20, 50)[:, None]  # ... and slides off it while c is not
+    c = a + 80 * np.stack([np.cos(t), np.sin(t), 0.3 * np.sin(0.7 * t)], axis=1)
+    pos = np.stack([c, a, b], axis=1)
+    pos[120:170, 0] = np.nan
+    m = Motion(pos, ["c", "a", "b"], 100.0)
+    base = rankfill.complete(m.to_matrix(), method="pca").matrix
+    solve = pca_module._pca
+    spin = np.random.default_rng(2)
+
+    def other_null_basis(y: np.ndarray, gram: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        v, sv = solve(y, gram)
+        null = sv < 1e-6 * sv[0]
+        if null.sum() > 1:
+            q, _ = np.linalg.qr(spin.normal(size=(int(null.sum()), int(null.sum()))))
+            v = v.copy()
+            v[:, null] = v[:, null] @ q
+        return v, sv
+
+    monkeypatch.setattr(pca_module, "_pca", other_null_basis)
+    np.testing.assert_allclose(
+        rankfill.complete(m.to_matrix(), method="pca").matrix, base, atol=1e-6
+    )
+
+
 def test_softimpute_recovers_a_low_rank_matrix() -> None:
     rng = np.random.default_rng(0)
     truth = rng.normal(size=(30, 3)) @ rng.normal(size=(3, 200)) + rng.normal(size=(30, 1)) * 5

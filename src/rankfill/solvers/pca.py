@@ -95,6 +95,19 @@ def _n_components(s: Array, min_cum_sv: float) -> int:
     return int(np.searchsorted(np.cumsum(s), min_cum_sv * total - 1e-12 * total) + 1)
 
 
+#: Singular values below this fraction of the largest are rounding: the Gram matrix's
+#: eigenvalues are accurate to about 1e-16 of the largest, so its null directions come out
+#: with singular values up to about 1e-8 of the largest.
+RANK_TOLERANCE = 1e-6
+
+
+def _rank(s: Array) -> int:
+    """Components of ``s`` (descending singular values) above rounding, at least 1."""
+    if s.size == 0 or s[0] <= 0:
+        return 1
+    return max(1, int(np.count_nonzero(s > RANK_TOLERANCE * s[0])))
+
+
 def _mean_distances(pos: Array, obs_pt: BoolArray, markers: NDArray[np.intp]) -> Array:
     """Mean over frames (both observed) of the distance from each of ``markers`` to every point.
 
@@ -187,7 +200,10 @@ class _Reconstruction:
             v_full, s_full = _pca(y, None)
             v_zero, s_zero = _pca(y0, None)
         k = max(_n_components(s_full, min_cum_sv), _n_components(s_zero, min_cum_sv))
-        k = min(k, v_full.shape[1], v_zero.shape[1])
+        # Never past either basis's rank: a component of zero variance (donors that move as
+        # one, a zeroed gap's axes) is any vector of a null space, which rounding picks; on
+        # c3d.org's sample28 a change of 1e-15 in the input moved a fill by 189 mm that way.
+        k = min(k, _rank(s_full), _rank(s_zero))
         v_full, v_zero = v_full[:, :k], v_zero[:, :k]
         # Federolf's product pairs the i-th zeroed component with the i-th full one, so it
         # depends on their signs, which an eigensolver picks at random: a change of 1e-15 in
