@@ -58,6 +58,19 @@ def test_rigid_partners_stay_in_their_own_rigid_cluster() -> None:
     assert (label[groups] == label[:, None]).all()
 
 
+def test_rigid_partners_of_exactly_rigid_points_do_not_depend_on_the_unit() -> None:
+    """Forward-kinematics joints are rigid to rounding: their spreads are noise, so the
+    partners must come out the same in any unit (the same take in mm, m and inches), among
+    equally rigid ones by index, and still inside the point's own cluster."""
+    truth, label = _clusters(per=5)
+    groups = rigid_partners(truth, 4)
+    for scale in (1e-3, 1 / 25.4):
+        np.testing.assert_array_equal(rigid_partners(truth * scale, 4), groups)
+    assert (label[groups] == label[:, None]).all()
+    first = [np.flatnonzero(label == label[p])[:5] for p in range(len(label))]
+    assert all(sorted(g) == sorted(f) for g, f in zip(groups, first, strict=True))
+
+
 def test_dct_smoother_is_the_exact_first_difference_smoother() -> None:
     # The DCT-II diagonalises D1^T D1 (the path Laplacian) exactly: order 1 is exact.
     rng = np.random.default_rng(2)

@@ -56,6 +56,11 @@ MIN_CLUSTER = 3
 Chosen = list[tuple[Array, Array]]
 
 
+#: Distance spreads at or below this fraction of the median distance are rounding (a pair
+#: rigid to 1e-9 of the body's size moves as one in any mocap system).
+TIE_SPREAD = 1e-9
+
+
 def rigid_partners(positions: Array, n_partners: int = LOCAL_PARTNERS) -> NDArray[np.intp]:
     """Each point and the ``n_partners`` points whose distance to it varies least.
 
@@ -77,8 +82,16 @@ def rigid_partners(positions: Array, n_partners: int = LOCAL_PARTNERS) -> NDArra
     frames = np.unique(np.linspace(0, n_frames - 1, min(n_frames, PARTNER_FRAMES)).astype(int))
     pos = positions[:, frames].reshape(n_points, 3, -1)
     spread = np.empty((n_points, n_points))
+    mean = np.empty((n_points, n_points))
     for p in range(n_points):
-        spread[p] = np.linalg.norm(pos - pos[p], axis=1).std(axis=1)
+        dist = np.linalg.norm(pos - pos[p], axis=1)
+        spread[p] = dist.std(axis=1)
+        mean[p] = dist.mean(axis=1)
+    # Pairs rigid to rounding (forward-kinematics joints) tie, in index order: their spreads
+    # are rounding noise, which changed with the unit and chose other partners (CMU 07_01 in m
+    # denoised 0.05 mm off its mm twin).
+    scale = float(np.median(mean)) if mean.size else 0.0
+    spread[spread <= TIE_SPREAD * scale] = 0.0
     np.fill_diagonal(spread, -1.0)  # the point itself sorts first
     return np.argsort(spread, axis=1, kind="stable")[:, : k + 1]
 
