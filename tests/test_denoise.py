@@ -203,3 +203,39 @@ def test_denoise_matrix_refuses_svt_box_settings_it_makes_itself() -> None:
         rankfill.denoise_matrix(noisy, sigma_hat=0.4, eps=0.4)
     with pytest.raises(InputError, match="sigma_hat must be a number"):
         rankfill.denoise_matrix(noisy, sigma_hat="x")
+
+
+def test_denoise_does_not_turn_with_rounding_when_some_points_are_noise_free() -> None:
+    """Points computed by the lab's software (a hip centre: an average, no noise of its own)
+    are whitened by a floor far below the markers' noise level, so the whitened matrix's
+    singular values span about 7 decades. The denoiser rotates onto every direction and
+    smooths each its own way; found from one Gram matrix, the directions near the noise level
+    turned with rounding, and a relative change of 1e-15 of the input moved the output by
+    0.055 mm here (0.78 mm on c3d.org's sample28). Now by about 1e-4 mm."""
+    rng = np.random.default_rng(0)
+    t = np.arange(600) / 100.0
+    base = np.stack(
+        [
+            np.stack(
+                [
+                    300 * np.sin(2 * np.pi * (0.3 + 0.1 * j) * t + j),
+                    200 * np.cos(2 * np.pi * (0.5 + 0.05 * j) * t),
+                    1000 + 50 * j + 80 * np.sin(2 * np.pi * 0.7 * t + 0.3 * j),
+                ],
+                axis=1,
+            )
+            for j in range(12)
+        ],
+        axis=1,
+    )
+    centres = np.stack([base[:, c].mean(axis=1) for c in ([0, 1, 2], [3, 4], [5, 6, 7])], axis=1)
+    pos = np.concatenate([base + 0.5 * rng.standard_normal(base.shape), centres], axis=1)
+    pos[100:180, 2] = pos[300:420, 7] = pos[200:260, 9] = np.nan
+    m = Motion(
+        positions=pos, point_names=[f"m{i}" for i in range(15)], frame_rate=100.0, units="mm"
+    )
+    ref = rankfill.denoise(m).positions
+    for seed in range(2):
+        scale = 1 + 1e-15 * np.random.default_rng(seed).standard_normal(pos.shape)
+        got = rankfill.denoise(m.replace(positions=pos * scale)).positions
+        assert np.nanmax(np.abs(got - ref)) < 5e-3

@@ -1,4 +1,4 @@
-"""Gram-based SVD helpers agree with LAPACK's SVD."""
+"""Gram-based SVD helpers agree with LAPACK's SVD, and find weak directions to relative accuracy."""
 
 from __future__ import annotations
 
@@ -9,7 +9,13 @@ from hypothesis import strategies as st
 
 from rankfill.errors import InputError
 from rankfill.solvers import complete, validate
-from rankfill.solvers.linalg import shrink_singular_values, thin_svd, truncate
+from rankfill.solvers.linalg import (
+    gram_eigh,
+    principal_directions,
+    shrink_singular_values,
+    thin_svd,
+    truncate,
+)
 
 
 @settings(max_examples=30, deadline=None)
@@ -33,6 +39,52 @@ def test_truncate_and_thin_svd(shape: tuple[int, int]) -> None:
     u, s, vt = thin_svd(x)
     np.testing.assert_allclose((u * s) @ vt, x, atol=1e-9)
     assert np.all(np.diff(s) <= 1e-12)
+
+
+def _spread_matrix(m: int, n: int, seed: int, decades: float) -> tuple:
+    """``U diag(s) V^T`` with known factors and singular values spread over ``decades``, the
+    weakest ones in close pairs (relative gaps of 1e-3, the directions hardest to pin)."""
+    rng = np.random.default_rng(seed)
+    u, _ = np.linalg.qr(rng.standard_normal((m, m)))
+    v, _ = np.linalg.qr(rng.standard_normal((n, m)))
+    s = 10.0 ** np.linspace(decades, 0.0, m)
+    s[-2] = s[-1] * 1.001
+    return (u * s) @ v.T, u, s, v
+
+
+@pytest.mark.parametrize("decades", [1.0, 4.0, 8.0])
+def test_principal_directions_are_accurate_relative_to_each_value(decades: float) -> None:
+    """Against the matrix's known factors: every singular value to 1e-8 of itself and every
+    direction's cosine to 1e-10 of 1, the weakest pair too (the matrix's own rounding, about
+    ``eps s_1``, bounds what any route can find). The single Gram route loses the weak pair
+    entirely once the values span 8 decades (its error grows as ``(s_1 / s_k)^2``)."""
+    x, u, s, _ = _spread_matrix(10, 400, 3, decades)
+    got_s, got_u = principal_directions(x)
+    np.testing.assert_allclose(got_s, s, rtol=1e-8)
+    np.testing.assert_allclose(np.abs(np.sum(got_u * u, axis=0)), 1.0, atol=1e-10)
+    np.testing.assert_allclose(got_u.T @ got_u, np.eye(10), atol=1e-12)
+    if decades == 8.0:
+        gram_u = gram_eigh(x)[1]
+        assert np.abs(np.sum(gram_u * u, axis=0)).min() < 0.9
+
+
+def test_principal_directions_of_a_batch_are_those_of_each_matrix() -> None:
+    xs = np.stack([_spread_matrix(6, 50, seed, d)[0] for seed, d in ((0, 1.0), (1, 9.0))])
+    s, u = principal_directions(xs)
+    for x, si, ui in zip(xs, s, u, strict=True):
+        s1, u1 = principal_directions(x)
+        np.testing.assert_allclose(si, s1, rtol=1e-12)
+        np.testing.assert_allclose(np.abs(np.sum(ui * u1, axis=0)), 1.0, atol=1e-9)
+
+
+def test_principal_directions_of_a_rank_deficient_matrix_complete_the_basis() -> None:
+    x, *_ = _spread_matrix(8, 60, 2, 6.0)
+    x[5:] = 0.0  # rank 5, rows 5..7 null
+    s, u = principal_directions(x)
+    assert np.count_nonzero(s) == 5
+    np.testing.assert_allclose(u.T @ u, np.eye(8), atol=1e-12)
+    uu, ss, vt = thin_svd(x)
+    np.testing.assert_allclose((uu * ss) @ vt, x, atol=1e-9 * np.abs(x).max())
 
 
 def test_validate_rejects_bad_matrices() -> None:

@@ -23,6 +23,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.fft import dct, idct
 
+from .linalg import principal_directions
+
 Array = NDArray[np.float64]
 
 #: Band layouts ``(smallest width, growth)`` of the whole take mixed by ``lowrank-smooth``
@@ -92,9 +94,7 @@ def shrink_operator(blocks: Array) -> tuple[Array, bool]:
     m, n = blocks.shape[-2:]
     right = n < m
     blocks_t = np.swapaxes(blocks, -1, -2)
-    gram = blocks_t @ blocks if right else blocks @ blocks_t
-    lam, vec = np.linalg.eigh(gram)
-    s = np.sqrt(np.maximum(lam, 0.0))  # rounding can leave a zero eigenvalue slightly negative
+    s, vec = principal_directions(blocks_t if right else blocks)
     shrunk = optimal_shrink(s, (m, n))
     # A direction shrunk to 0 (the noise's, and any rounding-level eigenvalue) is never
     # divided by.

@@ -22,6 +22,7 @@ from numpy.typing import NDArray
 from scipy.fft import dct, idct
 
 from ._localpca import distinct_groups
+from .linalg import principal_directions
 
 Array = NDArray[np.float64]
 
@@ -85,14 +86,16 @@ def _directions(pilot: Array) -> Array:
 
     With fewer frames than rows only the pilot's own span (its left singular vectors): in the
     other directions the pilot is zero and so is every Wiener gain, and a full basis of 6000
-    rows for a 2-frame take cost a minute and gigabytes."""
+    rows for a 2-frame take cost a minute and gigabytes.
+
+    Each direction gets its own gains, so the directions must not turn with rounding: they
+    come from :func:`rankfill.solvers.linalg.principal_directions`, accurate for the weak ones
+    too."""
     rows, cols = pilot.shape[-2:]
     if cols < rows:
         u, _, _ = np.linalg.svd(pilot, full_matrices=False)
         return np.asarray(u, dtype=np.float64)
-    gram = pilot @ np.swapaxes(pilot, -1, -2)
-    _, vec = np.linalg.eigh(gram)
-    return np.asarray(vec[..., ::-1], dtype=np.float64)
+    return np.asarray(principal_directions(pilot)[1], dtype=np.float64)
 
 
 def pca_wiener(y: Array, pilot: Array, **kw: int) -> Array:

@@ -12,39 +12,118 @@ from numpy.typing import NDArray
 Array = NDArray[np.float64]
 
 
+#: :func:`principal_directions` takes, at each pass, the directions whose singular value is at
+#: least this share of the largest one left, and finds the rest again from the residual. The
+#: Gram matrix's eigenvalues carry an absolute error of about ``eps * s_1^2``, so a direction
+#: ``k`` with a relative gap ``g`` to its neighbours turns by about ``eps (s_1 / s_k)^2 / g``:
+#: with this share at most ``1e8 eps / g`` within a pass. Without passes, on a whitened take
+#: with noise-free rows (s_1 / s_k ~ 1e7, c3d.org's sample28) the directions near the noise
+#: level turned by 0.01 rad when the input changed by 1e-15, and the denoised output by 0.8 mm;
+#: with passes by 4e-5 mm (1e-2 and 1e-3: 2e-6 and 7e-6 mm, at up to 1.6 times the time).
+DEFLATE = 1e-4
+#: Singular values below this share of the largest are rounding: their directions complete
+#: the basis (any orthonormal completion) and their values are 0.
+ROUNDING = 1e-13
+
+
+def principal_directions(x: Array) -> tuple[Array, Array]:
+    """All singular values and left singular vectors of ``x``, each value found to about
+    ``eps`` relative to itself, not to the largest.
+
+    The one route for every direction of a wide matrix (denoisers rotate onto all of them): the
+    Gram matrix's eigendecomposition, pass after pass on the residual of the directions found
+    (:data:`DEFLATE`). In a pass, the directions found are held out of the residual's Gram
+    matrix by adding them back with a weight above its largest eigenvalue, so the new ones
+    come after them, orthogonal to them. A matrix whose values span less than
+    ``1 / DEFLATE`` takes one pass, as :func:`gram_eigh`.
+
+    Parameters
+    ----------
+    x
+        ``(..., m, n)``; leading axes are a batch (each matrix on its own, in one batched
+        eigendecomposition per pass).
+
+    Returns
+    -------
+    s, u
+        ``(..., m)`` decreasing singular values (those below :data:`ROUNDING` of the largest
+        set to 0) and ``(..., m, m)`` orthonormal directions.
+    """
+    m, n = x.shape[-2:]
+    flat = x.reshape(-1, m, n)
+    w, vec = np.linalg.eigh(flat @ np.swapaxes(flat, 1, 2))
+    s = np.sqrt(np.clip(w[:, ::-1], 0.0, None))
+    u = np.ascontiguousarray(vec[:, :, ::-1])
+    if m == 0:
+        return s.reshape(x.shape[:-1]), u.reshape(*x.shape[:-1], m)
+    floor = ROUNDING * s[:, 0]
+    cols = np.arange(m)
+    found = np.count_nonzero(s >= DEFLATE * s[:, :1], axis=1)
+    while True:
+        nxt = np.minimum(found, m - 1)
+        todo = np.flatnonzero((found < m) & (s[np.arange(len(s)), nxt] > floor))
+        if todo.size == 0:
+            break
+        held = cols[None, :] < found[todo, None]  # (b, m): the directions found so far
+        basis = u[todo] * held[:, None, :]
+        xb = flat[todo]
+        r = xb - basis @ (np.swapaxes(basis, 1, 2) @ xb)
+        g = r @ np.swapaxes(r, 1, 2)
+        # A weight above the residual's largest eigenvalue (bounded by its largest row sum),
+        # not above s_1^2, which would bring back the error the pass removes.
+        weight = 2.0 * np.abs(g).sum(axis=2).max(axis=1) + np.finfo(float).tiny
+        w, vec = np.linalg.eigh(g + weight[:, None, None] * (basis @ np.swapaxes(basis, 1, 2)))
+        s_new = np.sqrt(np.clip(w[:, ::-1], 0.0, None))
+        # The held directions come first (eigenvalue ~ weight); column j >= found of the new
+        # decomposition is the residual's (j - found)-th direction, which goes at position j.
+        u_new = np.where(held[:, None, :], u[todo], vec[:, :, ::-1])
+        # The residual keeps rounding of the found directions (about eps s_1): orthogonalised
+        # again (QR keeps the found columns, up to sign), so the basis stays orthonormal to
+        # rounding, not to eps s_1 / s_k.
+        q, tri = np.linalg.qr(u_new)
+        u[todo] = q * np.where(np.diagonal(tri, axis1=1, axis2=2) < 0.0, -1.0, 1.0)[:, None, :]
+        s[todo] = np.where(held, s[todo], s_new)
+        top = s_new[np.arange(len(todo)), found[todo]]
+        strong = ~held & (s_new >= DEFLATE * top[:, None]) & (top[:, None] > 0.0)
+        # A residual with nothing left (top 0) is done: its remaining directions complete
+        # the basis.
+        found[todo] = np.where(top > 0.0, found[todo] + strong.sum(axis=1), m)
+    s[s <= floor[:, None]] = 0.0
+    return s.reshape(x.shape[:-1]), u.reshape(*x.shape[:-1], m)
+
+
 def thin_svd(x: Array) -> tuple[Array, Array, Array]:
     """Thin SVD ``x = U @ diag(s) @ Vt`` with singular values in decreasing order.
 
-    Motion matrices are wide (3P rows << F frames): for those the eigendecomposition of the small
-    Gram matrix ``x @ x.T`` is several times cheaper than LAPACK's SVD of ``x``. Directions whose
-    singular value is below ``sqrt(eps) * s_max`` are recovered less accurately by the Gram route,
-    so they are recomputed from the residual with a QR step when they matter (callers that
-    threshold at a positive tau never use them).
+    Motion matrices are wide (3P rows << F frames): for those :func:`principal_directions`
+    (eigendecompositions of small Gram matrices) is several times cheaper than LAPACK's SVD of
+    ``x``, and finds the weak directions of a matrix with a wide range of singular values more
+    accurately. Directions whose singular value is rounding (:data:`ROUNDING`) get an
+    orthonormal completion of V with a QR step, so ``U S Vt`` stays exact.
     """
     m, n = x.shape
     if m * 2 > n:
         u, s, vt = np.linalg.svd(x, full_matrices=False)
         return u, s, vt
-    s, u = gram_eigh(x)
-    tiny = s <= (s[0] if s.size else 0.0) * 1e-7
+    s, u = principal_directions(x)
+    tiny = s <= 0.0
     vt = np.zeros((m, n))
     keep = ~tiny
     vt[keep] = (u[:, keep].T @ x) / s[keep, None]
     if tiny.any() and keep.any():
-        # Orthonormal completion of V for the null directions, so U S Vt stays exact.
         q, _ = np.linalg.qr(vt[keep].T, mode="complete")
         vt[tiny] = q[:, keep.sum() : keep.sum() + tiny.sum()].T
-        s[tiny] = 0.0
     return u, s, vt
 
 
 def gram_eigh(x: Array) -> tuple[Array, Array]:
     """Singular values and left singular vectors of ``x`` from its Gram matrix ``x @ x.T``.
 
-    The one eigendecomposition route for wide matrices (3P rows << F frames): ``(s, u)`` with
-    ``s`` decreasing (``sqrt`` of the clipped eigenvalues) and ``u[:, k]`` the matching
-    direction. Directions with ``s`` below ``sqrt(eps) * s_max`` are only as accurate as the
-    Gram matrix allows (see :func:`thin_svd`).
+    The one eigendecomposition of a wide matrix's Gram matrix (3P rows << F frames): ``(s, u)``
+    with ``s`` decreasing (``sqrt`` of the clipped eigenvalues) and ``u[:, k]`` the matching
+    direction. A value ``s_k`` is found to an absolute error of about ``eps * s_1^2 / s_k``:
+    enough for thresholds and leading subspaces; :func:`principal_directions` when every
+    direction matters.
     """
     w, u = np.linalg.eigh(x @ x.T)
     return np.sqrt(np.clip(w[::-1], 0.0, None)), u[:, ::-1]
