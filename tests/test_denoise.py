@@ -211,7 +211,7 @@ def test_denoise_does_not_turn_with_rounding_when_some_points_are_noise_free() -
     singular values span about 7 decades. The denoiser rotates onto every direction and
     smooths each its own way; found from one Gram matrix, the directions near the noise level
     turned with rounding, and a relative change of 1e-15 of the input moved the output by
-    0.055 mm here (0.78 mm on c3d.org's sample28). Now by about 1e-4 mm."""
+    0.055 mm here (0.78 mm on c3d.org's sample28). Now by about 5e-5 mm."""
     rng = np.random.default_rng(0)
     t = np.arange(600) / 100.0
     base = np.stack(
