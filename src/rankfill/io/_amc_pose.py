@@ -57,6 +57,14 @@ def _apply(rot: Array, v: Array) -> Array:
     return np.asarray((rot @ v[:, :, None])[:, :, 0])
 
 
+def _cross(a: Array, b: Array) -> Array:
+    """``np.cross`` of broadcast vectors on the last axis, by its own formula without its
+    axis handling (a tenth of a sketch's write went to that, on these small arrays)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
 def _about(u: Array, angles: Array) -> Array:
     """Rotations ``(n, 3, 3)`` by ``angles`` about the unit axis ``u`` (Rodrigues)."""
     k = np.array([[0.0, -u[2], u[1]], [u[2], 0.0, -u[0]], [-u[1], u[0], 0.0]])
@@ -200,7 +208,7 @@ def _placed(
     for col, (li, w) in enumerate(turns):
         carried = np.asarray([o in below[li] for o in owner])
         arm = points[:, carried] - starts[li][:, None, :]
-        jac[..., col][:, carried] = np.cross(w[:, None, :], arm)
+        jac[..., col][:, carried] = _cross(w[:, None, :], arm)
     return points, rots[0], jac
 
 
