@@ -68,6 +68,22 @@ def test_principal_directions_are_accurate_relative_to_each_value(decades: float
         assert np.abs(np.sum(gram_u * u, axis=0)).min() < 0.9
 
 
+@settings(max_examples=40, deadline=None)
+@given(st.integers(1, 12), st.integers(0, 10**6), st.floats(0.0, 9.0))
+def test_principal_directions_agree_with_lapack(m: int, seed: int, decades: float) -> None:
+    """Rows scaled over up to 9 decades (a whitened take with noise-free rows): the values
+    agree with LAPACK's SVD to its own accuracy (``eps s_1``), the basis is orthonormal and
+    each direction is an eigenvector of the Gram matrix to that accuracy."""
+    rng = np.random.default_rng(seed)
+    x = rng.standard_normal((m, 3 * m + 5)) * 10.0 ** rng.uniform(0.0, decades, (m, 1))
+    s, u = principal_directions(x)
+    ref = np.linalg.svd(x, compute_uv=False)
+    np.testing.assert_allclose(s, ref, rtol=1e-9, atol=1e-12 * ref[0])
+    assert np.all(np.diff(s) <= 1e-9 * ref[0])
+    np.testing.assert_allclose(u.T @ u, np.eye(m), atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(u.T @ x, axis=1), s, rtol=1e-9, atol=1e-12 * s[0])
+
+
 def test_principal_directions_of_a_batch_are_those_of_each_matrix() -> None:
     xs = np.stack([_spread_matrix(6, 50, seed, d)[0] for seed, d in ((0, 1.0), (1, 9.0))])
     s, u = principal_directions(xs)
