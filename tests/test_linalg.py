@@ -103,6 +103,15 @@ def test_principal_directions_of_a_rank_deficient_matrix_complete_the_basis() ->
     np.testing.assert_allclose((uu * ss) @ vt, x, atol=1e-9 * np.abs(x).max())
 
 
+@pytest.mark.parametrize("shape", [(0, 4), (4, 0), (0, 0), (2, 0, 5), (3, 1, 4)])
+def test_principal_directions_of_empty_and_tiny_matrices(shape: tuple[int, ...]) -> None:
+    x = np.random.default_rng(0).standard_normal(shape)
+    s, u = principal_directions(x)
+    assert s.shape == shape[:-1] and u.shape == (*shape[:-1], shape[-2])
+    if x.size:
+        np.testing.assert_allclose(s[..., 0], np.linalg.norm(x, axis=-1)[..., 0], rtol=1e-12)
+
+
 def test_validate_rejects_bad_matrices() -> None:
     with pytest.raises(InputError, match="2-D"):
         validate(np.zeros(3), None)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import math
 import sys
 from typing import Any
 
@@ -50,7 +51,7 @@ def principal_directions(x: Array) -> tuple[Array, Array]:
         set to 0) and ``(..., m, m)`` orthonormal directions.
     """
     m, n = x.shape[-2:]
-    flat = x.reshape(-1, m, n)
+    flat = x.reshape(math.prod(x.shape[:-2]), m, n)
     w, vec = np.linalg.eigh(flat @ np.swapaxes(flat, 1, 2))
     s = np.sqrt(np.clip(w[:, ::-1], 0.0, None))
     u = np.ascontiguousarray(vec[:, :, ::-1])
