@@ -140,6 +140,27 @@ def test_rigid_cluster_refilled_exactly() -> None:
     ) == {1, 3, 4}
 
 
+def test_coincident_donors_are_one_point_whatever_their_rounding() -> None:
+    """Three joints at one place (a BVH hand, its finger base and its thumb, zero offsets) are
+    rigid with the point and rank first, but they are one point, not a plane: with a relative
+    change of 1e-15 their extent was rounding noise that passed for a shape, and the Kabsch
+    fit on it moved CMU 07_01's thumb by 76 mm. Each change must give the accurate fill."""
+    seg = _rigid_take()[:, :5]
+    rng = np.random.default_rng(5)
+    wobble = np.cumsum(rng.normal(0, 0.05, seg[:, 2:].shape), axis=0)  # skin-like, not rigid
+    truth = np.concatenate([seg[:, :1], seg[:, [1, 1, 1]], seg[:, 2:] + wobble], axis=1)
+    pos = truth.copy()
+    pos[40:80, 0] = np.nan
+    fills = []
+    for seed in range(4):
+        scale = 1 + (1e-15 * np.random.default_rng(seed).standard_normal(pos.shape) if seed else 0)
+        mat = _matrix(pos * scale)
+        fills.append(_points(complete(mat, np.isfinite(mat), method="rigid").matrix)[40:80, 0])
+    for got in fills:
+        assert np.abs(got - truth[40:80, 0]).max() < 5.0
+        np.testing.assert_allclose(got, fills[0], atol=1e-6)
+
+
 def test_rigid_needs_three_donors() -> None:
     truth = _rigid_take()
     pos = truth.copy()

@@ -56,6 +56,9 @@ from .result import CompletionResult, direct_result
 
 #: Clusters whose second singular value is below this fraction of the first are collinear.
 COLLINEAR = 1e-3
+#: Clusters whose extent is below this fraction of their coordinates' size are one point
+#: (rounding): 1e-9 of 10 m is 10 nm, below any marker cluster's extent.
+ROUNDING_SPAN = 1e-9
 
 
 def kabsch(ref: Array, cur: Array) -> tuple[Array, Array, Array]:
@@ -113,10 +116,16 @@ def rigid_fill(pos: Array, gap: Gap, cluster: list[int]) -> Array:
 
 
 def not_collinear(pos: Array, frame: int, cluster: list[int]) -> bool:
-    """Whether the points ``cluster`` at ``frame`` span a plane (a frame can be fitted)."""
+    """Whether the points ``cluster`` at ``frame`` span a plane (a frame can be fitted).
+
+    Points that coincide (a BVH hand, its finger base and its thumb at one place) spread only
+    by rounding: their extent must exceed :data:`ROUNDING_SPAN` of their coordinates' size
+    before its shape counts. Without it, a 1e-15 change of CMU 07_01 made three coincident
+    joints a "plane" and moved the thumb's rigid-body fill by 76 mm."""
     pts = pos[frame, cluster]
     s = np.linalg.svd(pts - pts.mean(axis=0), compute_uv=False)
-    return bool(s[0] > 0 and s[1] > COLLINEAR * s[0])
+    floor = ROUNDING_SPAN * float(np.abs(pts).max(initial=0.0))
+    return bool(s[0] > floor and s[1] > COLLINEAR * s[0])
 
 
 #: Candidates (the most rigid with the point) among which the best triple of donors is sought.
