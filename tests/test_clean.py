@@ -10,7 +10,7 @@ import pytest
 
 import rankfill
 from rankfill import data
-from rankfill.clean import detect_spikes, detect_swaps
+from rankfill.clean import _swap_keeps_bones, detect_spikes, detect_swaps
 from rankfill.errors import InputError
 from rankfill.experiments.bench import Take
 from rankfill.experiments.denoise_bench import add_noise, event_case, inject_spikes, inject_swaps
@@ -112,6 +112,38 @@ def test_rigid_neighbours_by_blocks_of_points_is_the_all_pairs_ranking(
     ]
     monkeypatch.setattr(clean_mod, "NEIGHBOUR_CHUNK", 1)  # one point's row at a time
     assert clean_mod.rigid_neighbours(m) == reference
+
+
+def test_a_swap_must_bring_the_skeletons_segments_back_to_their_lengths() -> None:
+    """On its definition: a wrist W, a hand H and fingers F on segments of 35 and 28 mm; H and
+    F crossed over frames 10:20 break both segments and crossing them back restores them, while
+    crossing the correct labels breaks them."""
+    t = np.arange(40) / 10.0
+    w = np.stack([100 * t, 20 * np.sin(t), 900 + 0 * t], axis=1)
+    h = w + np.array([35.0, 0.0, 0.0])
+    f = h + np.array([0.0, 28.0, 0.0])
+    right = np.stack([w, h, f], axis=1)
+    bones = [(0, 1, 35.0), (1, 2, 28.0)]
+    crossed = right.copy()
+    crossed[10:20, [1, 2]] = right[10:20, [2, 1]]
+    assert _swap_keeps_bones(crossed, 1, 2, 10, 20, bones)
+    assert not _swap_keeps_bones(right, 1, 2, 10, 20, bones)
+    assert _swap_keeps_bones(right, 0, 2, 10, 20, [])  # no segment: nothing to object
+
+
+def test_a_glitch_of_a_skeletons_joints_is_no_swap(shared_data: Path) -> None:
+    """CMU 01_14, file frames 1963-1967: the right hand and its fingers jump together (a
+    glitch of the solved wrist angles) and back. Their difference flips as a swap's does and
+    their rigid neighbours, by their median, did not object, so ``clean`` crossed the labels
+    and broke the wrist-hand segment (35.1 -> 63.3 mm) on data whose segments are exact. The
+    skeleton now decides."""
+    path = shared_data / "cmu" / "asf_amc" / "01" / "01_14.amc"
+    if not path.exists():
+        pytest.skip(f"{path} not in the shared data")
+    take = rankfill.read(path).select_frames(1800, 2100)
+    names = take.point_names
+    found = {(names[a], names[b]) for a, b, *_ in detect_swaps(take)}
+    assert ("rhand", "rfingers") not in found and ("rfingers", "rhand") not in found
 
 
 def test_a_swap_repaired_takes_its_samples_filled_flags_with_it() -> None:

@@ -619,6 +619,53 @@ def _swap_fits_neighbours(
     return crossed < as_labelled + tolerance
 
 
+def _swap_keeps_bones(
+    pos: Array, pa: int, pb: int, t1: int, t2: int, bones: list[tuple[int, int, float]]
+) -> bool:
+    """Whether crossing the labels of ``pa`` and ``pb`` over ``t1:t2`` brings the skeleton's
+    segments that join one of them to another point closer to their lengths (``bones``: ``(i,
+    j, length)``, motion units). A joint's segments are exact where the motion is a
+    skeleton's: a real swap breaks them and crossing back restores them, while crossing two
+    joints that never swapped (a hand and its fingers in a glitch of the solved angles) breaks
+    them. True where no segment joins the pair to another point."""
+    touching = [(i, j, length) for i, j, length in bones if (i in (pa, pb)) != (j in (pa, pb))]
+    if not touching:
+        return True
+    seg = pos[t1:t2]
+    crossed = seg.copy()
+    crossed[:, [pa, pb]] = seg[:, [pb, pa]]
+
+    def misfit(x: Array) -> float:
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            off = [
+                np.nanmean(np.abs(np.linalg.norm(x[:, i] - x[:, j], axis=1) - length))
+                for i, j, length in touching
+            ]
+            return float(np.nanmean(off)) if np.isfinite(off).any() else 0.0
+
+    return misfit(crossed) < misfit(seg)
+
+
+def _bones(motion: Motion) -> list[tuple[int, int, float]]:
+    """The skeleton's segments with their lengths (the given ones, else each segment's median
+    over the take), motion units; none without a skeleton."""
+    skeleton = motion.skeleton
+    if skeleton is None or not skeleton.edges:
+        return []
+    if skeleton.lengths is not None:
+        lengths = np.asarray(skeleton.lengths, dtype=np.float64)
+    else:
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            lengths = np.nanmedian(skeleton.edge_lengths(motion.positions), axis=0)
+    return [
+        (int(i), int(j), float(length))
+        for (i, j), length in zip(skeleton.edges, lengths, strict=True)
+        if np.isfinite(length)
+    ]
+
+
 def detect_swaps(
     motion: Motion,
     *,
@@ -698,6 +745,7 @@ def detect_swaps(
     taken = np.zeros(pos.shape[:2], dtype=bool)
     used: set[tuple[int, int]] = set()
     neighbours = rigid_neighbours(motion, k=RIGID_NEIGHBOURS + 2)
+    bones = _bones(motion)
     fixed = pos.copy()
     for _ in range(MAX_SWAP_PASSES):
         left = []
@@ -705,7 +753,11 @@ def detect_swaps(
             _, pa, pb, t1, t2, g = cand
             if {(pa, t1), (pb, t1), (pa, t2), (pb, t2)} & used or taken[t1:t2, [pa, pb]].any():
                 continue
-            if not _swap_fits_neighbours(fixed, pa, pb, t1, t2, neighbours):
+            # Checked again in the next pass: a neighbour or a segment's other end may be in
+            # a swap of its own, undone by then.
+            if not _swap_fits_neighbours(
+                fixed, pa, pb, t1, t2, neighbours
+            ) or not _swap_keeps_bones(fixed, pa, pb, t1, t2, bones):
                 left.append(cand)
                 continue
             found.append((pa, pb, t1, t2, g / 2))
