@@ -57,6 +57,12 @@ ALL_PAIRS_POINTS = 200
 NEIGHBOURS = 12
 #: Jacobi iterations of the projection.
 ITERATIONS = 40
+#: After them, the frames where a skeleton segment with a filled end is still off its length
+#: by more than this share of it get Gauss-Seidel rounds over the skeleton's segments alone
+#: (:func:`settle_segments`; the Jacobi mean of corrections stalls on a nearly collinear
+#: wrist-hand-fingers chain: CMU 01_14's hand and fingers filled together were 12 mm off).
+SEGMENT_TOLERANCE = 1e-3
+SEGMENT_ROUNDS = 60
 #: Frames projected at once (bounds memory).
 CHUNK_FRAMES = 2000
 
@@ -440,6 +446,7 @@ def project_distances(
     n_terms = 0
     moved = 0
     starts = range(0, rows.size, CHUNK_FRAMES)
+    before = positions[rows].copy() if SETTLE_SEGMENTS else None
     # In chunk order: the sums below are those of one thread.
     for s, (new, sq0, sq1, terms, n_moved) in zip(
         starts, ordered_map(chunk, starts, workers), strict=True
@@ -449,11 +456,68 @@ def project_distances(
         n_terms += terms
         moved += n_moved
         positions[rows[s : s + CHUNK_FRAMES]] = new
+    if before is not None and settle_segments(positions, filled, cons):
+        # Recounted over every term: the settled frames' distances changed.
+        sub = positions[rows]
+        d = sub[:, b] - sub[:, a]
+        live = (filled[rows][:, a] | filled[rows][:, b]) & np.isfinite(d).all(axis=2)
+        sq_after = float(np.sum(_violation(d, lo, hi)[live] ** 2))
+        changed = np.any(sub != before, axis=2) & filled[rows] & np.isfinite(sub).all(axis=2)
+        moved = int(np.count_nonzero(changed))
     if n_terms:
         report.violation_before_mm = float(np.sqrt(sq_before / n_terms)) * to_mm
         report.violation_after_mm = float(np.sqrt(sq_after / n_terms)) * to_mm
     report.n_samples_moved = moved
     return report
+
+
+#: Whether :func:`project_distances` settles the skeleton's segments after its rounds.
+SETTLE_SEGMENTS = True
+
+
+def settle_segments(
+    positions: Array, movable: Mask, constraints: list[Distance], rounds: int = SEGMENT_ROUNDS
+) -> int:
+    """Gauss-Seidel rounds over the skeleton's segments among ``constraints`` (in place), in
+    the frames where one with a ``movable`` end is off its length by more than
+    :data:`SEGMENT_TOLERANCE` of it: each segment in turn moves its movable ends along it by
+    the gap (halves when both may move), as :func:`rankfill.ik.weighted_lengths` does per
+    point. Returns the number of frames settled."""
+    segs = [c for c in constraints if c.source == "skeleton" and c.length > 0]
+    if not segs:
+        return 0
+    a = np.array([c.a for c in segs], dtype=np.intp)
+    b = np.array([c.b for c in segs], dtype=np.intp)
+    length = np.array([c.length for c in segs])
+    seen: Mask = np.asarray(np.isfinite(positions).all(axis=2))
+    mv: Mask = np.asarray(movable & seen)
+    with np.errstate(invalid="ignore"):
+        norm = np.linalg.norm(positions[:, b] - positions[:, a], axis=2)
+        off = (np.abs(norm - length) > SEGMENT_TOLERANCE * length) & (mv[:, a] | mv[:, b])
+    frames = np.flatnonzero((off & seen[:, a] & seen[:, b]).any(axis=1))
+    if not frames.size:
+        return 0
+    sub = np.where(seen[frames][:, :, None], positions[frames], 0.0)
+    m = mv[frames]
+    both = seen[frames][:, a] & seen[frames][:, b]
+    share_a = np.where(m[:, a] & m[:, b], 0.5, m[:, a].astype(np.float64)) * both
+    share_b = np.where(m[:, a] & m[:, b], 0.5, m[:, b].astype(np.float64)) * both
+    # Only the segments with a movable end in these frames move anything.
+    active = np.flatnonzero((share_a + share_b).any(axis=0))
+    for r in range(int(rounds)):
+        for k in active:
+            d = sub[:, b[k]] - sub[:, a[k]]
+            n = np.sqrt(np.einsum("ij,ij->i", d, d))
+            corr = ((n - length[k]) / np.maximum(n, 1e-12))[:, None] * d
+            sub[:, a[k]] += share_a[:, k, None] * corr
+            sub[:, b[k]] -= share_b[:, k, None] * corr
+        if r % 10 == 9:
+            n = np.linalg.norm(sub[:, b[active]] - sub[:, a[active]], axis=2)
+            gap = np.abs(n - length[active]) * (share_a + share_b)[:, active]
+            if not (gap > 0.1 * SEGMENT_TOLERANCE * length[active]).any():
+                break
+    positions[frames] = np.where(m[:, :, None], sub, positions[frames])
+    return int(frames.size)
 
 
 @dataclass

@@ -1108,6 +1108,9 @@ def _fill(
             target[g.start : g.stop, g.point_index] = False
             out.positions[g.start : g.stop, g.point_index] = np.nan
 
+    # The blends, consensus and second pass average fills, which leaves segments off the
+    # skeleton's lengths: the filled samples are settled onto them once more.
+    cons.settle_segments(out.positions, target, rigid)
     by_alt = {id(g): alt for alt, those in alt_gaps.items() for g in those}
     for g in gaps:
         g.filled = g.reason is None
