@@ -6,11 +6,13 @@ Checked against definitions (distances, coplanarity, rotations) and the bundled 
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 import rankfill
-from rankfill.data import load_cmu_07_01
+from rankfill.data import CMU_07_01_AMC, CMU_07_ASF, load_cmu_07_01
 from rankfill.errors import InputError
 from rankfill.ik import fabrik, solve_skeleton, swivel, two_bone, weighted_lengths
 from rankfill.prior import (
@@ -132,6 +134,32 @@ def test_complete_from_segments_exact_where_reachable(take: rankfill.Motion, pri
     mm = rankfill.units.conversion_factor(test.units, "mm")
     assert np.median(dev.max(axis=1)) * mm < 1e-6
     assert dev.max() * mm < 1.0
+
+
+def test_complete_from_holds_the_skeletons_rigid_pelvis(
+    tmp_path: Path, take: rankfill.Motion, prior: Prior
+) -> None:
+    """CMU's hip joints have no degrees of freedom, so their distance is the ASF's in every
+    frame. A body whose hips are closer than the library's (07's hip directions changed): the
+    sketch keeps the skeleton's distance, where the bones alone left the library's."""
+    text = CMU_07_ASF.read_text()
+    narrow = text.replace("direction 0.692024 -0.648617 0.316857", "direction 0.3 -0.9 0.3")
+    narrow = narrow.replace("direction -0.656075 -0.678108 0.331264", "direction -0.3 -0.9 0.3")
+    assert narrow.count("direction 0.3 -0.9 0.3") == 1 and "-0.3 -0.9 0.3" in narrow
+    (tmp_path / "narrow.asf").write_text(narrow)
+    test = rankfill.read(CMU_07_01_AMC, skeleton=tmp_path / "narrow.asf").select_frames(200, 316)
+    got = rankfill.complete_from(test, KEEP, prior)
+    i, j = got.point_names.index("lhipjoint"), got.point_names.index("rhipjoint")
+    mm = rankfill.units.conversion_factor(test.units, "mm")
+
+    def apart(m: rankfill.Motion) -> np.ndarray:
+        return np.asarray(np.linalg.norm(m.positions[:, i] - m.positions[:, j], axis=1) * mm)
+
+    rest = apart(test)
+    np.testing.assert_allclose(rest, rest[0], rtol=1e-9)  # rigid, by forward kinematics
+    assert abs(apart(take)[0] - rest[0]) > 100.0  # the library's hips are 110 mm wider
+    off = np.abs(apart(got) - rest[0])
+    assert np.median(off) < 5.0 and off.max() < 10.0  # the bones alone: 92 mm on the median
 
 
 def test_mirror_image_swaps_left_and_right(take: rankfill.Motion, prior: Prior) -> None:

@@ -91,6 +91,51 @@ def test_rest_pose_is_sum_of_bone_vectors(asf07: asf_amc.AsfSkeleton) -> None:
     np.testing.assert_allclose(pos[1], [expected[n] for n in asf07.point_names], atol=1e-12)
 
 
+def _constant_distances(asf: asf_amc.AsfSkeleton, n: int = 40) -> set[tuple[int, int]]:
+    """Point pairs whose distance does not change over ``n`` random poses (by the definition:
+    forward kinematics of random DOF values)."""
+    rng = np.random.default_rng(7)
+    values = {"root": np.concatenate([rng.normal(size=(n, 3)), rng.uniform(-3, 3, (n, 3))], 1)}
+    for b in asf.bones:
+        if b.dof:
+            values[b.name] = rng.uniform(-np.pi, np.pi, (n, len(b.dof)))
+    x = asf_amc.forward_kinematics(asf, values)
+    d = np.linalg.norm(x[:, :, None] - x[:, None], axis=3)
+    const = np.ptp(d, axis=0) < 1e-9 * (1.0 + d.max())
+    return {(int(i), int(j)) for i, j in zip(*np.nonzero(np.triu(const, 1)), strict=True)}
+
+
+def test_rigid_pairs_are_the_skeletons_fixed_distances_that_no_bone_holds(
+    tmp_path: Path, asf07: asf_amc.AsfSkeleton
+) -> None:
+    """Every pair of points at a constant distance in random poses, less the bones, is listed
+    with that distance, and nothing else is: CMU's hip joints, and each wrist's end against its
+    elbow (the wrist turns about its own direction only); with a wrist and a hand without DOFs,
+    the hand's end against the forearm's ends too."""
+    text = CMU_07_ASF.read_text()
+    # the left wrist and hand without DOFs: rigid with the forearm
+    wrist = text.replace("    dof ry\n    limits (-180.0 0.0)\n", "", 1)
+    wrist = wrist.replace(
+        "    dof rx rz\n    limits (-90.0 90.0)\n           (-45.0 45.0)\n", "", 1
+    )
+    assert len(wrist) < len(text) - 90
+    (tmp_path / "rigid_wrist.asf").write_text(wrist)
+    for asf in (asf07, asf_amc.read_asf(tmp_path / "rigid_wrist.asf")):
+        bones = {tuple(sorted(e)) for e in asf.edges}
+        pairs = asf.rigid_pairs()
+        assert {(i, j) for i, j, _ in pairs} == _constant_distances(asf) - bones
+        assert len(pairs) == (3 if asf is asf07 else 5)
+        x = asf_amc.forward_kinematics(asf, {"root": np.zeros((1, 6))})[0]
+        for i, j, length in pairs:
+            assert length == pytest.approx(float(np.linalg.norm(x[i] - x[j])), rel=1e-12)
+    names = asf07.point_names
+    assert [(names[i], names[j]) for i, j, _ in asf07.rigid_pairs()] == [
+        ("lhipjoint", "rhipjoint"),
+        ("lhumerus", "lwrist"),
+        ("rhumerus", "rwrist"),
+    ]
+
+
 def test_single_rotation_by_hand() -> None:
     """A 90 degree AMC rx on a bone whose frame is turned by axis 0 0 90 (L = C M C^-1)."""
     text = """:version 1.10

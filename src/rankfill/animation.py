@@ -247,18 +247,24 @@ def complete_from(
         if skeleton.lengths is None:
             project_bone_lengths(positions, filled, skeleton)
         else:
+            # The distances the skeleton fixes without a bone (CMU's hip joints: the pelvis
+            # is rigid) join the pulls; the exact solve takes the tree of bones only.
+            pairs, pair_lengths = _fixed_pairs(motion, prior)
             if weighted and model.spread is not None:
                 inverse_mass = np.zeros(prior.n_points)
                 inverse_mass[model.predicted] = model.spread**2
                 positions = weighted_lengths(
-                    positions, inverse_mass, skeleton.edges, skeleton.lengths
+                    positions,
+                    inverse_mass,
+                    [*skeleton.edges, *pairs],
+                    [*skeleton.lengths, *pair_lengths],
                 )
             exact = solve_skeleton(positions, pk, skeleton.edges, skeleton.lengths)
             if exact is not None:
                 positions = exact
             else:  # not a tree through a kept joint: the Jacobi projection alone
                 project_bone_lengths(positions, filled, skeleton)
-            _settle(positions, filled, skeleton)
+            _settle(positions, filled, skeleton, pairs, pair_lengths)
         positions[:, pk] = given
     same_points = list(prior.point_names) == list(motion.point_names)
     return Motion(
@@ -276,7 +282,13 @@ def complete_from(
     )
 
 
-def _settle(positions: Array, filled: NDArray[np.bool_], skeleton: Skeleton) -> None:
+def _settle(
+    positions: Array,
+    filled: NDArray[np.bool_],
+    skeleton: Skeleton,
+    pairs: Sequence[tuple[int, int]] = (),
+    pair_lengths: Sequence[float] = (),
+) -> None:
     """Frames whose segments the exact solve left off get SETTLE_ROUNDS more rounds (in place).
 
     Where a kept hand is out of the arm's reach no placement makes every segment exact; the
@@ -285,7 +297,8 @@ def _settle(positions: Array, filled: NDArray[np.bool_], skeleton: Skeleton) -> 
     never). Against the former SETTLE_ITERATIONS Jacobi rounds of the bone projection
     (leave-one-subject-out bench, 57 CMU takes): mean error 28.97 -> 28.96 mm, largest segment
     error per take mean 0.29 -> 0.25 mm, at most 1.57 -> 1.42 mm, and about 0.1 s less CPU on
-    a 1000-frame take.
+    a 1000-frame take. ``pairs`` (with ``pair_lengths``) are held too:
+    :func:`_fixed_pairs`.
     """
     assert skeleton.lengths is not None
     rest = np.asarray(skeleton.lengths)
@@ -295,8 +308,41 @@ def _settle(positions: Array, filled: NDArray[np.bool_], skeleton: Skeleton) -> 
         return
     movable = np.asarray(filled[bad].any(axis=0), dtype=np.float64)
     positions[bad] = weighted_lengths(
-        positions[bad], movable, skeleton.edges, skeleton.lengths, SETTLE_ROUNDS
+        positions[bad],
+        movable,
+        [*skeleton.edges, *pairs],
+        [*skeleton.lengths, *pair_lengths],
+        SETTLE_ROUNDS,
     )
+
+
+def _fixed_pairs(motion: Motion, prior: Prior) -> tuple[list[tuple[int, int]], list[float]]:
+    """Pairs of the prior's points (with their lengths in the motion's units) that the
+    motion's ASF holds at a fixed distance without a bone between them
+    (:meth:`rankfill.io.asf_amc.AsfSkeleton.rigid_pairs`); none for other takes.
+
+    Left to the bones alone, the sketch of CMU 01_01's first 1000 frames put the hip joints
+    173.6 mm apart on average where the skeleton has them at 150.6 mm. Held to it,
+    leave-one-subject-out over the 57 CMU takes: mean error 28.15 -> 27.99 mm, the hip joints'
+    20.1 -> 18.5 mm.
+    """
+    from .io.asf_amc import AmcSource
+
+    src = motion.source
+    if not isinstance(src, AmcSource) or motion.skeleton is None:
+        return [], []
+    if motion.skeleton.lengths is None:  # translation or length DOFs: nothing is rigid
+        return [], []
+    names = src.asf.point_names
+    to_motion = src.scale * conversion_factor(src.units, motion.units)
+    where = {n: i for i, n in enumerate(prior.point_names)}
+    pairs: list[tuple[int, int]] = []
+    lengths: list[float] = []
+    for i, j, d in src.asf.rigid_pairs():
+        if names[i] in where and names[j] in where:
+            pairs.append((where[names[i]], where[names[j]]))
+            lengths.append(d * to_motion)
+    return pairs, lengths
 
 
 def _skeleton_for(motion: Motion, prior: Prior, size: float) -> Skeleton | None:

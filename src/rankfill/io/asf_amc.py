@@ -193,6 +193,43 @@ class AsfSkeleton:
         pidx = {name: i for i, name in enumerate(self.point_names)}
         return [(pidx[b.parent], pidx[b.name]) for b in self.bones]
 
+    def rigid_pairs(self) -> list[tuple[int, int, float]]:
+        """Point pairs that no bone joins but whose distance the skeleton fixes: ``(i, j,
+        distance in file units)``.
+
+        A bone's end stays put in its parent's frame when the bone has no degrees of freedom
+        (CMU's hip joints below the root) or turns only about its own direction (CMU's wrists:
+        ``ry`` along the forearm), and so do the ends below it through bones without degrees
+        of freedom. Those ends, the parent's end and the parent's start keep their rest
+        distances from one another in every pose.
+        """
+        pidx = {name: i for i, name in enumerate(self.point_names)}
+        joined = {frozenset(e) for e in self.edges}
+        out: list[tuple[int, int, float]] = []
+        for parent in ["root", *(b.name for b in self.bones)]:
+            # Members of the parent's rigid frame: point index -> rest offset from its end.
+            members: dict[int, NDArray[np.float64]] = {pidx[parent]: np.zeros(3)}
+            if parent != "root":
+                bone = self.bone(parent)
+                members[pidx[bone.parent]] = -bone.direction * bone.length
+            stack = [(c, np.zeros(3)) for c in self.hierarchy.get(parent, [])]
+            while stack:
+                name, base = stack.pop()
+                child = self.bone(name)
+                if child.dof and not _twists_only(child):
+                    continue
+                offset = base + child.direction * child.length
+                members[pidx[name]] = offset
+                if not child.dof:  # a twist turns what hangs below the bone's end
+                    stack.extend((g, offset) for g in self.hierarchy.get(name, []))
+            items = sorted(members.items())
+            for k, (i, a) in enumerate(items):
+                for j, b in items[k + 1 :]:
+                    if frozenset((i, j)) not in joined:  # a bone, or a pair found already
+                        joined.add(frozenset((i, j)))
+                        out.append((i, j, float(np.linalg.norm(a - b))))
+        return out
+
     def fk_order(self) -> list[int]:
         """Bone indices ordered so that every parent comes before its children."""
         order: list[int] = []
@@ -273,6 +310,18 @@ class AmcSource:
 
 
 # ---------------------------------------------------------------------------------- helpers
+def _twists_only(bone: AsfBone) -> bool:
+    """Whether every DOF of ``bone`` is a rotation about its own direction (its end then stays
+    where it is)."""
+    if any(d not in ("rx", "ry", "rz") for d in bone.dof):
+        return False
+    frame = order_rotation(bone.axis, bone.axis_order)
+    return all(
+        np.linalg.norm(np.cross(frame[:, "xyz".index(d[1])], bone.direction)) < 1e-9
+        for d in bone.dof
+    )
+
+
 def _limit(token: str, path: Path, line: int) -> float:
     """A limit value; ``inf``/``-inf`` are allowed (unlimited), NaN is not."""
     try:
