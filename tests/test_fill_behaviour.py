@@ -181,6 +181,13 @@ def test_a_filled_file_filled_again_is_a_fixed_point() -> None:
     assert np.array_equal(again.positions, first.positions, equal_nan=True)
     assert np.array_equal(again.filled, first.filled)
     assert rep.settings["earlier_filled_samples"] == int((first.filled & ~first.missing).sum())
+    # Its second pass, as its gaps, counts the runs that held missing samples only.
+    assert rep.second_pass.get("changed", 0) == 0
+    for r in (first.fill_report, rep):
+        passed = [g for g in r.gaps if g.second_pass is not None]
+        passed = [g for g in passed if g.filled]
+        assert r.second_pass.get("gaps", 0) == len(passed)
+        assert r.second_pass.get("changed", 0) == sum(g.second_pass != "kept" for g in passed)
     # The same fills as from the measured samples alone, where the input marks some filled.
     measured = gait.replace(
         positions=np.where(gait.filled[..., None], np.nan, gait.positions),

@@ -218,6 +218,9 @@ class GapReport:
     check_frames: int = 0
     #: 0-based index of the point in the motion: a file may label two points alike.
     point_index: int = -1
+    #: What :func:`fill`'s second pass did to the gap: ``None`` (not refilled), ``"kept"``
+    #: (refilled, the first fill kept), ``"mean"`` or ``"second"``.
+    second_pass: str | None = None
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-friendly form."""
@@ -239,6 +242,7 @@ class GapReport:
             "check_frames": self.check_frames,
             "filled": self.filled,
             "reason": self.reason,
+            "second_pass": self.second_pass,
         }
 
 
@@ -302,8 +306,9 @@ class FillReport:
     prior
         Points missing for the whole take that a motion-library prior placed, and their samples.
     second_pass
-        What the second pass did (``second_pass=``): gaps refilled, gaps changed, refill
-        calls, or why it was not run.
+        What the second pass did (``second_pass=``): of the gaps filled, those refilled and
+        those changed (each gap's ``second_pass`` says which), refill calls, or why it was
+        not run.
     seconds
         Wall time of the fill.
     """
@@ -320,8 +325,9 @@ class FillReport:
     solver: list[dict[str, Any]] = field(default_factory=list)
     #: Points missing for the whole take that a motion-library prior placed, and their samples.
     prior: dict[str, Any] = field(default_factory=dict)
-    #: What the second pass did (:func:`fill`'s ``second_pass``): gaps refilled, gaps changed,
-    #: refill calls, or why it was not run.
+    #: What the second pass did (:func:`fill`'s ``second_pass``): of the gaps filled, those
+    #: refilled and those changed (each gap's ``second_pass`` says which), refill calls, or
+    #: why it was not run.
     second_pass: dict[str, Any] = field(default_factory=dict)
     seconds: float = 0.0
 
@@ -1132,6 +1138,7 @@ def _fill(
     gaps.extend(_prior_gaps(motion, placed_mask))
     gaps.sort(key=lambda g: (g.point_index, g.start))
     report.gaps = gaps
+    _count_second_pass(report)
     report.unfilled = sorted(
         (
             UnfilledGap(
@@ -1163,6 +1170,15 @@ def _earlier_fills(motion: Motion) -> NDArray[np.bool_]:
     return np.asarray(flagged & ~made[None, :])
 
 
+def _count_second_pass(report: FillReport) -> None:
+    """The second pass's counts in ``report``, of its filled gaps: those it refilled and those
+    it changed (gaps later left missing, or given back as earlier fills, are not counted)."""
+    if "gaps" in report.second_pass:
+        passed = [g for g in report.gaps if g.filled and g.second_pass is not None]
+        report.second_pass["gaps"] = len(passed)
+        report.second_pass["changed"] = sum(g.second_pass != "kept" for g in passed)
+
+
 def _with_earlier_fills(out: Motion, motion: Motion, earlier: NDArray[np.bool_]) -> Motion:
     """``out``, the fill of ``motion`` without its ``earlier`` filled samples, with those given
     back where nothing new was filled in their run, and its report about the new fills only."""
@@ -1185,6 +1201,7 @@ def _with_earlier_fills(out: Motion, motion: Motion, earlier: NDArray[np.bool_])
     result = out.replace(positions=pos, filled=out.filled | back)
     report.gaps = [g for g in report.gaps if new(g)]
     report.unfilled = [u for u in report.unfilled if new(u)]
+    _count_second_pass(report)
     fresh = result.filled & missing
     report.n_filled_samples = int(fresh.sum())
     report.filled_points = [motion.point_names[p] for p in np.flatnonzero(fresh.any(axis=0))]
@@ -2111,6 +2128,7 @@ def _second_pass(
         assert again.fill_report is not None
         second = {(h.point_index, h.start): h for h in again.fill_report.gaps if h.filled}
         for g in batch:
+            g.second_pass = "kept"
             h = second.get((g.point_index, g.start))
             p1 = g.predicted_rmse_mm
             p2 = None if h is None else h.predicted_rmse_mm
@@ -2123,6 +2141,7 @@ def _second_pass(
             else:
                 positions[rows, p] = 0.5 * (first[rows, p] + again.positions[rows, p])
                 done[id(g)] = ("mean", h.method)
+            g.second_pass = done[id(g)][0]
             # What the other gaps' fills, taken as measured, bring to it.
             donors = _model_donors(given, g, h.method)
             overlap = [
