@@ -258,21 +258,29 @@ def _steady_anchor_errors(
     stops = gap[np.concatenate([cut, [gap.size - 1]])] + 1
     run = np.clip(np.searchsorted(starts, anchors, side="right") - (step > 0), 0, starts.size - 1)
     long_gap = (stops[run] - starts[run]) >= _glitch.MIN_GAP
+    if not long_gap.any():
+        return own
     cols = k + step[:, None] * np.arange(k + 1)[None, :]  # places 0, 1, ..., k outward
     chain = np.take_along_axis(around, cols, axis=1)  # (anchors, k + 1) frames
     inward = np.take_along_axis(around, k - step[:, None] * np.arange(k + 1)[None, :], axis=1)
     where_out = np.searchsorted(rows.read, np.where(chain >= 0, chain, rows.read[0]))
     where_in = np.searchsorted(rows.read, np.where(inward >= 0, inward, rows.read[0]))
 
-    def breaks(x: Array) -> NDArray[np.bool_]:
-        # The spread is read on both sides of the anchor.
-        out_d2 = _glitch.second_differences(x[:, where_out], chain)
-        in_d2 = _glitch.second_differences(x[:, where_in], inward)
+    def breaks(x: Array, r: NDArray[np.intp] | slice) -> NDArray[np.bool_]:
+        # At the anchors ``r``; the spread is read on both sides of the anchor.
+        out_d2 = _glitch.second_differences(x[:, where_out[r]], chain[r])
+        in_d2 = _glitch.second_differences(x[:, where_in[r]], inward[r])
         return _glitch.breaks(out_d2, np.concatenate([out_d2, in_d2], axis=1))
 
     # A glitch of the marker's own samples breaks both its trajectory's course and the
-    # reconstruction error's; fast movement or a donor's glitch only one of them.
-    shift = _glitch.shifts(breaks(err) & breaks(obs) & long_gap[:, None])
+    # reconstruction error's; fast movement or a donor's glitch only one of them. (An anchor
+    # moves only where both break next to it: the trajectory is read at those anchors only.)
+    glitch = breaks(err, slice(None)) & long_gap[:, None]
+    hit = np.flatnonzero(glitch[:, 0])
+    if not hit.size:
+        return own
+    shift = np.zeros(anchors.size, dtype=np.intp)
+    shift[hit] = _glitch.shifts(glitch[hit] & breaks(obs, hit))
     pick = err[:, where_out[np.arange(anchors.size), shift]]
     return np.where((shift > 0)[None, :], pick, own)
 
