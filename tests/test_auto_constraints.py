@@ -118,3 +118,28 @@ def test_filled_joints_take_their_skeletons_segment_lengths() -> None:
         touched = missing[:, edges[:, 0]] | missing[:, edges[:, 1]]
         off = np.abs(walk.skeleton.edge_lengths(out.positions) - lengths) / lengths
         assert touched.any() and off[touched].max() <= 1.5e-3, (pair, off[touched].max())
+
+
+def test_filled_joints_keep_the_rigid_distances_no_segment_holds() -> None:
+    """CMU 07_01's hip joints are rigid with each other (the pelvis), though no bone joins
+    them. A hip joint filled and settled onto its two segments alone (root, knee) slid along
+    the circle they allow, 0.57 mm off the other hip; the learned distance settled with the
+    segments holds it within 0.1 mm, the segments still exact."""
+    from rankfill import data
+
+    walk = rankfill.read(data.CMU_07_01_AMC).to_units("mm")
+    assert walk.skeleton is not None and walk.skeleton.lengths is not None
+    names = walk.point_names
+    j, k = names.index("lhipjoint"), names.index("rhipjoint")
+    pos = walk.positions.copy()
+    pos[100:220, j] = np.nan
+    out = rankfill.fill(walk.replace(positions=pos), max_error=None)
+    truth = np.linalg.norm(walk.positions[:, j] - walk.positions[:, k], axis=1)
+    assert truth.std() < 1e-9
+    held = np.linalg.norm(out.positions[100:220, j] - out.positions[100:220, k], axis=1)
+    assert np.abs(held - truth[0]).max() < 0.1
+    edges = np.asarray(walk.skeleton.edges)
+    lengths = np.asarray(walk.skeleton.lengths)
+    touched = (edges == j).any(axis=1)
+    off = np.abs(walk.skeleton.edge_lengths(out.positions[100:220]) - lengths) / lengths
+    assert off[:, touched].max() <= 1.5e-3

@@ -473,16 +473,22 @@ def project_distances(
 
 #: Whether :func:`project_distances` settles the skeleton's segments after its rounds.
 SETTLE_SEGMENTS = True
+#: A learned distance whose spread is at most this fraction of it is fixed by the skeleton (no
+#: degree of freedom between its ends, or none the take moves): :func:`settle_segments` holds
+#: it with the segments.
+EXACT_SPREAD = 1e-4
 
 
 def settle_segments(
     positions: Array, movable: Mask, constraints: list[Distance], rounds: int = SEGMENT_ROUNDS
 ) -> int:
-    """Gauss-Seidel rounds over the skeleton's segments among ``constraints`` (in place), in
-    the frames where one with a ``movable`` end is off its length by more than
-    :data:`SEGMENT_TOLERANCE` of it: each segment in turn moves its movable ends along it by
-    the gap (halves when both may move), as :func:`rankfill.ik.weighted_lengths` does per
-    point. Returns the number of frames settled."""
+    """Gauss-Seidel rounds (in place) in the frames where a skeleton segment among
+    ``constraints`` with a ``movable`` end is off its length by more than
+    :data:`SEGMENT_TOLERANCE` of it: over the segments and the distances of ``constraints``
+    learned rigid to rounding (:data:`EXACT_SPREAD`), then over the segments alone. Each pair
+    in turn moves its movable ends along it by the gap (halves when both may move), as
+    :func:`rankfill.ik.weighted_lengths` does per point. Returns the number of frames
+    settled."""
     segs = [c for c in constraints if c.source == "skeleton" and c.length > 0]
     if not segs:
         return 0
@@ -497,27 +503,58 @@ def settle_segments(
     frames = np.flatnonzero((off & seen[:, a] & seen[:, b]).any(axis=1))
     if not frames.size:
         return 0
+    # The distances learned rigid to rounding (:data:`EXACT_SPREAD`) take part first: moved
+    # along the segments alone, a joint slid off the distances no bone holds (CMU 05_02's
+    # shoulder, rigid with the upper back: 0.9 mm off it after the settling, its gap's error
+    # 1.6 -> 2.1 mm). Looser learned distances are not held exactly: a band is of the frames
+    # seen, which a gap's pose may leave (135_04's root to its upper back: 238.4-239.3 mm
+    # seen, 235.5-237.4 in a gap; pulled into the band, the root went 0.0 -> 1.5 mm off). The
+    # segments alone then settle again.
     sub = np.where(seen[frames][:, :, None], positions[frames], 0.0)
     m = mv[frames]
-    both = seen[frames][:, a] & seen[frames][:, b]
-    share_a = np.where(m[:, a] & m[:, b], 0.5, m[:, a].astype(np.float64)) * both
-    share_b = np.where(m[:, a] & m[:, b], 0.5, m[:, b].astype(np.float64)) * both
-    # Only the segments with a movable end in these frames move anything.
+    every = [
+        c
+        for c in constraints
+        if c.length > 0
+        and (
+            c.source == "skeleton"
+            or (c.source == "learned" and c.spread <= EXACT_SPREAD * c.length)
+        )
+    ]
+    if len(every) > len(segs):
+        _gauss_seidel(sub, m, seen[frames], every, rounds)
+    _gauss_seidel(sub, m, seen[frames], segs, rounds)
+    positions[frames] = np.where(m[:, :, None], sub, positions[frames])
+    return int(frames.size)
+
+
+def _gauss_seidel(
+    sub: Array, movable: Mask, seen: Mask, pairs: list[Distance], rounds: int
+) -> None:
+    """Gauss-Seidel rounds (in place) over ``pairs`` in the frames of ``sub``: each pair in
+    turn moves its ``movable`` ends along it into its band (halves when both may move)."""
+    a = np.array([c.a for c in pairs], dtype=np.intp)
+    b = np.array([c.b for c in pairs], dtype=np.intp)
+    lo = np.array([c.limits[0] for c in pairs])
+    hi = np.array([c.limits[1] for c in pairs])
+    both = seen[:, a] & seen[:, b]
+    share_a = np.where(movable[:, a] & movable[:, b], 0.5, movable[:, a].astype(np.float64))
+    share_b = np.where(movable[:, a] & movable[:, b], 0.5, movable[:, b].astype(np.float64))
+    share_a, share_b = share_a * both, share_b * both
+    # Only the pairs with a movable end in these frames move anything.
     active = np.flatnonzero((share_a + share_b).any(axis=0))
     for r in range(int(rounds)):
         for k in active:
             d = sub[:, b[k]] - sub[:, a[k]]
             n = np.sqrt(np.einsum("ij,ij->i", d, d))
-            corr = ((n - length[k]) / np.maximum(n, 1e-12))[:, None] * d
+            corr = ((n - np.clip(n, lo[k], hi[k])) / np.maximum(n, 1e-12))[:, None] * d
             sub[:, a[k]] += share_a[:, k, None] * corr
             sub[:, b[k]] -= share_b[:, k, None] * corr
         if r % 10 == 9:
             n = np.linalg.norm(sub[:, b[active]] - sub[:, a[active]], axis=2)
-            gap = np.abs(n - length[active]) * (share_a + share_b)[:, active]
-            if not (gap > 0.1 * SEGMENT_TOLERANCE * length[active]).any():
+            off = (n - np.clip(n, lo[active], hi[active])) * (share_a + share_b)[:, active]
+            if not (np.abs(off) > 0.1 * SEGMENT_TOLERANCE * hi[active]).any():
                 break
-    positions[frames] = np.where(m[:, :, None], sub, positions[frames])
-    return int(frames.size)
 
 
 @dataclass
