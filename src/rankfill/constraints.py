@@ -477,19 +477,26 @@ SETTLE_SEGMENTS = True
 #: degree of freedom between its ends, or none the take moves): :func:`settle_segments` holds
 #: it with the segments.
 EXACT_SPREAD = 1e-4
+#: Rounds over the segments and those distances, in multiples of the segments' own.
+EXACT_ROUNDS = 4
 
 
 def settle_segments(
     positions: Array, movable: Mask, constraints: list[Distance], rounds: int = SEGMENT_ROUNDS
 ) -> int:
     """Gauss-Seidel rounds (in place) in the frames where a skeleton segment among
-    ``constraints`` with a ``movable`` end is off its length by more than
-    :data:`SEGMENT_TOLERANCE` of it: over the segments and the distances of ``constraints``
-    learned rigid to rounding (:data:`EXACT_SPREAD`), then over the segments alone. Each pair
+    ``constraints`` (without a skeleton: a distance learned rigid to rounding, see
+    :func:`_exact_pairs`) with a ``movable`` end is off its length by more than
+    :data:`SEGMENT_TOLERANCE` of it: over the segments and the distances learned rigid to
+    rounding, then over the segments alone. Each pair
     in turn moves its movable ends along it by the gap (halves when both may move), as
     :func:`rankfill.ik.weighted_lengths` does per point. Returns the number of frames
     settled."""
     segs = [c for c in constraints if c.source == "skeleton" and c.length > 0]
+    exact = _exact_pairs(positions, movable, constraints)
+    # Without a skeleton, the distances learned rigid to rounding are its segments (a joint
+    # take's bones, a model's rigid points).
+    segs = segs or exact
     if not segs:
         return 0
     a = np.array([c.a for c in segs], dtype=np.intp)
@@ -512,20 +519,51 @@ def settle_segments(
     # segments alone then settle again.
     sub = np.where(seen[frames][:, :, None], positions[frames], 0.0)
     m = mv[frames]
-    every = [
-        c
-        for c in constraints
-        if c.length > 0
-        and (
-            c.source == "skeleton"
-            or (c.source == "learned" and c.spread <= EXACT_SPREAD * c.length)
-        )
-    ]
+    every = segs + [c for c in exact if c not in segs]
+    # (More pairs, more rounds: at 60, CMU 01_01's segments were still 1.9e-3 off and its
+    # filled joints 0.35 mm off where 240 rounds leave 0.31.)
+    _gauss_seidel(sub, m, seen[frames], every, EXACT_ROUNDS * rounds)
     if len(every) > len(segs):
-        _gauss_seidel(sub, m, seen[frames], every, rounds)
-    _gauss_seidel(sub, m, seen[frames], segs, rounds)
+        # Where those distances and the segments disagree (a skeleton's stated lengths against
+        # the take's), the segments have the last word.
+        with np.errstate(invalid="ignore"):
+            norm = np.linalg.norm(sub[:, b] - sub[:, a], axis=2)
+        still = (
+            (np.abs(norm - length) > SEGMENT_TOLERANCE * length)
+            & (m[:, a] | m[:, b])
+            & seen[frames][:, a]
+            & seen[frames][:, b]
+        )
+        redo = np.flatnonzero(still.any(axis=1))
+        if redo.size:
+            part = sub[redo]
+            _gauss_seidel(part, m[redo], seen[frames][redo], segs, rounds)
+            sub[redo] = part
     positions[frames] = np.where(m[:, :, None], sub, positions[frames])
     return int(frames.size)
+
+
+def _exact_pairs(positions: Array, movable: Mask, constraints: list[Distance]) -> list[Distance]:
+    """The learned distances of ``constraints`` rigid to rounding: spread at most
+    :data:`EXACT_SPREAD` of the distance, and in every frame where both ends are seen and not
+    ``movable`` within :data:`SEGMENT_TOLERANCE` of it (a degree of freedom the take moves in a
+    few frames only passes the spread)."""
+    cand = [
+        c
+        for c in constraints
+        if c.source == "learned" and c.length > 0 and c.spread <= EXACT_SPREAD * c.length
+    ]
+    if not cand:
+        return []
+    a = np.array([c.a for c in cand], dtype=np.intp)
+    b = np.array([c.b for c in cand], dtype=np.intp)
+    length = np.array([c.length for c in cand])
+    fixed = np.isfinite(positions).all(axis=2) & ~movable
+    with np.errstate(invalid="ignore"):
+        off = np.abs(np.linalg.norm(positions[:, b] - positions[:, a], axis=2) - length)
+    off = np.where(fixed[:, a] & fixed[:, b], off, 0.0)
+    ok = off.max(axis=0) <= SEGMENT_TOLERANCE * length
+    return [c for c, keep in zip(cand, ok, strict=True) if keep]
 
 
 def _gauss_seidel(
@@ -541,20 +579,44 @@ def _gauss_seidel(
     share_a = np.where(movable[:, a] & movable[:, b], 0.5, movable[:, a].astype(np.float64))
     share_b = np.where(movable[:, a] & movable[:, b], 0.5, movable[:, b].astype(np.float64))
     share_a, share_b = share_a * both, share_b * both
-    # Only the pairs with a movable end in these frames move anything.
-    active = np.flatnonzero((share_a + share_b).any(axis=0))
-    for r in range(int(rounds)):
-        for k in active:
-            d = sub[:, b[k]] - sub[:, a[k]]
-            n = np.sqrt(np.einsum("ij,ij->i", d, d))
-            corr = ((n - np.clip(n, lo[k], hi[k])) / np.maximum(n, 1e-12))[:, None] * d
-            sub[:, a[k]] += share_a[:, k, None] * corr
-            sub[:, b[k]] -= share_b[:, k, None] * corr
-        if r % 10 == 9:
-            n = np.linalg.norm(sub[:, b[active]] - sub[:, a[active]], axis=2)
-            off = (n - np.clip(n, lo[active], hi[active])) * (share_a + share_b)[:, active]
-            if not (np.abs(off) > 0.1 * SEGMENT_TOLERANCE * hi[active]).any():
-                break
+    # Each frame is on its own: every 10 rounds the frames whose pairs are all in their bands
+    # (to a tenth of the tolerance) leave, and only the pairs with a movable end in the
+    # frames left move anything.
+    live = np.flatnonzero((share_a + share_b).any(axis=1))
+    done = 0
+    while live.size and done < rounds:
+        work, sa, sb = sub[live], share_a[live], share_b[live]
+        active = np.flatnonzero((sa + sb).any(axis=0))
+        for _ in range(min(10, int(rounds) - done)):
+            # Pairs of one class share no point: each class is one step of the sweep.
+            for k in _disjoint_classes(a[active], b[active]):
+                k = active[k]
+                d = work[:, b[k]] - work[:, a[k]]
+                n = np.sqrt(np.einsum("ijk,ijk->ij", d, d))
+                corr = ((n - np.clip(n, lo[k], hi[k])) / np.maximum(n, 1e-12))[:, :, None] * d
+                work[:, a[k]] += sa[:, k, None] * corr
+                work[:, b[k]] -= sb[:, k, None] * corr
+        done += 10
+        sub[live] = work
+        n = np.linalg.norm(work[:, b[active]] - work[:, a[active]], axis=2)
+        off = (n - np.clip(n, lo[active], hi[active])) * (sa + sb)[:, active]
+        live = live[(np.abs(off) > 0.1 * SEGMENT_TOLERANCE * hi[active]).any(axis=1)]
+
+
+def _disjoint_classes(a: NDArray[np.intp], b: NDArray[np.intp]) -> list[NDArray[np.intp]]:
+    """The pairs ``(a[i], b[i])`` in classes of pairs that share no point (greedy, in order:
+    each pair takes the first class neither of its points is in yet)."""
+    used: dict[int, set[int]] = {}
+    classes: list[list[int]] = []
+    for i, (p, q) in enumerate(zip(a.tolist(), b.tolist(), strict=True)):
+        taken = used.setdefault(p, set()) | used.setdefault(q, set())
+        c = next(c for c in range(len(classes) + 1) if c not in taken)
+        if c == len(classes):
+            classes.append([])
+        classes[c].append(i)
+        used[p].add(c)
+        used[q].add(c)
+    return [np.asarray(c, dtype=np.intp) for c in classes]
 
 
 @dataclass
