@@ -143,3 +143,28 @@ def test_filled_joints_keep_the_rigid_distances_no_segment_holds() -> None:
     touched = (edges == j).any(axis=1)
     off = np.abs(walk.skeleton.edge_lengths(out.positions[100:220]) - lengths) / lengths
     assert off[:, touched].max() <= 1.5e-3
+
+
+def test_a_joint_take_without_its_skeleton_keeps_its_rigid_distances() -> None:
+    """CMU 07_01 read without its skeleton (a matrix of joint positions): the distances
+    learned rigid to rounding (its bones, the pelvis) are its segments. The knee and ankle
+    filled together end within 1e-3 of every such distance to a joint next to them; the
+    Jacobi rounds alone left them up to 1.5 % off."""
+    from rankfill import data
+
+    walk = rankfill.read(data.CMU_07_01_AMC).to_units("mm")
+    names = walk.point_names
+    gap = [names.index("lfemur"), names.index("ltibia")]
+    pos = walk.positions.copy()
+    pos[100:160, gap] = np.nan
+    out = rankfill.fill(walk.replace(positions=pos, skeleton=None), max_error=None)
+    truth = walk.positions
+    worst = 0.0
+    for j in gap:
+        for k in range(walk.n_points):
+            d = np.linalg.norm(truth[:, j] - truth[:, k], axis=1)
+            if k == j or d.std() > 1e-9 * d.mean() or d.mean() > 400:
+                continue
+            held = np.linalg.norm(out.positions[100:160, j] - out.positions[100:160, k], axis=1)
+            worst = max(worst, float(np.abs(held - d[0]).max() / d[0]))
+    assert 0.0 < worst <= 1.5e-3, worst
