@@ -479,6 +479,8 @@ SETTLE_SEGMENTS = True
 EXACT_SPREAD = 1e-4
 #: Rounds over the segments and those distances, in multiples of the segments' own.
 EXACT_ROUNDS = 4
+#: Gauss-Seidel rounds stop in a frame whose worst violation 10 rounds cut by less than this.
+STALL = 0.97
 
 
 def settle_segments(
@@ -583,6 +585,7 @@ def _gauss_seidel(
     # (to a tenth of the tolerance) leave, and only the pairs with a movable end in the
     # frames left move anything.
     live = np.flatnonzero((share_a + share_b).any(axis=1))
+    last = np.full(live.size, np.inf)
     done = 0
     while live.size and done < rounds:
         work, sa, sb = sub[live], share_a[live], share_b[live]
@@ -599,8 +602,13 @@ def _gauss_seidel(
         done += 10
         sub[live] = work
         n = np.linalg.norm(work[:, b[active]] - work[:, a[active]], axis=2)
-        off = (n - np.clip(n, lo[active], hi[active])) * (sa + sb)[:, active]
-        live = live[(np.abs(off) > 0.1 * SEGMENT_TOLERANCE * hi[active]).any(axis=1)]
+        off = np.abs(n - np.clip(n, lo[active], hi[active])) * (sa + sb)[:, active]
+        worst = (off / (0.1 * SEGMENT_TOLERANCE * hi[active])).max(axis=1, initial=0.0)
+        # A frame also leaves when its 10 rounds cut its worst violation by less than a
+        # tenth: pairs that cannot all be met there (a 100 x 20 000 take kept 1881 of 2762
+        # frames going for all 240 rounds).
+        going = (worst > 1.0) & (worst < STALL * last)
+        live, last = live[going], worst[going]
 
 
 def _disjoint_classes(a: NDArray[np.intp], b: NDArray[np.intp]) -> list[NDArray[np.intp]]:
