@@ -168,3 +168,41 @@ def test_a_joint_take_without_its_skeleton_keeps_its_rigid_distances() -> None:
             held = np.linalg.norm(out.positions[100:160, j] - out.positions[100:160, k], axis=1)
             worst = max(worst, float(np.abs(held - d[0]).max() / d[0]))
     assert 0.0 < worst <= 1.5e-3, worst
+
+
+def test_a_joint_take_fills_the_same_with_its_skeleton_or_without() -> None:
+    """CMU 07_01's bones are exact in its joint positions, so its skeleton says nothing the
+    take does not: the segments it confirms are held as the take's own distances, and the fill
+    is the same with the skeleton as without (the segments settled on their own after the
+    distances no bone holds made one case 6x worse with the skeleton). A skeleton whose stated
+    lengths the take does not hold still has the last word."""
+    from rankfill import data
+
+    walk = rankfill.read(data.CMU_07_01_AMC).to_units("mm")
+    assert walk.skeleton is not None and walk.skeleton.lengths is not None
+    names = walk.point_names
+    pos = walk.positions.copy()
+    for name, a, b in (
+        ("rhumerus", 40, 90),
+        ("rradius", 60, 120),
+        ("lfemur", 150, 210),
+        ("ltibia", 170, 240),
+        ("lowerback", 100, 160),
+        ("rhipjoint", 20, 70),
+    ):
+        pos[a:b, names.index(name)] = np.nan
+    gapped = walk.replace(positions=pos)
+    with_skeleton = rankfill.fill(gapped, max_error=None)
+    without = rankfill.fill(gapped.replace(skeleton=None), max_error=None)
+    missing = np.isnan(pos[..., 0])
+    assert np.isfinite(with_skeleton.positions[missing]).all()
+    np.testing.assert_array_equal(with_skeleton.positions, without.positions)
+
+    # Stated lengths 4 % longer than the take's (within the 10 % the projection accepts).
+    stretched = np.asarray(walk.skeleton.lengths) * 1.04
+    skeleton = type(walk.skeleton)(walk.skeleton.edges, stretched)
+    out = rankfill.fill(gapped.replace(skeleton=skeleton), max_error=None)
+    edges = np.asarray(walk.skeleton.edges)
+    touched = missing[:, edges[:, 0]] ^ missing[:, edges[:, 1]]
+    off = np.abs(skeleton.edge_lengths(out.positions) - stretched) / stretched
+    assert touched.any() and off[touched].max() <= 1.5e-3, off[touched].max()

@@ -18,7 +18,7 @@ fill method alike; matrix-level solvers never see it.
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -76,7 +76,7 @@ class Distance:
     length: float  # median (or the skeleton's rest length), in the motion's units
     spread: float  # 1.4826 x MAD over frames where both are measured (0 for a bone)
     n_frames: int  # frames where both are measured
-    source: str  # "learned", "band" or "skeleton"
+    source: str  # "learned", "band", "skeleton" or "confirmed" (a segment the take holds)
     band: tuple[float, float] | None = None  # explicit [low, high] (the "band" tier)
 
     @property
@@ -329,6 +329,21 @@ def merge(*tiers: list[Distance]) -> list[Distance]:
     return out
 
 
+def confirmed(learned: list[Distance], segments: list[Distance]) -> list[Distance]:
+    """The distances of ``learned`` that confirm one of a skeleton's ``segments`` (the same
+    pair, a spread of at most :data:`EXACT_SPREAD` and a length within
+    :data:`SEGMENT_TOLERANCE` of the segment's), as the source ``"confirmed"``: held as the
+    take's own distances, they settle as they would without the skeleton."""
+    stated = {(c.a, c.b): c.length for c in segments}
+    return [
+        replace(c, source="confirmed")
+        for c in learned
+        if (c.a, c.b) in stated
+        and c.spread <= EXACT_SPREAD * c.length
+        and abs(c.length - stated[(c.a, c.b)]) <= SEGMENT_TOLERANCE * stated[(c.a, c.b)]
+    ]
+
+
 def _violation(d: Array, lo: Array, hi: Array) -> Array:
     norm = np.linalg.norm(d, axis=-1)
     return np.asarray(norm - np.clip(norm, lo, hi))
@@ -553,7 +568,9 @@ def _exact_pairs(positions: Array, movable: Mask, constraints: list[Distance]) -
     cand = [
         c
         for c in constraints
-        if c.source == "learned" and c.length > 0 and c.spread <= EXACT_SPREAD * c.length
+        if c.source in ("learned", "confirmed")
+        and c.length > 0
+        and c.spread <= EXACT_SPREAD * c.length
     ]
     if not cand:
         return []

@@ -1474,6 +1474,12 @@ def _rigid_distances(motion: Motion, miss: NDArray[np.bool_], mode: str) -> list
         skel = cons.skeleton_distances(motion.positions, measured, motion.skeleton)
     if mode in ("auto", "learned"):
         learned = cons.learn_distances(motion.positions, measured, units=motion.units)
+        # A segment the take holds to rounding at its length is held as the take's own
+        # distance, and in the same order: a joint take is filled the same with its skeleton
+        # as without (with the segments settled apart, CMU 49_20's ankle went 0.12 -> 0.71
+        # mm, a blend chosen on hidden runs settled otherwise).
+        held = cons.merge(cons.confirmed(learned, skel), skel, learned)
+        return sorted(held, key=lambda c: (c.a, c.b))
     return cons.merge(skel, learned, [])
 
 
@@ -1554,8 +1560,9 @@ def _fill_positions(
             est, ok if movable is None else ok & movable, distances, units=units, workers=workers
         )
         report = rep.as_dict()
-        report["n_learned"] = sum(c.source != "skeleton" for c in distances)
-        report["n_skeleton"] = sum(c.source == "skeleton" for c in distances)
+        report["n_learned"] = sum(c.source not in ("skeleton", "confirmed") for c in distances)
+        report["n_skeleton"] = sum(c.source in ("skeleton", "confirmed") for c in distances)
+        report["n_confirmed"] = sum(c.source == "confirmed" for c in distances)
         report["n_band"] = sum(c.source == "band" for c in distances)
         report.pop("mode")
     return est, blind, summaries, report

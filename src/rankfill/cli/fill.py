@@ -61,7 +61,12 @@ def _fill_table(report: dict[str, Any], method: str) -> Table:
     if cons.get("n_used"):
         table.add_row(
             "distance constraints",
-            f"{cons['n_used']} used ({cons['n_learned']} learned, {cons['n_skeleton']} skeleton)",
+            f"{cons['n_used']} used ({cons['n_learned']} learned, {cons['n_skeleton']} skeleton"
+            + (
+                f", {cons['n_confirmed']} of them exact in the take)"
+                if cons.get("n_confirmed")
+                else ")"
+            ),
         )
     passed = report.get("second_pass") or {}
     if passed.get("skipped") and method == "auto" and passed["skipped"] != "second_pass=False":
