@@ -598,6 +598,12 @@ def _gauss_seidel(
     share_a = np.where(movable[:, a] & movable[:, b], 0.5, movable[:, a].astype(np.float64))
     share_b = np.where(movable[:, a] & movable[:, b], 0.5, movable[:, b].astype(np.float64))
     share_a, share_b = share_a * both, share_b * both
+    # The rounds work on the pairs' points alone, laid out (point, coordinate, frame): a
+    # pair's ends are then contiguous rows over the frames, not 3 values in every frame's
+    # row of all points (4.5 x faster on the 100 x 100 000 take's 31 224 frames, the same
+    # numbers to rounding).
+    points = np.unique(np.concatenate([a, b]))
+    ia, ib = np.searchsorted(points, a), np.searchsorted(points, b)
     # Each frame is on its own: every 10 rounds the frames whose pairs are all in their bands
     # (to a tenth of the tolerance) leave, and only the pairs with a movable end in the
     # frames left move anything.
@@ -605,25 +611,32 @@ def _gauss_seidel(
     last = np.full(live.size, np.inf)
     done = 0
     while live.size and done < rounds:
-        work, sa, sb = sub[live], share_a[live], share_b[live]
-        active = np.flatnonzero((sa + sb).any(axis=0))
+        frames = sub[live]
+        work = np.ascontiguousarray(frames[:, points].transpose(1, 2, 0))
+        sa, sb = np.ascontiguousarray(share_a[live].T), np.ascontiguousarray(share_b[live].T)
+        active = np.flatnonzero((sa + sb).any(axis=1))
+        # Pairs of one class share no point: each class is one step of the sweep.
+        classes = [active[k] for k in _disjoint_classes(a[active], b[active])]
         for _ in range(min(10, int(rounds) - done)):
-            # Pairs of one class share no point: each class is one step of the sweep.
-            for k in _disjoint_classes(a[active], b[active]):
-                k = active[k]
-                d = work[:, b[k]] - work[:, a[k]]
-                n = np.sqrt(np.einsum("ijk,ijk->ij", d, d))
-                corr = ((n - np.clip(n, lo[k], hi[k])) / np.maximum(n, 1e-12))[:, :, None] * d
-                work[:, a[k]] += sa[:, k, None] * corr
-                work[:, b[k]] -= sb[:, k, None] * corr
+            for k in classes:
+                pa, pb = ia[k], ib[k]
+                d = work[pb] - work[pa]
+                n = np.sqrt(np.einsum("kcn,kcn->kn", d, d))
+                f = (n - np.clip(n, lo[k, None], hi[k, None])) / np.maximum(n, 1e-12)
+                corr = f[:, None, :] * d
+                work[pa] += sa[k, None, :] * corr
+                work[pb] -= sb[k, None, :] * corr
         done += 10
-        sub[live] = work
-        n = np.linalg.norm(work[:, b[active]] - work[:, a[active]], axis=2)
-        off = np.abs(n - np.clip(n, lo[active], hi[active])) * (sa + sb)[:, active]
-        worst = (off / (0.1 * SEGMENT_TOLERANCE * hi[active])).max(axis=1, initial=0.0)
-        # A frame also leaves when its 10 rounds cut its worst violation by less than a
-        # tenth: pairs that cannot all be met there (a 100 x 20 000 take kept 1881 of 2762
-        # frames going for all 240 rounds).
+        frames[:, points] = work.transpose(2, 0, 1)
+        sub[live] = frames
+        d = work[ib[active]] - work[ia[active]]
+        n = np.sqrt(np.einsum("kcn,kcn->kn", d, d))
+        band = np.clip(n, lo[active, None], hi[active, None])
+        off = np.abs(n - band) * (sa + sb)[active]
+        worst = (off / (0.1 * SEGMENT_TOLERANCE * hi[active, None])).max(axis=0, initial=0.0)
+        # A frame also leaves when its 10 rounds cut its worst violation by less than
+        # 1 - STALL: pairs that cannot all be met there (a 100 x 20 000 take kept 1881 of
+        # 2762 frames going for all 240 rounds).
         going = (worst > 1.0) & (worst < STALL * last)
         live, last = live[going], worst[going]
 
