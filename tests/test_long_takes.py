@@ -396,6 +396,17 @@ def test_validation_refill_at_the_hidden_runs_is_the_whole_refill() -> None:
     np.testing.assert_array_equal(
         _model_values(pos, target, keep, (5000, 120), "pchip", hidden), filled[hidden]
     )
+    # Only the windows holding a read sample are solved, for every model: the values read are
+    # still the whole fill's (a sample's value comes from the windows over its frame), which
+    # lets a fill read each model once for all the gaps that take it.
+    first = np.zeros_like(target)
+    first[:300] = target[:300]
+    assert first.any() and target[1200:].any()
+    for model in ("pchip", "segment", "rigid"):
+        every = _model_values(pos, target, keep, sizes, model, target)
+        np.testing.assert_array_equal(
+            _model_values(pos, target, keep, sizes, model, first), every[first[target]]
+        )
 
 
 def test_each_frame_is_projected_on_its_own(monkeypatch: pytest.MonkeyPatch) -> None:

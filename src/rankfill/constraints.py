@@ -608,27 +608,35 @@ def _gauss_seidel(
     # (to a tenth of the tolerance) leave, and only the pairs with a movable end in the
     # frames left move anything.
     live = np.flatnonzero((share_a + share_b).any(axis=1))
+    # Gathered once: the frames that leave keep their values in ``work`` (columns ``cols`` of
+    # it are the frames still going), written back at the end.
+    work_all = np.ascontiguousarray(sub[live][:, points].transpose(1, 2, 0))
+    sa_all, sb_all = np.ascontiguousarray(share_a[live].T), np.ascontiguousarray(share_b[live].T)
+    cols = np.arange(live.size)
     last = np.full(live.size, np.inf)
     done = 0
-    while live.size and done < rounds:
-        frames = sub[live]
-        work = np.ascontiguousarray(frames[:, points].transpose(1, 2, 0))
-        sa, sb = np.ascontiguousarray(share_a[live].T), np.ascontiguousarray(share_b[live].T)
+    while cols.size and done < rounds:
+        whole = cols.size == live.size
+        work = work_all if whole else np.ascontiguousarray(work_all[:, :, cols])
+        sa, sb = (sa_all, sb_all) if whole else (sa_all[:, cols], sb_all[:, cols])
         active = np.flatnonzero((sa + sb).any(axis=1))
         # Pairs of one class share no point: each class is one step of the sweep.
         classes = [active[k] for k in _disjoint_classes(a[active], b[active])]
         for _ in range(min(10, int(rounds) - done)):
             for k in classes:
                 pa, pb = ia[k], ib[k]
-                d = work[pb] - work[pa]
+                # A class's points are distinct: each end is read once and written once.
+                ends_a, ends_b = np.take(work, pa, axis=0), np.take(work, pb, axis=0)
+                d = ends_b - ends_a
                 n = np.sqrt(np.einsum("kcn,kcn->kn", d, d))
                 f = (n - np.clip(n, lo[k, None], hi[k, None])) / np.maximum(n, 1e-12)
                 corr = f[:, None, :] * d
-                work[pa] += sa[k, None, :] * corr
-                work[pb] -= sb[k, None, :] * corr
+                ends_a += sa[k, None, :] * corr
+                ends_b -= sb[k, None, :] * corr
+                work[pa], work[pb] = ends_a, ends_b
         done += 10
-        frames[:, points] = work.transpose(2, 0, 1)
-        sub[live] = frames
+        if not whole:
+            work_all[:, :, cols] = work
         d = work[ib[active]] - work[ia[active]]
         n = np.sqrt(np.einsum("kcn,kcn->kn", d, d))
         band = np.clip(n, lo[active, None], hi[active, None])
@@ -638,7 +646,11 @@ def _gauss_seidel(
         # 1 - STALL: pairs that cannot all be met there (a 100 x 20 000 take kept 1881 of
         # 2762 frames going for all 240 rounds).
         going = (worst > 1.0) & (worst < STALL * last)
-        live, last = live[going], worst[going]
+        cols, last = cols[going], worst[going]
+    if live.size:
+        frames = sub[live]
+        frames[:, points] = work_all.transpose(2, 0, 1)
+        sub[live] = frames
 
 
 def _disjoint_classes(a: NDArray[np.intp], b: NDArray[np.intp]) -> list[NDArray[np.intp]]:

@@ -949,8 +949,42 @@ def _fill(
         # they will stand (a gap taken by the rigid-body model, left at the method's values
         # while its neighbours were projected, pulled them toward the method's error).
         preset = []
-        for alt in list(alt_gaps):
-            used = [g for g in alt_gaps[alt] if g.reason is None]
+        picked = {alt: [g for g in alt_gaps[alt] if g.reason is None] for alt in alt_gaps}
+        # Each donor model fills once, every sample any pick reads of it (a clear win, blends
+        # and the consensus): its value at a gap does not depend on which other gaps are read
+        # (each gap is filled from the measured samples alone), and each fill of a long take
+        # costs about a second however few samples it reads.
+        need: dict[str, NDArray[np.bool_]] = {}
+        for alt, used in picked.items():
+            blend = _blend_of(alt)
+            models = (
+                [m for m in CONSENSUS_MODELS if m in alts]
+                if alt == CONSENSUS and first is not None
+                else [alt if blend is None else blend[0]]
+            )
+            for m in models:
+                if m == "prior":
+                    continue
+                at = need.setdefault(m, np.zeros_like(target))
+                for g in used:
+                    at[g.start : g.stop, g.point_index] = True
+        solved_by = {
+            m: (
+                at,
+                _model_values(
+                    motion.positions, target, keep, (win, ovl), m, at, nw, alt_options.get(m)
+                ),
+            )
+            for m, at in need.items()
+        }
+        del need
+
+        def values_of(m: str, read: NDArray[np.bool_]) -> NDArray[np.float64]:
+            """Model ``m``'s values at ``read`` (some of its samples), in their order."""
+            at, values = solved_by[m]
+            return values[read[at]]
+
+        for alt, used in picked.items():
             if not used:
                 continue
             # Each read sample's gap (a label per sample: a long take's copy would be 6 times
@@ -966,32 +1000,10 @@ def _fill(
             elif alt == CONSENSUS and first is not None:
                 values = _consensus(
                     first.values[read[first.target]],
-                    [
-                        _model_values(
-                            motion.positions,
-                            target,
-                            keep,
-                            (win, ovl),
-                            m,
-                            read,
-                            nw,
-                            alt_options.get(m),
-                        )
-                        for m in CONSENSUS_MODELS
-                        if m in alts
-                    ],
+                    [values_of(m, read) for m in CONSENSUS_MODELS if m in alts],
                 )
             else:
-                values = _model_values(
-                    motion.positions,
-                    target,
-                    keep,
-                    (win, ovl),
-                    model,
-                    read,
-                    nw,
-                    alt_options.get(model),
-                )
+                values = values_of(model, read)
             of = label[read]
             # A gap the model could not fill (the rigid one: no cluster seen) keeps the method's.
             whole = np.bincount(of[~np.isfinite(values).all(axis=1)], minlength=len(used)) == 0
@@ -1969,8 +1981,10 @@ def _model_values(
     method, window by window like the method, with the solver ``options`` (a ``donors`` table in
     motion point indices). NaN where it gives nothing (the rigid-body model without a cluster).
 
-    A model that fills only what is read (:data:`WANTED_MODELS`) is told so; the others solve
-    every window of ``target`` (so the values are what a whole fill gives).
+    Only the windows holding ``read`` samples are solved (a sample's value comes from the
+    windows over its frame alone), and a model that fills only what is read
+    (:data:`WANTED_MODELS`) is told so; the others solve the whole of each such window (so
+    the values are what a whole fill gives).
     """
     values, _ = _solve_values(
         positions,
@@ -1981,7 +1995,8 @@ def _model_values(
         [],
         sizes,
         None,
-        wanted=read if model in WANTED_MODELS else None,
+        wanted=read,
+        tell_solver=model in WANTED_MODELS,
         workers=workers,
     )
     return values[read[target]]
@@ -2216,6 +2231,7 @@ def _solve_values(
     window_options: WindowOptions | None = None,
     *,
     wanted: NDArray[np.bool_] | None = None,
+    tell_solver: bool = True,
     workers: int = 1,
 ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
     """Solve ``positions`` window by window: the blended values at the ``target`` samples.
@@ -2226,13 +2242,13 @@ def _solve_values(
     that window's matrix, so the matrix a solver sees is at most ``3 P x window_frames``.
     Overlapping windows are blended with linear ramps, normalised by the summed weight of each
     frame. ``window_options(lo, hi)``, if given, adds options for the window solved over frames
-    ``lo:hi``. ``wanted`` (``(F, P)``, for a method that takes the option: the rigid-body
-    model) is passed on window by window as the samples that will be read; a window without
-    any is not solved (nor its blind samples marked), and the samples of ``target`` outside
-    ``wanted`` come back NaN. ``workers > 1`` solves that many windows at once on threads (the
-    same numbers: each window's result is blended in the same order); when a window is too
-    large for one BLAS thread, which ``complete`` then gives every thread, the windows are
-    solved one at a time.
+    ``lo:hi``. ``wanted`` (``(F, P)``) are the samples that will be read: a window without any
+    is not solved (nor its blind samples marked), and the samples of ``target`` outside
+    ``wanted`` come back NaN; with ``tell_solver`` it is passed on, window by window, to a
+    method that takes the option (the rigid-body model). ``workers > 1`` solves that many
+    windows at once on threads (the same numbers: each window's result is blended in the same
+    order); when a window is too large for one BLAS thread, which ``complete`` then gives every
+    thread, the windows are solved one at a time.
 
     Returns
     -------
@@ -2264,7 +2280,7 @@ def _solve_values(
         chunk = source[lo:hi] if pts.size == n_points else source[lo:hi, pts, :]
         sub = positions_to_matrix(chunk)
         extra = {} if window_options is None else window_options(lo, hi)
-        if wanted is not None:
+        if wanted is not None and tell_solver:
             extra = {**extra, "wanted": np.repeat(wanted[lo:hi, pts].T, 3, axis=0)}
         opts = {**options, **extra}
         if isinstance(opts.get("donors"), dict):

@@ -15,6 +15,7 @@ then, do beyond a straight line). :func:`rankfill.fill` uses it to report a
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
@@ -464,6 +465,8 @@ def _predictions(
     # kind and length.
     alike_of: dict[tuple[str, int], NDArray[np.intp]] = {}
     summed: dict[tuple[str, int], tuple[float, float, int]] = {}
+    # And a point's own gaps among them, once per point too (None: it has none).
+    own_of: dict[tuple[str, int, int], tuple[float, float, int] | None] = {}
 
     def summary(source: list[int] | NDArray[np.intp]) -> tuple[float, float, int]:
         """(geometric-mean prediction, sum of residuals, count) of the runs of ``source``."""
@@ -474,7 +477,11 @@ def _predictions(
         ok = bool(np.isfinite(mine).all() and np.isfinite(res).all())
         return PREDICTION_SCALE * _geomean(mine), float(sum(res)) if ok else np.nan, len(mine)
 
-    out: list[float | None] = []
+    out: list[float | None] = [None] * len(shapes)
+    # The gaps predicted from their activity, done at once after the loop (a long take has
+    # tens of thousands): their index, and the log of the prediction before the activity.
+    scaled: list[int] = []
+    logs: list[float] = []
     for i, shape in enumerate(shapes):
         if errors[i]:
             plain, res_sum, n = summary([i])
@@ -486,26 +493,35 @@ def _predictions(
                 near = np.maximum(lengths, ell) <= POOL_LENGTH_RATIO * np.minimum(lengths, ell)
                 alike = np.flatnonzero((kind_of == kinds[i]) & near & with_runs)
                 alike_of[key] = alike
-            own = alike[points[alike] == shape.point]
-            if own.size:
-                plain, res_sum, n = summary(own)
+            point_key = (kinds[i], int(lengths[i]), int(shape.point))
+            if point_key not in own_of:
+                own = alike[points[alike] == shape.point]
+                own_of[point_key] = summary(own) if own.size else None
+            mine = own_of[point_key]
+            if mine is not None:
+                plain, res_sum, n = mine
             else:
                 if key not in summed:
                     summed[key] = summary(alike)
                 plain, res_sum, n = summed[key]
         if n == 0:
-            out.append(None)
             continue
         runs = errors[i]
         if runs and np.isfinite(runs).all() and max(runs) <= EXACT_MM:
-            out.append(float(np.exp(np.mean(np.log(np.maximum(runs, ZERO_MM))))))
+            out[i] = float(np.exp(np.mean(np.log(np.maximum(runs, ZERO_MM)))))
             continue
         act = gap_activity[i] if gap_activity is not None else float("nan")
-        if np.isfinite(plain) and np.isfinite(act) and np.isfinite(res_sum) and np.isfinite(take):
-            a = (res_sum + TAKE_PRIOR_RUNS * take) / (n + TAKE_PRIOR_RUNS)
-            out.append(ACTIVITY_SCALE * float(np.exp(a + beta * np.log(act))))
+        if all(math.isfinite(v) for v in (plain, act, res_sum, take)):
+            scaled.append(i)
+            logs.append((res_sum + TAKE_PRIOR_RUNS * take) / (n + TAKE_PRIOR_RUNS))
         else:
-            out.append(plain)
+            out[i] = plain
+    if scaled:
+        assert gap_activity is not None  # the activity is finite for every gap of ``scaled``
+        acts_of = np.array([gap_activity[i] for i in scaled])
+        values = ACTIVITY_SCALE * np.exp(np.array(logs) + beta * np.log(acts_of))
+        for i, v in zip(scaled, values.tolist(), strict=True):
+            out[i] = v
     return out
 
 

@@ -234,55 +234,78 @@ def _rows_around(anchors: NDArray[np.intp], rows: NDArray[np.intp], k: int) -> N
     return np.where(inside, rows[np.clip(at, 0, max(rows.size - 1, 0))], -1).astype(np.intp)
 
 
-def _steady_anchor_errors(
-    err: Array, obs: Array, rows: _BridgeRows, gap: NDArray[np.intp]
-) -> Array:
-    """The reconstruction error to bridge at each anchor (dims x anchors), from the errors
-    ``err`` and the observed positions ``obs`` at ``rows.read`` (dims x read): the anchor's own,
-    or where the samples next to the gap are glitches (:mod:`rankfill.solvers._glitch`), that of
-    the first steady frame outward."""
-    anchors, around = rows.anchors, rows.around
-    k = (around.shape[1] - 1) // 2
-    own = err[:, np.searchsorted(rows.read, anchors)]
-    if not anchors.size or k < 2:
-        return own
-    # Outward: away from the nearer gap frame.
-    nxt = np.searchsorted(gap, anchors)
-    after = np.where(nxt < gap.size, gap[np.minimum(nxt, gap.size - 1)] - anchors, np.inf)
-    before = np.where(nxt > 0, anchors - gap[np.maximum(nxt - 1, 0)], np.inf)
-    step = np.where(after < before, -1, 1)
-    # Only beside a gap long enough that a glitch's error would run far into it: a short gap's
-    # fill is its anchors (a spike's, which clean confirms by it).
-    cut = np.flatnonzero(np.diff(gap) != 1)
-    starts = gap[np.concatenate([[0], cut + 1])]
-    stops = gap[np.concatenate([cut, [gap.size - 1]])] + 1
-    run = np.clip(np.searchsorted(starts, anchors, side="right") - (step > 0), 0, starts.size - 1)
-    long_gap = (stops[run] - starts[run]) >= _glitch.MIN_GAP
-    if not long_gap.any():
-        return own
-    cols = k + step[:, None] * np.arange(k + 1)[None, :]  # places 0, 1, ..., k outward
-    chain = np.take_along_axis(around, cols, axis=1)  # (anchors, k + 1) frames
-    inward = np.take_along_axis(around, k - step[:, None] * np.arange(k + 1)[None, :], axis=1)
-    where_out = np.searchsorted(rows.read, np.where(chain >= 0, chain, rows.read[0]))
-    where_in = np.searchsorted(rows.read, np.where(inward >= 0, inward, rows.read[0]))
+class _AnchorErrors:
+    """The reconstruction error to bridge at each anchor of a marker's gaps ``gap``: the
+    anchor's own, or where the samples next to the gap are glitches
+    (:mod:`rankfill.solvers._glitch`), that of the first steady frame outward.
 
-    def breaks(x: Array, r: NDArray[np.intp] | slice) -> NDArray[np.bool_]:
-        # At the anchors ``r``; the spread is read on both sides of the anchor.
-        out_d2 = _glitch.second_differences(x[:, where_out[r]], chain[r])
-        in_d2 = _glitch.second_differences(x[:, where_in[r]], inward[r])
+    What does not depend on the weights of the reconstruction (the frames read around each
+    anchor, and where the observed trajectory ``obs`` (dims x ``rows.read``) breaks) is found
+    once per marker and drop set, for every weight width.
+    """
+
+    def __init__(self, obs: Array, rows: _BridgeRows, gap: NDArray[np.intp]) -> None:
+        anchors, around = rows.anchors, rows.around
+        self.obs = obs
+        self.own_at = np.searchsorted(rows.read, anchors)
+        k = (around.shape[1] - 1) // 2
+        self.long_gap: NDArray[np.bool_] | None = None
+        self.obs_breaks: NDArray[np.bool_] | None = None
+        if not anchors.size or k < 2:
+            return
+        # Outward: away from the nearer gap frame.
+        nxt = np.searchsorted(gap, anchors)
+        after = np.where(nxt < gap.size, gap[np.minimum(nxt, gap.size - 1)] - anchors, np.inf)
+        before = np.where(nxt > 0, anchors - gap[np.maximum(nxt - 1, 0)], np.inf)
+        step = np.where(after < before, -1, 1)
+        # Only beside a gap long enough that a glitch's error would run far into it: a short
+        # gap's fill is its anchors (a spike's, which clean confirms by it).
+        cut = np.flatnonzero(np.diff(gap) != 1)
+        starts = gap[np.concatenate([[0], cut + 1])]
+        stops = gap[np.concatenate([cut, [gap.size - 1]])] + 1
+        run = np.clip(
+            np.searchsorted(starts, anchors, side="right") - (step > 0), 0, starts.size - 1
+        )
+        long_gap = (stops[run] - starts[run]) >= _glitch.MIN_GAP
+        if not long_gap.any():
+            return
+        self.long_gap = long_gap
+        cols = k + step[:, None] * np.arange(k + 1)[None, :]  # places 0, 1, ..., k outward
+        self.chain = np.take_along_axis(around, cols, axis=1)  # (anchors, k + 1) frames
+        self.inward = np.take_along_axis(
+            around, k - step[:, None] * np.arange(k + 1)[None, :], axis=1
+        )
+        self.where_out = np.searchsorted(
+            rows.read, np.where(self.chain >= 0, self.chain, rows.read[0])
+        )
+        self.where_in = np.searchsorted(
+            rows.read, np.where(self.inward >= 0, self.inward, rows.read[0])
+        )
+
+    def _breaks(self, x: Array) -> NDArray[np.bool_]:
+        """Where ``x`` (dims x read) breaks at each anchor, place by place outward; the
+        spread is read on both sides of the anchor (row by row: each anchor's own)."""
+        out_d2 = _glitch.second_differences(x[:, self.where_out], self.chain)
+        in_d2 = _glitch.second_differences(x[:, self.where_in], self.inward)
         return _glitch.breaks(out_d2, np.concatenate([out_d2, in_d2], axis=1))
 
-    # A glitch of the marker's own samples breaks both its trajectory's course and the
-    # reconstruction error's; fast movement or a donor's glitch only one of them. (An anchor
-    # moves only where both break next to it: the trajectory is read at those anchors only.)
-    glitch = breaks(err, slice(None)) & long_gap[:, None]
-    hit = np.flatnonzero(glitch[:, 0])
-    if not hit.size:
-        return own
-    shift = np.zeros(anchors.size, dtype=np.intp)
-    shift[hit] = _glitch.shifts(glitch[hit] & breaks(obs, hit))
-    pick = err[:, where_out[np.arange(anchors.size), shift]]
-    return np.where((shift > 0)[None, :], pick, own)
+    def __call__(self, err: Array) -> Array:
+        """The errors to bridge (dims x anchors), from the errors ``err`` at the read rows."""
+        own = err[:, self.own_at]
+        if self.long_gap is None:
+            return own
+        # A glitch of the marker's own samples breaks both its trajectory's course and the
+        # reconstruction error's; fast movement or a donor's glitch only one of them.
+        glitch = self._breaks(err) & self.long_gap[:, None]
+        hit = np.flatnonzero(glitch[:, 0])
+        if not hit.size:
+            return own
+        if self.obs_breaks is None:
+            self.obs_breaks = self._breaks(self.obs)
+        shift = np.zeros(self.own_at.size, dtype=np.intp)
+        shift[hit] = _glitch.shifts(glitch[hit] & self.obs_breaks[hit])
+        pick = err[:, self.where_out[np.arange(self.own_at.size), shift]]
+        return np.where((shift > 0)[None, :], pick, own)
 
 
 def _bridge_rows(frames: NDArray[np.intp], seen: NDArray[np.intp]) -> NDArray[np.intp]:
@@ -496,7 +519,9 @@ def pca_fills(
             # Markers missing in any frame where marker i is missing cannot help there.
             base |= (~obs_pt[gap_i]).any(axis=0)
             base[i] = False
-            prepared: dict[bytes, tuple[_Reconstruction, NDArray[np.intp], _BridgeRows]]
+            prepared: dict[
+                bytes, tuple[_Reconstruction, NDArray[np.intp], _BridgeRows, _AnchorErrors | None]
+            ]
             prepared = {}
             for out, sigma in zip(results, sigmas, strict=True):
                 w = weights_for(d, sigma, np.array([i]))
@@ -512,19 +537,25 @@ def pca_fills(
                     drop[i] = False
                 key = drop.tobytes()
                 if key not in prepared:
-                    prepared[key] = _prepare(
+                    rec, frames, seen = _prepare(
                         centred, obs_pt, gap_i, drop, int(i), dims, max_train_frames, bridge
                     )
-                rec, frames, seen = prepared[key]
+                    anchor_errors = (
+                        _AnchorErrors(centred[seen.read, i * dims : (i + 1) * dims].T, seen, frames)
+                        if bridge and seen.anchors.size
+                        else None
+                    )
+                    prepared[key] = (rec, frames, seen, anchor_errors)
+                rec, frames, seen, anchor_errors = prepared[key]
                 if not rec.ok:
                     continue
                 values = rec.fill(w[~drop], dims, min_cum_sv)
                 cols = slice(i * dims, (i + 1) * dims)
                 # In the matrix's layout (coordinates x gap frames): bridge, then reference.
                 block = values[: frames.size].T.copy()
-                if bridge and seen.anchors.size:
+                if anchor_errors is not None:
                     err = (centred[seen.read, cols] - values[frames.size :]).T
-                    at = _steady_anchor_errors(err, centred[seen.read, cols].T, seen, frames)
+                    at = anchor_errors(err)
                     for c in range(dims):
                         block[c] += np.interp(frames, seen.anchors, at[c])
                 block += ref[frames].T
