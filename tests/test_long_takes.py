@@ -433,6 +433,30 @@ def test_each_frame_is_projected_on_its_own(monkeypatch: pytest.MonkeyPatch) -> 
     np.testing.assert_array_equal(some[~frames], est[~frames])
 
 
+def test_settling_block_by_block_is_the_settling_of_all_frames(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # The settling's rounds run on blocks of frames (for the cache): each frame's steps are its
+    # own, so blocks of any size give the same numbers, to the last bit. (The 100-point take
+    # holds distances rigid to rounding, which the settling holds.)
+    truth, rate, _ = build_long_take(1200, 100, 0, None)
+    pos = truth.copy()
+    cut_gaps(pos, rate, 0)
+    gappy = np.isnan(pos[..., 0])
+    rng = np.random.default_rng(3)
+    est = np.where(gappy[..., None], truth + rng.normal(0, 5, truth.shape), pos)
+    dist = cons.learn_distances(pos, ~gappy)
+    runs = []
+    for block in (100_000, 7):
+        monkeypatch.setattr(cons, "SWEEP_FRAMES", block)
+        got = est.copy()
+        runs.append((cons.settle_segments(got, gappy, dist), got))
+    assert runs[0][0] > 7  # frames settled, more than one block's worth
+    assert not np.array_equal(runs[0][1], est)
+    assert runs[1][0] == runs[0][0]
+    np.testing.assert_array_equal(runs[1][1], runs[0][1])
+
+
 def test_fill_positions_in_place_is_the_copy() -> None:
     pos, rate, _ = build_long_take(2000, 20, 4, None)
     cut_gaps(pos, rate, 4)

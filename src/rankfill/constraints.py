@@ -65,6 +65,9 @@ SEGMENT_TOLERANCE = 1e-3
 SEGMENT_ROUNDS = 60
 #: Frames projected at once (bounds memory).
 CHUNK_FRAMES = 2000
+#: Frames the settling's rounds take at a time (their arrays then stay in the cache: the
+#: 100 x 100 000 take's first settling, 31 224 frames, 6.5-7.5 -> 4.7-5.4 s of CPU).
+SWEEP_FRAMES = 1024
 
 
 @dataclass
@@ -622,18 +625,23 @@ def _gauss_seidel(
         active = np.flatnonzero((sa + sb).any(axis=1))
         # Pairs of one class share no point: each class is one step of the sweep.
         classes = [active[k] for k in _disjoint_classes(a[active], b[active])]
-        for _ in range(min(10, int(rounds) - done)):
-            for k in classes:
-                pa, pb = ia[k], ib[k]
-                # A class's points are distinct: each end is read once and written once.
-                ends_a, ends_b = np.take(work, pa, axis=0), np.take(work, pb, axis=0)
-                d = ends_b - ends_a
-                n = np.sqrt(np.einsum("kcn,kcn->kn", d, d))
-                f = (n - np.clip(n, lo[k, None], hi[k, None])) / np.maximum(n, 1e-12)
-                corr = f[:, None, :] * d
-                ends_a += sa[k, None, :] * corr
-                ends_b -= sb[k, None, :] * corr
-                work[pa], work[pb] = ends_a, ends_b
+        # Each frame's steps are its own: the rounds run block by block of frames, whose
+        # arrays stay in the cache through them. (Blocks on two threads were slower.)
+        for f in range(0, cols.size, SWEEP_FRAMES):
+            part = slice(f, f + SWEEP_FRAMES)
+            block = np.ascontiguousarray(work[:, :, part])
+            _sweep(
+                block,
+                sa[:, part],
+                sb[:, part],
+                classes,
+                ia,
+                ib,
+                lo,
+                hi,
+                min(10, int(rounds) - done),
+            )
+            work[:, :, part] = block
         done += 10
         if not whole:
             work_all[:, :, cols] = work
@@ -651,6 +659,34 @@ def _gauss_seidel(
         frames = sub[live]
         frames[:, points] = work_all.transpose(2, 0, 1)
         sub[live] = frames
+
+
+def _sweep(
+    work: Array,
+    sa: Array,
+    sb: Array,
+    classes: list[NDArray[np.intp]],
+    ia: NDArray[np.intp],
+    ib: NDArray[np.intp],
+    lo: Array,
+    hi: Array,
+    rounds: int,
+) -> None:
+    """:func:`_gauss_seidel`'s ``rounds`` over its pair ``classes`` in a block of frames, in
+    place: ``work`` laid out (point, coordinate, frame), the shares ``sa``, ``sb`` (pair,
+    frame)."""
+    for _ in range(rounds):
+        for k in classes:
+            pa, pb = ia[k], ib[k]
+            # A class's points are distinct: each end is read once and written once.
+            ends_a, ends_b = np.take(work, pa, axis=0), np.take(work, pb, axis=0)
+            d = ends_b - ends_a
+            n = np.sqrt(np.einsum("kcn,kcn->kn", d, d))
+            f = (n - np.clip(n, lo[k, None], hi[k, None])) / np.maximum(n, 1e-12)
+            corr = f[:, None, :] * d
+            ends_a += sa[k, None, :] * corr
+            ends_b -= sb[k, None, :] * corr
+            work[pa], work[pb] = ends_a, ends_b
 
 
 def _disjoint_classes(a: NDArray[np.intp], b: NDArray[np.intp]) -> list[NDArray[np.intp]]:
