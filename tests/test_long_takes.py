@@ -409,17 +409,26 @@ def test_validation_refill_at_the_hidden_runs_is_the_whole_refill() -> None:
         )
 
 
+def _noisy_fills(
+    n_frames: int, n_points: int, noise_mm: float, noise_seed: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.random.Generator]:
+    """A long take (seed 0) with its gaps cut, the gaps' samples, the take with the truth plus
+    noise at the gaps (a fill to project), and the noise's generator."""
+    truth, rate, _ = build_long_take(n_frames, n_points, 0, None)
+    pos = truth.copy()
+    cut_gaps(pos, rate, 0)
+    gappy = np.isnan(pos[..., 0])
+    rng = np.random.default_rng(noise_seed)
+    est = np.where(gappy[..., None], truth + rng.normal(0, noise_mm, truth.shape), pos)
+    return pos, gappy, est, rng
+
+
 def test_each_frame_is_projected_on_its_own(monkeypatch: pytest.MonkeyPatch) -> None:
     # What lets validation project only the frames it reads: a frame's result does not depend
     # on the frames projected with it (nor on the chunks they fall in). Before each frame
     # stopped on its own, a frame done early moved on by up to 1.6e-7 here while others in its
     # chunk were not done.
-    truth, rate, _ = build_long_take(1500, 24, 0, None)
-    pos = truth.copy()
-    cut_gaps(pos, rate, 0)
-    gappy = np.isnan(pos[..., 0])
-    rng = np.random.default_rng(0)
-    est = np.where(gappy[..., None], truth + rng.normal(0, 20, truth.shape), pos)
+    pos, gappy, est, rng = _noisy_fills(1500, 24, 20.0, 0)
     dist = cons.merge(cons.learn_distances(pos, ~gappy), cons.band_distances(pos, ~gappy, gappy))
     every = est.copy()
     cons.project_distances(every, gappy, dist)
@@ -439,12 +448,7 @@ def test_settling_block_by_block_is_the_settling_of_all_frames(
     # The settling's rounds run on blocks of frames (for the cache): each frame's steps are its
     # own, so blocks of any size give the same numbers, to the last bit. (The 100-point take
     # holds distances rigid to rounding, which the settling holds.)
-    truth, rate, _ = build_long_take(1200, 100, 0, None)
-    pos = truth.copy()
-    cut_gaps(pos, rate, 0)
-    gappy = np.isnan(pos[..., 0])
-    rng = np.random.default_rng(3)
-    est = np.where(gappy[..., None], truth + rng.normal(0, 5, truth.shape), pos)
+    pos, gappy, est, _ = _noisy_fills(1200, 100, 5.0, 3)
     dist = cons.learn_distances(pos, ~gappy)
     runs = []
     for block in (100_000, 7):
