@@ -4,7 +4,13 @@ the brute-force enumeration it replaces, or the full sort."""
 
 from __future__ import annotations
 
+import multiprocessing
+import os
 import sys
+import threading
+import time
+import warnings
+from typing import Any
 
 import numpy as np
 import pytest
@@ -13,7 +19,7 @@ from hypothesis import strategies as st
 from scipy.interpolate import PchipInterpolator
 from scipy.spatial.transform import Rotation
 
-from rankfill import Motion, fill
+from rankfill import Motion, fill, threads
 from rankfill import constraints as cons
 from rankfill import gap_validation as gv
 from rankfill.errors import InputError
@@ -24,7 +30,14 @@ from rankfill.solvers import _donors, complete
 from rankfill.solvers._auto_core import local_pchip, make_holdout, pchip_start
 from rankfill.solvers.interp import interpolate_rows, pchip_rows
 from rankfill.solvers.pca import _mean_distances
-from rankfill.threads import MAX_DEFAULT_WORKERS, available_cores, ordered_map, resolve_workers
+from rankfill.threads import (
+    MAX_DEFAULT_WORKERS,
+    available_cores,
+    can_fork,
+    ordered_map,
+    resolve_workers,
+)
+from rankfill.warning_capture import record_warnings
 
 
 def _gappy_rows(seed: int, n_rows: int, n_frames: int) -> tuple[np.ndarray, np.ndarray]:
@@ -312,6 +325,56 @@ def test_ordered_map_keeps_the_order_and_checks_workers() -> None:
             resolve_workers(bad)  # type: ignore[arg-type]
 
 
+needs_fork = pytest.mark.skipif(not can_fork(), reason="forked workers need Linux")
+
+
+@needs_fork
+def test_ordered_map_on_processes_reads_the_parents_arrays_and_keeps_the_order() -> None:
+    data = np.arange(40.0)
+    parent = os.getpid()
+
+    def piece(i: int) -> tuple[float, int]:
+        data[i] = -1.0  # the worker's copy: the parent's array is not touched
+        return float(data[i + 1] * 2), os.getpid()
+
+    got = list(ordered_map(piece, range(25), 2, processes=True))
+    assert [v for v, _ in got] == [2.0 * (i + 1) for i in range(25)]
+    pids = {pid for _, pid in got}
+    assert parent not in pids and 1 <= len(pids) <= 2
+    np.testing.assert_array_equal(data, np.arange(40.0))
+    assert not multiprocessing.active_children()
+    # One worker, or a call from another thread than the main one: here, on threads.
+    assert {pid for _, pid in ordered_map(piece, range(3), 1, processes=True)} == {parent}
+    box: list[set[int]] = []
+    worker = threading.Thread(
+        target=lambda: box.append({p for _, p in ordered_map(piece, range(4), 2, processes=True)})
+    )
+    worker.start()
+    worker.join()
+    assert box == [{parent}]
+
+
+@needs_fork
+def test_a_forked_pieces_warnings_and_errors_reach_the_caller() -> None:
+    def piece(i: int) -> int:
+        warnings.warn(f"piece {i}", UserWarning, stacklevel=1)
+        if i == 5:
+            raise InputError(f"bad piece {i}")
+        return i
+
+    with record_warnings() as log:
+        assert list(ordered_map(piece, range(5), 2, processes=True)) == list(range(5))
+    assert [str(w.message) for w in log] == [f"piece {i}" for i in range(5)]
+    with record_warnings(), pytest.raises(InputError, match="bad piece 5"):
+        list(ordered_map(piece, range(8), 2, processes=True))
+    assert not multiprocessing.active_children()
+    # A consumer that stops early stops the workers too.
+    slow = ordered_map(lambda i: time.sleep(0.2 * i) or i, range(12), 2, processes=True)
+    assert next(slow) == 0
+    slow.close()
+    assert not multiprocessing.active_children()
+
+
 def test_projection_on_threads_is_the_serial_projection(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(cons, "CHUNK_FRAMES", 50)  # several chunks
     take = _rigid_cluster_take(1)
@@ -333,14 +396,28 @@ def test_projection_on_threads_is_the_serial_projection(monkeypatch: pytest.Monk
         assert rep == runs[0][1]
 
 
-@pytest.mark.parametrize("context_seconds", [None, 0.5])
+@pytest.mark.parametrize(
+    ("context_seconds", "processes"),
+    [(None, False), (0.5, False), pytest.param(None, True, marks=needs_fork)],
+)
 def test_fill_on_threads_is_the_serial_fill(
-    monkeypatch: pytest.MonkeyPatch, context_seconds: float | None
+    monkeypatch: pytest.MonkeyPatch, context_seconds: float | None, processes: bool
 ) -> None:
     # Several windows, validation with the rigid-body refills, distances held: every sample,
     # prediction and choice the same to the last bit. With a short validation context the
-    # hidden runs' spans are many, and they (not the windows) run on the threads.
+    # hidden runs' spans are many, and they (not the windows) run on the threads. With
+    # ``processes`` the windows and spans run on forked workers, as a long take's do.
     fill_module = sys.modules["rankfill.fill"]
+    if processes:
+        monkeypatch.setattr(fill_module, "PROCESS_MIN_ENTRIES", 0)
+        forked: list[int] = []
+        forked_map = threads._forked_map
+
+        def counted_map(func: Any, items: list[Any], workers: int) -> Any:
+            forked.append(len(items))
+            return forked_map(func, items, workers)
+
+        monkeypatch.setattr(threads, "_forked_map", counted_map)
     spans: list[int] = []
     local_spans = fill_module._local_spans
 
@@ -366,6 +443,8 @@ def test_fill_on_threads_is_the_serial_fill(
     ]
     if context_seconds is not None:
         assert min(spans) > 2
+    if processes:
+        assert len(forked) > 2 and max(forked) > 1
     assert len(runs[0].fill_report.solver) > 2
     np.testing.assert_array_equal(runs[1].positions, runs[0].positions)
     np.testing.assert_array_equal(runs[1].filled, runs[0].filled)

@@ -30,7 +30,7 @@ from .solvers._donors import Rigidity
 from .solvers.linalg import blas_threads
 from .solvers.rigid import GapCluster, gap_clusters
 from .solvers.segment import segment_clusters
-from .threads import ordered_map, resolve_workers
+from .threads import PROCESS_MIN_ENTRIES, ordered_map, resolve_workers
 from .units import conversion_factor
 from .windows import span_weights, windows
 
@@ -444,10 +444,13 @@ def fill(
     progress
         Called as ``progress(done, total)`` after each window of the final fill.
     workers
-        Threads that solve the windows of a long take (and project its frames) at once: the
-        same result as with 1, to the last bit. Default: the cores available, at most 2
-        (:data:`rankfill.threads.MAX_DEFAULT_WORKERS`); each thread holds one window's solve in
-        memory.
+        Threads or processes that solve the windows of a long take (and project its frames)
+        at once: the same result as with 1, to the last bit. Default: the cores available, at
+        most 2 (:data:`rankfill.threads.MAX_DEFAULT_WORKERS`); each holds one window's solve in
+        memory. Windows and validation spans of at least
+        :data:`rankfill.threads.PROCESS_MIN_ENTRIES` entries in all run on forked processes
+        where :func:`rankfill.threads.can_fork` (Linux, called from the main thread), else on
+        threads.
     second_pass
         With ``method="auto"`` and error prediction, on takes shorter than
         :data:`TEMPER_MAX_FRAMES`: fill again each gap that another point's gap overlaps in
@@ -777,7 +780,11 @@ def _fill(
             if spans:
                 out["constrained"] = np.full((frames.size, 3), np.nan)
             with blas_threads(1 if outer > 1 else None):
-                for (a, b), parts in zip(spans, ordered_map(solve_span, spans, outer), strict=True):
+                work = 3 * keep.size * sum(b - a for a, b in spans)
+                pieces = ordered_map(
+                    solve_span, spans, outer, processes=work >= PROCESS_MIN_ENTRIES
+                )
+                for (a, b), parts in zip(spans, pieces, strict=True):
                     inside = (frames >= a) & (frames < b)
                     for name, part in parts:
                         out.setdefault(name, np.full((frames.size, 3), np.nan))[inside] = part
@@ -1536,7 +1543,8 @@ def _fill_positions(
 
     Only ``movable`` filled samples (default: all of ``target``) are projected. ``solved``: the
     solver's output for this ``target`` (:func:`_solve_only`), which is then not solved again.
-    ``workers``: threads for the windows and the projection (the same numbers as one).
+    ``workers``: threads or processes for the windows, threads for the projection (the same
+    numbers as one).
     Returns the filled positions (NaN where the solver gave nothing), the samples no window
     could support, the solver summaries and the constraints report.
     """
@@ -2295,7 +2303,11 @@ def _solve_values(
     with blas_threads(1 if workers > 1 else None):
         # One BLAS thread throughout when windows run at once: each ``complete`` sets and
         # restores the limit, which must not undo another thread's.
-        for i, solved in enumerate(ordered_map(solve, range(len(spans)), workers)):
+        work = sum(3 * p[2].size * (p[1] - p[0]) for p in plans if p is not None)
+        pieces = ordered_map(
+            solve, range(len(spans)), workers, processes=work >= PROCESS_MIN_ENTRIES
+        )
+        for i, solved in enumerate(pieces):
             a, b = spans[i]
             w = span_weights(spans, i)
             weight[a:b] += w
