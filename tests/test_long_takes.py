@@ -343,8 +343,9 @@ def test_ordered_map_on_processes_reads_the_parents_arrays_and_keeps_the_order()
     assert parent not in pids and 1 <= len(pids) <= 2
     np.testing.assert_array_equal(data, np.arange(40.0))
     assert not multiprocessing.active_children()
-    # One worker, or a call from another thread than the main one: here, on threads.
+    # One worker, one piece, or a call from another thread than the main one: not forked.
     assert {pid for _, pid in ordered_map(piece, range(3), 1, processes=True)} == {parent}
+    assert [pid for _, pid in ordered_map(piece, [0], 2, processes=True)] == [parent]
     box: list[set[int]] = []
     worker = threading.Thread(
         target=lambda: box.append({p for _, p in ordered_map(piece, range(4), 2, processes=True)})

@@ -97,16 +97,20 @@ def ordered_map(
     With ``workers > 1`` the calls run on that many threads, at most ``workers`` ahead of the
     result being used (so at most ``2 * workers`` results are held at once); with 1 they run
     here, one after the other. With ``processes`` they run on that many forked processes
-    instead where :func:`can_fork` (else on threads): ``func`` and the items are inherited,
-    not sent, and the results and their warnings come back.
+    instead where :func:`can_fork` and there are several items (else on threads): ``func``
+    and the items are inherited, not sent, and the results and their warnings come back.
     """
     if workers <= 1:
         for item in items:
             yield func(item)
         return
     if processes and can_fork():
-        yield from _forked_map(func, list(items), workers)
-        return
+        pieces = list(items)
+        if len(pieces) > 1:
+            yield from _forked_map(func, pieces, workers)
+            return
+        # One piece: here, where what it learns (the shared rigidity spreads) stays for later.
+        items = pieces
     # The pieces' warnings belong to whoever runs the fill (a batch task records its own).
     func = carry_warnings(func)
     with ThreadPoolExecutor(max_workers=workers) as pool:
