@@ -376,6 +376,20 @@ def test_a_forked_pieces_warnings_and_errors_reach_the_caller() -> None:
     assert not multiprocessing.active_children()
 
 
+@needs_fork
+def test_pieces_go_on_threads_when_no_worker_can_be_forked(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    class NoFork(threads.ProcessPoolExecutor):
+        def submit(self, *args: Any, **kwargs: Any) -> Any:
+            raise OSError(12, "Cannot allocate memory")
+
+    monkeypatch.setattr(threads, "ProcessPoolExecutor", NoFork)
+    got = list(ordered_map(lambda i: (i * 3, os.getpid()), range(9), 2, processes=True))
+    assert got == [(i * 3, os.getpid()) for i in range(9)]
+    assert not multiprocessing.active_children()
+
+
 def test_projection_on_threads_is_the_serial_projection(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(cons, "CHUNK_FRAMES", 50)  # several chunks
     take = _rigid_cluster_take(1)

@@ -111,6 +111,11 @@ def ordered_map(
             return
         # One piece: here, where what it learns (the shared rigidity spreads) stays for later.
         items = pieces
+    yield from _threaded_map(func, items, workers)
+
+
+def _threaded_map(func: Callable[[T], R], items: Iterable[T], workers: int) -> Iterator[R]:
+    """:func:`ordered_map` on ``workers`` threads."""
     # The pieces' warnings belong to whoever runs the fill (a batch task records its own).
     func = carry_warnings(func)
     with ThreadPoolExecutor(max_workers=workers) as pool:
@@ -189,13 +194,24 @@ def _forked_map(func: Callable[[T], R], items: list[T], workers: int) -> Iterato
             warnings.filterwarnings(
                 "ignore", "This process .* is multi-threaded", DeprecationWarning
             )
-            pool = ProcessPoolExecutor(
-                max_workers=min(workers, len(items)),
-                mp_context=multiprocessing.get_context("fork"),
-                initializer=_forked_start,
-            )
-            # The first submission forks every worker (with "fork", all at once).
-            first = pool.submit(_forked_piece, call, 0)
+            pool: ProcessPoolExecutor | None = None
+            try:
+                pool = ProcessPoolExecutor(
+                    max_workers=min(workers, len(items)),
+                    mp_context=multiprocessing.get_context("fork"),
+                    initializer=_forked_start,
+                )
+                # The first submission forks every worker (with "fork", all at once).
+                first = pool.submit(_forked_piece, call, 0)
+            except OSError:
+                # No fork to be had (memory a strict overcommit will not promise, too many
+                # processes or open files): the pieces run on threads, as elsewhere.
+                if pool is not None:
+                    _stop(pool)
+                pool = None
+        if pool is None:
+            yield from _threaded_map(func, items, workers)
+            return
 
         # Every piece is submitted at once: a result is small (the values a piece fills), and
         # a worker must not wait for a slower piece before it to be taken.
