@@ -10,6 +10,7 @@ import sys
 import threading
 import time
 import warnings
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -388,6 +389,31 @@ def test_pieces_go_on_threads_when_no_worker_can_be_forked(
     got = list(ordered_map(lambda i: (i * 3, os.getpid()), range(9), 2, processes=True))
     assert got == [(i * 3, os.getpid()) for i in range(9)]
     assert not multiprocessing.active_children()
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 10_000))
+def test_coupled_gaps_are_those_overlapping_a_partners_gap(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    n_points, n_frames = 6, 400
+    gappy = rng.random((n_frames, n_points)) < 0.02
+    gappy = gappy | np.roll(gappy, 1, axis=0) | np.roll(gappy, 3, axis=0)
+    gaps = [
+        SimpleNamespace(point_index=p, start=a, stop=b)
+        for p in rng.permutation(n_points)
+        for a, b in find_gaps(gappy[:, p])
+    ]
+    pairs = [(a, b) for a in range(n_points) for b in range(a + 1, n_points) if rng.random() < 0.4]
+    dist = [cons.Distance(a, b, 1.0, 0.0, n_frames, "learned") for a, b in pairs]
+    coupled = sys.modules["rankfill.fill"]._coupled(dist, gaps)
+    for g in gaps:
+        partners = {b for a, b in pairs if a == g.point_index} | {
+            a for a, b in pairs if b == g.point_index
+        }
+        brute = any(
+            h.point_index in partners and h.start < g.stop and g.start < h.stop for h in gaps
+        )
+        assert coupled(g) == brute
 
 
 def test_projection_on_threads_is_the_serial_projection(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -9,6 +9,7 @@ predicted error (:mod:`rankfill.gap_validation`).
 
 from __future__ import annotations
 
+import bisect
 import numbers
 import re
 import time
@@ -1442,6 +1443,9 @@ def _plan_gaps(
 
     # Frames where no point is seen are no part of an extrapolation, nor of the take's length.
     content = int((~empty).sum()) or n
+    # Frames before each frame where no point is seen, and outside the frames asked for.
+    n_empty = np.concatenate([[0], np.cumsum(empty)]).tolist()
+    n_out = np.concatenate([[0], np.cumsum(~in_range)]).tolist()
     for p in range(motion.n_points):
         if never[p]:
             entry(p, 0, n, "whole", "point never observed in the take")
@@ -1454,11 +1458,17 @@ def _plan_gaps(
                 reason = f"gap of {length / rate:.3g} s is longer than max_gap {max_gap:g} s"
             if reason is None and kind != "interior" and max_edge_gap is not None:
                 reason = _edge_reason(kind, int((~empty[a:b]).sum()), content, rate, max_edge_gap)
-            for lo, hi in find_gaps(empty[a:b]):
-                entry(p, a + lo, a + hi, kind, "no point is observed in these frames")
-            for lo, hi in find_gaps(~empty[a:b] & ~in_range[a:b]):
-                entry(p, a + lo, a + hi, kind, "outside the frames asked for")
-            for lo, hi in find_gaps(~empty[a:b] & in_range[a:b]):
+            if n_empty[b] == n_empty[a] and n_out[b] == n_out[a]:
+                # The usual gap, whole (a long take has tens of thousands: three searches of
+                # runs each were a second of its fill).
+                parts = [(0, length)]
+            else:
+                for lo, hi in find_gaps(empty[a:b]):
+                    entry(p, a + lo, a + hi, kind, "no point is observed in these frames")
+                for lo, hi in find_gaps(~empty[a:b] & ~in_range[a:b]):
+                    entry(p, a + lo, a + hi, kind, "outside the frames asked for")
+                parts = find_gaps(~empty[a:b] & in_range[a:b])
+            for lo, hi in parts:
                 g = entry(p, a + lo, a + hi, kind, reason)
                 if reason is None:
                     shapes[id(g)] = (p, a, b)
@@ -1809,13 +1819,23 @@ def _coupled(distances: list[cons.Distance], gaps: list[GapReport]) -> Callable[
     by_point: dict[int, list[GapReport]] = {}
     for h in gaps:
         by_point.setdefault(h.point_index, []).append(h)
+    # A point's gaps are disjoint: ordered by start, their stops are ordered too, and the one
+    # gap that may overlap ``start:stop`` is the first to stop after ``start`` (a long take's
+    # hundreds of gaps per partner were each compared with every gap).
+    spans: dict[int, tuple[list[int], list[int]]] = {}
+    for q, hs in by_point.items():
+        hs = sorted(hs, key=lambda h: h.start)
+        spans[q] = ([h.start for h in hs], [h.stop for h in hs])
+
+    def overlaps(q: int, start: int, stop: int) -> bool:
+        if q not in spans:
+            return False
+        starts, stops = spans[q]
+        k = bisect.bisect_right(stops, start)
+        return k < len(starts) and starts[k] < stop
 
     def coupled(g: GapReport) -> bool:
-        return any(
-            h.start < g.stop and g.start < h.stop
-            for q in partners.get(g.point_index, ())
-            for h in by_point.get(q, ())
-        )
+        return any(overlaps(q, g.start, g.stop) for q in partners.get(g.point_index, ()))
 
     return coupled
 
