@@ -14,6 +14,7 @@ import pytest
 import rankfill
 import rankfill.io as rio
 from rankfill.data import SAMPLE_C3D
+from rankfill.io import _c3d_format as fmt
 from rankfill.io import c3d
 from rankfill.motion import Motion
 from test_c3d import DISAGREE, SOURCES, _c3d_dir, _ezc3d_points, _same
@@ -158,6 +159,62 @@ def test_crop_moves_vicon_trial_fields(shared_data: Path, tmp_path: Path) -> Non
     assert list(c["parameters"]["TRIAL"]["ACTUAL_START_FIELD"]["value"][:1]) == [705]
     assert list(c["parameters"]["TRIAL"]["ACTUAL_END_FIELD"]["value"][:1]) == [754]
     assert c["data"]["analogs"].shape[2] == 50 * m.source.raw.analog.shape[1]
+
+
+def test_a_take_beyond_16_bit_frame_numbers_keeps_every_frame_and_its_numbers(
+    tmp_path: Path,
+) -> None:
+    # POINT:FRAMES and the header hold 16 bits. A longer take wrote a float FRAMES, which
+    # ezc3d refuses, and a first frame above 65535 was cut to 65535 without a word.
+    rng = np.random.default_rng(0)
+    long = Motion(rng.normal(0, 100, (70_000, 2, 3)), ["A", "B"], 200.0, "mm")
+    out = rio.write(long, tmp_path / "long.c3d")
+    raw = fmt.parse(out.read_bytes())
+    frames = raw.groups["POINT"].params["FRAMES"]
+    assert frames.type == 2 and frames.unsigned() == 65535
+    assert raw.groups["POINT"].params["LONG_FRAMES"].number() == 70_000
+    assert fmt.trial_field(raw.groups, "ACTUAL_END_FIELD") == 70_000
+    back = rio.read(out)
+    assert back.n_frames == 70_000 and back.first_frame == 1
+    assert np.allclose(back.positions, long.positions, atol=1e-3)
+    c = _ezc3d(out)
+    assert c["data"]["points"].shape[2] == 70_000
+    # Cropped to fewer frames, nothing stale is left to say 70 000.
+    short = rio.write(back.select_frames(100, 400), tmp_path / "short.c3d")
+    assert rio.read(short).n_frames == 300 and rio.read(short).first_frame == 101
+
+    late = Motion(rng.normal(0, 100, (20, 2, 3)), ["A", "B"], 100.0, "mm", first_frame=70_000)
+    out = rio.write(late, tmp_path / "late.c3d")
+    again = rio.read(out)
+    assert again.first_frame == 70_000 and again.n_frames == 20
+    assert struct.unpack_from("<HH", out.read_bytes(), 6) == (65535, 65535)
+    trial = _ezc3d(out)["parameters"]["TRIAL"]
+    assert list(trial["ACTUAL_START_FIELD"]["value"]) == [70_000 & 0xFFFF, 1]
+    assert list(trial["ACTUAL_END_FIELD"]["value"]) == [70_019 & 0xFFFF, 1]
+
+
+def test_fewer_of_more_than_255_markers_keep_each_its_description(tmp_path: Path) -> None:
+    # LABELS2 and DESCRIPTIONS2 continue the lists past 255: a reduced motion rewrote the
+    # labels and left all the descriptions, each then beside another marker's label.
+    rng = np.random.default_rng(1)
+    names = [f"M{i:03d}" for i in range(300)]
+    made = rio.write(
+        Motion(rng.normal(0, 100, (5, 300, 3)), names, 100.0, "mm"), tmp_path / "a.c3d"
+    )
+    raw = fmt.parse(made.read_bytes())
+    point = raw.groups["POINT"]
+    fmt.set_param(point, "DESCRIPTIONS", [f"about {n}" for n in names[:255]])
+    fmt.set_param(point, "DESCRIPTIONS2", [f"about {n}" for n in names[255:]])
+    src = tmp_path / "described.c3d"
+    src.write_bytes(bytes(fmt.encode(raw)))
+    m = rio.read(src)
+    keep = list(range(0, 300, 2))
+    sub = m.replace(positions=m.positions[:, keep], point_names=[names[i] for i in keep])
+    e = _ezc3d(rio.write(sub, tmp_path / "fewer.c3d"))["parameters"]["POINT"]
+    labels = [s.strip() for k in ("LABELS", "LABELS2") if k in e for s in e[k]["value"]]
+    texts = [s.strip() for k in ("DESCRIPTIONS", "DESCRIPTIONS2") if k in e for s in e[k]["value"]]
+    assert labels == [names[i] for i in keep]
+    assert texts == [f"about {n}" for n in labels]
 
 
 def test_replace_with_fewer_points() -> None:

@@ -684,6 +684,24 @@ def test_fill_refuses_keyword_values_it_cannot_use_by_name(bad: dict[str, object
         rankfill.fill(m, **bad)  # type: ignore[arg-type]
 
 
+def test_fill_refuses_an_unknown_option_even_with_nothing_to_fill() -> None:
+    # The solver is never called on a complete take, or with every gap left out: the option
+    # was accepted there and refused on the first take with gaps.
+    walk = rankfill.read(rankfill.data.CMU_07_01_AMC)
+    assert not walk.missing.any()
+    gait = load_sample_c3d()
+    for motion, kwargs in (
+        (walk, {}),
+        (gait, {"exclude": list(gait.point_names)}),
+        (gait, {"frames": (1, 2)}),
+    ):
+        for method in ("auto", "pchip"):
+            with pytest.raises(InputError, match="bogus_opt"):
+                rankfill.fill(motion, method=method, bogus_opt=3, **kwargs)  # type: ignore[arg-type]
+    with pytest.raises(InputError, match="ranks"):
+        rankfill.fill(walk, ranks=[-1])
+
+
 def test_second_pass_says_why_it_did_not_run() -> None:
     m = load_sample_c3d()
     assert rankfill.fill(m, second_pass=False).fill_report.second_pass == {

@@ -26,7 +26,15 @@ from .errors import InputError
 from .gap_validation import EXACT_MM, GapShape, predict
 from .layout import matrix_to_positions, positions_to_matrix
 from .motion import Motion, find_gaps
-from .solvers import SINGLE_THREAD_ENTRIES, complete, get_solver, require_kind, solver_spec
+from .solvers import (
+    SINGLE_THREAD_ENTRIES,
+    check_option_values,
+    check_options,
+    complete,
+    get_solver,
+    require_kind,
+    solver_spec,
+)
 from .solvers._donors import Rigidity
 from .solvers.linalg import blas_threads
 from .solvers.rigid import GapCluster, gap_clusters
@@ -479,6 +487,12 @@ def fill(
     frame) is taken as measured: its marks say how the file made it, not that gaps were
     filled.
     """
+    # Checked here, once: a take with nothing to fill never reaches the solver, and a misspelt
+    # option must not pass until the first take that has gaps.
+    get_solver(method)
+    require_kind(method, "completion")
+    check_options(method, options)
+    check_option_values(method, options)
     given = motion
     flagged = motion.filled & ~motion.missing if isinstance(motion, Motion) else None
     if flagged is not None and flagged.any():
@@ -551,8 +565,6 @@ def _fill(
     left as they are, with a reason). ``rigid``: the skeleton's and learned distances to hold
     instead of learning them from ``motion`` (the second pass's calls, whose other gaps hold
     first fills that are not measurements)."""
-    get_solver(method)
-    require_kind(method, "completion")
     options = _with_units(method, options, motion.units)
     t0 = time.perf_counter()
     check_fill_arguments(
@@ -1339,8 +1351,6 @@ def check_fill_options(method: str, options: dict[str, Any]) -> None:
     refuse: options the method does not take, values its keywords cannot use, and ``progress``
     (the caller's own; :func:`rankfill.batch` and fill plans check their options with this)."""
     import inspect
-
-    from .solvers import check_options
 
     if "progress" in options:
         raise InputError("progress is the caller's own argument, not a fill option")

@@ -429,6 +429,10 @@ def parse(data: bytes, path: Path | None = None) -> RawC3D:
         n_frames = int(declared)
     if n_frames < 0:
         raise _fail(path, f"header frame range {hdr.first_frame}-{hdr.last_frame} is reversed")
+    start_field = trial_field(groups, "ACTUAL_START_FIELD")
+    if hdr.first_frame == 65535 and start_field is not None and start_field > 65535:
+        # A first frame number beyond the header's 16 bits (the header says 65535).
+        hdr.first_frame = start_field
 
     p_start = param("POINT", "DATA_START")
     data_block = (p_start.unsigned() if p_start is not None else None) or hdr.data_block
@@ -675,6 +679,39 @@ def integer_words(raw: RawC3D) -> NDArray[np.int16] | None:
     return words.astype(np.int16)
 
 
+def set_trial_fields(raw: RawC3D, first: int, n_frames: int) -> None:
+    """Vicon's ``TRIAL:ACTUAL_START_FIELD``/``ACTUAL_END_FIELD`` set to frames ``first`` to
+    ``first + n_frames - 1`` (each number in two unsigned 16-bit words, the low one first).
+
+    A file that has them keeps them in step with its frames; a take whose last frame number
+    does not fit the header's 16 bits gets them (and a TRIAL group when it has none).
+    """
+    last = first + n_frames - 1
+    trial = raw.groups.get("TRIAL")
+    if trial is None:
+        if last <= 65535:
+            return
+        used = {g.id for g in raw.groups.values()}
+        gid = next(i for i in range(1, 128) if i not in used)
+        trial = raw.groups["TRIAL"] = Group(gid, "TRIAL", "Trial information")
+    for key, value in (("ACTUAL_START_FIELD", first), ("ACTUAL_END_FIELD", last)):
+        prm = trial.params.get(key)
+        if (prm is None and last > 65535) or (
+            prm is not None and prm.type == 2 and prm.dims == (2,)
+        ):
+            set_param(trial, key, [value & 0xFFFF, value >> 16], description="Frame number")
+
+
+def trial_field(groups: dict[str, Group], key: str) -> int | None:
+    """``TRIAL:<key>`` as the 32-bit frame number its two unsigned words hold, or None."""
+    trial = groups.get("TRIAL")
+    prm = trial.params.get(key) if trial is not None else None
+    if prm is None or prm.type != 2 or prm.dims != (2,):
+        return None
+    lo, hi = (int(v) + 65536 if v < 0 else int(v) for v in prm.values[:2])
+    return lo | hi << 16
+
+
 def encode(raw: RawC3D) -> bytearray:
     """Encode ``raw`` as an Intel C3D file, floating point or, when ``raw.is_float`` is False,
     integer (16-bit words at ``raw.header.scale``, as the file it was read from: its measured
@@ -696,12 +733,12 @@ def encode(raw: RawC3D) -> bytearray:
     hdr = raw.header
     point = raw.groups["POINT"]
     set_param(point, "USED", n_points, description="Number of points")
-    set_param(
-        point,
-        "FRAMES",
-        n_frames if n_frames <= 65535 else float(n_frames),
-        description="Number of frames",
-    )
+    # POINT:FRAMES is an integer (ezc3d refuses a float one); a longer take says 65535 there and
+    # its count in POINT:LONG_FRAMES, its frame numbers in TRIAL (C3D.org's convention).
+    set_param(point, "FRAMES", min(n_frames, 65535), description="Number of frames")
+    if n_frames > 65535 or "LONG_FRAMES" in point.params:
+        set_param(point, "LONG_FRAMES", float(n_frames), description="Number of frames")
+    set_trial_fields(raw, hdr.first_frame, n_frames)
     set_param(point, "SCALE", scale, description="3D scale factor")
     set_param(point, "RATE", float(hdr.frame_rate), description="3D frame rate")
     # DATA_START depends on the parameter section's size, which it is part of: a placeholder of

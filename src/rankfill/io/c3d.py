@@ -199,8 +199,9 @@ class C3DSource:
 
         Points (model outputs included) and the analog samples of the kept frames are kept, every
         parameter group (force plates included) is kept, and the header's first frame (with
-        Vicon's ``TRIAL:ACTUAL_START_FIELD``/``ACTUAL_END_FIELD`` when present) moves with the
-        crop, so that the cropped file still lines up with the original's frame numbers.
+        Vicon's ``TRIAL:ACTUAL_START_FIELD``/``ACTUAL_END_FIELD`` when present, set by the
+        writer) moves with the crop, so that the cropped file still lines up with the
+        original's frame numbers.
         """
         raw = copy.deepcopy(self.raw)
         raw.points = raw.points[start:stop].copy()
@@ -208,19 +209,7 @@ class C3DSource:
         first = raw.header.first_frame + start
         raw.header.first_frame = first
         raw.header.last_frame = first + raw.points.shape[0] - 1
-        _set_trial_fields(raw, first, raw.points.shape[0])
         return C3DSource(raw, self.point_index.copy(), self.units, self.residuals_known)
-
-
-def _set_trial_fields(raw: RawC3D, first: int, n_frames: int) -> None:
-    """Vicon's ``TRIAL:ACTUAL_START_FIELD``/``ACTUAL_END_FIELD`` (32-bit numbers in two words)."""
-    trial = raw.groups.get("TRIAL")
-    if trial is None:
-        return
-    for key, value in (("ACTUAL_START_FIELD", first), ("ACTUAL_END_FIELD", first + n_frames - 1)):
-        prm = trial.params.get(key)
-        if prm is not None and prm.type == 2 and prm.dims == (2,):
-            prm.values = np.array([value & 0xFFFF, value >> 16], dtype=np.int64)
 
 
 # --------------------------------------------------------------------------- reading
@@ -278,16 +267,20 @@ def _labels(raw: RawC3D) -> list[str]:
 def _stored_labels(raw: RawC3D) -> list[str]:
     """Every label of ``POINT:LABELS``, ``LABELS2``, ..., spare ones past ``POINT:USED`` too."""
     point = raw.groups.get("POINT")
+    return [] if point is None else _continued_strings(point, "LABELS")
+
+
+def _continued_strings(point: Group, base: str) -> list[str]:
+    """The strings of ``base``, ``base2``, ``base3``, ... (a list longer than 255 is continued
+    in the next parameter)."""
     names: list[str] = []
-    if point is not None:
-        keys = ["LABELS"] + [f"LABELS{i}" for i in range(2, 100)]
-        for key in keys:
-            prm = point.params.get(key)
-            if prm is None:
-                if key != "LABELS":
-                    break
-                continue
-            names.extend(prm.strings())
+    for key in [base] + [f"{base}{i}" for i in range(2, 100)]:
+        prm = point.params.get(key)
+        if prm is None:
+            if key != base:
+                break
+            continue
+        names.extend(prm.strings())
     return names
 
 
@@ -467,11 +460,9 @@ def _subset(
     point = raw.groups["POINT"]
     _set_labels(point, [labels[i] for i in keep])
     desc = point.params.get("DESCRIPTIONS")
-    if desc is not None and desc.type == -1 and len(desc.strings()) == len(labels):
-        texts = desc.strings()
-        point.params["DESCRIPTIONS"] = make_param(
-            "DESCRIPTIONS", point.id, [texts[i] for i in keep] or [""], description=desc.description
-        )
+    texts = _continued_strings(point, "DESCRIPTIONS")
+    if desc is not None and desc.type == -1 and len(texts) == len(labels):
+        _set_continued(point, "DESCRIPTIONS", [texts[i] for i in keep], desc.description)
     return C3DSource(raw, np.arange(len(names), dtype=np.int64), src.units, src.residuals_known)
 
 
@@ -538,7 +529,6 @@ def _from_source(motion: Motion, src: C3DSource) -> RawC3D:
         stored[..., 3][zeros] = WORD_INVALID
         raw.points[:, rest, :] = stored
     raw.header.first_frame = max(0, motion.first_frame)
-    _set_trial_fields(raw, raw.header.first_frame, motion.n_frames)
     analog = raw.groups.get("ANALOG")
     if analog is not None and raw.analog.shape[2] and "RATE" not in analog.params:
         # Required by the spec; without it ezc3d skips the analog words and misreads frames.
@@ -557,14 +547,17 @@ def _merged_labels(src: C3DSource, motion: Motion) -> list[str]:
 
 
 def _set_labels(point: Group, labels: list[str]) -> None:
-    keys = [
-        "LABELS" if j == 0 else f"LABELS{j // 255 + 1}" for j in range(0, max(1, len(labels)), 255)
-    ]
-    for key in [k for k in point.params if k.startswith("LABELS") and k not in keys]:
-        if key == "LABELS" or key[6:].isdigit():
+    _set_continued(point, "LABELS", labels, "Point labels")
+
+
+def _set_continued(point: Group, base: str, values: list[str], description: str) -> None:
+    """Set ``base``, ``base2``, ... to ``values``, 255 to a parameter, removing stale ones."""
+    keys = [base if j == 0 else f"{base}{j // 255 + 1}" for j in range(0, max(1, len(values)), 255)]
+    for key in [k for k in point.params if k.startswith(base) and k not in keys]:
+        if key == base or key[len(base) :].isdigit():
             del point.params[key]
     for n, key in enumerate(keys):
-        set_param(point, key, labels[255 * n : 255 * (n + 1)] or [""], description="Point labels")
+        set_param(point, key, values[255 * n : 255 * (n + 1)] or [""], description=description)
 
 
 def _plain(motion: Motion) -> RawC3D:
