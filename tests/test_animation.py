@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import pickle
+import warnings
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -243,6 +244,70 @@ def test_fill_with_prior_whole_point(split: tuple[Prior, rankfill.Motion]) -> No
     assert rmse * _mm(test) < 30.0
 
 
+def _resaved(src: Path, dst: Path, **changes: Any) -> Path:
+    with np.load(src, allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    with open(dst, "wb") as fh:  # a name not ending .npz is kept
+        np.savez_compressed(fh, **{**arrays, **changes})
+    return dst
+
+
+def test_prior_load_reads_its_own_arrays_within_the_memory_limit(
+    split: tuple[Prior, rankfill.Motion], tmp_path: Path
+) -> None:
+    # Every member was decompressed first: a 2 MB file with a junk key took 2 GB under any
+    # --max-memory; a float64 1e300 loaded as inf; a deeply nested meta was a RecursionError.
+    prior, _ = split
+    path = tmp_path / "walk.prior"
+    prior.save(path)
+    junk = _resaved(path, tmp_path / "junk.prior", junk=np.zeros(40_000_000 // 8))
+    with rankfill.limits.max_memory(20):
+        np.testing.assert_array_equal(Prior.load(junk).frames, prior.frames)
+        big = _resaved(path, tmp_path / "big.prior", frames=np.zeros((200_000, prior.n_points, 3)))
+        with pytest.raises(InputError, match="would need"):
+            Prior.load(big)
+    huge = prior.frames.astype(np.float64)
+    huge[0, 0, 0] = 1e300
+    with pytest.raises(FormatError, match="float32"):
+        Prior.load(_resaved(path, tmp_path / "huge.prior", frames=huge))
+    deep = _resaved(path, tmp_path / "deep.prior", meta=np.array("[" * 100_000 + "]" * 100_000))
+    with pytest.raises(FormatError, match="nested too deeply"):
+        Prior.load(deep)
+    with pytest.raises(InputError, match="is a folder"):
+        Prior.load(tmp_path)
+
+
+def test_prior_rate_is_that_of_the_takes_it_learns_from(take: rankfill.Motion) -> None:
+    holed = take.copy()
+    holed.positions[::2, 0] = np.nan
+    holed.positions[1::2, 1] = np.nan  # no frame with every point: left out
+    faster = holed.replace(frame_rate=2 * take.frame_rate)
+    with pytest.warns(UserWarning, match="left out"), warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="the takes are at")
+        prior = Prior.build([take, faster])
+    assert prior.frame_rate == take.frame_rate
+
+
+def test_fill_with_prior_holds_the_priors_segments_without_a_skeleton(
+    split: tuple[Prior, rankfill.Motion],
+) -> None:
+    # A take without a skeleton (a TRC of the same joints) got no segments at all: the knee's
+    # thigh length swung 275-469 mm where the prior knows the segment.
+    prior, test = split
+    bare = test.replace(skeleton=None)
+    i, hip, ankle = (test.point_names.index(n) for n in ("lfemur", "lhipjoint", "ltibia"))
+    bare.positions[:, i] = np.nan
+    got = fill_with_prior(bare, prior)
+    assert got.filled[:, i].all()
+    for j in (hip, ankle):
+        length = np.linalg.norm(got.positions[:, i] - got.positions[:, j], axis=1)
+        true = np.linalg.norm(test.positions[:, i] - test.positions[:, j], axis=1)
+        assert np.ptp(length) < 0.01 * np.median(length)
+        assert abs(np.median(length) / np.median(true) - 1) < 0.05
+    with pytest.raises(InputError, match=r"prior must be a rankfill\.Prior"):
+        rankfill.fill(bare, prior="walk.prior")  # type: ignore[arg-type]
+
+
 def test_parse_pins(take: rankfill.Motion) -> None:
     f = take.first_frame  # ranges are the file's own frame numbers
     pins = parse_pins(f"lhand:{f + 10}-{f + 20}+{f + 30},head:*,root", take)
@@ -252,6 +317,9 @@ def test_parse_pins(take: rankfill.Motion) -> None:
     assert pins.sum() == 12 + 2 * take.n_frames
     last = f + take.n_frames - 1
     for bad in (
+        "",
+        ",",
+        "lhand:",
         "lhand:20-10",
         "lhand:x",
         f"lhand:{f - 1}-{f + 5}",

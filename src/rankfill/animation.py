@@ -490,10 +490,18 @@ def parse_pins(spec: str, motion: Motion) -> NDArray[np.bool_]:
     pins = np.zeros((motion.n_frames, motion.n_points), dtype=bool)
     first, last = motion.first_frame, motion.first_frame + motion.n_frames - 1
     names = set(motion.point_names)
-    for item in [s.strip() for s in spec.split(",") if s.strip()]:
-        name, _, ranges = (item, "", "") if item in names else item.rpartition(":")
+    items = [s.strip() for s in spec.split(",") if s.strip()]
+    if not items:
+        raise InputError(f"pin spec {spec!r} names no point (e.g. lhand:100-200,head:*)")
+    for item in items:
+        name, colon, ranges = (item, "", "") if item in names else item.rpartition(":")
         if not name:
             name, ranges = ranges, ""
+        elif colon and not ranges.strip():
+            raise InputError(
+                f"pin {item!r} has no frames after ':' (say {name}:A-B, or {name}:* for every "
+                "frame)"
+            )
         (idx,) = _point_index(motion, [name.strip()])
         ranges = ranges.strip() or "*"
         for part in ranges.split("+"):
@@ -523,17 +531,13 @@ def parse_pins(spec: str, motion: Motion) -> NDArray[np.bool_]:
 def _check_arguments(what: str, motion: Any, prior: Any, *, required: bool) -> None:
     """Refuse, by name, a motion that is not a :class:`Motion` and a prior that is not a
     :class:`~rankfill.prior.Prior` (a path is loaded with ``Prior.load``), at the boundary."""
-    from .prior import Prior
+    from .prior import check_prior
 
     if not isinstance(motion, Motion):
         raise InputError(
             f"{what} takes a rankfill.Motion (rankfill.read(path)), got {type(motion).__name__}"
         )
-    if (prior is not None or required) and not isinstance(prior, Prior):
-        raise InputError(
-            f"{what}: prior must be a rankfill.Prior (rankfill.Prior.load(path)), got "
-            f"{type(prior).__name__}"
-        )
+    check_prior(what, prior, required=required)
 
 
 def repair_edit(

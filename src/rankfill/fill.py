@@ -493,6 +493,10 @@ def fill(
     require_kind(method, "completion")
     check_options(method, options)
     check_option_values(method, options)
+    if prior is not None:
+        from .prior import check_prior
+
+        check_prior("fill", prior, required=False)
     given = motion
     flagged = motion.filled & ~motion.missing if isinstance(motion, Motion) else None
     if flagged is not None and flagged.any():

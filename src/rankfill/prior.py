@@ -29,6 +29,7 @@ from __future__ import annotations
 import functools
 import json
 import warnings
+import zipfile
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -38,6 +39,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .errors import FormatError, InputError, OutputError
+from .io.npz import load_arrays
 from .motion import Motion, Skeleton, point_indices
 from .smoothing import gaussian_smooth
 
@@ -48,6 +50,10 @@ FORMAT = "rankfill-prior"
 #: What a prior file may be called: it is an NPZ (arrays and JSON metadata, no pickle).
 PRIOR_EXTENSIONS = (".prior", ".npz")
 VERSION = 1
+#: The arrays a prior file holds (others in the archive are not read).
+_PRIOR_KEYS = frozenset(
+    {"meta", "frames", "take_start", "reference", "components", "singular_values", "bone_ratio"}
+)
 #: Frames kept in a prior at most; longer libraries are subsampled evenly in time.
 MAX_FRAMES = 40000
 #: Pose-subspace dimensions stored.
@@ -632,6 +638,7 @@ class Prior:
         takes: list[Array] = []
         sources: list[str] = []
         unused: list[str] = []
+        used_rates: list[float] = []
         for m in motions:
             idx = [m.point_names.index(n) for n in names]
             x = to_z_up(m.positions[:, idx], up_axis(m))
@@ -645,6 +652,8 @@ class Prior:
                 unused.append(label(m))
                 continue
             takes.append((x - x.mean(axis=(0, 1))) / size)
+            if m.frame_rate and m.frame_rate > 0:
+                used_rates.append(float(m.frame_rate))
             sources.append(str(m.source_path) if m.source_path is not None else f"take{len(takes)}")
         if not takes:
             raise InputError(
@@ -660,8 +669,8 @@ class Prior:
         total = sum(len(t) for t in takes)
         stride = max(1, int(np.ceil(total / max(1, max_frames))))
         takes = [t[::stride] for t in takes]
-        rates = [m.frame_rate for m in motions if m.frame_rate and m.frame_rate > 0]
-        rate = float(np.median(rates)) / stride if rates else None
+        # The rate of the takes learned from (a take left out does not count).
+        rate = float(np.median(used_rates)) / stride if used_rates else None
         frames = np.concatenate(takes).astype(np.float32)
         take_start = np.cumsum([0, *[len(t) for t in takes]]).astype(np.int64)
 
@@ -959,29 +968,19 @@ class Prior:
             Not an NPZ, pickled content, a missing or inconsistent array, wrong metadata.
         """
         p = Path(path)
-        try:
-            with np.load(p, allow_pickle=False) as z:
-                arrays = {k: z[k] for k in z.files}
-        except FileNotFoundError:
-            raise InputError(f"{p}: no such file") from None
-        except ValueError as exc:
-            # numpy takes any file that is not an NPY/NPZ for a pickle: an AMC or C3D given as
-            # the prior is not "pickled objects".
-            if "allow_pickle" not in str(exc) or not _npy_or_npz(p):
-                raise FormatError(
-                    p,
-                    "not a rankfill prior (not an NPZ file, or one cut short; write one with "
-                    "rankfill prior build)",
-                ) from None
-            raise FormatError(
-                p, "holds pickled objects, which rankfill does not load (a prior is plain arrays)"
-            ) from None
-        except Exception:  # zipfile/pickle errors on anything that is not our NPZ
+        if not p.exists():
+            raise InputError(f"{p}: no such file")
+        if p.is_dir():
+            raise InputError(f"{p}: is a folder, not a prior file")
+        if not _npy_or_npz(p) or not zipfile.is_zipfile(p):
             raise FormatError(
                 p,
                 "not a rankfill prior (not an NPZ file, or one cut short; write one with "
                 "rankfill prior build)",
-            ) from None
+            )
+        # Only the prior's own arrays are decompressed, after their declared sizes are checked
+        # against the memory limit.
+        arrays = load_arrays(p, _PRIOR_KEYS)
         need = ("meta", "frames", "take_start", "reference", "components", "singular_values")
         missing = [k for k in need if k not in arrays]
         if missing:
@@ -990,6 +989,8 @@ class Prior:
             meta = json.loads(str(arrays["meta"]))
         except (ValueError, TypeError) as exc:
             raise FormatError(p, f"prior metadata is not JSON: {exc}") from None
+        except RecursionError:
+            raise FormatError(p, "prior metadata is not JSON: nested too deeply") from None
         if not isinstance(meta, dict) or meta.get("format") != FORMAT:
             raise FormatError(p, "not a rankfill prior (no 'rankfill-prior' metadata)")
         if meta.get("version") != VERSION:
@@ -1025,8 +1026,11 @@ class Prior:
                 raise FormatError(p, f"bad prior: {what}")
         if ts[0] != 0 or ts[-1] != len(frames) or (np.diff(ts) < 1).any():
             raise FormatError(p, "bad prior: take_start must rise from 0 to the number of frames")
+        # Library poses are kept in float32: a value finite in float64 may not be in float32.
+        with np.errstate(over="ignore", invalid="ignore"):
+            frames = frames.astype(np.float32)
         if not all(np.isfinite(a).all() for a in (frames, ref, comp, sv, ratio)):
-            raise FormatError(p, "bad prior: non-finite values")
+            raise FormatError(p, "bad prior: non-finite values (or beyond float32's range)")
         try:
             edges = [(int(a), int(b)) for a, b in edges_raw]
         except (TypeError, ValueError):
@@ -1043,7 +1047,7 @@ class Prior:
             raise FormatError(p, f"bad prior: point name(s) {', '.join(map(repr, twice))} twice")
         return cls(
             point_names=names,
-            frames=frames.astype(np.float32),
+            frames=frames,
             take_start=ts.astype(np.int64),
             reference=ref.astype(np.float64),
             components=comp.astype(np.float64),
@@ -1214,6 +1218,16 @@ def prior_skeleton(prior: Prior, size: float) -> Skeleton | None:
     return Skeleton(list(prior.edges), [float(r * size) for r in prior.bone_ratio])
 
 
+def check_prior(what: str, prior: object, *, required: bool) -> None:
+    """Refuse, by name, a ``prior`` that is not a :class:`Prior` (a path is read with
+    :meth:`Prior.load`); None passes unless ``required``."""
+    if (prior is not None or required) and not isinstance(prior, Prior):
+        raise InputError(
+            f"{what}: prior must be a rankfill.Prior (rankfill.Prior.load(path)), got "
+            f"{type(prior).__name__}"
+        )
+
+
 # ---------------------------------------------------------------------------- fill
 @single_blas_thread
 def fill_with_prior(motion: Motion, prior: Prior, *, max_patterns: int = 32) -> Motion:
@@ -1256,14 +1270,71 @@ def fill_with_prior(motion: Motion, prior: Prior, *, max_patterns: int = 32) -> 
     positions = out.positions.copy()
     positions[got] = placed[got]
     filled = out.filled | got
-    if motion.skeleton is not None and motion.skeleton.edges:
+    has_own = motion.skeleton is not None and bool(motion.skeleton.edges)
+    skeleton = motion.skeleton if has_own else take_segments(motion, prior)
+    if skeleton is not None:
         # A regression places a bent limb's middle joint off its segments (measured: knees 35-170
-        # mm off, elbows 2-9 mm); the segment lengths put it back on the sphere pair.
+        # mm off, elbows 2-9 mm); the segment lengths put it back on the sphere pair. A take
+        # without a skeleton (a TRC or C3D of the same joints) gets the prior's segments.
         from .constraints import project_bone_lengths
 
         new_only = filled & ~motion.filled
-        project_bone_lengths(positions, new_only, motion.skeleton)
+        project_bone_lengths(positions, new_only, skeleton)
     return out.replace(positions=positions, filled=filled)
+
+
+def take_segments(motion: Motion, prior: Prior) -> Skeleton | None:
+    """The prior's segments on ``motion``'s points (matched by name), with this body's lengths.
+
+    A segment whose two ends the take sees together gets its measured length (the median over
+    those frames); another gets the prior's length ratio times the body's size, the median of
+    measured length over ratio of the first kind. None when the take sees no segment's ends.
+    """
+    where = {n: i for i, n in enumerate(motion.point_names)}
+    edges: list[tuple[int, int]] = []
+    ratios: list[float] = []
+    for (a, b), r in zip(prior.edges, prior.bone_ratio, strict=True):
+        na, nb = prior.point_names[a], prior.point_names[b]
+        if na in where and nb in where:
+            edges.append((where[na], where[nb]))
+            ratios.append(float(r))
+    if not edges:
+        return None
+    from .constraints import rest_lengths
+
+    measured = rest_lengths(motion.positions, ~motion.missing, Skeleton(edges))
+    ratio = np.asarray(ratios)
+    both = np.isfinite(measured) & (ratio > 0)
+    if not both.any():
+        return None
+    size = float(np.median(measured[both] / ratio[both]))
+    guessed = ~np.isfinite(measured)
+    lengths = np.where(guessed, ratio * size, measured)
+    # Two segments joined at a point must reach across the widest span the take shows between
+    # their other ends (a straight knee between hip and ankle); guessed lengths too short for
+    # it would leave no place for the point, and the projection would stretch the segments.
+    for k1 in range(len(edges)):
+        for k2 in range(k1 + 1, len(edges)):
+            if not (guessed[k1] or guessed[k2]):
+                continue
+            shared = set(edges[k1]) & set(edges[k2])
+            if len(shared) != 1:
+                continue
+            (x,) = shared
+            u = edges[k1][0] if edges[k1][1] == x else edges[k1][1]
+            v = edges[k2][0] if edges[k2][1] == x else edges[k2][1]
+            d = np.linalg.norm(motion.positions[:, u] - motion.positions[:, v], axis=1)
+            d = d[np.isfinite(d)]
+            need = float(d.max()) if d.size else 0.0
+            have = lengths[k1] + lengths[k2]
+            if need > have > 0:
+                fixed = sum(lengths[k] for k in (k1, k2) if not guessed[k])
+                free = have - fixed
+                if free > 0:
+                    for k in (k1, k2):
+                        if guessed[k]:
+                            lengths[k] *= (need - fixed) / free
+    return Skeleton(edges, [float(v) for v in lengths])
 
 
 def conditional_positions(

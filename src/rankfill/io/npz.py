@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import math
 import zipfile
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -209,12 +210,30 @@ def _check_names(names: list[str]) -> None:
 
 
 def _load_all(path: Path) -> dict[str, NDArray[Any]]:
-    """The known arrays of the archive, after checking what they would take in memory.
+    """The known arrays of a motion archive (:func:`load_arrays`), its declared ``positions``
+    checked against the motion limit and the names' and flags' shapes first."""
+
+    def check(headers: dict[str, tuple[tuple[int, ...], np.dtype[Any]]]) -> None:
+        pos = headers.get("positions", ((), np.dtype(np.float64)))[0]
+        if len(pos) == 3 and pos[2] == 3:
+            check_motion(path, pos[0], pos[1])
+            _check_declared_shapes(headers, pos, path)
+
+    return load_arrays(path, _KNOWN, check)
+
+
+def load_arrays(
+    path: Path,
+    known: frozenset[str],
+    check: Callable[[dict[str, tuple[tuple[int, ...], np.dtype[Any]]]], None] | None = None,
+) -> dict[str, NDArray[Any]]:
+    """The arrays ``known`` of an NPZ archive, after checking what they would take in memory.
 
     Every member's ``.npy`` header is read first (a few hundred bytes each): unknown keys are
-    never decompressed, a key listed twice is refused (each copy would be decompressed), and the
-    arrays' declared sizes go through :func:`rankfill.limits.check_bytes` before any data is
-    inflated, so a small archive cannot expand into gigabytes.
+    never decompressed, a key listed twice is refused (each copy would be decompressed),
+    ``check`` sees the declared shapes and dtypes, and their sizes go through
+    :func:`rankfill.limits.check_bytes` before any data is inflated, so a small archive cannot
+    expand into gigabytes. Pickled (object) arrays are refused unread.
     """
     out: dict[str, NDArray[Any]] = {}
     try:
@@ -226,7 +245,7 @@ def _load_all(path: Path) -> dict[str, NDArray[Any]]:
                     raise FormatError(path, f"the archive lists {info.filename!r} twice")
                 seen.add(info.filename)
                 key = info.filename.removesuffix(".npy")
-                if key in _KNOWN:
+                if key in known:
                     members[key] = info
             headers: dict[str, tuple[tuple[int, ...], np.dtype[Any]]] = {}
             total = 0
@@ -235,10 +254,8 @@ def _load_all(path: Path) -> dict[str, NDArray[Any]]:
                     shape, dtype = _npy_header(fh, path, key)
                 headers[key] = (shape, dtype)
                 total += math.prod(shape) * dtype.itemsize
-            pos = headers.get("positions", ((), np.dtype(np.float64)))[0]
-            if len(pos) == 3 and pos[2] == 3:
-                check_motion(path, pos[0], pos[1])
-                _check_declared_shapes(headers, pos, path)
+            if check is not None:
+                check(headers)
             check_bytes(path, total, "its arrays, once decompressed,")
             for key, info in members.items():
                 with zf.open(info) as fh:
@@ -291,7 +308,7 @@ def _npy_header(fh: Any, path: Path, key: str) -> tuple[tuple[int, ...], np.dtyp
         reason = str(exc).splitlines()[0][:120] if str(exc) else type(exc).__name__
         raise FormatError(path, f"{key}: not a .npy array ({reason})") from None
     if dtype.hasobject:
-        raise FormatError(path, f"{key}: holds Python objects (pickles are never loaded)")
+        raise FormatError(path, f"{key}: holds pickled objects (Python objects are never loaded)")
     return tuple(int(n) for n in shape), dtype
 
 
