@@ -450,20 +450,49 @@ def test_valid_files_leave_less_than_a_block(tmp_path: Path) -> None:
 
 def _point_labels_record(data: bytes) -> int:
     """Byte position of POINT:LABELS's record in a little-endian file's parameter section."""
+    return _param_record(data, b"POINT", b"LABELS")
+
+
+def _param_record(data: bytes, group: bytes, param: bytes) -> int:
+    """Byte position of ``group:param``'s record in a little-endian file's parameter section."""
     start = (data[0] - 1) * 512
     end = start + 512 * data[start + 2]
-    point_gid = None
+    group_id = None
     pos = start + 4
     while pos < end:
         n = abs(struct.unpack_from("b", data, pos)[0])
         gid = struct.unpack_from("b", data, pos + 1)[0]
         name = data[pos + 2 : pos + 2 + n]
-        if gid < 0 and name == b"POINT":
-            point_gid = -gid
-        if gid == point_gid and name == b"LABELS":
+        if gid < 0 and name == group:
+            group_id = -gid
+        if gid == group_id and name == param:
             return pos
         pos += 2 + n + struct.unpack_from("<H", data, pos + 2 + n)[0]
-    raise AssertionError("no POINT:LABELS record")
+    raise AssertionError(f"no {group!r}:{param!r} record")
+
+
+def test_a_parameter_larger_than_its_record_is_refused_where_read_else_cut(
+    tmp_path: Path,
+) -> None:
+    # POINT:LABELS of dimensions 255 x 255 in a record of 300 bytes gave a 253-character first
+    # label and a second one of control bytes, silently. BTKData's badParameterOffset.c3d has
+    # an ANALOG:UNITS of 4 x 32 in a record of 4 bytes: not read by rankfill, and cut.
+    good = c3d.read(SAMPLE_C3D)
+    for param, refused in ((b"LABELS", True), (b"DESCRIPTIONS", False)):
+        data = bytearray(SAMPLE_C3D.read_bytes())
+        dims = _param_record(data, b"POINT", param) + 2 + len(param) + 2 + 2
+        assert data[dims - 1] == 2  # a 2-D char parameter
+        data[dims : dims + 2] = bytes([255, 255])
+        path = tmp_path / f"{param.decode()}_overrun.c3d"
+        path.write_bytes(bytes(data))
+        if refused:
+            with pytest.raises(FormatError, match="POINT:LABELS declares dimensions 255x255"):
+                rio.read(path)
+            continue
+        with pytest.warns(UserWarning, match="POINT:DESCRIPTIONS declares .* cut to 255x"):
+            m = rio.read(path)
+        assert m.point_names == good.point_names
+        np.testing.assert_array_equal(m.positions, good.positions)
 
 
 def test_a_parameter_offset_past_the_section_is_followed_by_the_records_own_length(

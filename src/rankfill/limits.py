@@ -194,14 +194,16 @@ def beyond_volume(
     pos: NDArray[np.float64], names: list[str], first_frame: int, units: str
 ) -> tuple[str, int] | None:
     """For positions ``(frames, points, 3)`` with a coordinate beyond :data:`MAX_COORDINATE`:
-    the message naming the first such sample, and its frame in the file's numbering."""
+    the message naming the first such sample's point and value, and its frame in the file's
+    numbering (for the caller to name: :class:`~rankfill.errors.FormatError` has a place for
+    it)."""
     far = first_beyond(pos)
     if far is None:
         return None
     t, p, c = far
     frame = first_frame + t
     return (
-        f"frame {frame}, point {names[p]!r}: {'xyz'[c]} = {pos[t, p, c]:g} {units} is beyond "
+        f"point {names[p]!r}: {'xyz'[c]} = {pos[t, p, c]:g} {units} is beyond "
         f"any capture volume (|coordinate| > {MAX_COORDINATE:g} {units}); a stray value: set "
         "it missing (NaN)",
         frame,

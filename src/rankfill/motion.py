@@ -168,7 +168,7 @@ class Motion:
         self.first_frame: int = int(first_frame)
         beyond = beyond_volume(pos, names, self.first_frame, units)
         if beyond is not None:
-            raise InputError(beyond[0])
+            raise InputError(f"frame {beyond[1]}, {beyond[0]}")
         #: Set by :func:`rankfill.fill`: what was filled, how, and what was left missing and why.
         self.fill_report: Any = None
         #: Set by :func:`rankfill.fill`, :func:`rankfill.denoise` and :func:`rankfill.clean`:

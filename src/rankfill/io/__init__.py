@@ -230,7 +230,7 @@ def write(motion: Motion, path: str | Path, **options: Any) -> Path:
     # A Motion refuses such values when made; these were put into its positions after.
     beyond = beyond_volume(motion.positions, motion.point_names, motion.first_frame, motion.units)
     if beyond is not None:
-        raise InputError(f"{p}: not written: {beyond[0]}")
+        raise InputError(f"{p}: not written: frame {beyond[1]}, {beyond[0]}")
     if p.suffix.lower() in UNIQUE_NAME_FORMATS:
         motion = _with_unique_names(motion, p)
     from ..warning_capture import record_warnings

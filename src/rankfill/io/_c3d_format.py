@@ -270,6 +270,7 @@ def parse_parameters(
     section_end = min(end, start + data[start + 2] * BLOCK) if data[start + 2] else end
     by_id: dict[int, Group] = {}
     orphans: list[Param] = []
+    overruns: list[tuple[Param, tuple[int, ...]]] = []
     for _ in range(_MAX_RECORDS):
         if pos + 2 > end:
             break
@@ -313,6 +314,14 @@ def parse_parameters(
             dend = dstart + count * _TYPE_SIZES[ptype]
             if dend + 1 > end:
                 raise _fail(path, f"parameter {name!r} data runs past the end of the file")
+            declared = dims
+            if offset and nxt < section_end and dend > nxt:
+                # Its dimensions claim more bytes than its record holds: read as declared, the
+                # values would come from the records after it. Cut to what the record holds
+                # (below: refused where rankfill reads the parameter).
+                dims = _dims_within(dims, nxt - dstart, _TYPE_SIZES[ptype])
+                count = int(np.prod(dims)) if dims else 1
+                dend = dstart + count * _TYPE_SIZES[ptype]
             raw = data[dstart:dend]
             values: NDArray[np.float64] | NDArray[np.int64]
             if ptype == -1:
@@ -327,6 +336,8 @@ def parse_parameters(
             own_end = dend + 1 + dlen
             desc = _text(data[dend + 1 : dend + 1 + dlen])
             param = Param(name, gid, ptype, dims, values, desc, name_len < 0)
+            if dims != declared:
+                overruns.append((param, declared))
             grp = by_id.get(gid)
             if grp is None:
                 orphans.append(param)
@@ -345,7 +356,41 @@ def parse_parameters(
     groups: dict[str, Group] = {}
     for g in by_id.values():
         groups.setdefault(g.name.upper(), g)
+    for prm, declared in overruns:
+        group = by_id[prm.group_id].name.upper()
+        what = (
+            f"parameter {group}:{prm.name} declares dimensions {'x'.join(map(str, declared))}, "
+            f"more than its record holds"
+        )
+        key = prm.name.upper().rstrip("0123456789")
+        if key in _READ_PARAMS.get(group, ()):
+            raise _fail(path, what)
+        warnings.warn(
+            f"{path if path is not None else 'C3D'}: {what}; cut to "
+            f"{'x'.join(map(str, prm.dims)) or 'none'}",
+            stacklevel=3,
+        )
     return groups
+
+
+#: The parameters rankfill reads from (a numbered continuation, ``LABELS2``, as its first).
+_READ_PARAMS = {
+    "POINT": {
+        *("USED", "FRAMES", "LONG_FRAMES", "DATA_START", "SCALE", "RATE", "UNITS", "LABELS"),
+        # the model outputs' labels (Vicon), which say what is not a marker
+        *("ANGLES", "FORCES", "MOMENTS", "POWERS", "SCALARS", "REACTIONS"),
+    },
+    "ANALOG": {"USED", "RATE", "SCALE", "GEN_SCALE", "OFFSET", "FORMAT", "LABELS"},
+    "TRIAL": {"ACTUAL_START_FIELD", "ACTUAL_END_FIELD"},
+}
+
+
+def _dims_within(dims: tuple[int, ...], n_bytes: int, size: int) -> tuple[int, ...]:
+    """``dims`` with the last one cut so that the values fit in ``n_bytes``."""
+    if not dims:
+        return dims
+    inner = int(np.prod(dims[:-1])) * size
+    return (*dims[:-1], max(0, n_bytes) // inner if inner else 0)
 
 
 def parse(data: bytes, path: Path | None = None) -> RawC3D:
