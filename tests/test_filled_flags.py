@@ -9,7 +9,7 @@ import pytest
 
 import rankfill
 from rankfill.data import SAMPLE_C3D
-from rankfill.errors import FormatError
+from rankfill.errors import FormatError, OutputError
 from rankfill.io.filled_flags import side_path
 
 #: The bundled gait trial's analog channels, events and force plates stay behind in text formats
@@ -80,3 +80,30 @@ def test_stale_side_file_removed_and_bad_one_refused(
     side.write_text(side.read_text().replace(filled.fill_report.filled_points[0], "NOPE", 1))
     with pytest.raises(FormatError, match="NOPE"):
         rankfill.read(out)
+
+
+@pytest.mark.parametrize("ext", [".trc", ".csv"])
+def test_names_with_spaces_around_them_are_listed_as_their_columns_hold_them(
+    tmp_path: Path, ext: str
+) -> None:
+    # The columns hold "RASI", the side file said "RASI ": the output could not be read back.
+    pos = np.random.default_rng(0).normal(0, 100, (6, 2, 3))
+    flags = np.zeros((6, 2), dtype=bool)
+    flags[2, 1] = True
+    m = rankfill.Motion(pos, ["LASI", "RASI "], 100.0, filled=flags)
+    back = rankfill.read(rankfill.write(m, tmp_path / f"spaced{ext}"))
+    assert back.point_names == ["LASI", "RASI"]
+    assert np.array_equal(back.filled, flags)
+
+
+def test_a_name_the_side_file_cannot_hold_is_refused_before_the_output_is_written(
+    tmp_path: Path,
+) -> None:
+    # The CSV was written and then its side file refused: the flags were lost without a trace.
+    flags = np.zeros((6, 2), dtype=bool)
+    flags[2, 1] = True
+    m = rankfill.Motion(np.ones((6, 2, 3)), ["a", "b\tc"], 100.0, filled=flags)
+    out = tmp_path / "tab.csv"
+    with pytest.raises(OutputError, match="tab or line break"):
+        rankfill.write(m, out)
+    assert not out.exists() and not side_path(out).exists()

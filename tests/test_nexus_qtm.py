@@ -238,3 +238,20 @@ def test_qtm_events_left_behind_are_said(tmp_path: Path) -> None:
     with pytest.warns(UserWarning, match="its 2 EVENT lines are not read"):
         m = rankfill.read(_write(tmp_path, "ev.tsv", text))
     assert m.n_frames == 3
+
+
+@pytest.mark.parametrize("ext", [".trc", ".c3d", ".csv", ".npz"])
+def test_exports_numbered_from_0_keep_their_numbers_in_every_output(
+    tmp_path: Path, ext: str
+) -> None:
+    # A first frame of 0 read as "no numbering stated": TRC and C3D renumbered it from 1.
+    zero_nexus = NEXUS.replace("\n101,0,-391.888", "\n0,0,-391.888")
+    zero_nexus = zero_nexus.replace("\n102,0,", "\n1,0,").replace("\n103,0,", "\n2,0,")
+    qtm = QTM + "Frame\tTime\tRIGHT_KNEE X\tRIGHT_KNEE Y\tRIGHT_KNEE Z\tright_ankle X\t"
+    qtm += "right_ankle Y\tright_ankle Z\n"
+    qtm += "".join(f"{i}\t{i / 120}\t1\t2\t3\t4\t5\t6\n" for i in range(3))
+    for name, text in (("zero.csv", zero_nexus), ("zero.tsv", qtm)):
+        m = rankfill.read(_write(tmp_path, name, text))
+        assert m.first_frame == 0
+        back = rankfill.read(rankfill.write(m, tmp_path / f"{name}_out{ext}"))
+        assert back.first_frame == 0 and back.n_frames == 3

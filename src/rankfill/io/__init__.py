@@ -13,7 +13,7 @@ from ..limits import beyond_volume, check_regular_file
 from ..motion import Motion, Skeleton
 from .atomic import atomic_path, check_not_input, create_or_match
 from .csv import time_base
-from .filled_flags import SIDE_FILE_FORMATS, apply_side_file, write_side_file
+from .filled_flags import SIDE_FILE_FORMATS, apply_side_file, check_side_names, write_side_file
 
 #: extension (lower case) -> module name under rankfill.io
 _READERS: dict[str, str] = {
@@ -186,7 +186,8 @@ def _with_unique_names(motion: Motion, path: Path) -> Motion:
     stripped = path.suffix.lower() in (".trc", ".csv")
     names = [n.strip() if stripped else n for n in motion.point_names]
     if len(set(names)) == len(names):
-        return motion
+        # The names as the columns hold them, which the side file of filled flags then lists.
+        return motion if names == motion.point_names else motion.replace(point_names=names)
     renamed = unique_names(names)
     changes = ", ".join(
         f"{a!r} -> {b!r}"
@@ -254,6 +255,10 @@ def write(motion: Motion, path: str | Path, **options: Any) -> Path:
         # The skeleton first, and never over another one (a batch's workers may race to it):
         # an AMC is only written where its ASF is.
         create_or_match(beside[0], beside[1], "skeleton")
+    if p.suffix.lower() in SIDE_FILE_FORMATS:
+        # Before the output: a name the side file cannot hold must not leave the output
+        # written without its flags.
+        check_side_names(motion, p)
     caught: list[warnings.WarningMessage] = []
     part = ""
     try:

@@ -59,15 +59,27 @@ def write_side_file(
             with contextlib.suppress(OSError):
                 side.unlink()
         return None
+    check_side_names(motion, path)
     lines = [_MAGIC + Path(path).name, _HEADER]
     for p, name in enumerate(motion.point_names):
-        if any(c in name for c in "\t\r\n"):
-            raise OutputError(f"{side}: point name {name!r} contains a tab or line break")
         for a, b in find_gaps(filled[:, p]):
             lines.append(f"{name}\t{f0 + a}\t{f0 + b - 1}")
     with atomic_path(side, protect=[motion.source_path]) as tmp:
         tmp.write_text("\n".join(lines) + "\n", encoding="utf-8")
     return side
+
+
+def check_side_names(motion: Motion, path: str | Path) -> None:
+    """Refuse (:class:`OutputError`) a motion with filled samples whose point names the side
+    file of ``path`` cannot hold (a tab or a line break)."""
+    if not (motion.filled & ~motion.missing).any():
+        return
+    for name in motion.point_names:
+        if any(c in name for c in "\t\r\n"):
+            raise OutputError(
+                f"{side_path(path)}: point name {name!r} contains a tab or line break, which "
+                "the filled flags' side file cannot hold; rename the point"
+            )
 
 
 def is_ours(side: Path) -> bool:
@@ -122,4 +134,10 @@ def apply_side_file(motion: Motion, path: str | Path) -> Motion:
     return motion
 
 
-__all__ = ["SIDE_FILE_FORMATS", "apply_side_file", "side_path", "write_side_file"]
+__all__ = [
+    "SIDE_FILE_FORMATS",
+    "apply_side_file",
+    "check_side_names",
+    "side_path",
+    "write_side_file",
+]

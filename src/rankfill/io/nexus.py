@@ -37,6 +37,7 @@ from ..limits import check_motion
 from ..motion import Motion
 from ._text import check_frame_rate, check_triples, parse_number, parse_numbers, read_text
 from .c3d import _UNITS as UNIT_NAMES
+from .csv import TimeBase
 
 #: Section names a Nexus export starts with (or has) on a line of their own.
 SECTIONS = ("Devices", "Trajectories", "Model Outputs", "Joints", "Segments", "Events")
@@ -187,6 +188,8 @@ def read(path: str | Path, *, units: str | None = None) -> Motion:
         names,
         rate,
         UNIT_NAMES[key],
+        # The file numbers its frames: a take counting from 0 is written back from 0.
+        source=TimeBase(frames[0], 0.0),
         source_path=p,
         first_frame=frames[0],
     )

@@ -37,6 +37,7 @@ import numpy as np
 from ..errors import FormatError
 from ..limits import check_motion
 from ..motion import Motion
+from .csv import TimeBase
 from ._text import (
     check_frame_numbers,
     check_frame_rate,
@@ -215,6 +216,9 @@ def read(path: str | Path, *, units: str | None = None) -> Motion:
         rate,
         unit,
         filled=filled,
+        # The file numbers its frames (else they count from 1): a take from 0 is written from 0,
+        # its first time kept.
+        source=TimeBase(first_frame, times[0] if times else 0.0),
         source_path=p,
         first_frame=first_frame,
     )
