@@ -37,7 +37,6 @@ import numpy as np
 from ..errors import FormatError
 from ..limits import check_motion
 from ..motion import Motion
-from .csv import TimeBase
 from ._text import (
     check_frame_numbers,
     check_frame_rate,
@@ -47,6 +46,7 @@ from ._text import (
     parse_numbers,
     read_text,
 )
+from .csv import TimeBase
 
 _MISSING = frozenset({"null", "nan", "-"})
 
