@@ -217,6 +217,31 @@ def test_fewer_of_more_than_255_markers_keep_each_its_description(tmp_path: Path
     assert texts == [f"about {n}" for n in labels]
 
 
+def test_analog_offsets_stored_as_floats_are_written_as_the_standards_integers(
+    tmp_path: Path,
+) -> None:
+    # c3d.org's sample13 stores ANALOG:OFFSET and GAIN as floats (0.0, 1.0): once rewritten,
+    # py-c3d read them as 16-bit words and failed ("cannot reshape array of size 16").
+    raw = fmt.parse(SAMPLE_C3D.read_bytes())
+    analog = raw.groups["ANALOG"]
+    n = len(analog.params["OFFSET"].values)
+    fmt.set_param(analog, "OFFSET", [0.0] * n)
+    fmt.set_param(analog, "GAIN", [1.0] * n)
+    assert analog.params["OFFSET"].type == 4
+    out = tmp_path / "out.c3d"
+    out.write_bytes(bytes(fmt.encode(raw)))
+    back = fmt.parse(out.read_bytes()).groups["ANALOG"]
+    for key, value in (("OFFSET", 0), ("GAIN", 1)):
+        assert back.params[key].type == 2 and back.params[key].values.tolist() == [value] * n
+    _, ana, _, _ = _pyc3d(out)
+    _, ana_src, _, _ = _pyc3d(SAMPLE_C3D)
+    assert ana.shape == ana_src.shape  # (the values: the offsets were changed above)
+    # A float offset that is not a whole number is written as it is.
+    fmt.set_param(analog, "OFFSET", [0.5] * n)
+    out.write_bytes(bytes(fmt.encode(raw)))
+    assert fmt.parse(out.read_bytes()).groups["ANALOG"].params["OFFSET"].type == 4
+
+
 def test_replace_with_fewer_points() -> None:
     m = c3d.read(SAMPLE_C3D)
     filled = m.filled.copy()

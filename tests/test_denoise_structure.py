@@ -178,6 +178,34 @@ def test_sure_mix_matches_the_exact_risk_of_linear_estimators() -> None:
     assert np.allclose(mix2, mix, atol=1e-6 * np.abs(mix).max())
 
 
+def test_sure_mix_does_not_amplify_an_estimate_whose_probe_says_negative_divergence() -> None:
+    # Seen on the golf swing at 3 mm: in a band of 2 coefficients the probe gave an estimate of
+    # almost nothing a negative divergence, its weight went to 7e12 and the mix was worse than
+    # the noisy data by 1.6 x. An estimate that is tiny at the data and falls along the probe
+    # (its divergence is -N) makes the unbounded risk minimum.
+    rng = np.random.default_rng(3)
+    truth = np.outer(rng.standard_normal(30), np.sin(np.arange(514) / 20.0)) * 3.0
+    y = truth + rng.standard_normal(truth.shape)
+    tiny = 1e-6 * rng.standard_normal(y.shape)
+
+    def estimators(v: np.ndarray) -> list[np.ndarray]:
+        return [_box(v, 9), 0.5 * v, tiny - (v - y)]
+
+    for band_start in (None, 16):
+        mix, _, div = sure_mix(y, estimators, refine=lambda v, p: [p], band_start=band_start)
+        assert div[2] < 0
+        assert np.mean((mix - truth) ** 2) < 0.5 * np.mean((y - truth) ** 2)
+
+
+def test_bands_are_never_narrower_than_the_first() -> None:
+    from rankfill.solvers._sure import _band_edges
+
+    for n in range(1, 3000):
+        edges = _band_edges(n, 16)
+        assert edges[0] == 0 and edges[-1] == n and all(np.diff(edges) > 0)
+        assert n < 16 or min(np.diff(edges)) >= 16
+
+
 def _chain(n_frames: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A 5-bone chain of 6 points moving rigidly bone by bone; (F, P, 3), edges, lengths."""
     rng = np.random.default_rng(seed)

@@ -235,7 +235,9 @@ def test_weights_per_cluster_lower_the_default_denoisers_error_on_mixed_segments
             errs[per_cluster] = float(np.sqrt(np.mean((res.matrix - truth) ** 2)))
             assert (res.info["mix_clusters"] > 1) == per_cluster
         monkeypatch.undo()
-        assert errs[True] < 0.997 * errs[False], errs
+        # 0.998 and 0.995 x since the mixes' weights may not sum above MAX_WEIGHT_SUM, which
+        # lowered both errors (0.997 and 0.991 x before).
+        assert errs[True] < 0.999 * errs[False], errs
 
 
 def test_pca_wiener_with_fewer_frames_than_rows_is_the_full_basis_filter() -> None:

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import struct
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -747,6 +747,12 @@ def set_trial_fields(raw: RawC3D, first: int, n_frames: int) -> None:
             set_param(trial, key, [value & 0xFFFF, value >> 16], description="Frame number")
 
 
+def _whole_words(values: NDArray[np.float64] | NDArray[np.int64]) -> bool:
+    """Whether ``values`` are whole numbers that a signed 16-bit word holds."""
+    v = np.asarray(values, dtype=np.float64)
+    return bool(np.isfinite(v).all() and (v == np.round(v)).all() and (np.abs(v) <= 32767).all())
+
+
 def trial_field(groups: dict[str, Group], key: str) -> int | None:
     """``TRIAL:<key>`` as the 32-bit frame number its two unsigned words hold, or None."""
     trial = groups.get("TRIAL")
@@ -784,6 +790,13 @@ def encode(raw: RawC3D) -> bytearray:
     if n_frames > 65535 or "LONG_FRAMES" in point.params:
         set_param(point, "LONG_FRAMES", float(n_frames), description="Number of frames")
     set_trial_fields(raw, hdr.first_frame, n_frames)
+    analog = raw.groups.get("ANALOG")
+    for key in ("OFFSET", "GAIN"):
+        prm = analog.params.get(key) if analog is not None else None
+        # The standard's are integers; c3d.org's sample13 stores them as floats (0.0, 1.0),
+        # which py-c3d misreads and ezc3d refuses. Whole values are written as the integers.
+        if prm is not None and prm.type == 4 and _whole_words(prm.values):
+            analog.params[key] = replace(prm, type=2, values=prm.values.astype(np.int64))
     set_param(point, "SCALE", scale, description="3D scale factor")
     set_param(point, "RATE", float(hdr.frame_rate), description="3D frame rate")
     # DATA_START depends on the parameter section's size, which it is part of: a placeholder of

@@ -39,6 +39,8 @@ GROUP_SHARE = 0.5
 #: differently at different time scales (seventeenth round, docs/denoise.md). ``None``: one
 #: set of weights for every frequency.
 BAND_START: int | None = 16
+#: A mix whose weights sum to more than this is not a candidate (:func:`_mix`).
+MAX_WEIGHT_SUM = 4.0
 
 
 def sure_mix(
@@ -134,13 +136,19 @@ def sure_mix(
 
 def _band_edges(n: int, start: int | None) -> list[int]:
     """The bands of :func:`sure_mix`'s ``band_start`` over ``n`` coefficients: ``[0, start,
-    2 start, 4 start, ..., n]`` (``[0, n]`` without bands)."""
+    2 start, 4 start, ..., n]`` (``[0, n]`` without bands); a last band narrower than ``start``
+    joins the one before it."""
     edges = [0]
     if start is not None and start > 0:
         edge = start
         while edge < n:
             edges.append(edge)
             edge *= 2
+        if len(edges) > 1 and n - edges[-1] < start:
+            # A band of a few coefficients (514 frames: 512-514) has too few entries for the
+            # weights of a dozen estimates: a probe's negative divergence there drove one
+            # weight to 7e12 (the golf swing at 3 mm, worse than the noisy input by 1.6 x).
+            edges.pop()
     return [*edges, n]
 
 
@@ -177,10 +185,13 @@ def _mix(
     # Nearly equal estimates make the Gram matrix ill-conditioned and the closed form
     # unreliable: it competes, on the risk itself, with each estimate alone and their mean.
     k = len(fits)
-    candidates = [weights, *np.eye(k), np.full(k, 1.0 / k), *also]
+    # Estimates of one signal are averaged, not amplified: weights that sum far above 1 come
+    # from a probe's error, not from the data (docs/denoise.md, twenty-sixth round).
+    fitted = [weights] if weights.sum() <= MAX_WEIGHT_SUM else []
+    candidates = [*fitted, *np.eye(k), np.full(k, 1.0 / k), *also]
     weights = min(candidates, key=risk)
     mix = (basis @ weights).reshape(y.shape)
     return mix, weights, div
 
 
-__all__ = ["BAND_START", "GROUP_SHARE", "PROBE_STEP", "Refiners", "sure_mix"]
+__all__ = ["BAND_START", "GROUP_SHARE", "MAX_WEIGHT_SUM", "PROBE_STEP", "Refiners", "sure_mix"]
