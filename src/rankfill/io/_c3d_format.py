@@ -790,13 +790,13 @@ def encode(raw: RawC3D) -> bytearray:
     if n_frames > 65535 or "LONG_FRAMES" in point.params:
         set_param(point, "LONG_FRAMES", float(n_frames), description="Number of frames")
     set_trial_fields(raw, hdr.first_frame, n_frames)
-    analog = raw.groups.get("ANALOG")
+    analog_params = raw.groups["ANALOG"].params if "ANALOG" in raw.groups else {}
     for key in ("OFFSET", "GAIN"):
-        prm = analog.params.get(key) if analog is not None else None
+        prm = analog_params.get(key)
         # The standard's are integers; c3d.org's sample13 stores them as floats (0.0, 1.0),
         # which py-c3d misreads and ezc3d refuses. Whole values are written as the integers.
         if prm is not None and prm.type == 4 and _whole_words(prm.values):
-            analog.params[key] = replace(prm, type=2, values=prm.values.astype(np.int64))
+            analog_params[key] = replace(prm, type=2, values=prm.values.astype(np.int64))
     set_param(point, "SCALE", scale, description="3D scale factor")
     set_param(point, "RATE", float(hdr.frame_rate), description="3D frame rate")
     # DATA_START depends on the parameter section's size, which it is part of: a placeholder of
