@@ -239,3 +239,18 @@ def test_denoise_does_not_turn_with_rounding_when_some_points_are_noise_free() -
         scale = 1 + 1e-15 * np.random.default_rng(seed).standard_normal(pos.shape)
         got = rankfill.denoise(m.replace(positions=pos * scale)).positions
         assert np.nanmax(np.abs(got - ref)) < 5e-3
+
+
+def test_a_noise_level_no_capture_system_has_is_warned_about_in_mm() -> None:
+    # An audit: --sigma-hat 6 on an AMC (ASF units: 339 mm) and --sigma 1 there (56 mm) ran
+    # with no word about units, moving the motion by 300 mm.
+    walk = rankfill.read(data.CMU_07_01_AMC).select_frames(0, 120)
+    with pytest.warns(UserWarning, match=r"sigma 1 asf = 56\.4 mm is far above"):
+        rankfill.denoise(walk, sigma=1.0)
+    with pytest.warns(UserWarning, match=r"sigma_hat 6 asf = 339 mm"):
+        rankfill.denoise(walk, method="svt-box", sigma_hat=6.0, max_iter=5)
+    with pytest.warns(UserWarning, match=r"sigma_mm 50 mm"):
+        rankfill.denoise(walk.to_units("mm"), sigma_mm=50.0)
+    # Plausible levels, in whatever units, say nothing (warnings are errors in this suite).
+    rankfill.denoise(walk, sigma_mm=2.0)
+    rankfill.denoise(walk.to_units("m"), sigma=0.002)

@@ -98,3 +98,17 @@ def test_clean_and_denoise_help_have_examples() -> None:
     for cmd in ("clean", "denoise"):
         code, stdout, _ = invoke(cmd, "--help")
         assert code == 0 and "Examples" in stdout and "--json" in stdout
+
+
+def test_auto_named_with_a_box_width_is_refused_not_turned_into_svt_box(tmp_path: Path) -> None:
+    # `-m auto --sigma-hat 2` ran svt-box without a word; --sigma-hat alone still selects it.
+    src, _ = _noisy_tennis(tmp_path)
+    code, _, err = invoke(
+        "denoise", src, "-o", tmp_path / "a.npz", "-m", "auto", "--sigma-hat", "0.004"
+    )
+    assert code == 2 and "--sigma-hat is svt-box's box width" in err
+    code, stdout, err = invoke(
+        "denoise", src, "-o", tmp_path / "b.npz", "--sigma-hat", "0.004", "--json", "-q"
+    )
+    assert code == 0, err
+    assert json.loads(stdout)["method"] == "svt-box"

@@ -52,6 +52,10 @@ WINDOW_OVERLAP_FRAMES = 300
 #: deviation of all observed coordinates): a box that wide says the units are wrong (e.g. a
 #: ``sigma_hat`` meant in mm on a file in metres), and SVT then shrinks the motion to zero.
 MAX_SIGMA_HAT_SPREAD = 0.5
+#: A noise level (standard deviation) above this many mm is warned about: marker and joint
+#: jitter is 0.1-5 mm, so such a level is most likely meant in other units (``sigma_hat``,
+#: a box of about two standard deviations, is warned about above twice this).
+PLAUSIBLE_NOISE_MM = 20.0
 
 
 @dataclass
@@ -183,6 +187,25 @@ def check_sigma_hat(
             f"{name} {top:g}{unit} is larger than {MAX_SIGMA_HAT_SPREAD:g} x the data's spread "
             f"({spread:.3g}{unit}): it cannot be a noise level of this data (wrong units?); "
             + effect
+        )
+
+
+def _warn_implausible(motion: Motion, level: ArrayLike | None, name: str, boxes: float) -> None:
+    """Warn when a noise level (``boxes`` standard deviations wide) is more mm than any
+    capture system's jitter (:data:`PLAUSIBLE_NOISE_MM`): other units than meant, most likely."""
+    if level is None:
+        return
+    try:
+        top = float(np.max(np.asarray(level, dtype=np.float64)))
+    except (TypeError, ValueError):
+        return  # refused by name where it is checked
+    mm = top * (1.0 if name == "sigma_mm" else conversion_factor(motion.units, "mm"))
+    if np.isfinite(mm) and mm > boxes * PLAUSIBLE_NOISE_MM:
+        shown = f"{top:g} mm" if name == "sigma_mm" else f"{top:g} {motion.units} = {mm:.3g} mm"
+        warnings.warn(
+            f"{name} {shown} is far above the jitter of any capture system (0.1-5 mm): is it "
+            f"meant in other units? (the motion is in {motion.units}; sigma_mm= takes mm)",
+            stacklevel=3,
         )
 
 
@@ -346,6 +369,10 @@ def denoise(
             name=given,
         )
         opts["sigma"] = float(level)
+        _warn_implausible(motion, level if sigma_mm is None else sigma_mm, given, 1.0)
+    if name == "svt-box" and sigma_hat is not None:
+        check_sigma_hat(sigma_hat, matrix, motion.units)  # a refusal comes without a warning
+        _warn_implausible(motion, sigma_hat, "sigma_hat", 2.0)
     if name == "svt-box":
         return _svt_box(motion, matrix, observed, sigma_hat, confident, opts, t0)
     if sigma_hat is not None or confident is not None:

@@ -158,8 +158,11 @@ def _mask_from_csv(path: Path, motion: Motion) -> NDArray[np.bool_]:
 def denoise(
     file: Path = typer.Argument(..., help=f"Noisy motion ({READ_HELP})."),
     output: Path = typer.Option(..., "--output", "-o", help=f"Output file ({WRITE_HELP})."),
-    method: str = typer.Option(
-        "auto", "--method", "-m", help="auto, butterworth, gcvspl, savgol, tsvd-denoise, svt-box."
+    method: str | None = typer.Option(
+        None,
+        "--method",
+        "-m",
+        help="auto (the default), butterworth, gcvspl, savgol, tsvd-denoise, svt-box.",
     ),
     sigma_mm: float | None = typer.Option(
         None,
@@ -201,8 +204,14 @@ def denoise(
     from ..denoise import denoise as denoise_motion
     from ..errors import InputError
 
-    if sigma_hat is not None and method == "auto":
-        method = "svt-box"  # the paper's usage, `--sigma-hat 6`, keeps working
+    if method is None:
+        # The paper's usage, `--sigma-hat 6` alone, selects svt-box.
+        method = "svt-box" if sigma_hat is not None else "auto"
+    elif method == "auto" and sigma_hat is not None:
+        raise InputError(
+            "--sigma-hat is svt-box's box width; -m auto estimates the noise itself (give a "
+            "known level with --sigma or --sigma-mm)"
+        )
     if method == "svt-box" and sigma_hat is None:
         raise InputError("--method svt-box needs --sigma-hat (in the file's units)")
     if method != "svt-box" and (sigma_hat is not None or confident is not None):
