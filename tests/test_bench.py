@@ -199,8 +199,12 @@ def test_bench_svt_timing(shared_data: Path) -> None:
     ratio = r50[bench.SVT_PAPER]["seconds"] / r50["auto"]["seconds"]
     assert sec["svt_over_auto"] == pytest.approx(ratio)
     assert sec["holds"] == (ratio >= 100)
+    # In mm, CCS's tau diverges within ~40 iterations: that row's time is reported, not judged
+    # (it read "no" against a claim about the paper's SVT).
+    assert sec["svt_rows"][0]["holds"] is None
     md = res["markdown"]
     assert "`svt` runs only in `random50`" in md and f"`{bench.SVT_PAPER}` / auto" in md
+    assert "report: CCS's tau is not scale-free" in md
 
 
 def test_bench_help_states_the_quick_runs_settings(shared_data: Path) -> None:

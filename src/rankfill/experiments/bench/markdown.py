@@ -12,6 +12,7 @@ from .config import (
     PCA_REGIMES,
     REAL_REGIME,
     REGIMES,
+    SVT_PAPER,
     VARIANTS,
 )
 
@@ -59,7 +60,7 @@ def checks_markdown(checks: dict[str, Any]) -> str:
             f"{_fmt(v['svt_over_auto_median_case'])}x; converged in "
             f"{v['svt_converged']}/{v['n_cases']} cases, median "
             f"{_fmt(v['svt_n_iter_median'])} iterations, RMSE {_fmt(v['svt_rmse_mm_median'])} mm)"
-            f" | ≥ {t['bound_ratio']:g}x | {_yes(v['holds'])} |"
+            f" | {_svt_bound(v, t['bound_ratio'])} | {_yes(v['holds'])} |"
             for v in t["svt_rows"]
         ),
         f"| `random50`: auto median seconds | {_fmt(t['auto_median_s'], 3)} s on matrices of "
@@ -72,6 +73,12 @@ def checks_markdown(checks: dict[str, Any]) -> str:
         "*Beats* means a strictly lower RMSE on the same case.",
     ]
     return "\n".join(lines) + "\n"
+
+
+def _svt_bound(row: dict[str, Any], bound: float) -> str:
+    if row["holds"] is None and row["method"] != SVT_PAPER:
+        return "report: CCS's tau is not scale-free and diverges in mm (the bound is the paper's)"
+    return f"≥ {bound:g}x"
 
 
 def _fmt(x: float, digits: int = 3) -> str:

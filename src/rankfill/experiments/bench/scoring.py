@@ -159,6 +159,8 @@ def compute_checks(
         v = [r["seconds"] for r in rows if r["regime"] == "random50" and r["method"] == method]
         return float(np.median(v)) if v else math.nan
 
+    paper_ran = any(r["method"] == SVT_PAPER for r in rows)
+
     def svt_timing(name: str) -> dict[str, Any]:
         sec_auto, sec_svt = med_seconds("auto"), med_seconds(name)
         slow = sec_svt / sec_auto if sec_auto > 0 else math.nan
@@ -179,7 +181,11 @@ def compute_checks(
             "svt_rmse_mm_median": float(np.median([r["rmse_mm"] for r in svt_rows]))
             if svt_rows
             else math.nan,
-            "holds": _holds(slow, slow >= CHECK_SVT_SLOWDOWN),
+            # The claim is the paper's SVT's: in mm its tau diverges within ~40 iterations
+            # (SVT_PAPER), so that row's time is reported, not judged.
+            "holds": None
+            if paper_ran and name != SVT_PAPER
+            else _holds(slow, slow >= CHECK_SVT_SLOWDOWN),
         }
 
     shapes = [(3 * int(t["points"]), int(t["frames"])) for t in (takes or [])]
