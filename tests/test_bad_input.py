@@ -449,3 +449,16 @@ def test_a_value_put_beyond_any_capture_volume_after_reading_is_not_written(
     with pytest.raises(InputError, match=r"not written: frame \d+, point .*1e\+200"):
         rankfill.write(motion, tmp_path / "out.c3d")
     assert not any(tmp_path.iterdir())
+
+
+def test_the_matrix_api_refuses_complex_numbers_and_infinities_without_a_mask() -> None:
+    # Complex input lost its imaginary part with a numpy warning alone; an infinity without
+    # a mask was taken for a missing entry and filled (a Motion refuses both).
+    x = np.arange(60, dtype=float).reshape(6, 10)
+    with pytest.raises(InputError, match="complex"):
+        rankfill.complete(x + 1j)
+    x[0, 2] = np.inf
+    with pytest.raises(InputError, match=r"infinite \(first at row 0, column 2\)"):
+        rankfill.complete(x)
+    x[0, 2] = np.nan  # NaN is the missing entry
+    assert np.isfinite(rankfill.complete(x, method="pchip").matrix).all()

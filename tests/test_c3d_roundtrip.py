@@ -445,3 +445,18 @@ def test_what_a_text_format_cannot_hold_is_named(tmp_path: Path, ext: str) -> No
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # a motion holding all its file has nothing to name
         rio.write(rankfill.read(rankfill.data.TENNIS_C3D), tmp_path / f"serve{ext}")
+
+
+def test_names_a_c3d_label_cannot_hold_are_named_or_warned_about(tmp_path: Path) -> None:
+    # A 300-byte name failed with "bytes must be in range(0, 256)" naming a temporary file;
+    # empty names were written and read back as POINT1, POINT2 without a word.
+    pos = np.random.default_rng(0).normal(0, 100, (5, 3, 3))
+    long = Motion(pos, ["L" * 300, "b", "c"], 100.0)
+    out = tmp_path / "long.c3d"
+    with pytest.raises(rankfill.RankfillError, match=r"long\.c3d: point name 'L+'\.\.\. is 300"):
+        rio.write(long, out)
+    assert not out.exists() and not list(tmp_path.iterdir())
+    unnamed = Motion(pos, ["", "b", ""], 100.0)
+    with pytest.warns(UserWarning, match=r"unnamed\.c3d: 2 point\(s\) without a name"):
+        back = rio.read(rio.write(unnamed, tmp_path / "unnamed.c3d"))
+    assert back.point_names == ["POINT1", "b", "POINT3"]

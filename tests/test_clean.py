@@ -252,3 +252,24 @@ def test_a_point_never_seen_in_two_frames_running_is_no_numerical_warning() -> N
     out = rankfill.clean(m.replace(positions=pos))
     assert out.report is not None
     np.testing.assert_array_equal(np.isnan(out.positions[:, 4]), np.isnan(pos[:, 4]))
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [
+        {"spike_mm": float("nan")},
+        {"max_swap_seconds": float("nan")},
+        {"swap_distance_mm": float("inf")},
+        {"spike_mm": True},
+    ],
+)
+def test_clean_refuses_settings_that_are_not_finite_positive_numbers(bad: dict) -> None:
+    # NaN passed the "<= 0" tests: spike_mm=nan found no spike (a 300 mm one left in), and
+    # max_swap_seconds=nan failed in an integer cast with a bare ValueError.
+    m = rankfill.read(data.TENNIS_C3D).select_frames(0, 100)
+    with pytest.raises(InputError, match=next(iter(bad))):
+        rankfill.clean(m, **bad)
+    with pytest.raises(InputError, match="threshold"):
+        detect_spikes(m, threshold_mm=float("nan"))
+    with pytest.raises(InputError, match="max_seconds"):
+        detect_swaps(m, max_seconds=float("nan"))

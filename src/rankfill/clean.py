@@ -24,6 +24,8 @@ first and last frame in the file's own numbering (``motion.first_frame``).
 from __future__ import annotations
 
 import itertools
+import math
+import numbers
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -392,7 +394,7 @@ def detect_spikes(
     movement); a spike found with either is a spike. ``neighbours``:
     :func:`rigid_neighbours` if already known.
     """
-    if threshold_mm <= 0:
+    if not _positive(threshold_mm):
         raise InputError(f"the spike threshold must be > 0 mm, got {threshold_mm!r}")
     if max_frames < 1:
         raise InputError(f"max_frames must be >= 1, got {max_frames!r}")
@@ -666,6 +668,23 @@ def _bones(motion: Motion) -> list[tuple[int, int, float]]:
     ]
 
 
+def _positive(value: object) -> bool:
+    """Whether ``value`` is a finite real number > 0 (not a bool)."""
+    return (
+        isinstance(value, numbers.Real)
+        and not isinstance(value, bool)
+        and math.isfinite(float(value))
+        and float(value) > 0
+    )
+
+
+def _check_positive(**values: object) -> None:
+    """Refuse, by name, a setting that is not a finite number > 0."""
+    for name, value in values.items():
+        if not _positive(value):
+            raise InputError(f"{name} must be a finite number > 0, got {value!r}")
+
+
 def detect_swaps(
     motion: Motion,
     *,
@@ -681,6 +700,9 @@ def detect_swaps(
     undone, so a swap whose neighbours were themselves swapped over its frames (and gave it
     wrong distances) is accepted once they are repaired.
     """
+    _check_positive(
+        max_distance_mm=max_distance_mm, min_jump_mm=min_jump_mm, max_seconds=max_seconds
+    )
     pos = motion.positions
     n = pos.shape[0]
     if n < 8:
@@ -884,6 +906,10 @@ def clean(
         )
     if not isinstance(motion, Motion):
         raise InputError("rankfill.clean takes a Motion")
+    # Once, here: NaN passed every "<= 0" test below and found nothing (or failed in a cast).
+    _check_positive(
+        spike_mm=spike_mm, swap_distance_mm=swap_distance_mm, max_swap_seconds=max_swap_seconds
+    )
     t0 = time.perf_counter()
     report = CleanReport()
     n = motion.n_frames

@@ -384,6 +384,20 @@ def write(motion: Motion, path: str | Path, **options: Any) -> None:
     """
     if options:
         raise InputError(f"{path}: the C3D writer takes no options (got {sorted(options)})")
+    for name in motion.point_names:
+        size = len(name.encode("utf-8"))
+        if size > 255:
+            # (no path: rankfill.io.write names the output, not its temporary file)
+            raise InputError(
+                f"point name {name[:40]!r}... is {size} bytes long: a C3D label holds at most 255"
+            )
+    unnamed = [i + 1 for i, name in enumerate(motion.point_names) if not name.strip()]
+    if unnamed:
+        warnings.warn(
+            f"{path}: {len(unnamed)} point(s) without a name (number {unnamed[0]} first): C3D "
+            f"readers, rankfill's too, call them POINT{unnamed[0]}, ...",
+            stacklevel=2,
+        )
     src = motion.source if isinstance(motion.source, C3DSource) else None
     if (
         src is not None

@@ -333,11 +333,14 @@ def validate(
     """Check a matrix and observation mask once, at the boundary.
 
     ``mask`` True means observed. When ``mask`` is None it is derived from the NaNs of
-    ``matrix``. Observed entries must be finite. Returns a float64 copy with unobserved entries
+    ``matrix``. Observed entries must be finite (an infinity is refused, also where ``mask``
+    is None), and complex numbers are refused. Returns a float64 copy with unobserved entries
     set to 0 and a boolean mask.
     """
     # C order: solvers index flat copies of the matrix, and a transposed input (the natural
     # ``positions.reshape(F, -1).T``) must give what its contiguous copy gives.
+    if np.iscomplexobj(matrix):
+        raise InputError("matrix must hold real numbers, not complex ones")
     try:
         m = np.array(matrix, dtype=np.float64, order="C", copy=True)
     except (TypeError, ValueError) as exc:
@@ -347,7 +350,8 @@ def validate(
     if m.size == 0:
         raise InputError("matrix is empty")
     if mask is None:
-        obs = np.isfinite(m)
+        # NaN is missing; an infinity is refused below, as a Motion refuses it.
+        obs = ~np.isnan(m)
     else:
         given = np.asarray(mask)
         if given.dtype != bool and not (
