@@ -720,6 +720,28 @@ def _serve_with_overlapping_gaps() -> rankfill.Motion:
     return rankfill.Motion(pos, names, serve.frame_rate, units="mm")
 
 
+def test_max_error_judges_a_second_fill_on_the_first_fills_prediction_too() -> None:
+    # The second fill's runs take the other gaps' first fills for measurements: its
+    # prediction is optimistic where neighbours are missing together, and lowered below the
+    # limit it wrote gaps 68-185 mm off (an audit; a whole head missing on numediart 85_02:
+    # 36.5 mm predicted, 110 by the first fill, 185 actual).
+    m = _serve_with_overlapping_gaps()
+    every = {g.point: g for g in rankfill.fill(m, max_error=None).fill_report.gaps}
+    thigh, knee = every["Derrick:LTHI"], every["Derrick:LKNE"]
+    assert thigh.second_pass == "second" and thigh.first_pass_predicted_rmse_mm is not None
+    first, after = thigh.first_pass_predicted_rmse_mm, thigh.predicted_rmse_mm
+    assert after is not None and after < first
+    limit = 0.5 * (first + after)
+    assert knee.predicted_rmse_mm is not None and knee.predicted_rmse_mm < limit
+    out = rankfill.fill(m, max_error=limit)
+    by_point = {g.point: g for g in out.fill_report.gaps}
+    assert not by_point["Derrick:LTHI"].filled
+    assert "first fill" in (by_point["Derrick:LTHI"].reason or "")
+    assert np.isnan(out.positions[180:262, m.point_names.index("Derrick:LTHI")]).all()
+    assert by_point["Derrick:LKNE"].filled
+    assert by_point["Derrick:LTHI"].as_dict()["first_pass_predicted_rmse_mm"] == first
+
+
 def test_the_second_pass_learns_the_takes_distances_once(monkeypatch: pytest.MonkeyPatch) -> None:
     """Its refills hold the distances learned from the measured samples: the other gaps' first
     fills are not measurements of a marker's distances (and each call learned them again: 13

@@ -230,6 +230,9 @@ class GapReport:
     #: What :func:`fill`'s second pass did to the gap: ``None`` (not refilled), ``"kept"``
     #: (refilled, the first fill kept), ``"mean"`` or ``"second"``.
     second_pass: str | None = None
+    #: The first fill's prediction where the second pass took its own fill (``"second"``):
+    #: ``max_error`` is judged on the larger of the two (:func:`fill`).
+    first_pass_predicted_rmse_mm: float | None = None
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-friendly form."""
@@ -252,6 +255,7 @@ class GapReport:
             "filled": self.filled,
             "reason": self.reason,
             "second_pass": self.second_pass,
+            "first_pass_predicted_rmse_mm": self.first_pass_predicted_rmse_mm,
         }
 
 
@@ -1133,7 +1137,18 @@ def _fill(
             pred = g.predicted_rmse_mm
             if g.reason is not None or max_error is None:
                 continue
-            if pred is not None and pred > max_error:
+            before = g.first_pass_predicted_rmse_mm
+            if pred is not None and before is not None and before > max_error >= pred:
+                # The second fill's runs take the other gaps' first fills for measurements, so
+                # its prediction is optimistic where a gap's neighbours are missing with it: an
+                # audit's gaps written on such a prediction were 68-185 mm off (a whole head
+                # missing: 36.5 mm predicted, 110 by the first fill, 185 actual).
+                g.reason = (
+                    f"predicted error {before:.3g} mm (first fill; {pred:.3g} mm after the "
+                    f"second pass, whose refill leans on its neighbours' fills) is above "
+                    f"max_error {max_error:g} mm"
+                )
+            elif pred is not None and pred > max_error:
                 g.reason = (
                     f"predicted error {pred:.3g} mm is above max_error {max_error:g} mm"
                     if np.isfinite(pred)
@@ -2220,6 +2235,7 @@ def _second_pass(
             frames = sum(n for n, _ in overlap)
             theirs = np.sqrt(sum(n * q * q for n, q in overlap) / frames) if frames else 0.0
             if done[id(g)][0] == "second":
+                g.first_pass_predicted_rmse_mm = float(p1)
                 g.predicted_rmse_mm = float(min(p1, np.hypot(p2, SECOND_PASS_NEIGHBOURS * theirs)))
     info["changed"] = len(done)
     return done, info
