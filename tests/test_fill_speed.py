@@ -112,7 +112,10 @@ def test_fill_with_validation_and_left_out_gaps_runs_both_paths() -> None:
     limit = float(np.median(preds))
     some = fill(m, max_error=limit, validation_rounds=1)
     left = [g for g in some.fill_report.gaps if not g.filled]
-    assert left and all(g.predicted_rmse_mm > limit for g in left)
+    # (a gap that took the second fill is judged on the first fill's prediction too)
+    assert left and all(
+        max(g.predicted_rmse_mm or 0.0, g.first_pass_predicted_rmse_mm or 0.0) > limit for g in left
+    )
     for g in left:
         p = m.point_names.index(g.point)
         assert np.isnan(some.positions[g.start : g.stop, p]).all()
