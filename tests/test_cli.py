@@ -469,6 +469,41 @@ def test_python_m_rankfill(tmp_path: Path, garbage_c3d: Path) -> None:
 
 
 @pytest.mark.parametrize(
+    ("args", "said"),
+    [
+        (["fill", "{take}", "-o", "out.c3d", "--bogus"], "No such option: --bogus"),
+        (["fill"], "Missing argument 'file'"),
+        (["fill", "{take}", "-o", "out.c3d", "--max-error", "abc"], "'--max-error'"),
+        (["nosuchcommand"], "No such command 'nosuchcommand'"),
+        (["prior", "build"], "Missing argument 'files'"),
+    ],
+)
+def test_usage_errors_are_one_line_and_exit_2(args: list[str], said: str, tmp_path: Path) -> None:
+    """A mistyped option is bad input like any other: one line on stderr, exit 2, nothing on
+    stdout (click's own report was a usage block and a framed box of six lines)."""
+    src = tmp_path / "take.c3d"
+    src.write_bytes(data.SAMPLE_C3D.read_bytes())
+    res = python_m(*[a.replace("{take}", str(src)) for a in args], cwd=tmp_path)
+    assert res.returncode == 2, res.stderr
+    assert res.stdout == ""
+    assert res.stderr.endswith("\n") and res.stderr.count("\n") == 1, res.stderr
+    assert res.stderr.startswith("error: ") and "rankfill" in res.stderr and said in res.stderr
+    assert not (tmp_path / "out.c3d").exists()
+
+
+def test_an_error_during_the_work_has_no_blank_line_before_it(
+    tmp_path: Path, garbage_c3d: Path
+) -> None:
+    """Off a terminal the progress bar drew only an empty line when it stopped, so the one-line
+    error of a file that failed to read came after a blank line."""
+    res = python_m("fill", garbage_c3d, "-o", tmp_path / "out.c3d")
+    assert res.returncode == 2
+    assert res.stderr.startswith("error: ") and res.stderr.count("\n") == 1, res.stderr
+    ok = python_m("fill", data.SAMPLE_C3D, "-o", tmp_path / "out.c3d", "--method", "pchip")
+    assert ok.returncode == 0 and ok.stderr == "", ok.stderr
+
+
+@pytest.mark.parametrize(
     "args",
     [
         ["view", "{take}", "-o", "{out}/viewer.c3d"],

@@ -75,11 +75,38 @@ REDIRECTED_WIDTH = 160
 
 
 def main() -> None:
-    """Console-script entry point."""
+    """Console-script entry point.
+
+    A mistyped option or a missing argument gets one line on stderr and exit status 2, like
+    every other bad input (click's own report is a usage block and a framed box).
+    """
     import os
+    import sys
+
+    try:  # typer >= 0.22 carries its own copy of click
+        from typer._click import exceptions as click_errors
+    except ImportError:
+        from click import exceptions as click_errors  # type: ignore[no-redef]
 
     from .common import console
 
     if not console.is_terminal and "COLUMNS" not in os.environ:
         console.width = REDIRECTED_WIDTH
-    app()
+    no_args_help = getattr(click_errors, "NoArgsIsHelpError", ())
+    try:
+        status = app(standalone_mode=False)
+    except no_args_help as exc:  # the help is the message: shown as click shows it
+        exc.show()
+        sys.exit(exc.exit_code)
+    except click_errors.UsageError as exc:
+        where = exc.ctx.command_path if exc.ctx is not None else "rankfill"
+        message = " ".join(exc.format_message().split())
+        print(f"error: {where}: {message} (see '{where} -h')", file=sys.stderr)
+        sys.exit(exc.exit_code)
+    except click_errors.ClickException as exc:
+        print(f"error: {' '.join(exc.format_message().split())}", file=sys.stderr)
+        sys.exit(exc.exit_code)
+    except (typer.Abort, KeyboardInterrupt):
+        print("Aborted.", file=sys.stderr)
+        sys.exit(130)
+    sys.exit(status if isinstance(status, int) else 0)

@@ -224,7 +224,9 @@ def progress_bar(quiet: bool = False, transient: bool = True) -> Iterator[Progre
         TimeRemainingColumn(),
         console=err_console,
         transient=transient,
-        disable=quiet,
+        # Off a terminal rich draws nothing but a blank line at the end, which put an empty
+        # line before every one-line error and warning.
+        disable=quiet or not err_console.is_terminal,
     )
     with prog:
         yield prog
