@@ -371,6 +371,36 @@ def test_repair_edit_keeps_pins_restores_bones_and_cuts_error(
     assert rep.as_dict()["after_mm"]["score"] == pytest.approx(rep.after.score * _mm(take))
 
 
+def test_repair_edit_does_not_put_a_knee_on_the_wrong_side(shared_data: Path) -> None:
+    """CMU 135_06 (a kick): a smooth edit of 86 mm on the right knee over frames 274-547, 5
+    true-valued pins. The local PCA behind ``auto``, trained on frames unlike those, put the
+    knee up to 632 mm off, on the wrong side of its hip-ankle line, with the bones exact: the
+    repair ended farther from the original than the edit (11.6 mm RMSE against 7.5)."""
+    from scipy.ndimage import gaussian_filter1d
+
+    m = rankfill.read(shared_data / "cmu/asf_amc/135/135_06.amc").select_frames(0, 1000)
+    rng = np.random.default_rng(501)
+    x, pins = m.positions.copy(), np.zeros(m.positions.shape[:2], dtype=bool)
+    for name in ["lhand", "rfemur", "upperback"]:
+        j = m.point_names.index(name)
+        n = int(rng.integers(len(x) // 6, len(x) // 2))
+        s = int(rng.integers(0, len(x) - n))
+        amp = rng.uniform(20, 100) / _mm(m)
+        d = gaussian_filter1d(rng.standard_normal((n, 3)), n / 6, axis=0)
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        x[s : s + n, j] += amp * (np.sin(np.linspace(0, np.pi, n)) ** 2)[:, None] * d
+        pins[rng.choice(np.arange(s, s + n), size=5, replace=False), j] = True
+    x[pins] = m.positions[pins]
+    edited = m.replace(positions=x)
+    got = rankfill.repair_edit(edited, pins)
+    assert np.array_equal(got.positions[pins], edited.positions[pins])
+    # measured 2.33 mm against the edit's 7.46 (11.63 before); the knee 12.8 mm (27.4, 64.7)
+    assert _rms(got.positions, m) * 2.5 <= _rms(edited.positions, m)
+    knee = np.zeros(pins.shape, dtype=bool)
+    knee[:, m.point_names.index("rfemur")] = True
+    assert _rms(got.positions, m, knee) * 1.5 <= _rms(edited.positions, m, knee)
+
+
 def test_stretched_finds_the_edited_joints(take: rankfill.Motion) -> None:
     """The joints an edit moved, not their neighbours: a knee between an intact hip and ankle,
     two hips but not the root between them, a foot but not its toe, a toe but not its foot, a

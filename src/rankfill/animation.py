@@ -37,7 +37,7 @@ from .constraints import (
 )
 from .errors import InputError
 from .ik import solve_skeleton, weighted_lengths
-from .motion import Motion, Skeleton, point_indices
+from .motion import Motion, Skeleton, find_gaps, point_indices
 from .prior import (
     SKETCH_ADAPT,
     SKETCH_HEADING_SMOOTH,
@@ -110,6 +110,11 @@ SOFT_SPREAD_MM = 0.05
 #: two. Edit bench (57 CMU takes, seed 0): median cut 13.2x -> 13.0x, takes at 3x or more
 #: 50 -> 49; CPU time for a 1000-frame take (CMU 01_01) 0.84 s -> 0.60 s (best of 3).
 REPAIR_FILL_OPTIONS: dict[str, Any] = {"n_folds": 1}
+#: A released run takes the segment model's fill where ``auto``'s is this many times farther
+#: from the edited samples (:func:`_keep_nearer_hinges`). 42 edits of 7 CMU takes (3 joints
+#: each, 2 seeds): 3 changed, all better (135_06 11.63 -> 2.33 and 6.01 -> 1.98 mm, 05_02
+#: 0.83 -> 0.50); cut by 3x or more on 40 instead of 38.
+HINGE_NEARER = 2.0
 
 
 def _point_index(motion: Motion, names: Sequence[str]) -> list[int]:
@@ -749,24 +754,53 @@ def _rebuild(
     if not released.any():
         return x0.copy()
     holed = edited.replace(positions=np.where(released[..., None], np.nan, x0))
-    with warnings.catch_warnings():
-        # the fill's advice on what to leave unfilled does not apply: everything is asked for
-        warnings.simplefilter("ignore")
-        got = fill(
-            holed,
-            method,
-            max_error=None,
-            max_edge_gap=None,
-            validation_rounds=0,
-            prior=prior,
-            **(REPAIR_FILL_OPTIONS if method == "auto" else {}),
-        )
-    current = np.array(got.positions, dtype=np.float64)
+
+    def refill(how: str, options: dict[str, Any]) -> Array:
+        with warnings.catch_warnings():
+            # the fill's advice on what to leave unfilled does not apply: all is asked for
+            warnings.simplefilter("ignore")
+            got = fill(
+                holed,
+                how,
+                max_error=None,
+                max_edge_gap=None,
+                validation_rounds=0,
+                prior=prior,
+                **options,
+            )
+        return np.array(got.positions, dtype=np.float64)
+
+    current = refill(method, REPAIR_FILL_OPTIONS if method == "auto" else {})
+    if method == "auto":
+        _keep_nearer_hinges(current, refill("segment", {}), x0, released)
     left: NDArray[np.bool_] = np.asarray(~np.isfinite(current).all(axis=2))
     if left.any():
         current = np.where(left[..., None], x0, current)
         current = _impute_lowrank(current, left, rank, start=current)
     return current
+
+
+def _keep_nearer_hinges(
+    current: Array, hinge: Array, x0: Array, released: NDArray[np.bool_]
+) -> None:
+    """Per released run of a point, the segment model's fill where the ``auto`` fill lands
+    more than :data:`HINGE_NEARER` times as far from the edited samples (in place).
+
+    Without validation rounds nothing tells ``auto`` that its local PCA, trained on frames
+    unlike the released ones, has put a knee on the wrong side of the hip-ankle line (CMU
+    135_06, a kick: 632 mm off, where the edit had moved it by 86 mm at most). An edit moves a
+    point by tens of millimetres; a fill far from what the animator left is the one to doubt,
+    and the repair's own aim is to move the edited motion as little as validity needs.
+    """
+    for p in np.flatnonzero(released.any(axis=0)):
+        for a, b in find_gaps(released[:, p]):
+            ours, theirs = current[a:b, p], hinge[a:b, p]
+            if not np.isfinite(theirs).all():
+                continue
+            far = float(np.sqrt(np.mean(np.sum((ours - x0[a:b, p]) ** 2, axis=1))))
+            near = float(np.sqrt(np.mean(np.sum((theirs - x0[a:b, p]) ** 2, axis=1))))
+            if far > HINGE_NEARER * near:
+                current[a:b, p] = theirs
 
 
 def _project_frames(
