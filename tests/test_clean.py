@@ -198,7 +198,8 @@ def test_a_reference_pose_before_the_motion_is_left_alone_and_hides_no_spike(
     # Taken as motion, the pose's jump made the first frame of the motion a spike on 11 joints.
     monkeypatch.setattr(clean_mod, "REFERENCE_STEP_FACTOR", np.inf)
     spoiled = rankfill.clean(posed).report.events
-    assert sum(e.first_frame == 1 for e in spoiled) >= 5
+    # (now the pose itself, a one-frame spike against the take's start, on most joints)
+    assert sum(e.first_frame in (0, 1) for e in spoiled) >= 5
 
 
 def test_a_spike_its_fill_does_not_confirm_is_left_as_it_was(
@@ -240,6 +241,66 @@ def test_a_spike_next_to_either_end_of_a_take_is_found(walk: rankfill.Motion, wh
         for e in out.report.events
     )
     assert np.linalg.norm(out.positions[t, j] - take.positions[t, j]) < 5.0
+
+
+@pytest.fixture(scope="module")
+def serve() -> rankfill.Motion:
+    return rankfill.read(data.TENNIS_C3D).to_units("mm")
+
+
+@pytest.mark.parametrize("where", ["after a gap", "first frames", "last frames"])
+def test_a_spike_against_a_gap_or_an_end_of_the_take_is_found(
+    serve: rankfill.Motion, where: str
+) -> None:
+    """Its jump away (or back) falls on a missing sample or outside the take, so only one jump
+    is seen: such spikes were never found (an audit: 0 of 31 against a gap)."""
+    pos = serve.positions.copy()
+    n = serve.n_frames
+    span = {"after a gap": (120, 122), "first frames": (0, 2), "last frames": (n - 2, n)}[where]
+    if where == "after a gap":
+        pos[100:120, 10] = np.nan
+    p = 10 if where == "after a gap" else 20
+    pos[span[0] : span[1], p, 1] += 50.0
+    out = rankfill.clean(serve.replace(positions=pos), swaps=False)
+    assert ((p,), *span) in _events(out, "spike")
+    size = next(
+        e.size_mm for e in out.report.events if e.first_frame - serve.first_frame == span[0]
+    )
+    assert 40 < size < 60
+    fixed = np.linalg.norm(
+        out.positions[span[0] : span[1], p] - serve.positions[span[0] : span[1], p], axis=1
+    )
+    assert fixed.max() < 10.0
+    assert np.isnan(out.positions[100:120, 10]).all() == (where == "after a gap")
+
+
+@pytest.mark.parametrize("where", ["start", "end"])
+def test_a_swap_running_off_either_end_of_the_take_is_found(
+    serve: rankfill.Motion, where: str
+) -> None:
+    """A swap that begins before the capture (or ends after it) has one boundary in the take;
+    which side of it is crossed, the rigid neighbours tell. Such swaps were never found."""
+    i, j = 19, 27  # the serve's closest pair, 89 mm apart
+    n = serve.n_frames
+    a, b = (0, 40) if where == "start" else (n - 40, n)
+    pos = serve.positions.copy()
+    pos[a:b, [i, j]] = serve.positions[a:b, [j, i]]
+    out = rankfill.clean(serve.replace(positions=pos), spikes=False)
+    assert _events(out, "swap") == [((i, j), a, b)]
+    assert np.array_equal(out.positions[a:b, [i, j]], serve.positions[a:b, [i, j]])
+
+
+def test_three_markers_whose_labels_went_round_a_ring_are_all_put_back(
+    serve: rankfill.Motion,
+) -> None:
+    """Two swaps of pairs over the same frames; the second is seen once the first is undone
+    (only one pair was swapped back before, and two markers stayed 72 mm off)."""
+    i, j, k = 19, 27, 32
+    pos = serve.positions.copy()
+    pos[300:330, [i, j, k]] = serve.positions[300:330, [j, k, i]]
+    out = rankfill.clean(serve.replace(positions=pos), spikes=False)
+    assert len(_events(out, "swap")) == 2
+    assert np.array_equal(out.positions[300:330, [i, j, k]], serve.positions[300:330, [i, j, k]])
 
 
 def test_a_point_never_seen_in_two_frames_running_is_no_numerical_warning() -> None:

@@ -80,6 +80,12 @@ SWAP_BOTH_JUMP = 0.25
 #: Passes of the neighbour check over the candidate swaps (each on the swaps found so far
 #: undone).
 MAX_SWAP_PASSES = 4
+#: A stretch with one boundary seen (against a gap or an end of the take) is a swap only when
+#: crossing its labels brings the misfit to its most rigid neighbour below this share (and by
+#: :data:`SWAP_NEIGHBOUR_TOLERANCE` of the pair's distance).
+EDGE_SWAP_GAIN = 0.5
+#: Searches for swaps: the second looks again at the pairs of the points the first repaired.
+SWAP_ROUNDS = 2
 #: Longest swap repaired (seconds).
 DEFAULT_MAX_SWAP_SECONDS = 2.5
 #: A spike whose fill lands this close to the samples it replaced (a share of the spike's
@@ -402,7 +408,7 @@ def detect_spikes(
         neighbours = rigid_neighbours(motion)
     floor = threshold_mm * conversion_factor("mm", motion.units)
     jumps, scale = _relative_jumps(motion, neighbours, False, floor, None)
-    out = _spike_runs(jumps, scale, floor, max_frames)
+    out = _spike_runs(jumps, scale, floor, max_frames, missing=motion.missing)
     # The detrended median matters only where a coordinate's steps change by more than a
     # spike's share of them, and a spike's own ends change them by its size: it is only looked
     # at near frames whose second difference exceeds the floor (fast turning movement, or a
@@ -420,11 +426,17 @@ def detect_spikes(
 
 
 def _spike_runs(
-    jumps: Array, scale: Array, floor: float, max_frames: int, local: bool = False
+    jumps: Array,
+    scale: Array,
+    floor: float,
+    max_frames: int,
+    local: bool = False,
+    missing: Mask | None = None,
 ) -> Mask:
     """The samples of :func:`detect_spikes`'s spikes, found on ``jumps`` against each point's
     jump ``scale``; with ``local``, the jumps must also stand out from their running median
-    over :data:`LOCAL_SCALE_FRAMES`."""
+    over :data:`LOCAL_SCALE_FRAMES`. With ``missing``, also the one-sided spikes of
+    :func:`_edge_spikes`."""
     size = np.linalg.norm(jumps, axis=2)
     n, n_points = size.shape
     scale = np.where(np.isfinite(scale), scale, 0.0)
@@ -461,7 +473,54 @@ def _spike_runs(
                 continue
             out[a:b, p] = True
             used.update((int(a), b))
+        if missing is not None:
+            # One jump is less evidence than two opposite ones: it must clear twice the level.
+            strong = np.flatnonzero(np.nan_to_num(size[:, p]) > TREND_FLOOR * level[:, p])
+            _edge_spikes(out[:, p], strong, frames, used, missing[:, p], max_frames)
     return out
+
+
+def _edge_spikes(
+    out: Mask,
+    strong: NDArray[np.intp],
+    big: NDArray[np.intp],
+    used: set[int],
+    missing: Mask,
+    max_frames: int,
+) -> None:
+    """Spikes that touch a gap or an end of the take (``out`` of one point, in place).
+
+    Their jump away (or back) falls where a sample is missing, so only the other one is seen:
+    a ``strong`` jump at ``b`` with at most ``max_frames`` observed samples, all moving smoothly
+    (no ``big`` jump), between it and the gap (or the take's first frame) before it is a spike
+    on those samples, as is a strong jump at ``a`` with at most ``max_frames`` smooth samples
+    after it up to a gap or the last frame. The samples of a marker coming back into view, or
+    about to leave it, are where real recordings glitch most; the fill's confirmation
+    (:func:`clean`) then keeps those whose fill does not move them.
+    """
+    n = missing.shape[0]
+    seen = ~missing
+    for t in strong:
+        t = int(t)
+        if t in used or not (seen[t] and seen[t - 1]):
+            continue
+        # Back from a run that starts at a gap (or the first frame) at most max_frames before.
+        s = t - 1
+        while s > 0 and seen[s - 1] and t - s < max_frames + 1:
+            s -= 1
+        smooth = not np.any((big > s) & (big < t))
+        if (s == 0 or not seen[s - 1]) and t - s <= max_frames and smooth:
+            out[s:t] = True
+            used.add(t)
+            continue
+        # Away into a run that ends at a gap (or the last frame) at most max_frames after.
+        e = t
+        while e < n - 1 and seen[e + 1] and e - t < max_frames:
+            e += 1
+        smooth = not np.any((big > t) & (big <= e))
+        if (e == n - 1 or not seen[e + 1]) and e - t < max_frames and smooth:
+            out[t : e + 1] = True
+            used.add(t)
 
 
 def spike_sizes(
@@ -482,7 +541,12 @@ def spike_sizes(
             sizes = []
             for jumps in variants:
                 ja = jumps[a, p]
-                jb = jumps[b, p] if b < n else -ja
+                jb = jumps[b, p] if b < n else np.full(3, np.nan)
+                # A spike against a gap or an end of the take has one jump: it counts twice.
+                if not np.isfinite(jb).all():
+                    jb = -ja
+                if not np.isfinite(ja).all() or a == 0:
+                    ja = -jb
                 sizes.append(float(np.linalg.norm(ja - jb) / 2))
             out.append((int(p), a, b, float(np.nanmax(sizes))))
     return out
@@ -581,15 +645,23 @@ def _alternate_stretches(
 
 
 def _swap_fits_neighbours(
-    pos: Array, pa: int, pb: int, t1: int, t2: int, neighbours: list[list[int]]
+    pos: Array,
+    pa: int,
+    pb: int,
+    t1: int,
+    t2: int,
+    neighbours: list[list[int]],
+    strict: bool = False,
 ) -> bool:
     """Whether crossing the labels of ``pa`` and ``pb`` over ``t1:t2`` brings their distances to
     their rigid neighbours closer to their usual values outside ``t1:t2`` (a true swap does;
-    pairing the end of one swap with the start of the next would not)."""
+    pairing the end of one swap with the start of the next would not). ``strict`` (a stretch
+    with one boundary seen, :func:`_edge_stretches`): the neighbours must exist and crossing
+    must halve their misfit, since nothing else tells which side of the boundary is crossed."""
     nbrs_a = [q for q in neighbours[pa] if q not in (pa, pb)]
     nbrs_b = [q for q in neighbours[pb] if q not in (pa, pb)]
     if not nbrs_a and not nbrs_b:
-        return True
+        return not strict
     outside = np.ones(pos.shape[0], dtype=bool)
     outside[t1:t2] = False
     if not outside.any():
@@ -599,26 +671,64 @@ def _swap_fits_neighbours(
     rest = rest[:: max(1, rest.size // 1000)]
     seg = pos[t1:t2]
 
-    def misfit(x: Array, nbrs: list[int], owner: int) -> float:
+    def per_neighbour(x: Array, nbrs: list[int], owner: int) -> Array:
         if not nbrs:
-            return 0.0
+            return np.zeros(0)
         usual = np.linalg.norm(pos[rest][:, nbrs] - pos[rest][:, owner : owner + 1], axis=2)
         with np.errstate(all="ignore"):
             ref = np.nanmedian(usual, axis=0)
         d = np.linalg.norm(seg[:, nbrs] - x[:, None], axis=2)
-        # Median over neighbours: a neighbour caught in a swap of its own must not decide.
         with np.errstate(all="ignore"):
-            per_neighbour = np.nanmean(np.abs(d - ref[None, :]), axis=0)
-        return float(np.nanmedian(per_neighbour)) if np.isfinite(per_neighbour).any() else 0.0
+            return np.asarray(np.nanmean(np.abs(d - ref[None, :]), axis=0))
 
-    as_labelled = misfit(seg[:, pa], nbrs_a, pa) + misfit(seg[:, pb], nbrs_b, pb)
-    crossed = misfit(seg[:, pb], nbrs_a, pa) + misfit(seg[:, pa], nbrs_b, pb)
-    # Neighbours that are not rigid with the pair say little either way; only a clear
-    # contradiction (crossing costs a good share of the pair's distance) rejects the swap.
+    def misfit(each: Array) -> float:
+        # Median over neighbours: a neighbour caught in a swap of its own must not decide.
+        return float(np.nanmedian(each)) if np.isfinite(each).any() else 0.0
+
+    labelled_each = (per_neighbour(seg[:, pa], nbrs_a, pa), per_neighbour(seg[:, pb], nbrs_b, pb))
+    crossed_each = (per_neighbour(seg[:, pb], nbrs_a, pa), per_neighbour(seg[:, pa], nbrs_b, pb))
+    as_labelled = sum(misfit(e) for e in labelled_each)
+    crossed = sum(misfit(e) for e in crossed_each)
     with np.errstate(all="ignore"):
         apart = float(np.nanmean(np.linalg.norm(seg[:, pa] - seg[:, pb], axis=1)))
-    tolerance = SWAP_NEIGHBOUR_TOLERANCE * (apart if np.isfinite(apart) else 0.0)
-    return crossed < as_labelled + tolerance
+    apart = apart if np.isfinite(apart) else 0.0
+    if strict:
+        # Skin markers' neighbours slide, and their median says little: the most rigid of
+        # them must fit far better crossed, and the others not worse on the whole.
+        lab, cro = np.concatenate(labelled_each), np.concatenate(crossed_each)
+        ok = np.isfinite(lab) & np.isfinite(cro) & (lab > 0)
+        if not ok.any() or crossed > as_labelled:
+            return False
+        best = int(np.argmin(np.where(ok, cro / np.where(ok, lab, 1.0), np.inf)))
+        return bool(
+            cro[best] < EDGE_SWAP_GAIN * lab[best]
+            and lab[best] - cro[best] > SWAP_NEIGHBOUR_TOLERANCE * apart
+        )
+    # Neighbours that are not rigid with the pair say little either way; only a clear
+    # contradiction (crossing costs a good share of the pair's distance) rejects the swap.
+    return crossed < as_labelled + SWAP_NEIGHBOUR_TOLERANCE * apart
+
+
+def _edge_stretches(
+    bounds: list[tuple[int, float]], seen: Mask, max_len: int
+) -> list[tuple[int, int, float]]:
+    """Stretches with one boundary seen: from the start of the take, or of the pair's last gap,
+    to the first boundary after it, and from the last boundary before a gap (or the end of the
+    take) to it, at most ``max_len`` frames. A swap that begins before the take, or while one
+    of the markers is hidden (and ends in view), has no boundary of its own at its start."""
+    n = seen.shape[0]
+    times = [t for t, _ in bounds]
+    out = []
+    for k, (t, g) in enumerate(bounds):
+        before = np.flatnonzero(~seen[:t])
+        start = int(before[-1]) + 1 if before.size else 0
+        if t - start <= max_len and t > start and not (k and times[k - 1] >= start):
+            out.append((start, t, g))
+        after = np.flatnonzero(~seen[t:])
+        stop = t + int(after[0]) if after.size else n
+        if stop - t <= max_len and stop > t and not (k + 1 < len(times) and times[k + 1] < stop):
+            out.append((t, stop, g))
+    return out
 
 
 def _swap_keeps_bones(
@@ -698,17 +808,46 @@ def detect_swaps(
     Candidate stretches (two consecutive boundaries of one pair) are checked against the rigid
     neighbours in passes: each pass checks them on the positions with the swaps found so far
     undone, so a swap whose neighbours were themselves swapped over its frames (and gave it
-    wrong distances) is accepted once they are repaired.
+    wrong distances) is accepted once they are repaired. Then the pairs of the points found
+    are searched again on the repaired positions (:data:`SWAP_ROUNDS`): three markers whose
+    labels went round a ring are two swaps of pairs, the second seen once the first is undone.
+    Applied in the order returned, the swaps repair the motion.
     """
     _check_positive(
         max_distance_mm=max_distance_mm, min_jump_mm=min_jump_mm, max_seconds=max_seconds
     )
+    found: list[tuple[int, int, int, int, float]] = []
+    current, only = motion, None
+    for _ in range(SWAP_ROUNDS):
+        more = _swap_round(current, max_distance_mm, min_jump_mm, max_seconds, only)
+        if not more:
+            break
+        found += more
+        pos = current.positions.copy()
+        for pa, pb, a, b, _jump in more:
+            pos[a:b, [pa, pb]] = pos[a:b, [pb, pa]]
+        current = current.replace(positions=pos)
+        only = {p for pa, pb, *_ in more for p in (pa, pb)}
+    return found
+
+
+def _swap_round(
+    motion: Motion,
+    max_distance_mm: float,
+    min_jump_mm: float,
+    max_seconds: float,
+    only: set[int] | None,
+) -> list[tuple[int, int, int, int, float]]:
+    """One round of :func:`detect_swaps` (sorted by start frame), over the pairs with a point
+    in ``only`` (every pair: ``None``)."""
     pos = motion.positions
     n = pos.shape[0]
     if n < 8:
         return []
     to_units = conversion_factor("mm", motion.units)
     pairs = _candidate_pairs(pos, max_distance_mm * to_units)
+    if only is not None:
+        pairs = [(pa, pb) for pa, pb in pairs if pa in only or pb in only]
     max_len = max(1, round(max_seconds * motion.frame_rate))
     bounds: dict[tuple[int, int], list[tuple[int, float]]] = {}
     for pa, pb in pairs:
@@ -755,12 +894,23 @@ def detect_swaps(
     # Every two consecutive boundaries of a pair are a candidate stretch; the clearest
     # (smaller boundary gain) are decided first, so that of two pairs sharing a marker and a
     # boundary (three markers close together) the one the jump fits best takes it.
+    miss = motion.missing
+    seen_both = {(pa, pb): ~(miss[:, pa] | miss[:, pb]) for pa, pb in bounds}
+    # The stretches with one boundary seen come after all those with two: a boundary that
+    # closes a swap of its own must not be taken for the start of one running off the take.
     cands = sorted(
         (
-            (min(g1, g2), pa, pb, t1, t2, max(g1, g2))
+            (min(g1, g2), pa, pb, t1, t2, max(g1, g2), False)
             for (pa, pb), bs in bounds.items()
             for (t1, g1), (t2, g2) in _alternate_stretches(bs, n)
             if t2 - t1 <= max_len
+        ),
+        reverse=True,
+    ) + sorted(
+        (
+            (g, pa, pb, t1, t2, g, True)
+            for (pa, pb), bs in bounds.items()
+            for t1, t2, g in _edge_stretches(bs, seen_both[(pa, pb)], max_len)
         ),
         reverse=True,
     )
@@ -772,13 +922,13 @@ def detect_swaps(
     for _ in range(MAX_SWAP_PASSES):
         left = []
         for cand in cands:
-            _, pa, pb, t1, t2, g = cand
+            _, pa, pb, t1, t2, g, edge = cand
             if {(pa, t1), (pb, t1), (pa, t2), (pb, t2)} & used or taken[t1:t2, [pa, pb]].any():
                 continue
             # Checked again in the next pass: a neighbour or a segment's other end may be in
             # a swap of its own, undone by then.
             if not _swap_fits_neighbours(
-                fixed, pa, pb, t1, t2, neighbours
+                fixed, pa, pb, t1, t2, neighbours, strict=edge
             ) or not _swap_keeps_bones(fixed, pa, pb, t1, t2, bones):
                 left.append(cand)
                 continue
