@@ -163,6 +163,36 @@ def test_cli_usage_errors_exit_2(tmp_path: Path) -> None:
     for args in cases:
         res = runner.invoke(app, ["batch", *args])
         assert res.exit_code == 2, (args, res.output)
+        # A refused run leaves no empty output folder behind (it made one before).
+        assert not (tmp_path / "o").exists(), args
+
+
+def test_an_interrupted_batch_names_the_files_it_did_not_run(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Ctrl-C after the first file: the report lists the other two as pending, by name (it
+    counted them, with an empty list, so a user could not tell which a re-run would fill)."""
+    batch_mod = importlib.import_module("rankfill.batch")
+    srcs = _takes(tmp_path / "in", 3)
+    real = batch_mod._run
+
+    def run(jobs: Any, scheduler: Any, workers: Any) -> Any:
+        results = real(jobs, scheduler, workers)
+        try:
+            yield next(results)
+            raise KeyboardInterrupt
+        finally:
+            results.close()
+
+    monkeypatch.setattr(batch_mod, "_run", run)
+    out = tmp_path / "out"
+    with pytest.raises(KeyboardInterrupt):
+        rankfill.batch(str(tmp_path / "in"), out, method="pchip", workers=1)
+    rep = json.loads((out / REPORT_NAME).read_text())
+    assert rep["status"] == "interrupted" and rep["n_done"] == 1 and rep["n_pending"] == 2
+    done = Path(rep["files"][0]["input"])
+    assert sorted(p["file"] for p in rep["pending"]) == sorted(str(s) for s in srcs if s != done)
+    assert all("interrupted" in p["reason"] for p in rep["pending"])
 
 
 def _wait_for(cond, timeout: float = 60.0, step: float = 0.02) -> bool:

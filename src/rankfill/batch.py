@@ -815,13 +815,16 @@ def batch(
     with max_memory(max_mb):
         limit_mb = current_max_mb()
     out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise OutputError(f"{out}: exists and is not a folder")
+    # Planned first: a run refused for its inputs leaves no empty output folder behind.
+    pairs, unmatched = plan(pats, out)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise OutputError(f"{out}: cannot create the output folder ({exc.strerror})") from None
     if not out.is_dir():
         raise OutputError(f"{out}: exists and is not a folder")
-    pairs, unmatched = plan(pats, out)
     settings = settings_of(method, fill_options)
 
     report = BatchReport(
@@ -832,7 +835,7 @@ def batch(
         unmatched_patterns=unmatched,
     )
     records: list[FileRecord | None] = [None] * len(pairs)
-    writer = _ReportWriter(out / REPORT_NAME, report, records)
+    writer = _ReportWriter(out / REPORT_NAME, report, records, [str(src) for src, _ in pairs])
     todo: list[int] = []
     owner: dict[Path, Path] = {}
     fingerprints: dict[int, dict[str, Any] | None] = {}
@@ -1191,10 +1194,17 @@ def _stop_message(n_running: int, stopped: bool) -> str:
 class _ReportWriter:
     """Keeps the report's lists in step with the records and writes it atomically."""
 
-    def __init__(self, path: Path, report: BatchReport, records: list[FileRecord | None]) -> None:
+    def __init__(
+        self,
+        path: Path,
+        report: BatchReport,
+        records: list[FileRecord | None],
+        inputs: list[str],
+    ) -> None:
         self.path = path
         self.report = report
         self.records = records
+        self.inputs = inputs
         self.last = 0.0
 
     def write(self, *, throttle: bool = False) -> None:
@@ -1208,10 +1218,17 @@ class _ReportWriter:
         rep.skipped = [r.input for r in rep.files if r.status == "skipped"]
         rep.failed = [(r.input, r.error or "") for r in rep.files if r.status == "failed"]
         rep.pending = [(r.input, r.error or "") for r in rep.files if r.status == "pending"]
+        # Files not reported yet are pending too, by name: the counts add up to n_files, and
+        # after an interruption the report says which files a re-run still has to fill.
+        why = {
+            "interrupted": "the batch was interrupted before it (a re-run fills it)",
+            "error": "the batch stopped before it (a re-run fills it)",
+        }.get(rep.status, "not run yet")
+        rep.pending += [
+            (f, why) for f, r in zip(self.inputs, self.records, strict=True) if r is None
+        ]
         rep.samples_filled = sum(r.samples_filled for r in rep.files if r.status == "done")
         data = rep.as_dict()
-        # Files not reported yet are pending too: the counts always add up to n_files.
-        data["n_pending"] = len(rep.pending) + self.records.count(None)
         data["n_files"] = len(self.records)  # every matched input, pending ones included
         from .io.atomic import atomic_path
 

@@ -221,7 +221,7 @@ def load_pins(spec: str, motion: Any) -> Any:
 
 @app.command(
     epilog="Examples:\n\n"
-    "  rankfill repair edited.c3d -o repaired.c3d --pin lhand:100-200,head:*\n\n"
+    "  rankfill repair edited.amc -o repaired.amc --pin lhand:100-200,head:*\n\n"
     "  rankfill repair edited.amc -o repaired.npz --pin pins.npy --prior walk.prior\n\n"
     "SPEC: NAME:RANGES items joined by commas; RANGES is * (every frame) or A-B / A frame"
     " numbers (the file's own, as fill --frames; inclusive) joined by +, e.g."

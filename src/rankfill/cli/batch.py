@@ -144,10 +144,10 @@ def batch_command(
     else:
         # Quiet drops the table, not the failures: an exit status of 1 with nothing said would
         # leave the files to be found in the JSON report (the warnings below are printed too).
-        for _file, error in report.failed:
-            err_console.print(Text.assemble(("failed: ", "red"), visible(str(error))))
-        for _file, reason in report.pending:
-            err_console.print(Text.assemble(("not run: ", "yellow"), visible(reason)))
+        for file, error in report.failed:
+            err_console.print(Text.assemble(("failed: ", "red"), visible(_named(file, error))))
+        for file, reason in report.pending:
+            err_console.print(Text.assemble(("not run: ", "yellow"), visible(_named(file, reason))))
     for pattern in report.unmatched_patterns:
         err_console.print(
             Text.assemble(("warning: ", "yellow"), visible(f"no motion files match {pattern!r}"))
@@ -173,9 +173,17 @@ def _summary(report: BatchReport) -> None:
     table.add_row("samples filled", f"{report.samples_filled:,}")
     table.add_row("seconds", f"{report.seconds:.1f}")
     console.print(table)
-    for _file, error in report.failed:
-        # The error names the file already.
-        console.print(Text.assemble(("failed: ", "red"), visible(str(error))), highlight=False)
-    for _file, reason in report.pending:
-        console.print(Text.assemble(("not run: ", "yellow"), visible(reason)), highlight=False)
+    for file, error in report.failed:
+        console.print(
+            Text.assemble(("failed: ", "red"), visible(_named(file, error))), highlight=False
+        )
+    for file, reason in report.pending:
+        console.print(
+            Text.assemble(("not run: ", "yellow"), visible(_named(file, reason))), highlight=False
+        )
     console.print(f"report: {Path(report.out_dir) / 'rankfill-batch.json'}", highlight=False)
+
+
+def _named(file: str, message: str) -> str:
+    """``message`` led by the input it is about (an output's error names the output only)."""
+    return message if message.startswith(file) else f"{file}: {message}"
