@@ -98,6 +98,31 @@ def test_denoise_auto_on_a_motion_estimates_the_noise_and_helps() -> None:
     assert rep.rms_change_mm <= 2.0 * rep.noise_level_mm * 1.2
 
 
+def test_data_rounded_to_a_grid_has_the_grids_noise_level() -> None:
+    """Rounding to 1 mm errs by up to half a millimetre, uniformly: 1 / sqrt(12) = 0.289 mm of
+    noise. On slow movement sampled fast most differences of rounded data are 0, and their
+    median put the noise at 3e-4 mm, so the denoiser left the steps in (an audit: every such
+    take it tried)."""
+    from scipy.interpolate import CubicSpline
+
+    from rankfill.solvers.filters import noise_level
+
+    walk = rankfill.read(data.CMU_07_01_AMC).to_units("mm")
+    frames = np.arange(walk.n_frames)
+    fine = np.linspace(0, walk.n_frames - 1, 4 * (walk.n_frames - 1) + 1)
+    slow = CubicSpline(frames, walk.positions, axis=0)(fine)  # the walk at 480 Hz
+    truth = Motion(slow, walk.point_names, 4 * walk.frame_rate, "mm")
+    rounded = truth.replace(positions=np.round(slow))
+    levels = noise_level(rounded.to_matrix())
+    assert np.median(levels) == pytest.approx(1 / np.sqrt(12), rel=0.05)
+    # ... and no floor on float data, whose smallest gaps lie on no grid
+    assert np.median(noise_level(truth.to_matrix())) < 0.01
+    out = rankfill.denoise(rounded)
+    assert out.report.noise_level_mm == pytest.approx(0.289, rel=0.1)
+    # measured 0.139 mm against the rounded data's 0.288 (0.236 before)
+    assert _rmse(out, truth) < 0.6 * _rmse(rounded, truth)
+
+
 def test_the_report_keeps_each_points_noise_level_and_the_guards_bound() -> None:
     truth, noisy = _noisy_tennis(1.0, seed=2)
     names = list(noisy.point_names)

@@ -77,6 +77,12 @@ Mask = NDArray[np.bool_]
 #: Difference orders tried by :func:`noise_level`; the smallest estimate wins (signal only ever
 #: adds to a difference's spread, and higher orders suppress smooth signal more).
 NOISE_DIFF_ORDERS = (2, 3, 4, 5)
+#: A row is on a grid (:func:`_grid_step`) when it holds this many distinct values, all whole
+#: numbers of the step to within this share of it, the step being at least this share of the
+#: row's range (float data's smallest gaps are far below it).
+GRID_MIN_VALUES = 8
+GRID_TOLERANCE = 1e-3
+GRID_FINEST = 1e-6
 #: MAD of a standard normal: 1 / Phi^-1(3/4).
 MAD_TO_SIGMA = 1.482602218505602
 #: Runs shorter than this many frames are left as observed by the temporal filters.
@@ -177,9 +183,30 @@ def noise_level(matrix: ArrayLike, mask: ArrayLike | None = None) -> Array:
                 dr = np.concatenate(parts)
                 mad_r = float(np.median(np.abs(dr - np.median(dr))))
                 best[r] = min(best[r], MAD_TO_SIGMA * mad_r / scale)
+    # Values on a grid (rounded on export, or integers of a C3D scaled by a coarse factor) err
+    # by up to half a step: uniform noise of a step over sqrt(12), which the differences'
+    # median misses where most of them are 0 (every 1 mm rounded take came out at 3e-4 mm).
+    for r in np.flatnonzero(np.isfinite(best)):
+        step = _grid_step(m[r, obs[r]])
+        if step > 0:
+            best[r] = max(best[r], step / math.sqrt(12.0))
     ok = np.isfinite(best)
     out[ok] = best[ok]
     return out
+
+
+def _grid_step(values: Array) -> float:
+    """The step of the grid ``values`` lie on (0 when they lie on none): the smallest gap between
+    distinct values, when every value is a whole number of it from the smallest to within
+    :data:`GRID_TOLERANCE` of a step, and the row holds at least :data:`GRID_MIN_VALUES` of them."""
+    u = np.unique(values)
+    if u.size < GRID_MIN_VALUES:
+        return 0.0
+    step = float(np.min(np.diff(u)))
+    if not step > GRID_FINEST * (u[-1] - u[0]):
+        return 0.0
+    k = (u - u[0]) / step
+    return step if float(np.max(np.abs(k - np.round(k)))) < GRID_TOLERANCE else 0.0
 
 
 def _check_frame_rate(frame_rate: float) -> float:
