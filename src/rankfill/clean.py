@@ -81,9 +81,10 @@ SWAP_BOTH_JUMP = 0.25
 #: undone).
 MAX_SWAP_PASSES = 4
 #: A stretch with one boundary seen (against a gap or an end of the take) is a swap only when
-#: crossing its labels brings the misfit to its most rigid neighbour below this share (and by
-#: :data:`SWAP_NEIGHBOUR_TOLERANCE` of the pair's distance).
+#: crossing its labels brings the misfit to its best-fitting neighbour below this share, and
+#: by :data:`EDGE_SWAP_SHARE` of the pair's distance.
 EDGE_SWAP_GAIN = 0.5
+EDGE_SWAP_SHARE = 0.1
 #: Searches for swaps: the second looks again at the pairs of the points the first repaired.
 SWAP_ROUNDS = 2
 #: Longest swap repaired (seconds).
@@ -476,14 +477,16 @@ def _spike_runs(
         if missing is not None:
             # One jump is less evidence than two opposite ones: it must clear twice the level.
             strong = np.flatnonzero(np.nan_to_num(size[:, p]) > TREND_FLOOR * level[:, p])
-            _edge_spikes(out[:, p], strong, frames, used, missing[:, p], max_frames)
+            _edge_spikes(
+                out[:, p], strong, np.nan_to_num(size[:, p]), used, missing[:, p], max_frames
+            )
     return out
 
 
 def _edge_spikes(
     out: Mask,
     strong: NDArray[np.intp],
-    big: NDArray[np.intp],
+    size: Array,
     used: set[int],
     missing: Mask,
     max_frames: int,
@@ -491,25 +494,29 @@ def _edge_spikes(
     """Spikes that touch a gap or an end of the take (``out`` of one point, in place).
 
     Their jump away (or back) falls where a sample is missing, so only the other one is seen:
-    a ``strong`` jump at ``b`` with at most ``max_frames`` observed samples, all moving smoothly
-    (no ``big`` jump), between it and the gap (or the take's first frame) before it is a spike
-    on those samples, as is a strong jump at ``a`` with at most ``max_frames`` smooth samples
-    after it up to a gap or the last frame. The samples of a marker coming back into view, or
+    a ``strong`` jump at ``b`` with at most ``max_frames`` observed samples between it and the
+    gap (or the take's first frame) before it, moving smoothly (no jump ``size`` there above
+    :data:`SPIKE_INNER` of it, as for two-sided spikes), is a spike on those samples, as is a
+    strong jump at ``a`` with at most ``max_frames`` smooth samples after it up to a gap or the
+    last frame; the largest jumps are taken first. The samples of a marker coming back into view, or
     about to leave it, are where real recordings glitch most; the fill's confirmation
     (:func:`clean`) then keeps those whose fill does not move them.
     """
     n = missing.shape[0]
     seen = ~missing
-    for t in strong:
-        t = int(t)
-        if t in used or not (seen[t] and seen[t - 1]):
+    for t in sorted((int(t) for t in strong), key=lambda t: -size[t]):
+        if t in used or out[t - 1] or out[t] or not (seen[t] and seen[t - 1]):
             continue
+        inner = SPIKE_INNER * size[t]
         # Back from a run that starts at a gap (or the first frame) at most max_frames before.
         s = t - 1
         while s > 0 and seen[s - 1] and t - s < max_frames + 1:
             s -= 1
-        smooth = not np.any((big > s) & (big < t))
-        if (s == 0 or not seen[s - 1]) and t - s <= max_frames and smooth:
+        if (
+            (s == 0 or not seen[s - 1])
+            and t - s <= max_frames
+            and size[s + 1 : t].max(initial=0.0) <= inner
+        ):
             out[s:t] = True
             used.add(t)
             continue
@@ -517,8 +524,11 @@ def _edge_spikes(
         e = t
         while e < n - 1 and seen[e + 1] and e - t < max_frames:
             e += 1
-        smooth = not np.any((big > t) & (big <= e))
-        if (e == n - 1 or not seen[e + 1]) and e - t < max_frames and smooth:
+        if (
+            (e == n - 1 or not seen[e + 1])
+            and e - t < max_frames
+            and size[t + 1 : e + 1].max(initial=0.0) <= inner
+        ):
             out[t : e + 1] = True
             used.add(t)
 
@@ -700,10 +710,8 @@ def _swap_fits_neighbours(
         if not ok.any() or crossed > as_labelled:
             return False
         best = int(np.argmin(np.where(ok, cro / np.where(ok, lab, 1.0), np.inf)))
-        return bool(
-            cro[best] < EDGE_SWAP_GAIN * lab[best]
-            and lab[best] - cro[best] > SWAP_NEIGHBOUR_TOLERANCE * apart
-        )
+        gain = lab[best] - cro[best]
+        return bool(cro[best] < EDGE_SWAP_GAIN * lab[best] and gain > EDGE_SWAP_SHARE * apart)
     # Neighbours that are not rigid with the pair say little either way; only a clear
     # contradiction (crossing costs a good share of the pair's distance) rejects the swap.
     return crossed < as_labelled + SWAP_NEIGHBOUR_TOLERANCE * apart
