@@ -10,6 +10,7 @@ import hashlib
 import importlib.util
 import json
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -489,6 +490,20 @@ def test_usage_errors_are_one_line_and_exit_2(args: list[str], said: str, tmp_pa
     assert res.stderr.endswith("\n") and res.stderr.count("\n") == 1, res.stderr
     assert res.stderr.startswith("error: ") and "rankfill" in res.stderr and said in res.stderr
     assert not (tmp_path / "out.c3d").exists()
+
+
+def test_an_error_quoting_a_huge_line_of_the_file_stays_short(tmp_path: Path) -> None:
+    """A reader quotes what it could not read; a damaged line can hold megabytes (a fuzzer's
+    AMC gave a 5 MB line of error). The quote is cut, the file and line still named."""
+    shutil.copyfile(data.CMU_07_ASF, tmp_path / "07.asf")
+    lines = data.CMU_07_01_AMC.read_text().splitlines()
+    lines[1] = ":" + "Z" * 200_000
+    amc = tmp_path / "07_01.amc"
+    amc.write_text("\n".join(lines) + "\n")
+    res = python_m("info", amc)
+    assert res.returncode == 2
+    assert res.stderr.count("\n") == 1 and len(res.stderr) < 1000, len(res.stderr)
+    assert f"{amc}:2:" in res.stderr and "characters]" in res.stderr
 
 
 def test_an_error_during_the_work_has_no_blank_line_before_it(

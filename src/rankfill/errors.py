@@ -8,6 +8,21 @@ from __future__ import annotations
 
 from pathlib import Path
 
+#: Longest message an error carries, in characters: a reader quotes the token or line it could
+#: not read, and one line of a damaged file can hold megabytes (an audit's fuzzer got a 5 MB
+#: line of error back from a 5 MB AMC).
+MESSAGE_LIMIT = 400
+
+
+def bounded(text: str, limit: int = MESSAGE_LIMIT) -> str:
+    """``text`` cut in the middle to at most ``limit`` characters: its start says what is
+    wrong and where, its end any advice."""
+    if len(text) <= limit:
+        return text
+    tail = limit // 4
+    head = limit - tail
+    return f"{text[:head]}…[{len(text) - head - tail} characters]…{text[-tail:]}"
+
 
 class RankfillError(Exception):
     """Base class of every error rankfill raises on purpose."""
@@ -38,7 +53,7 @@ class FormatError(RankfillError):
         frame: int | None = None,
     ) -> None:
         self.path = None if path is None else Path(path)
-        self.message = message
+        self.message = bounded(message)
         self.line = line
         self.frame = frame
         super().__init__(str(self))

@@ -23,7 +23,7 @@ from rich.progress import (
 )
 from rich.text import Text
 
-from ..errors import InputError, RankfillError
+from ..errors import MESSAGE_LIMIT, InputError, RankfillError, bounded
 from ..jsonable import dumps
 
 #: Exit status for bad input or usage (typer/click also use 2 for usage errors).
@@ -81,7 +81,8 @@ def handle_errors(func: F) -> F:
             with _warnings_as_lines():
                 return func(*args, **kwargs)
         except RankfillError as exc:
-            message = _targets_named(str(exc))
+            # Any message, not only a reader's, is kept to a line a terminal can show.
+            message = _targets_named(bounded(str(exc), 2 * MESSAGE_LIMIT))
             given = kwargs.get("file")
             if (
                 given is not None
@@ -158,7 +159,8 @@ def _warnings_as_lines() -> Iterator[None]:
                 else:
                     said[text] = None
             for text in said:
-                err_console.print(Text.assemble(("warning: ", "yellow"), visible(text)))
+                line = bounded(text, 2 * MESSAGE_LIMIT)
+                err_console.print(Text.assemble(("warning: ", "yellow"), visible(line)))
             if numeric:
                 err_console.print(
                     Text.assemble(
