@@ -14,6 +14,7 @@ import subprocess
 import sys
 import threading
 import time
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -165,6 +166,23 @@ def test_cli_usage_errors_exit_2(tmp_path: Path) -> None:
         assert res.exit_code == 2, (args, res.output)
         # A refused run leaves no empty output folder behind (it made one before).
         assert not (tmp_path / "o").exists(), args
+
+
+def test_a_link_to_a_file_already_matched_is_said(tmp_path: Path) -> None:
+    """The link and its file are one file, filled once; the link was dropped without a word
+    (it was in no list of the report)."""
+    srcs = _takes(tmp_path / "in" / "a", 1)
+    (tmp_path / "in" / "c3d").mkdir()
+    link = tmp_path / "in" / "c3d" / "link.c3d"
+    link.symlink_to(srcs[0])
+    with pytest.warns(UserWarning, match="link.c3d: the same file as .*take0.c3d"):
+        rep = rankfill.batch(str(tmp_path / "in"), tmp_path / "out", method="pchip", workers=1)
+    assert rep.done == [str(srcs[0])]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the same path matched by two patterns is no link
+        rankfill.batch(
+            [str(srcs[0]), str(tmp_path / "in" / "a")], tmp_path / "out2", method="pchip", workers=1
+        )
 
 
 def test_an_interrupted_batch_names_the_files_it_did_not_run(

@@ -297,7 +297,7 @@ def plan(patterns: Sequence[str], out_dir: str | Path) -> tuple[list[tuple[Path,
 
     out = Path(out_dir).resolve()
     pairs: list[tuple[Path, Path]] = []
-    seen: set[Path] = set()
+    seen: dict[Path, Path] = {}  # each file by its real path, as first matched
     inside_out = 0
     earlier_outputs = 0
     unmatched: list[str] = []
@@ -335,8 +335,15 @@ def plan(patterns: Sequence[str], out_dir: str | Path) -> tuple[list[tuple[Path,
                 continue
             if real in seen:
                 already += 1  # an earlier pattern's file: matched, not new
+                first = seen[real]
+                if os.path.abspath(first) != os.path.abspath(src):
+                    # A link to a file already matched: said, not dropped without a word.
+                    warnings.warn(
+                        f"{src}: the same file as {first} (a link): filled once, as {first}",
+                        stacklevel=2,
+                    )
                 continue
-            seen.add(real)
+            seen[real] = src
             norm = Path(os.path.normpath(src))
             rel = norm.relative_to(prefix) if norm.is_relative_to(prefix) else Path(src.name)
             if ".." in rel.parts or rel.is_absolute():
