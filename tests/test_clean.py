@@ -303,6 +303,31 @@ def test_three_markers_whose_labels_went_round_a_ring_are_all_put_back(
     assert np.array_equal(out.positions[300:330, [i, j, k]], serve.positions[300:330, [i, j, k]])
 
 
+def test_spikes_on_neighbouring_markers_one_after_the_other_are_both_found(
+    serve: rankfill.Motion,
+) -> None:
+    """A 60 mm spike on a marker, and one on its most rigid neighbour starting where the first
+    ends: at the frame they share, the offset between the two mixes both jumps, and the jumps
+    taken from it did not return (an audit: 10 of 96 such spikes missed). 16 random layouts
+    on the serve: 23 of the 32 spikes found before, 31 now."""
+    from rankfill.clean import rigid_neighbours
+
+    nb = rigid_neighbours(serve)
+    rng = np.random.default_rng(0)
+    found = 0
+    for _ in range(16):
+        p = int(rng.integers(serve.n_points))
+        q = nb[p][0]
+        t, k1, k2 = int(rng.integers(450, 700)), int(rng.integers(1, 4)), int(rng.integers(1, 4))
+        d1, d2 = rng.normal(size=3), rng.normal(size=3)
+        pos = serve.positions.copy()
+        pos[t : t + k1, p] += 60 * d1 / np.linalg.norm(d1)
+        pos[t + k1 : t + k1 + k2, q] += 60 * d2 / np.linalg.norm(d2)
+        mask = detect_spikes(serve.replace(positions=pos))
+        found += int(mask[t : t + k1, p].all()) + int(mask[t + k1 : t + k1 + k2, q].all())
+    assert found >= 30
+
+
 def test_a_point_never_seen_in_two_frames_running_is_no_numerical_warning() -> None:
     # c3d.org's PhaseSpace sample: a marker seen only in isolated frames has no step; clean
     # said "numerical warnings in the computation (All-NaN slice encountered): are the input's

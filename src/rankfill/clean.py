@@ -28,6 +28,7 @@ import math
 import numbers
 import time
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -409,14 +410,32 @@ def detect_spikes(
         neighbours = rigid_neighbours(motion)
     floor = threshold_mm * conversion_factor("mm", motion.units)
     jumps, scale = _relative_jumps(motion, neighbours, False, floor, None)
-    out = _spike_runs(jumps, scale, floor, max_frames, missing=motion.missing)
+    pos = _interp_gaps(motion.positions)
+    miss = motion.missing
+
+    def in_every_frame(p: int, a: int, b: int, level: float) -> bool:
+        # The jumps of a..b measured in one frame of reference each: the point's own
+        # trajectory, and its offset to each rigid neighbour.
+        lo, hi = max(0, a - RELATIVE_MARGIN), min(pos.shape[0], b + RELATIVE_MARGIN + 1)
+        span = [(lo, hi)]
+        own = _span_jumps(pos[:, p], miss[:, p], span, False)
+        offsets = [
+            _span_jumps(pos[:, p] - pos[:, q], miss[:, p] | miss[:, q], span, False)
+            for q in neighbours[p]
+        ]
+        # All but one: the neighbour with a spike of its own spoils its offset alone.
+        agree = sum(_is_spike(o, a, b, level) for o in offsets)
+        return _is_spike(own, a, b, level) and agree >= max(1, len(offsets) - 1)
+
+    out = _spike_runs(
+        jumps, scale, floor, max_frames, missing=motion.missing, recheck=in_every_frame
+    )
     # The detrended median matters only where a coordinate's steps change by more than a
     # spike's share of them, and a spike's own ends change them by its size: it is only looked
     # at near frames whose second difference exceeds the floor (fast turning movement, or a
     # jump). It extrapolates the steps' slope, which noise and jerky movement (a serve at
     # 50 Hz) make rough, so it only adds spikes clearly above the floor and above the jumps
     # around them.
-    pos = _interp_gaps(motion.positions)
     turn = np.zeros(pos.shape[0], dtype=bool)
     with np.errstate(invalid="ignore"):
         turn[1:-1] = (np.linalg.norm(np.diff(pos, n=2, axis=0), axis=2) > floor).any(axis=1)
@@ -433,11 +452,21 @@ def _spike_runs(
     max_frames: int,
     local: bool = False,
     missing: Mask | None = None,
+    recheck: Callable[[int, int, int, float], bool] | None = None,
 ) -> Mask:
     """The samples of :func:`detect_spikes`'s spikes, found on ``jumps`` against each point's
     jump ``scale``; with ``local``, the jumps must also stand out from their running median
     over :data:`LOCAL_SCALE_FRAMES`. With ``missing``, also the one-sided spikes of
-    :func:`_edge_spikes`."""
+    :func:`_edge_spikes`. ``recheck(point, a, b, level)``: whether two big jumps that do not
+    return in ``jumps`` are a spike after all.
+
+    ``jumps`` takes each frame's jump from whichever frame of reference (the point's own
+    trajectory, its offset to a rigid neighbour) shows it smallest, and two spikes on
+    neighbouring markers, one starting where the other ends, spoil that choice at the frame
+    they share: the offset between them mixes both jumps. Such a pair of jumps is a spike when
+    it returns in the point's own trajectory and in its offsets to all its neighbours but one
+    (movement shared with a segment, which the own trajectory alone would take for a spike,
+    cancels in the offsets to it)."""
     size = np.linalg.norm(jumps, axis=2)
     n, n_points = size.shape
     scale = np.where(np.isfinite(scale), scale, 0.0)
@@ -466,6 +495,19 @@ def _spike_runs(
                     best is None or back < best[1]
                 ):
                     best = (int(b), back)
+            if best is None and recheck is not None:
+                best = next(
+                    (
+                        (int(b), 0.0)
+                        for b in frames[(frames > a) & (frames <= a + max_frames)]
+                        if b not in used and recheck(int(p), int(a), int(b), float(level[a, p]))
+                    ),
+                    None,
+                )
+                if best is not None:
+                    out[a : best[0], p] = True
+                    used.update((int(a), best[0]))
+                    continue
             if best is None:
                 continue
             b = best[0]
@@ -481,6 +523,19 @@ def _spike_runs(
                 out[:, p], strong, np.nan_to_num(size[:, p]), used, missing[:, p], max_frames
             )
     return out
+
+
+def _is_spike(jumps: Array, a: int, b: int, level: float) -> bool:
+    """Whether ``jumps`` (frames first, one point) at ``a`` and ``b`` are a spike: both above
+    ``level``, nearly opposite, and the jumps between them small (as :func:`_spike_runs`)."""
+    ja, jb = jumps[a], jumps[b]
+    if not (np.isfinite(ja).all() and np.isfinite(jb).all()):
+        return False
+    sa, sb = float(np.linalg.norm(ja)), float(np.linalg.norm(jb))
+    if min(sa, sb) <= level or float(np.linalg.norm(ja + jb)) >= SPIKE_RETURN * min(sa, sb):
+        return False
+    inner = np.linalg.norm(jumps[a + 1 : b], axis=1)
+    return not (inner.size and np.nanmax(inner) > SPIKE_INNER * min(sa, sb))
 
 
 def _edge_spikes(
