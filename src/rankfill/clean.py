@@ -215,9 +215,11 @@ def _interp_gaps(positions: Array) -> Array:
     return out
 
 
-def _jumps(x: Array, miss: Mask, trend: bool = False) -> Array:
+def _jumps(x: Array, miss: Mask, trend: bool = False, ends: bool = True) -> Array:
     """:func:`velocity_jumps` of trajectories ``x`` (frames first, coordinates last); with
-    ``trend``, against the running median of the steps detrended by their local slope."""
+    ``trend``, against the running median of the steps detrended by their local slope.
+    ``ends=False``: the steps near the first and last frames against the plain running median
+    (``x`` a window of a take, whose frames of interest lie away from its ends)."""
     out = np.zeros(x.shape)
     if x.shape[0] < 3:
         return out
@@ -246,7 +248,7 @@ def _jumps(x: Array, miss: Mask, trend: bool = False) -> Array:
         # spike's two steps do not move it, nor does a marker speeding up from the start.
         n = v.shape[0]
         width = JUMP_MEDIAN_FRAMES
-        if n >= width:
+        if ends and n >= width:
             head = _robust_line(v[:width])
             tail = _robust_line(v[n - width :])
             med[:half] = head[:half]
@@ -417,15 +419,16 @@ def detect_spikes(
         # The jumps of a..b measured in one frame of reference each: the point's own
         # trajectory, and its offset to each rigid neighbour.
         lo, hi = max(0, a - RELATIVE_MARGIN), min(pos.shape[0], b + RELATIVE_MARGIN + 1)
-        span = [(lo, hi)]
-        own = _span_jumps(pos[:, p], miss[:, p], span, False)
+        x, seen_not = pos[lo:hi], miss[lo:hi]
+        ends = lo == 0 or hi == pos.shape[0]  # a window's own ends are not the take's
+        own = _jumps(x[:, p], seen_not[:, p], ends=ends)
         offsets = [
-            _span_jumps(pos[:, p] - pos[:, q], miss[:, p] | miss[:, q], span, False)
+            _jumps(x[:, p] - x[:, q], seen_not[:, p] | seen_not[:, q], ends=ends)
             for q in neighbours[p]
         ]
         # All but one: the neighbour with a spike of its own spoils its offset alone.
-        agree = sum(_is_spike(o, a, b, level) for o in offsets)
-        return _is_spike(own, a, b, level) and agree >= max(1, len(offsets) - 1)
+        agree = sum(_is_spike(o, a - lo, b - lo, level) for o in offsets)
+        return _is_spike(own, a - lo, b - lo, level) and agree >= max(1, len(offsets) - 1)
 
     out = _spike_runs(
         jumps, scale, floor, max_frames, missing=motion.missing, recheck=in_every_frame
@@ -781,14 +784,14 @@ def _edge_stretches(
     of the markers is hidden (and ends in view), has no boundary of its own at its start."""
     n = seen.shape[0]
     times = [t for t, _ in bounds]
+    hidden = np.flatnonzero(~seen)  # once: a long take has many boundaries
     out = []
     for k, (t, g) in enumerate(bounds):
-        before = np.flatnonzero(~seen[:t])
-        start = int(before[-1]) + 1 if before.size else 0
+        i = int(np.searchsorted(hidden, t))  # hidden[:i] are before t, hidden[i:] from t on
+        start = int(hidden[i - 1]) + 1 if i else 0
         if t - start <= max_len and t > start and not (k and times[k - 1] >= start):
             out.append((start, t, g))
-        after = np.flatnonzero(~seen[t:])
-        stop = t + int(after[0]) if after.size else n
+        stop = int(hidden[i]) if i < hidden.size else n
         if stop - t <= max_len and stop > t and not (k + 1 < len(times) and times[k + 1] < stop):
             out.append((t, stop, g))
     return out
