@@ -290,6 +290,22 @@ def test_a_swap_running_off_either_end_of_the_take_is_found(
     assert np.array_equal(out.positions[a:b, [i, j]], serve.positions[a:b, [i, j]])
 
 
+def test_a_swap_from_the_start_of_a_short_take_is_put_back_on_its_own_side(
+    serve: rankfill.Motion,
+) -> None:
+    """In a take of 150 frames both sides of the one boundary are short enough to be a swap,
+    and each fits the neighbours as well as the other (each side's usual distances come from
+    the other): the swapped labels were put on the 110 right frames instead (an audit's seed:
+    3 of 24 such swaps, up to 88 mm moved)."""
+    i, j = 19, 27
+    short = serve.select_frames(serve.first_frame, serve.first_frame + 149)
+    pos = short.positions.copy()
+    pos[0:40, [i, j]] = short.positions[0:40, [j, i]]
+    out = rankfill.clean(short.replace(positions=pos), spikes=False)
+    assert _events(out, "swap") == [((i, j), 0, 40)]
+    assert np.array_equal(out.positions[:, [i, j]], short.positions[:, [i, j]])
+
+
 def test_three_markers_whose_labels_went_round_a_ring_are_all_put_back(
     serve: rankfill.Motion,
 ) -> None:

@@ -82,7 +82,7 @@ SWAP_BOTH_JUMP = 0.25
 #: undone).
 MAX_SWAP_PASSES = 4
 #: A stretch with one boundary seen (against a gap or an end of the take) is a swap only when
-#: crossing its labels brings the misfit to its best-fitting neighbour below this share, and
+#: crossing its labels brings the misfit to one of its rigid neighbours below this share, and
 #: by :data:`EDGE_SWAP_SHARE` of the pair's distance.
 EDGE_SWAP_GAIN = 0.5
 EDGE_SWAP_SHARE = 0.1
@@ -761,15 +761,14 @@ def _swap_fits_neighbours(
         apart = float(np.nanmean(np.linalg.norm(seg[:, pa] - seg[:, pb], axis=1)))
     apart = apart if np.isfinite(apart) else 0.0
     if strict:
-        # Skin markers' neighbours slide, and their median says little: the most rigid of
-        # them must fit far better crossed, and the others not worse on the whole.
+        # Skin markers' neighbours slide, and their median says little: one of them must fit
+        # far better crossed, and the others not worse on the whole.
         lab, cro = np.concatenate(labelled_each), np.concatenate(crossed_each)
         ok = np.isfinite(lab) & np.isfinite(cro) & (lab > 0)
         if not ok.any() or crossed > as_labelled:
             return False
-        best = int(np.argmin(np.where(ok, cro / np.where(ok, lab, 1.0), np.inf)))
-        gain = lab[best] - cro[best]
-        return bool(cro[best] < EDGE_SWAP_GAIN * lab[best] and gain > EDGE_SWAP_SHARE * apart)
+        lab, cro = lab[ok], cro[ok]
+        return bool(np.any((cro < EDGE_SWAP_GAIN * lab) & (lab - cro > EDGE_SWAP_SHARE * apart)))
     # Neighbours that are not rigid with the pair say little either way; only a clear
     # contradiction (crossing costs a good share of the pair's distance) rejects the swap.
     return crossed < as_labelled + SWAP_NEIGHBOUR_TOLERANCE * apart
@@ -777,11 +776,12 @@ def _swap_fits_neighbours(
 
 def _edge_stretches(
     bounds: list[tuple[int, float]], seen: Mask, max_len: int
-) -> list[tuple[int, int, float]]:
+) -> list[list[tuple[int, int, float]]]:
     """Stretches with one boundary seen: from the start of the take, or of the pair's last gap,
-    to the first boundary after it, and from the last boundary before a gap (or the end of the
-    take) to it, at most ``max_len`` frames. A swap that begins before the take, or while one
-    of the markers is hidden (and ends in view), has no boundary of its own at its start."""
+    to the first boundary after it, or from the last boundary before a gap (or the end of the
+    take) to it, at most ``max_len`` frames: per boundary, its one or two sides, shorter
+    first. A swap that begins before the take, or while one of the markers is hidden (and ends
+    in view), has no boundary of its own at its start."""
     n = seen.shape[0]
     times = [t for t, _ in bounds]
     hidden = np.flatnonzero(~seen)  # once: a long take has many boundaries
@@ -789,11 +789,14 @@ def _edge_stretches(
     for k, (t, g) in enumerate(bounds):
         i = int(np.searchsorted(hidden, t))  # hidden[:i] are before t, hidden[i:] from t on
         start = int(hidden[i - 1]) + 1 if i else 0
-        if t - start <= max_len and t > start and not (k and times[k - 1] >= start):
-            out.append((start, t, g))
         stop = int(hidden[i]) if i < hidden.size else n
+        sides = []
+        if t - start <= max_len and t > start and not (k and times[k - 1] >= start):
+            sides.append((start, t, g))
         if stop - t <= max_len and stop > t and not (k + 1 < len(times) and times[k + 1] < stop):
-            out.append((t, stop, g))
+            sides.append((t, stop, g))
+        if sides:
+            out.append(sorted(sides, key=lambda c: c[1] - c[0]))
     return out
 
 
@@ -961,7 +964,16 @@ def _swap_round(
     # (smaller boundary gain) are decided first, so that of two pairs sharing a marker and a
     # boundary (three markers close together) the one the jump fits best takes it.
     miss = motion.missing
-    seen_both = {(pa, pb): ~(miss[:, pa] | miss[:, pb]) for pa, pb in bounds}
+    neighbours = rigid_neighbours(motion, k=RIGID_NEIGHBOURS + 2)
+    one_sided: list[tuple[float, int, int, int, int, float, bool]] = []
+    for (pa, pb), bs in bounds.items():
+        for sides in _edge_stretches(bs, ~(miss[:, pa] | miss[:, pb]), max_len):
+            # Of the two sides of one boundary, the one the neighbours say is crossed; when
+            # both fit alike (each side's usual distances come from the other), the shorter:
+            # the labels are taken as right on the longer, as for two boundaries.
+            fit = [c for c in sides if _swap_fits_neighbours(pos, pa, pb, *c[:2], neighbours, True)]
+            chosen = [fit[0]] if len(fit) == 1 else sides
+            one_sided += [(g, pa, pb, t1, t2, g, True) for t1, t2, g in chosen]
     # The stretches with one boundary seen come after all those with two: a boundary that
     # closes a swap of its own must not be taken for the start of one running off the take.
     cands = sorted(
@@ -972,17 +984,9 @@ def _swap_round(
             if t2 - t1 <= max_len
         ),
         reverse=True,
-    ) + sorted(
-        (
-            (g, pa, pb, t1, t2, g, True)
-            for (pa, pb), bs in bounds.items()
-            for t1, t2, g in _edge_stretches(bs, seen_both[(pa, pb)], max_len)
-        ),
-        reverse=True,
-    )
+    ) + sorted(one_sided, key=lambda c: (-c[0], c[4] - c[3]))
     taken = np.zeros(pos.shape[:2], dtype=bool)
     used: set[tuple[int, int]] = set()
-    neighbours = rigid_neighbours(motion, k=RIGID_NEIGHBOURS + 2)
     bones = _bones(motion)
     fixed = pos.copy()
     for _ in range(MAX_SWAP_PASSES):
