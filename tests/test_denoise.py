@@ -123,6 +123,38 @@ def test_data_rounded_to_a_grid_has_the_grids_noise_level() -> None:
     assert _rmse(out, truth) < 0.6 * _rmse(rounded, truth)
 
 
+def test_clean_fast_motion_is_not_taken_for_noise() -> None:
+    """A walk that is exact (forward kinematics) has no noise; at a low frame rate its fast
+    movements look like noise to the differences over time, and the denoiser moved it (an
+    audit: runs at 20-33 Hz moved by up to 9.9 mm). Its bones' lengths do not move: the
+    distances to rigid partners bound each point's noise."""
+    walk = rankfill.read(data.CMU_07_01_AMC).to_units("mm")
+    for step in (1, 4):  # 120 Hz and 30 Hz
+        x = walk.positions[::step]
+        clean = Motion(x, walk.point_names, walk.frame_rate / step, "mm")
+        out = rankfill.denoise(clean)
+        # measured before: 0.056 / 1.67 mm at 120 Hz, 0.437 / 6.56 mm at 30 Hz
+        assert out.report.rms_change_mm < 1e-3 and out.report.max_change < 1e-2
+        # ... and white noise on the same take is still measured as such (1.25 mm, 1.31 before)
+        noisy = clean.replace(positions=x + np.random.default_rng(step).normal(0, 1, x.shape))
+        out = rankfill.denoise(noisy)
+        assert out.report.noise_level_mm == pytest.approx(1.0, rel=0.35)
+        assert _rmse(out, clean) < 0.9 * _rmse(noisy, clean)
+
+
+def test_a_noisy_point_among_clean_partners_keeps_its_level() -> None:
+    """The distance bound holds a point to the noise of its distances, which carry its own
+    noise whatever its partners': a point with 5 mm among points with 0.5 mm keeps 5 mm."""
+    truth, noisy = _noisy_tennis(0.5, seed=4)
+    pos = noisy.positions.copy()
+    rng = np.random.default_rng(5)
+    pos[:, 7] = truth.positions[:, 7] + rng.normal(0, 0.005, pos[:, 7].shape)
+    out = rankfill.denoise(noisy.replace(positions=pos))
+    levels = out.report.noise_level_per_point
+    name = noisy.point_names[7]
+    assert levels[name] * 1000 == pytest.approx(5.0, rel=0.15)
+
+
 def test_the_report_keeps_each_points_noise_level_and_the_guards_bound() -> None:
     truth, noisy = _noisy_tennis(1.0, seed=2)
     names = list(noisy.point_names)

@@ -166,16 +166,17 @@ def test_lowrank_smooth_keeps_gaps_and_never_returns_zeros() -> None:
     assert np.mean((res.matrix[mask] - truth[mask]) ** 2) < np.mean(
         (noisy[mask] - truth[mask]) ** 2
     )
-    # A clean, constant-free matrix is left (nearly) as it is: there is no noise to remove. What
-    # the smoother takes away is the walk's own detail at the level the noise estimate finds
-    # in it (its quantisation), well under that level, and no point more than the guard's.
+    # A clean, constant-free matrix is left as it is: there is no noise to remove. The walk's
+    # bones keep their lengths to the last digit, so the noise its distances allow is that of
+    # floating point, and so is the change (it was the walk's own detail, at the 0.13 mm that
+    # its fast movements gave the differences over time).
     flat = complete(truth, method="lowrank-smooth")
     level = flat.info["sigma_median"]
-    assert np.sqrt(np.mean((flat.matrix - truth) ** 2)) < level
-    per_point = np.sqrt(
-        np.mean(((flat.matrix - truth).reshape(-1, 3, truth.shape[1])) ** 2, (1, 2))
-    )
-    assert per_point.max() <= 2.0 * 3 * level
+    assert level < 1e-9
+    change = flat.matrix - truth
+    assert np.sqrt(np.mean(change**2)) < 1e-9
+    per_point = np.sqrt(np.mean((change.reshape(-1, 3, truth.shape[1])) ** 2, (1, 2)))
+    assert (per_point <= 2.0 * np.asarray(flat.info["point_sigma"]) + 1e-12).all()
 
 
 def test_order_chosen_per_row_by_unbiased_risk() -> None:

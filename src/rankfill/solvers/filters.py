@@ -29,7 +29,9 @@ row separately, so a gap is never bridged and its edges are filtered as the ends
   towards its observed values.
 
 The noise level is estimated from the data (:func:`noise_level`): the robust spread (MAD) of the
-``k``-th differences over time, which for a smooth signal sampled fast are noise only.
+``k``-th differences over time, which for a smooth signal sampled fast are noise only; where the
+rows are points, ``lowrank-smooth`` holds it to what their distances to rigid partners carry
+(:func:`distance_noise`), which fast motion does not reach.
 """
 
 from __future__ import annotations
@@ -101,6 +103,13 @@ AUTO_ORDERS = (2, 3, 4)
 #: Default of the ``lowrank-smooth`` guard: a point may move by at most this many times its
 #: noise level (RMS over its observed coordinates).
 DEFAULT_GUARD = 2.0
+#: ``lowrank-smooth`` holds a point's estimated noise level to at most this many times the
+#: noise of its distances to its rigid partners (:func:`distance_noise`). White noise of level
+#: ``sigma`` on both ends gives a distance ``sqrt(2) sigma``, so the bound leaves white and
+#: unequal noise alone (measured on 5 takes: distance noise 1.15-1.3 x the differences'
+#: estimate) and binds only where the differences took fast motion for noise (a run at 20-33
+#: Hz: the distances' level was 0.16-0.36 x the differences').
+DISTANCE_BOUND = 1.5
 
 
 # ---------------------------------------------------------------------- shared helpers
@@ -193,6 +202,37 @@ def noise_level(matrix: ArrayLike, mask: ArrayLike | None = None) -> Array:
     ok = np.isfinite(best)
     out[ok] = best[ok]
     return out
+
+
+def distance_noise(matrix: Array, mask: Mask, partners: NDArray[np.intp]) -> Array:
+    """Per point, the least noise level of its distances to its rigid partners.
+
+    A distance does not see the motion of the segment that carries both points (translation
+    and rotation), only its ends' noise and the skin's slow movement, so its differences'
+    spread (:func:`noise_level`) bounds the noise of each end even where the motion is too fast
+    for the frame rate to tell from noise.
+
+    Parameters
+    ----------
+    matrix, mask
+        ``(3P, F)``, three rows per point, and True on observed entries.
+    partners
+        ``(P, 1 + k)`` from :func:`~rankfill.solvers._localpca.rigid_partners` (the point first).
+
+    Returns
+    -------
+    ndarray
+        ``(P,)`` in the matrix's units; ``inf`` for a point with no distance long enough.
+    """
+    n_points = matrix.shape[0] // 3
+    pos = matrix.reshape(n_points, 3, -1)
+    seen: Mask = np.asarray(mask.reshape(n_points, 3, -1).all(axis=1))
+    best = np.full(n_points, np.inf)
+    for other in partners[:, 1:].T:
+        dist = np.linalg.norm(pos - pos[other], axis=1)
+        level = noise_level(dist, seen & seen[other])
+        best = np.fmin(best, level)
+    return best
 
 
 def _grid_step(values: Array) -> float:
@@ -659,11 +699,23 @@ def _given_rows(sigma: ArrayLike | None, rows: NDArray[np.bool_]) -> ArrayLike |
     return levels[rows]
 
 
-def _row_sigma(matrix: Array, mask: Mask, sigma: ArrayLike | None) -> Array:
-    """Per-row noise level: given, or estimated, floored so that whitening stays finite."""
+def _row_sigma(
+    matrix: Array, mask: Mask, sigma: ArrayLike | None, partners: NDArray[np.intp] | None = None
+) -> Array:
+    """Per-row noise level: given, or estimated, floored so that whitening stays finite.
+
+    An estimate for rows that are points with rigid ``partners`` is held to
+    :data:`DISTANCE_BOUND` times the noise of their distances (:func:`distance_noise`), each
+    point's three levels scaled alike (their ratio is the shape of its noise)."""
     n_rows = matrix.shape[0]
     if sigma is None:
         s = noise_level(matrix, mask)
+        if partners is not None:
+            bound = DISTANCE_BOUND * distance_noise(matrix, mask, partners)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                held = np.sqrt(np.mean(s.reshape(-1, 3) ** 2, axis=1))
+                scale = np.where(held > bound, bound / held, 1.0)
+            s = s * np.repeat(scale, 3)
     else:
         s = np.broadcast_to(np.asarray(sigma, dtype=np.float64), (n_rows,)).copy()
         if (s < 0).any() or not np.isfinite(s).all():
@@ -978,8 +1030,9 @@ def lowrank_smooth(
         raise InputError(f"order must be an integer in 1..5, got {order!r}")
     rows = mask.any(axis=1)
     sub, sub_mask = matrix[rows], mask[rows]
-    sig = _row_sigma(sub, sub_mask, _given_rows(sigma, np.asarray(rows)))
     x = _prefill(sub, sub_mask, units)
+    partners = _point_groups(x, np.asarray(rows))
+    sig = _row_sigma(sub, sub_mask, _given_rows(sigma, np.asarray(rows)), partners)
     mean = x.mean(axis=1, keepdims=True)
     z = (x - mean) / sig[:, None]
     orders_tried = AUTO_ORDERS if order is None else (int(order),)
@@ -1001,7 +1054,7 @@ def lowrank_smooth(
         # smoother alone on every case (docs/denoise.md).
         row_fit, row_lam, _, row_order = _whittaker_cp(z, orders_tried)  # each row alone
         # Low rank near each point (its rigid partners' components), where rows are points.
-        groups = _point_groups(x, np.asarray(rows)) if local else None
+        groups = partners if local else None
         local_fit: Array | None = None
         local_chosen: list[tuple[Array, Array]] = []
         if groups is not None:
