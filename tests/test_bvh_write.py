@@ -267,17 +267,27 @@ def test_shared_bvh_files_round_trip_and_denoise(shared_data: Path, tmp_path: Pa
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # the unit guess
             motion = rankfill.read(path)
+            mm = rankfill.units.conversion_factor(motion.units, "mm")
             out = rankfill.write(motion, tmp_path / "same.bvh")
             assert np.array_equal(rankfill.read(out).positions, motion.positions)
-            smooth = rankfill.denoise(motion.select_frames(0, 200))
+            # Forward kinematics carries no noise, and the denoiser leaves such a take as it is
+            # (its bones' distances show none): noise is added for something to remove.
+            clean = motion.select_frames(0, 200)
+            shake = np.random.default_rng(0).normal(0, 1.0, clean.positions.shape)
+            noisy = clean.replace(positions=clean.positions + shake / mm)
+            smooth = rankfill.denoise(noisy)
             back = rankfill.read(rankfill.write(smooth, tmp_path / "smooth.bvh"))
-        mm = rankfill.units.conversion_factor(motion.units, "mm")
-        off = np.linalg.norm(back.positions - smooth.positions, axis=2) * mm
-        # The bones come out at their lengths; what the file cannot hold is a change of the
-        # angle between a joint's children (no bone joins them), a fraction of the denoising.
+        # The bones come out at their lengths; what the file cannot hold (a change of the angle
+        # between a joint's children, which no bone joins) loses none of the denoising: the
+        # angles written are as near the noiseless take as the denoised positions (measured
+        # 0.398 and 0.506 mm against 0.407 and 0.506, the noisy take 1.0).
         lengths = back.skeleton.edge_lengths(back.positions)
         np.testing.assert_allclose(lengths, np.broadcast_to(motion.skeleton.lengths, lengths.shape))
-        assert np.sqrt(np.mean(off**2)) < 0.5 * smooth.report.rms_change_mm
+        back_err, smooth_err, noisy_err = (
+            float(np.sqrt(np.mean((m.positions - clean.positions) ** 2)) * mm)
+            for m in (back, smooth, noisy)
+        )
+        assert back_err < 1.05 * smooth_err and smooth_err < 0.6 * noisy_err
 
 
 def _random_figure(rng: np.random.Generator) -> str:

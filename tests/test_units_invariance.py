@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -27,3 +28,22 @@ def test_denoise_with_gaps_is_the_same_in_cm_and_inches(units: str) -> None:
     assert np.nanmax(np.abs(moved)) < 1e-4
     assert other.report.noise_level_mm == pytest.approx(ref.report.noise_level_mm, rel=1e-9)
     assert other.report.rms_change_mm == pytest.approx(ref.report.rms_change_mm, rel=1e-6)
+
+
+def test_denoise_is_the_same_in_m_and_mm_where_its_estimates_nearly_agree(
+    shared_data: Path,
+) -> None:
+    """The mix of the denoiser's estimates solved their weights with no ridge: where estimates
+    nearly agree the weights were not unique and split by rounding, and the same take in m and
+    in mm came apart by up to 0.2 mm (an audit; this take, 0.103 mm)."""
+    path = shared_data / "c3d" / "numediart_mocaprecovery" / "HDM_mm_01-02_03_120.c3d"
+    if not path.exists():
+        pytest.skip(f"{path} not found")
+    take = rankfill.read(path).to_units("mm")
+    keep = np.isfinite(take.positions).all(axis=(0, 2))
+    x = take.positions[:600, keep]
+    y = x + np.random.default_rng(0).normal(0, 1.0, x.shape)
+    names = [n for n, k in zip(take.point_names, keep, strict=True) if k]
+    mm = rankfill.denoise(rankfill.Motion(y, names, take.frame_rate, "mm"))
+    m = rankfill.denoise(rankfill.Motion(y / 1000, names, take.frame_rate, "m"))
+    assert np.nanmax(np.abs(m.positions * 1000 - mm.positions)) < 1e-5

@@ -20,6 +20,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.linalg import cholesky, solve_triangular
 from scipy.optimize import nnls
 
 Array = NDArray[np.float64]
@@ -39,6 +40,8 @@ GROUP_SHARE = 0.5
 #: differently at different time scales (seventeenth round, docs/denoise.md). ``None``: one
 #: set of weights for every frequency.
 BAND_START: int | None = 16
+#: Ridge of the mix's weights, a share of the estimates' mean squared norm (:func:`_mix`).
+RIDGE = 1e-9
 #: A mix whose weights sum to more than this is not a candidate (:func:`_mix`).
 MAX_WEIGHT_SUM = 4.0
 
@@ -179,9 +182,15 @@ def _mix(
         return float(np.sum((flat - basis @ w) ** 2) + 2.0 * float(div @ w))
 
     gram = basis.T @ basis
-    # ||y - F w||^2 + 2 div . w  =  ||y' - F w||^2 + const  with  F^T y' = F^T y - div.
-    shift = np.linalg.lstsq(gram, div, rcond=1e-12)[0]
-    weights, _ = nnls(basis, flat - basis @ shift)
+    # ||y - F w||^2 + 2 div . w + ridge ||w||^2  =  w^T G w - 2 b^T w + const, G = F^T F +
+    # ridge I, b = F^T y - div; with G = R^T R that is ||R^-T b - R w||^2 + const, an NNLS
+    # of k unknowns. The ridge makes the minimiser unique, so nearly equal estimates no
+    # longer split their weight by rounding (the same take in m and in mm differed by up to
+    # 0.2 mm, an audit).
+    ridge = RIDGE * float(np.trace(gram)) / max(len(fits), 1) + np.finfo(float).tiny
+    upper = cholesky(gram + ridge * np.eye(len(fits)))
+    target = solve_triangular(upper, basis.T @ flat - div, trans="T")
+    weights, _ = nnls(upper, target)
     # Nearly equal estimates make the Gram matrix ill-conditioned and the closed form
     # unreliable: it competes, on the risk itself, with each estimate alone and their mean.
     k = len(fits)
