@@ -956,3 +956,124 @@ def test_repair_refuses_a_prior_of_another_body_and_an_open_pin_range(
         rankfill.repair_edit(take, pins, prior=markers)
     with pytest.raises(InputError, match="is not A-B"):
         parse_pins("lhand:5-", take)
+
+
+def test_prior_load_refuses_metadata_build_never_writes(
+    split: tuple[Prior, rankfill.Motion], tmp_path: Path
+) -> None:
+    """An audit: frame rates of inf, 1e300 or 1e-300, sources that are not a list, a library of
+    one frame, no components, a reference pose of one place and ``version: true`` loaded, and
+    the sketch then failed with a traceback or answered from nothing."""
+    with np.load(split[0].save(tmp_path / "walk.prior"), allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    meta = json.loads(str(arrays["meta"]))
+    for what, change in (
+        ("frame_rate", {"meta": np.array(json.dumps({**meta, "frame_rate": float("inf")}))}),
+        ("frame_rate", {"meta": np.array(json.dumps({**meta, "frame_rate": 1e300}))}),
+        ("frame_rate", {"meta": np.array(json.dumps({**meta, "frame_rate": 1e-300}))}),
+        ("sources", {"meta": np.array(json.dumps({**meta, "sources": 5}))}),
+        ("version True", {"meta": np.array(json.dumps({**meta, "version": True}))}),
+        ("2 frames", {"frames": arrays["frames"][:1], "take_start": np.array([0, 1])}),
+        (
+            "components",
+            {
+                "components": arrays["components"][:0],
+                "singular_values": arrays["singular_values"][:0],
+            },
+        ),
+        ("one place", {"reference": np.zeros_like(arrays["reference"])}),
+    ):
+        bad = tmp_path / "bad.prior"
+        with open(bad, "wb") as fh:
+            np.savez(fh, **{**arrays, **change})
+        with pytest.raises(FormatError, match=what):
+            Prior.load(bad)
+
+
+def test_a_sketch_at_a_frame_rate_too_low_for_its_windows(
+    take: rankfill.Motion, tmp_path: Path
+) -> None:
+    """At 10 Hz the windows of 0.05 s and 0.125 s are both one frame: the query gave the model
+    fitted at 120 Hz 4 window offsets for its 6 and the sketch died with a traceback."""
+    rng = np.random.default_rng(0)
+    train = take.select_frames(0, 200)
+    jitter = 2.0 / _mm(take)
+    copies = [
+        train.replace(positions=train.positions + jitter * rng.standard_normal((200, 31, 3)))
+        for _ in range(16)
+    ]
+    big = Prior.build(copies)
+    slow = rankfill.Motion(take.positions[::12], take.point_names, take.frame_rate / 12, take.units)
+    got = rankfill.complete_from(slow, KEEP, big)
+    kept = [slow.point_names.index(n) for n in KEEP]
+    np.testing.assert_array_equal(got.positions[:, kept], slow.positions[:, kept])
+    assert np.isfinite(got.positions).all()
+
+
+def test_a_sketch_does_not_depend_on_the_order_of_its_joints(
+    split: tuple[Prior, rankfill.Motion],
+) -> None:
+    prior, test = split
+    a = rankfill.complete_from(test, KEEP, prior)
+    b = rankfill.complete_from(test, KEEP[::-1], prior)
+    np.testing.assert_array_equal(a.positions, b.positions)
+
+
+def test_repair_keeps_the_skeletons_lengths_when_the_edit_moves_most_joints(
+    take: rankfill.Motion,
+) -> None:
+    """22 of 31 joints moved 80 mm for the whole take measure their bones 0.80 x the skeleton's:
+    the 10 % agreement that tells a skeleton in other units dropped the skeleton's lengths for
+    the edit's own, and the repair came back up to 121 mm off the skeleton, its report saying
+    0.0002 mm."""
+    rng = np.random.default_rng(3)
+    x = take.positions.copy()
+    step = 80.0 / _mm(take)
+    for j in rng.choice(np.arange(1, take.n_points), 22, replace=False):
+        d = rng.normal(size=3)
+        x[:, j] += step * d / np.linalg.norm(d)
+    pins = np.zeros(x.shape[:2], dtype=bool)
+    pins[:, [0, take.point_names.index("head")]] = True
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no "other units?" warning either
+        got = rankfill.repair_edit(take.replace(positions=x), pins)
+    _assert_pins_and_bones(got, take.replace(positions=x), pins, take)
+
+
+def test_repair_says_when_a_pin_is_out_of_the_bodys_reach(take: rankfill.Motion) -> None:
+    x = take.positions.copy()
+    j = take.point_names.index("lhand")
+    rise = np.sin(np.linspace(0, np.pi, 101)) ** 2
+    x[100:201, j] += (3000.0 / _mm(take)) * rise[:, None] * np.array([0.88, 0.44, 0.18])
+    pins = np.zeros(x.shape[:2], dtype=bool)
+    pins[[99, 149, 199], j] = True
+    with pytest.warns(UserWarning, match="more than the body reaches"):
+        rankfill.repair_edit(take.replace(positions=x), pins)
+
+
+def test_repair_pins_whole_samples_and_never_writes_over_its_pin_file(
+    take: rankfill.Motion, tmp_path: Path
+) -> None:
+    edited = tmp_path / "edited.npz"
+    rankfill.write(take, edited)
+    pins = np.zeros((take.n_frames, take.n_points), dtype=bool)
+    pins[:, 0] = True
+    pin_file = tmp_path / "pins.npz"
+    np.savez(pin_file, pins=pins)
+    before = pin_file.read_bytes()
+    res = CliRunner().invoke(
+        app, ["repair", str(edited), "--pin", str(pin_file), "-o", str(pin_file)]
+    )
+    assert res.exit_code == 2 and "input" in res.output
+    assert pin_file.read_bytes() == before
+    # a mask of rows pinning some coordinates of a sample only: refused, not read as no pin
+    rows = np.repeat(pins.T, 3, axis=0)
+    rows[1::3] = False
+    np.save(tmp_path / "x_only.npy", rows)
+    out = tmp_path / "out.npz"
+    res = CliRunner().invoke(
+        app, ["repair", str(edited), "--pin", str(tmp_path / "x_only.npy"), "-o", str(out)]
+    )
+    assert res.exit_code == 2 and "some coordinates only" in res.output and not out.exists()
+    with pytest.raises(InputError, match="pins must be"):
+        rankfill.repair_edit(take, [[True] * take.n_points, [True]])

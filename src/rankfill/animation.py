@@ -59,6 +59,12 @@ from .units import conversion_factor
 
 Array = NDArray[np.float64]
 
+#: Ratios of the skeleton's bone lengths to an edited motion's within which :func:`repair_edit`
+#: and :func:`validity` hold the motion to the skeleton's: an edit breaks its bones (22 of 31
+#: CMU joints each moved 80 mm for a whole take measured 0.80 x the skeleton's, and the
+#: default band of 10 % had dropped them for the edit's own), a skeleton in other units is
+#: 10 x or more off.
+EDIT_LENGTHS = (0.5, 2.0)
 #: A frame whose segments end further than this (fraction of the median segment) off their
 #: lengths after the exact solve gets SETTLE_ROUNDS more rounds (see :func:`_settle`).
 SETTLE_TOL = 2e-3
@@ -90,6 +96,10 @@ BONE_TOL = 0.005
 MOVED_MM = 0.01
 #: Pins holding a segment's two ends this far (mm) off its length are warned about.
 PINNED_OFF_MM = 1.0
+#: A pair learned from the take (not a bone) left this far (mm) beyond its band after the
+#: repair, with no pin at its ends, is warned about as a pin out of reach (a learned pair's
+#: band is an estimate: a clean CMU edit left rhumerus-rthumb 1.6 mm beyond it).
+LEARNED_OFF_MM = 10.0
 #: A learned pair (no skeleton) counts as stretched beyond this many robust spreads of its
 #: length (plus BONE_TOL): its own 2-spread band is crossed by real motion in a few % of frames.
 RELEASE_SPREADS = 6.0
@@ -205,6 +215,10 @@ def complete_from(
         raise InputError(f"keep must be a list of joint names, got the string {keep!r}")
     keep = list(dict.fromkeys(keep))
     src = _point_index(motion, keep)  # an unknown name is named first
+    # The same set in any order is the same sketch (the skeleton solve visits kept joints in
+    # this order: reversed, the produced joints differed by up to 2.4 mm).
+    src = sorted(src)
+    keep = [motion.point_names[i] for i in src]
     if len(keep) < 2:
         raise InputError("keep at least 2 joints (e.g. root,head,lhand,rhand,lfoot,rfoot)")
     if smooth_seconds < 0:
@@ -467,7 +481,7 @@ def validity(motion: Motion, *, rank: int | None = None, smooth_seconds: float =
     proj = smooth.copy()
     bone_err = 0.0
     if motion.skeleton is not None and motion.skeleton.edges:
-        rest = rest_lengths(x, np.ones(x.shape[:2], dtype=bool), motion.skeleton)
+        rest = rest_lengths(x, np.ones(x.shape[:2], dtype=bool), motion.skeleton, EDIT_LENGTHS)
         ell = motion.skeleton.edge_lengths(x)
         bone_err = float(np.sqrt(np.nanmean((ell - rest[None]) ** 2)))
         project_bone_lengths(
@@ -614,7 +628,13 @@ def repair_edit(
     x0 = edited.positions
     if not np.isfinite(x0).all():
         raise InputError("repair_edit needs an edited motion without missing samples")
-    given = np.asarray(pins)
+    try:
+        given = np.asarray(pins)
+    except ValueError:
+        raise InputError(
+            f"pins must be a boolean array of shape (n_frames, n_points) = {x0.shape[:2]}; "
+            "got rows of different lengths"
+        ) from None
     if given.dtype != bool and not (
         np.issubdtype(given.dtype, np.number) and np.isin(given, (0, 1)).all()
     ):
@@ -676,6 +696,24 @@ def repair_edit(
             "kept, so those lengths stay as the edit made them",
             stacklevel=2,
         )
+    # Pins the body cannot reach (a hand pinned beyond its arm) leave a segment off with no
+    # pin at either end: the table's RMS over the take hides one frame 80 mm off.
+    limit = np.array([PINNED_OFF_MM if c.spread <= 0 else LEARNED_OFF_MM for c in pairs])
+    rest_off = np.where(both, 0.0, _pair_violation(current, pairs)) * conversion_factor(
+        edited.units, "mm"
+    )
+    rest_off = np.where(rest_off > limit, rest_off, 0.0)
+    if rest_off.any():
+        frame, pair = (int(v) for v in np.unravel_index(np.argmax(rest_off), rest_off.shape))
+        names = f"{edited.point_names[pairs[pair].a]}-{edited.point_names[pairs[pair].b]}"
+        warnings.warn(
+            f"{int(rest_off.any(axis=1).sum())} frame(s) keep a segment or rigid pair off "
+            f"its length by more than {PINNED_OFF_MM:g} mm (a bone; {LEARNED_OFF_MM:g} mm a "
+            "pair learned from the take; up to "
+            f"{rest_off.max():.3g} mm, {names} at frame {edited.first_frame + frame}): the "
+            "pins there ask for more than the body reaches",
+            stacklevel=2,
+        )
     if not found.any() and not adjusted.any():
         # Said, not left to a table whose two rows agree: an edit made through joint angles
         # (an AMC or BVH edit) keeps every bone's length, and nothing breaks rigidity.
@@ -705,7 +743,7 @@ def _rigid_pairs(motion: Motion) -> list[Distance]:
     everything = np.ones(x.shape[:2], dtype=bool)
     skel = motion.skeleton
     if skel is not None and skel.edges:
-        rest = rest_lengths(x, everything, skel)
+        rest = rest_lengths(x, everything, skel, EDIT_LENGTHS)
         return [
             Distance(int(a), int(b), float(length), 0.0, x.shape[0], "skeleton")
             for (a, b), length in zip(skel.edges, rest, strict=True)

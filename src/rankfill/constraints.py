@@ -287,14 +287,23 @@ def skeleton_distances(positions: Array, measured: Mask, skeleton: Skeleton) -> 
     return out
 
 
-def rest_lengths(positions: Array, measured: Mask, skeleton: Skeleton) -> Array:
+#: Ratios of stated to measured bone lengths :func:`rest_lengths` takes the stated ones within.
+STATED_LENGTH_BAND = (0.9, 1.1)
+
+
+def rest_lengths(
+    positions: Array,
+    measured: Mask,
+    skeleton: Skeleton,
+    band: tuple[float, float] = STATED_LENGTH_BAND,
+) -> Array:
     """Rest length of each segment: the skeleton's, or the median over frames where both ends
     were measured (NaN when there is no such frame).
 
-    Stated lengths that disagree with the measured ones by more than 10 % at the median (a
-    skeleton in other units than its motion, or of another subject) are not used: the measured
-    medians are, with a warning, since projecting onto wrong lengths would drag every filled
-    sample off its trajectory.
+    Stated lengths whose median ratio to the measured ones is outside ``band`` (by default
+    more than 10 % off: a skeleton in other units than its motion, or of another subject) are
+    not used: the measured medians are, with a warning, since projecting onto wrong lengths
+    would drag every filled sample off its trajectory.
     """
     out = np.full(len(skeleton.edges), np.nan)
     for k, (a, b) in enumerate(skeleton.edges):
@@ -309,7 +318,7 @@ def rest_lengths(positions: Array, measured: Mask, skeleton: Skeleton) -> Array:
     ok = np.isfinite(out) & (out > 0) & np.isfinite(stated) & (stated > 0)
     if ok.any():
         ratio = float(np.median(stated[ok] / out[ok]))
-        if not 0.9 <= ratio <= 1.1:
+        if not band[0] <= ratio <= band[1]:
             warnings.warn(
                 f"the skeleton's bone lengths are {ratio:.3g} x those measured in the motion "
                 "(other units?); filled samples are held to the measured lengths instead",

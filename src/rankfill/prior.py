@@ -40,7 +40,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .errors import FormatError, InputError, OutputError
 from .io.npz import load_arrays
-from .motion import Motion, Skeleton, point_indices
+from .motion import MAX_FRAME_RATE, MIN_FRAME_RATE, Motion, Skeleton, point_indices
 from .smoothing import gaussian_smooth
 
 Array = NDArray[np.float64]
@@ -344,7 +344,9 @@ def window_features(
 
 def window_offsets(seconds: Sequence[float], frame_rate: float) -> list[int]:
     """Frame offsets ``-s, +s`` for each window second, at ``frame_rate`` (0-offsets dropped)."""
-    steps = sorted({max(1, round(float(t) * frame_rate)) for t in seconds if t > 0})
+    # Not deduplicated: a model fitted at 120 Hz has an input per window second, and a query
+    # at 10 Hz, where 0.05 s and 0.125 s both round to one frame, must give it as many.
+    steps = sorted(max(1, round(float(t) * frame_rate)) for t in seconds if t > 0)
     return [-k for k in reversed(steps)] + steps
 
 
@@ -993,8 +995,9 @@ class Prior:
             raise FormatError(p, "prior metadata is not JSON: nested too deeply") from None
         if not isinstance(meta, dict) or meta.get("format") != FORMAT:
             raise FormatError(p, "not a rankfill prior (no 'rankfill-prior' metadata)")
-        if meta.get("version") != VERSION:
-            raise FormatError(p, f"prior version {meta.get('version')!r}; this rankfill reads 1")
+        version = meta.get("version")
+        if type(version) is not int or version != VERSION:  # True == 1 in Python
+            raise FormatError(p, f"prior version {version!r}; this rankfill reads 1")
         names = meta.get("point_names")
         if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
             raise FormatError(p, "prior point_names must be a list of strings")
@@ -1008,16 +1011,27 @@ class Prior:
         edges_raw = meta.get("edges", [])
         rate = meta.get("frame_rate")  # absent in priors written before it was stored
         if rate is not None and (
-            isinstance(rate, bool) or not isinstance(rate, int | float) or not rate > 0
+            isinstance(rate, bool)
+            or not isinstance(rate, int | float)
+            or not MIN_FRAME_RATE <= rate <= MAX_FRAME_RATE
         ):
-            raise FormatError(p, "bad prior: frame_rate must be a positive number")
+            raise FormatError(
+                p, f"bad prior: frame_rate must be {MIN_FRAME_RATE:g} to {MAX_FRAME_RATE:g} Hz"
+            )
         rate = None if rate is None else float(rate)
+        sources = meta.get("sources", [])
+        if not isinstance(sources, list) or not all(isinstance(x, str) for x in sources):
+            raise FormatError(p, "bad prior: sources must be a list of strings")
         checks = [
             (frames.ndim == 3 and frames.shape[1:] == (n, 3), "frames must be (N, points, 3)"),
             (np.issubdtype(frames.dtype, np.floating), "frames must be floating point"),
             (ts.ndim == 1 and ts.size >= 2 and np.issubdtype(ts.dtype, np.integer), "take_start"),
+            (len(frames) >= 2, "the library needs 2 frames or more (Prior.build's least)"),
             (ref.shape == (n, 3), "reference must be (points, 3)"),
-            (comp.ndim == 2 and comp.shape[1] == 3 * n, "components must be (k, 3 points)"),
+            (
+                comp.ndim == 2 and comp.shape[0] >= 1 and comp.shape[1] == 3 * n,
+                "components must be (k >= 1, 3 points)",
+            ),
             (sv.shape == (comp.shape[0],), "singular_values must match components"),
             (isinstance(edges_raw, list), "edges must be a list"),
         ]
@@ -1039,6 +1053,8 @@ class Prior:
             edges and ratio.shape != (len(edges),)
         ):
             raise FormatError(p, "bad prior: edges or bone_ratio do not match the points")
+        if not np.ptp(ref, axis=0).any():
+            raise FormatError(p, "bad prior: the reference pose puts every point in one place")
         if (ratio < 0).any():
             # Zero is a length: CMU's BVH joins some joints by offsets of 0 (hips, shoulders).
             raise FormatError(p, "bad prior: bone_ratio must be >= 0 (segment lengths)")
@@ -1054,7 +1070,7 @@ class Prior:
             singular_values=sv.astype(np.float64),
             edges=edges,
             bone_ratio=ratio.astype(np.float64),
-            sources=[str(s) for s in meta.get("sources", [])],
+            sources=list(sources),
             frame_rate=rate,
         )
 

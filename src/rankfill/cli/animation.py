@@ -10,7 +10,7 @@ from typing import Any
 import typer
 from rich.table import Table
 
-from ..errors import InputError
+from ..errors import FormatError, InputError
 from . import app
 from ._shared import (
     JSON_OPT,
@@ -199,6 +199,10 @@ def sketch(
         )
 
 
+#: A ``--pin`` ending so is a mask file; anything else is a SPEC.
+PIN_EXTENSIONS = (".npy", ".npz", ".csv", ".txt")
+
+
 def load_pins(spec: str, motion: Any) -> Any:
     """``--pin``: a mask file (.npy/.npz/.csv as ``denoise --confident``) or a SPEC string."""
     import numpy as np
@@ -206,15 +210,25 @@ def load_pins(spec: str, motion: Any) -> Any:
     from ..animation import parse_pins
 
     path = Path(spec)
-    if path.suffix.lower() in (".npy", ".npz", ".csv", ".txt") and not path.exists():
+    if path.suffix.lower() in PIN_EXTENSIONS and not path.exists():
         raise InputError(f"{spec}: no such pin file (a SPEC is NAME:RANGES items)")
-    if path.suffix.lower() in (".npy", ".npz", ".csv", ".txt"):
+    if path.suffix.lower() in PIN_EXTENSIONS:
         from .denoise import load_mask
 
         mask = load_mask(path, motion, key="pins")
         if mask.shape != (motion.n_frames, motion.n_points):
-            # matrix layout: a sample is pinned when all three coordinates are
-            return np.asarray(mask.reshape(motion.n_points, 3, motion.n_frames).all(axis=1).T)
+            # matrix layout: a pin is a sample, its three coordinates together
+            rows = mask.reshape(motion.n_points, 3, motion.n_frames)
+            part = rows.any(axis=1) & ~rows.all(axis=1)
+            if part.any():
+                point, frame = (int(v[0]) for v in np.nonzero(part))
+                raise FormatError(
+                    path,
+                    f"pins {int(part.sum())} sample(s) in some coordinates only (first:"
+                    f" {motion.point_names[point]} at frame {motion.first_frame + frame}); a pin"
+                    " holds a sample's three coordinates",
+                )
+            return np.asarray(rows.all(axis=1).T)
         return np.asarray(mask, dtype=bool)
     return parse_pins(spec, motion)
 
@@ -245,7 +259,9 @@ def repair(
     from ..animation import repair_edit
     from ..prior import Prior
 
-    check_output(output, [file] + ([prior_path] if prior_path else []), io.WRITABLE_EXTENSIONS)
+    pin_file = [Path(pin)] if Path(pin).suffix.lower() in PIN_EXTENSIONS else []
+    inputs = [file, *pin_file, *([prior_path] if prior_path else [])]
+    check_output(output, inputs, io.WRITABLE_EXTENSIONS)
     t0 = time.perf_counter()
     with progress_bar(quiet=quiet or as_json) as prog:
         with step(prog, f"reading {file.name}"):
