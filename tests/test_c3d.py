@@ -118,6 +118,32 @@ def test_shared_file_matches_sources(shared_data: Path, rel: str) -> None:
     assert 0.5 < _median_step_mm(m) < 50
 
 
+def test_model_outputs_are_written_back_bit_for_bit(shared_data: Path, tmp_path: Path) -> None:
+    """A model output of (0, 0, 0) with word 0 (Vicon's zero power) was written back with word
+    -1, missing to every reader, though rankfill never touches model outputs (an audit:
+    BTKData's sub_labels, 1062 samples of its powers, with nothing filled)."""
+    from rankfill.io._c3d_format import encode, parse
+
+    path = _c3d_dir(shared_data) / "btkdata/PiG_PiG_Motion-FlatFoot-Full.c3d"
+    if not path.exists():
+        pytest.skip(f"{path} absent")
+    raw = rio.read(path).source.raw
+    outputs = [i for i, n in enumerate(c3d._labels(raw)) if n in c3d._model_output_labels(raw)]
+    raw.points[10:40, outputs[0]] = (0.0, 0.0, 0.0, 0.0)  # computed, and zero
+    zeroed = tmp_path / "zero_power.c3d"
+    zeroed.write_bytes(bytes(encode(raw)))
+    take = rio.read(zeroed)
+    written = rio.write(take, tmp_path / "out.c3d")
+    back = parse(Path(written).read_bytes())
+    np.testing.assert_array_equal(
+        back.points[:, outputs], parse(zeroed.read_bytes()).points[:, outputs]
+    )
+    # ... and read as the source reads them, model outputs asked for
+    np.testing.assert_array_equal(
+        c3d.read(written, model_outputs=True).missing, c3d.read(zeroed, model_outputs=True).missing
+    )
+
+
 def test_markers_only_by_default(shared_data: Path) -> None:
     path = _c3d_dir(shared_data) / "btkdata/PiG_PiG_Motion-FlatFoot-Full.c3d"
     full = c3d.read(path, model_outputs=True)

@@ -17,7 +17,8 @@ Reading
     ``POINT:RATE`` (else the header). A sample is missing (NaN) when its fourth word is
     negative or NaN, or a coordinate is not finite, or all three coordinates are exactly 0
     (the old "all-zero" convention) - except in files rankfill wrote (``RANKFILL:ZERO_IS_DATA``
-    is 1), where only the word says missing, so a measured (0, 0, 0) stays measured. Model
+    is 1), where only the word says missing, so a measured (0, 0, 0) stays measured (model
+    outputs, which rankfill writes back as stored, keep the zero rule there too). Model
     outputs that Vicon lists in ``POINT:ANGLES``,
     ``FORCES``, ``MOMENTS``, ``POWERS``, ``SCALARS`` and ``REACTIONS`` (degrees, newtons, ...)
     are not marker positions; they stay in the source and are written back untouched unless
@@ -338,14 +339,19 @@ def _to_motion(raw: RawC3D, path: Path, model_outputs: bool) -> Motion:
         raise FormatError(path, "the file has no frames")
     labels = _labels(raw)
     units = _units(raw, path)
+    skip = _model_output_labels(raw)
     if model_outputs:
         index = np.arange(n_points)
     else:
-        skip = _model_output_labels(raw)
         index = np.array([i for i, name in enumerate(labels) if name not in skip], dtype=np.int64)
         if index.size == 0:
             index = np.arange(n_points)
     invalid = invalid_mask(raw.points, zeros_missing=not _zero_is_data(raw))
+    outputs = [i for i, name in enumerate(labels[:n_points]) if name in skip]
+    if outputs and _zero_is_data(raw):
+        # Model outputs are written back as stored (a power of (0, 0, 0) with word 0 is
+        # Vicon's), so their zeros keep the source's convention in rankfill's files too.
+        invalid[:, outputs] = invalid_mask(raw.points[:, outputs])
     word = raw.points[..., 3]
     residuals_known = bool((word[~invalid] > 0).any())
     pos = raw.points[:, index, :3].astype(np.float64)
@@ -533,15 +539,8 @@ def _from_source(motion: Motion, src: C3DSource) -> RawC3D:
     new[..., 3] = _fourth_words(motion, old[..., 3], old_invalid)
     if not every:
         raw.points[:, idx, :] = new
-    # The other points (model outputs) are given back as stored, except that a sample missing by
-    # the zero-coordinates convention gets a negative word too: the output's readers are told
-    # (by the provenance group) to trust the word alone.
-    rest = np.setdiff1d(np.arange(raw.points.shape[1]), idx)
-    if rest.size:
-        stored = raw.points[:, rest, :]
-        zeros = invalid_mask(stored) & ~invalid_mask(stored, zeros_missing=False)
-        stored[..., 3][zeros] = WORD_INVALID
-        raw.points[:, rest, :] = stored
+    # The other points (model outputs) are given back as stored, bit for bit: their words and
+    # zeros are the capture software's (the reader keeps the zero convention for them).
     raw.header.first_frame = max(0, motion.first_frame)
     analog = raw.groups.get("ANALOG")
     if analog is not None and raw.analog.shape[2] and "RATE" not in analog.params:
