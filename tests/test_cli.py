@@ -246,10 +246,16 @@ def test_fill_gap_report_and_selection_options(tmp_path: Path) -> None:
         assert g["last_frame"] - g["first_frame"] == g["stop"] - g["start"] - 1
         if g["filled"]:
             assert g["predicted_rmse_mm"] <= DEFAULT_MAX_ERROR_MM
-    code, stdout, _ = invoke(
+    code, stdout, _ = invoke("fill", data.SAMPLE_C3D, "-o", out, "-m", "pchip", "--fill-all")
+    assert code == 0 and "gaps (" in stdout and "predicted" in stdout
+    # a limit beside --fill-all, which lifts it, was dropped without a word
+    code, _, err = invoke(
         "fill", data.SAMPLE_C3D, "-o", out, "-m", "pchip", "--fill-all", "--max-error", "1"
     )
-    assert code == 0 and "gaps (" in stdout and "predicted" in stdout
+    assert code == 2 and "--fill-all lifts --max-error" in err
+    for bad in ("0", "nan"):  # named as the option, not as the library's max_error
+        code, _, err = invoke("fill", data.SAMPLE_C3D, "-o", out, "--max-error", bad)
+        assert code == 2 and "--max-error must be a number of mm > 0" in err
     for bad in (["--frames", "1-3"], ["--points", "NOPE"]):
         code, _, err = invoke("fill", data.SAMPLE_C3D, "-o", out, "-m", "pchip", *bad)
         assert code == 2 and err.strip().count("\n") == 0 and "Traceback" not in err

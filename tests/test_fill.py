@@ -309,6 +309,11 @@ def test_points_exclude_and_frames_choose_what_is_filled() -> None:
     motion = _motion(pos).replace(first_frame=1000)
     kw = {"max_error": None}
     out = rankfill.fill(motion, "pchip", points=["p0", "p1"], exclude=["p0"], **kw)
+    # excluding every point asked for left nothing to fill, silently; a string is not a bool
+    with pytest.raises(InputError, match="nothing would be filled"):
+        rankfill.fill(motion, "pchip", points=["p0"], exclude=["p0"], **kw)
+    with pytest.raises(InputError, match="include_unlabelled must be True or False"):
+        rankfill.fill(motion, "pchip", include_unlabelled="no", **kw)  # type: ignore[arg-type]
     assert out.filled[200:260, 1].all() and out.filled[:, 1].sum() == 60
     assert not out.filled[:, [0, 2]].any()
     # frames: file numbering, both ends included; a gap crossing the range is cut at it.

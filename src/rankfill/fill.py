@@ -585,6 +585,7 @@ def _fill(
         frames=frames,
         points=points,
         exclude=exclude,
+        include_unlabelled=include_unlabelled,
     )
     nw = resolve_workers(workers)
     placed: dict[str, Any] = {}
@@ -1363,6 +1364,16 @@ def check_fill_arguments(**kwargs: Any) -> None:
             or not all(isinstance(n, str) for n in names)
         ):
             raise InputError(f"{name} must be a list of point names, got {names!r}")
+    asked = kwargs.get("points")
+    if asked and set(asked) <= set(kwargs.get("exclude") or ()):
+        # exclude takes points away from those asked for: all of them leaves nothing to do
+        raise InputError(
+            f"exclude names every point that points asks for ({', '.join(map(repr, asked[:5]))}):"
+            " nothing would be filled"
+        )
+    for name in ("include_unlabelled",):
+        if name in kwargs and not isinstance(kwargs[name], bool | np.bool_):
+            raise InputError(f"{name} must be True or False, got {kwargs[name]!r}")
 
 
 def check_fill_options(method: str, options: dict[str, Any]) -> None:

@@ -279,3 +279,14 @@ def warn_not_converged(solves: list[dict[str, Any]]) -> None:
             ),
             highlight=False,
         )
+
+
+def check_fill_limits(max_error: float | None, fill_all: bool, given: dict[str, bool]) -> None:
+    """Refuse a ``--max-error`` that is not a number of mm above 0, and a limit (``given``:
+    option name -> whether it was given) beside ``--fill-all``, which lifts it (it was dropped
+    without a word)."""
+    if max_error is not None and not max_error > 0:  # NaN too
+        raise InputError(f"--max-error must be a number of mm > 0, got {max_error}")
+    limits = [name for name, was in given.items() if was]
+    if fill_all and limits:
+        raise InputError(f"--fill-all lifts {' and '.join(limits)}: give one or the other")

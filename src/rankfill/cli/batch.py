@@ -10,7 +10,7 @@ from rich.table import Table
 from rich.text import Text
 
 from . import app
-from ._shared import INCLUDE_UNLABELLED_OPT
+from ._shared import INCLUDE_UNLABELLED_OPT, check_fill_limits
 from .common import (
     EXIT_SOME_FAILED,
     MAX_MEMORY_OPT,
@@ -69,7 +69,6 @@ def batch_command(
         "--max-error",
         help="Leave gaps whose predicted RMS error exceeds this many mm missing (default: "
         f"{DEFAULT_MAX_ERROR_MM:g}, as rankfill fill).",
-        min=0.0,
     ),
     max_edge_gap: float | None = typer.Option(
         None,
@@ -109,6 +108,11 @@ def batch_command(
 
     # Only what was given: a file's recorded settings (what a re-run compares) stay those of
     # the library's defaults otherwise.
+    check_fill_limits(
+        max_error,
+        fill_all,
+        {"--max-error": max_error is not None, "--max-edge-gap": max_edge_gap is not None},
+    )
     options: dict[str, Any] = {}
     if max_gap is not None:
         options["max_gap"] = max_gap

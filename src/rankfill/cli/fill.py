@@ -22,6 +22,7 @@ from ._shared import (
     UNITS_OPT,
     WRITE_HELP,
     ZEROS_OPT,
+    check_fill_limits,
     check_method,
     check_output,
     discard_on_failure,
@@ -176,8 +177,7 @@ def fill(
     max_error: float = typer.Option(
         DEFAULT_MAX_ERROR_MM,
         "--max-error",
-        help="Leave gaps whose predicted RMS error exceeds this many mm missing (listed).",
-        min=0.0,
+        help="Leave gaps whose predicted RMS error exceeds this many mm (> 0) missing (listed).",
     ),
     max_edge_gap: float = typer.Option(
         DEFAULT_MAX_EDGE_SECONDS,
@@ -256,6 +256,14 @@ def fill(
     from ..fill import fill as fill_motion
 
     check_output(output, [file], io.WRITABLE_EXTENSIONS)
+    check_fill_limits(
+        max_error,
+        fill_all,
+        {
+            "--max-error": max_error != DEFAULT_MAX_ERROR_MM,
+            "--max-edge-gap": max_edge_gap != DEFAULT_MAX_EDGE_SECONDS,
+        },
+    )
     plan_rows = []
     if plan is not None:
         from ..plan import read_plan
@@ -348,6 +356,9 @@ def fill(
             with writing(prog, report), discard_on_failure(output):
                 write_viewer(filled, report, compare=motion, title=f"{file.name} filled")
     rep = filled.fill_report.as_dict()
+    for gap in rep.get("gaps", []):  # this command's options, as in its table
+        if gap.get("reason"):
+            gap["reason"] = as_options(str(gap["reason"]))
     total_s = time.perf_counter() - t0
     if as_json:
         print_json(
