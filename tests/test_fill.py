@@ -594,7 +594,7 @@ def test_the_second_pass_refills_overlapping_gaps_with_the_others_at_their_first
     is filled again (``fill(second_pass=False)`` of the take with every other gap at its first
     fill, as measured samples); where that predicts less error than the first fill, the gap
     takes the mean of the two fills and keeps its prediction, or, where the second predicts
-    less than half the first's, the second fill, predicted as its runs with 0.5 of the
+    less than half the first's, the second fill, predicted as its runs with the
     overlapping gap's prediction added in quadrature, at most the first's. Gaps that overlap
     no other point's are left alone."""
     serve = load_tennis_serve()[0].to_units("mm")
@@ -634,7 +634,7 @@ def test_the_second_pass_refills_overlapping_gaps_with_the_others_at_their_first
         np.testing.assert_allclose(out.positions[rows, p], expected, rtol=0, atol=1e-9)
         other = by["Derrick:LTHI" if g.point == "Derrick:LKNE" else "Derrick:LKNE"]
         assert other.predicted_rmse_mm is not None
-        pred = p1 if p2 >= 0.5 * p1 else min(p1, float(np.hypot(p2, 0.5 * other.predicted_rmse_mm)))
+        pred = p1 if p2 >= 0.5 * p1 else min(p1, float(np.hypot(p2, other.predicted_rmse_mm)))
         assert g.predicted_rmse_mm == pytest.approx(pred, rel=1e-12)
         assert "second pass" in g.method
         changed += 1
@@ -745,6 +745,30 @@ def test_max_error_judges_a_second_fill_on_the_first_fills_prediction_too() -> N
     assert np.isnan(out.positions[180:262, m.point_names.index("Derrick:LTHI")]).all()
     assert by_point["Derrick:LKNE"].filled
     assert by_point["Derrick:LTHI"].as_dict()["first_pass_predicted_rmse_mm"] == first
+
+
+def test_a_head_missing_whole_is_predicted_within_twice_its_error() -> None:
+    """Four head markers hidden together: each second fill leans on the other three's first
+    fills. With half their predicted error in quadrature the predictions were 2.1-2.9 x below
+    the actual errors (an audit found the same on numediart's 85_02 and 135_02); with all of
+    it, 1.3-1.5 x."""
+    take = load_tennis_serve()[1]
+    head = ["Derrick:LFHD", "Derrick:RFHD", "Derrick:LBHD", "Derrick:RBHD"]
+    pos = take.positions.copy()
+    for k, name in enumerate(head):
+        pos[300 + 5 * k : 420 - 3 * k, take.point_names.index(name)] = np.nan
+    out = rankfill.fill(take.replace(positions=pos), max_error=None)
+    seconds = 0
+    for gap in out.fill_report.gaps:
+        if gap.point not in head:
+            continue
+        rows = slice(gap.start, gap.stop)
+        error = take.positions[rows, gap.point_index] - out.positions[rows, gap.point_index]
+        actual = float(np.sqrt(np.mean(np.sum(error**2, axis=1)))) * 1000
+        assert gap.predicted_rmse_mm is not None
+        assert 0.5 < actual / gap.predicted_rmse_mm < 2.0, (gap.point, actual, gap)
+        seconds += gap.second_pass == "second"
+    assert seconds >= 2  # the refill was taken, and its prediction is what was checked
 
 
 def test_the_second_pass_learns_the_takes_distances_once(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -179,10 +179,11 @@ SECOND_PASS_MAX_CALLS = 16
 #: A second fill's runs take the other gaps' first fills for measurements: a gap that takes it
 #: alone is predicted its runs' error with this share of theirs (RMS over the frames they
 #: overlap it; for a rigid-body or segment fill, of its donors' gaps only) in quadrature, at
-#: most the first fill's prediction; a gap that takes the mean
-#: keeps the first fill's (the errors of the mean spread about it as widely: docs/method.md,
-#: "Eleventh round").
-SECOND_PASS_NEIGHBOURS = 0.5
+#: most the first fill's prediction; a gap that takes the mean keeps the first fill's (the
+#: errors of the mean spread about it as widely: docs/method.md, "Eleventh round"). 0.5 until
+#: an audit's heads and feet hidden whole were predicted 2.3-3.6 x below their errors
+#: (docs/method.md, "Twenty-eighth round").
+SECOND_PASS_NEIGHBOURS = 1.0
 #: Models that take ``wanted=`` (the samples a caller will read) and fill only the gaps holding
 #: them, each exactly as without it: validation reads a refill at its hidden runs only.
 WANTED_MODELS = frozenset({"rigid", "segment"})
@@ -2239,12 +2240,15 @@ def _second_pass(
                 for o, pred in preds
                 if o.point_index != p
                 and (donors is None or o.point_index in donors)
-                and pred is not None
-                and np.isfinite(pred)
                 and min(g.stop, o.stop) > max(g.start, o.start)
             ]
             frames = sum(n for n, _ in overlap)
-            theirs = np.sqrt(sum(n * q * q for n, q in overlap) / frames) if frames else 0.0
+            known = [(n, float(q)) for n, q in overlap if q is not None and np.isfinite(q)]
+            if len(known) < len(overlap):
+                # A fill it leans on whose error nothing measured: neither is this one's.
+                theirs = np.inf
+            else:
+                theirs = np.sqrt(sum(n * q * q for n, q in known) / frames) if frames else 0.0
             if done[id(g)][0] == "second":
                 g.first_pass_predicted_rmse_mm = float(p1)
                 g.predicted_rmse_mm = float(min(p1, np.hypot(p2, SECOND_PASS_NEIGHBOURS * theirs)))
