@@ -202,6 +202,24 @@ def test_a_reference_pose_before_the_motion_is_left_alone_and_hides_no_spike(
     assert sum(e.first_frame in (0, 1) for e in spoiled) >= 5
 
 
+def test_a_reference_pose_is_found_at_lower_frame_rates_too(tmp_path: Path) -> None:
+    """A frame's median step is twice as long at 60 Hz: 20 times it hid CMU 07_01's BVH T-pose
+    (an audit: taken for 7 spikes and moved by up to 142 mm)."""
+    import sys
+
+    clean_mod = sys.modules["rankfill.clean"]
+    posed = rankfill.read(_amc_with_rest_pose(tmp_path), skeleton=data.CMU_07_ASF)
+    for step in (2, 4):
+        slow = posed.replace(
+            positions=posed.positions[::step].copy(),
+            frame_rate=posed.frame_rate / step,
+            source=None,
+        )
+        assert clean_mod.reference_frames(slow) == (1, 0), step
+        out = rankfill.clean(slow)
+        assert np.array_equal(out.positions[0], slow.positions[0])
+
+
 def test_a_spike_its_fill_does_not_confirm_is_left_as_it_was(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:

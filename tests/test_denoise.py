@@ -142,6 +142,21 @@ def test_clean_fast_motion_is_not_taken_for_noise() -> None:
         assert _rmse(out, clean) < 0.9 * _rmse(noisy, clean)
 
 
+def test_a_point_listed_twice_is_denoised_like_the_others() -> None:
+    """A copy (the same trajectory, or shifted by a constant) shares its point's noise, which
+    cancels in their distance: taken as a rigid partner it bounded both at 1e-3 mm and left
+    them noisy (an audit)."""
+    truth, noisy = _noisy_tennis(1.0, seed=6)
+    for shift in (0.0, 0.05):  # metres
+        pos = np.concatenate([noisy.positions, noisy.positions[:, :1] + shift], axis=1)
+        names = [*noisy.point_names, "copy"]
+        out = rankfill.denoise(noisy.replace(positions=pos, point_names=names))
+        assert out.report.noise_level_per_point["copy"] * 1000 == pytest.approx(1.0, rel=0.2)
+        err = out.positions[:, -1] - shift - truth.positions[:, 0]
+        before = noisy.positions[:, 0] - truth.positions[:, 0]
+        assert np.sqrt(np.mean(err**2)) < 0.7 * np.sqrt(np.mean(before**2))
+
+
 def test_a_noisy_point_among_clean_partners_keeps_its_level() -> None:
     """The distance bound holds a point to the noise of its distances, which carry its own
     noise whatever its partners': a point with 5 mm among points with 0.5 mm keeps 5 mm."""

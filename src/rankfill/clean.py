@@ -98,8 +98,12 @@ SPIKE_CONFIRM = 0.35
 #: conversions start with one T-pose frame, 640-720 mm from the first frame of motion).
 MAX_REFERENCE_FRAMES = 5
 #: A reference pose is a step between two frames that most points make at this many times their
-#: median step (and by more than the spike threshold): no movement does that, whole-body.
+#: median step at 120 Hz (and by more than the spike threshold): no movement does that,
+#: whole-body. At a lower rate a frame's median step is longer, so the factor is scaled by the
+#: rate over 120 Hz (CMU 07_01's BVH at 60 Hz: its T-pose was taken for 7 spikes and moved by
+#: up to 142 mm), down to REFERENCE_MIN_FACTOR.
 REFERENCE_STEP_FACTOR = 20.0
+REFERENCE_MIN_FACTOR = 5.0
 
 
 @dataclass
@@ -1060,7 +1064,8 @@ def reference_frames(motion: Motion, *, threshold_mm: float = DEFAULT_SPIKE_MM) 
     typical = np.full(steps.shape[1], np.nan)
     typical[stepped] = np.nanmedian(steps[:, stepped], axis=0)
     floor = threshold_mm * conversion_factor("mm", motion.units)
-    level = np.maximum(REFERENCE_STEP_FACTOR * np.nan_to_num(typical, nan=np.inf), floor)
+    factor = max(REFERENCE_MIN_FACTOR, REFERENCE_STEP_FACTOR * min(1.0, motion.frame_rate / 120.0))
+    level = np.maximum(factor * np.nan_to_num(typical, nan=np.inf), floor)
 
     def cut(i: int) -> bool:
         seen = np.isfinite(steps[i])

@@ -37,6 +37,7 @@ rows are points, ``lowrank-smooth`` holds it to what their distances to rigid pa
 from __future__ import annotations
 
 import math
+import warnings
 from functools import lru_cache
 from typing import Any
 
@@ -110,6 +111,10 @@ DEFAULT_GUARD = 2.0
 #: estimate) and binds only where the differences took fast motion for noise (a run at 20-33
 #: Hz: the distances' level was 0.16-0.36 x the differences').
 DISTANCE_BOUND = 1.5
+#: ... where a partner is not the point's copy: their offset varies by at least this share of
+#: the point's own level (a trajectory listed twice, or shifted by a constant, shares its
+#: noise: both copies were left noisy, an audit).
+COPY_SHARE = 1e-3
 
 
 # ---------------------------------------------------------------------- shared helpers
@@ -204,13 +209,18 @@ def noise_level(matrix: ArrayLike, mask: ArrayLike | None = None) -> Array:
     return out
 
 
-def distance_noise(matrix: Array, mask: Mask, partners: NDArray[np.intp]) -> Array:
+def distance_noise(
+    matrix: Array, mask: Mask, partners: NDArray[np.intp], levels: Array | None = None
+) -> Array:
     """Per point, the least noise level of its distances to its rigid partners.
 
     A distance does not see the motion of the segment that carries both points (translation
     and rotation), only its ends' noise and the skin's slow movement, so its differences'
     spread (:func:`noise_level`) bounds the noise of each end even where the motion is too fast
-    for the frame rate to tell from noise.
+    for the frame rate to tell from noise. A partner that is the point's copy (the same
+    trajectory, or shifted by a constant) shares its noise, which cancels in their distance:
+    with the points' own ``levels`` given, a partner whose offset to the point varies by less
+    than :data:`COPY_SHARE` of the point's level is not used.
 
     Parameters
     ----------
@@ -218,6 +228,8 @@ def distance_noise(matrix: Array, mask: Mask, partners: NDArray[np.intp]) -> Arr
         ``(3P, F)``, three rows per point, and True on observed entries.
     partners
         ``(P, 1 + k)`` from :func:`~rankfill.solvers._localpca.rigid_partners` (the point first).
+    levels
+        ``(P,)``: each point's own estimated level (:func:`noise_level`, RMS of its rows).
 
     Returns
     -------
@@ -229,8 +241,17 @@ def distance_noise(matrix: Array, mask: Mask, partners: NDArray[np.intp]) -> Arr
     seen: Mask = np.asarray(mask.reshape(n_points, 3, -1).all(axis=1))
     best = np.full(n_points, np.inf)
     for other in partners[:, 1:].T:
-        dist = np.linalg.norm(pos - pos[other], axis=1)
-        level = noise_level(dist, seen & seen[other])
+        offset = pos - pos[other]
+        both = seen & seen[other]
+        level = noise_level(np.linalg.norm(offset, axis=1), both)
+        if levels is not None:
+            # How much the offset moves over the take (its spread about its mean, RMS over
+            # the three coordinates): a copy's does not move at all.
+            shown = np.where(both[:, None, :], offset, np.nan)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)  # a pair never seen together
+                spread = np.sqrt(np.nanmean(np.nanvar(shown, axis=2), axis=1))
+            level = np.where(spread < COPY_SHARE * levels, np.inf, level)
         best = np.fmin(best, level)
     return best
 
@@ -711,9 +732,9 @@ def _row_sigma(
     if sigma is None:
         s = noise_level(matrix, mask)
         if partners is not None:
-            bound = DISTANCE_BOUND * distance_noise(matrix, mask, partners)
+            held = np.sqrt(np.mean(s.reshape(-1, 3) ** 2, axis=1))
+            bound = DISTANCE_BOUND * distance_noise(matrix, mask, partners, held)
             with np.errstate(invalid="ignore", divide="ignore"):
-                held = np.sqrt(np.mean(s.reshape(-1, 3) ** 2, axis=1))
                 scale = np.where(held > bound, bound / held, 1.0)
             s = s * np.repeat(scale, 3)
     else:
