@@ -182,6 +182,19 @@ def test_frames_numbered_as_the_file_numbers_them(tmp_path: Path) -> None:
     assert "695-724" in out.read_text()
 
 
+def test_no_point_name_can_end_or_comment_out_the_data_block(tmp_path: Path) -> None:
+    """Only ``</`` was escaped: a name holding ``<!--<script>`` put the HTML parser into an
+    escaped state, the data block never closed, and the page was blank (an audit)."""
+    names = ["<!--<script>", "</script><b>x</b>", "a & b > c", *[f"M{i}" for i in range(9)]]
+    m = _markers(30).replace(point_names=names)
+    out = write_viewer(m, tmp_path / "hostile.html")
+    text = out.read_text()
+    tag = '<script type="application/json" id="rankfill-data">'
+    block = text[text.index(tag) + len(tag) : text.index("</script>", text.index(tag))]
+    assert not any(c in block for c in "<>&")
+    assert page_data(out)["motions"][0]["names"][:3] == names[:3]
+
+
 @pytest.mark.browser
 def test_viewer_in_a_real_browser(tmp_path: Path) -> None:
     if not CHROMIUM.exists():

@@ -244,6 +244,14 @@ def _shape(m: Motion) -> str:
 
 
 # ---------------------------------------------------------------------- the page
+def _script_json(value: object) -> str:
+    """``value`` as JSON safe inside a ``<script>`` element: every ``<``, ``>`` and ``&`` as a
+    JSON escape, so no name can close the element or open a comment in it (``</script>``,
+    ``<!--<script>``: an audit's name left the page blank)."""
+    text = json.dumps(value, separators=(",", ":"))
+    return text.replace("<", "\\u003c").replace(">", "\\u003e").replace("&", "\\u0026")
+
+
 def write_viewer(
     motion: Motion,
     path: str | Path,
@@ -365,7 +373,7 @@ def write_viewer(
         options=options,
         gap_table=_gap_table_html(motion, gaps),
         event_table=_event_table_html(motion, marks),
-        data=json.dumps(blob, separators=(",", ":")).replace("</", "<\\/"),
+        data=_script_json(blob),
         player=_PLAYER_JS,
     )
     with atomic_path(out, protect=[m.source_path for m in motions]) as tmp:
