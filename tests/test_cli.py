@@ -384,8 +384,11 @@ def test_view_frames_and_a_large_page(tmp_path: Path, monkeypatch: pytest.Monkey
     info = json.loads(stdout)
     assert info["animation_frames"] == info["n_frames"] == 31
     # A span running past the take shows the part the take has, as `fill --frames` fills it.
-    code, stdout, _ = invoke("view", data.SAMPLE_C3D, "--frames", "80:400", "-o", out, "--json")
+    code, stdout, err = invoke("view", data.SAMPLE_C3D, "--frames", "80:400", "-o", out, "--json")
     assert code == 0 and json.loads(stdout)["n_frames"] == 10
+    assert "showing 80-89" in err  # said, as written (it printed the range asked for)
+    code, stdout, _ = invoke("view", data.SAMPLE_C3D, "--frames", "80:400", "-o", out)
+    assert "10 frames 80-89" in stdout
     code, _, err = invoke("view", data.SAMPLE_C3D, "--frames", "100:400", "-o", out)
     assert code == 2 and "outside the take's frames 1-89" in err
     monkeypatch.setattr(sys.modules["rankfill.cli.view"], "LARGE_PAGE_BYTES", 1000)

@@ -44,6 +44,12 @@ def _crop(motion: Motion, span: tuple[int, int], path: Path) -> Motion:
         raise InputError(f"--frames {first}:{last} is reversed")
     if last < lo or first > hi:
         raise InputError(f"{path}: --frames {first}:{last} is outside the take's frames {lo}-{hi}")
+    if first < lo or last > hi:
+        warnings.warn(
+            f"{path}: --frames {first}:{last} reaches past the take's frames {lo}-{hi}; "
+            f"showing {max(first, lo)}-{min(last, hi)}",
+            stacklevel=2,
+        )
     return motion.select_frames(max(first, lo) - lo, min(last, hi) - lo + 1)
 
 
@@ -132,10 +138,11 @@ def view(
         )
     elif not quiet:
         plural = "s" if shown != 1 else ""
+        last = motion.first_frame + shown - 1
         console.print(
             f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB, "
             f"{'all ' if span is None and shown > 1 else ''}{shown} frame{plural}"
-            f"{'' if span is None else f' {span[0]}-{span[1]}'}); "
+            f"{'' if span is None else f' {motion.first_frame}-{last}'}); "
             "open it in a browser",
             highlight=False,
         )

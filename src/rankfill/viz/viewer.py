@@ -497,7 +497,8 @@ def _gap_entries(m: Motion) -> list[dict[str, Any]]:
                 "last": int(g.last_frame),
                 "s": float(g.seconds),
                 "method": str(g.method),
-                "pred": None if pred is None or not np.isfinite(pred) else round(float(pred), 2),
+                # Unrounded: the table rounds once (56.346 was shown 56.4, its reason 56.3).
+                "pred": None if pred is None or not np.isfinite(pred) else float(pred),
                 "filled": bool(g.filled),
                 "reason": g.reason,
             }
