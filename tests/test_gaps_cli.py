@@ -121,6 +121,33 @@ def test_gaps_predict_runs_without_per_gap_predictions(tmp_path: Path) -> None:
         assert all("predicted_rmse_mm" not in r for r in rows)
 
 
+def test_gaps_predict_gives_a_gap_the_predictions_of_all_its_parts(tmp_path: Path) -> None:
+    """The fill splits a gap where no point is seen; matched by first frame, a row got the
+    prediction of its first part alone (an audit: 50 gaps of BTKData's sub_labels)."""
+    t = np.arange(300) / 100.0
+    rng = np.random.default_rng(0)
+    base = rng.normal(0, 200, (8, 3))
+    pos = base[None] + 50 * np.sin(2 * np.pi * 0.7 * t)[:, None, None] * rng.normal(size=(8, 3))
+    pos[40:80, 0] = np.nan
+    pos[48:52] = np.nan  # no point seen
+    path = tmp_path / "split.npz"
+    rankfill.write(rankfill.Motion(pos, [f"p{i}" for i in range(8)], 100.0, "mm"), path)
+    res = runner.invoke(app, ["gaps", str(path), "--json", "--predict"])
+    assert res.exit_code == 0, res.output
+    row = next(r for r in json.loads(res.stdout) if r["point"] == "p0" and r["n_frames"] == 40)
+    motion = rankfill.read(path)
+    parts = [
+        g
+        for g in rankfill.fill(motion, max_error=None, max_edge_gap=None).fill_report.gaps
+        if g.point == "p0" and g.predicted_rmse_mm is not None
+    ]
+    assert [(g.start, g.stop) for g in parts] == [(40, 48), (52, 80)]
+    frames = np.array([g.stop - g.start for g in parts])
+    preds = np.array([g.predicted_rmse_mm for g in parts])
+    expected = float(np.sqrt(np.sum(frames * preds**2) / frames.sum()))
+    assert row["predicted_rmse_mm"] == pytest.approx(expected, rel=1e-9)
+
+
 def test_info_shows_file_frame_numbers(tmp_path: Path) -> None:
     path = _sample_numbered_from(tmp_path, 695)
     res = runner.invoke(app, ["info", str(path), "--json"])

@@ -37,29 +37,44 @@ COLUMNS = (
 def predicted_errors(motion: Motion, rows: list[dict[str, Any]]) -> bool:
     """Add ``predicted_rmse_mm`` to each row from a fill's per-gap prediction, when it has one.
 
-    Fills with ``max_error=None`` (no gap refused) and copies ``predicted_rmse_mm`` from the
-    report's ``gaps`` entries (matched by point and first frame, array numbering). Returns False,
-    leaving the rows as they are, when the fill predicted nothing (no gap to fill).
+    Fills with nothing refused (``max_error=None``, ``max_edge_gap=None``, unlabelled points
+    too) and gives each row the RMS, over frames, of the predictions of the fill's gaps that
+    make it up: the fill splits a gap where no point is seen (those frames are no part of any
+    fill) and at the samples a file marks as interpolated. A row some part of which the fill
+    does not predict gets none (matching by first frame alone had given a 47-frame gap the
+    prediction of its first frame, an audit). Returns False, leaving the rows as they are,
+    when the fill predicted nothing (no gap to fill).
     """
+    import numpy as np
+
     import rankfill
 
-    report = rankfill.fill(motion, max_error=None).fill_report
-    entries = getattr(report, "gaps", None)
-    if not entries:
-        return False
-    found: dict[tuple[str, int], float] = {}
+    report = rankfill.fill(
+        motion, max_error=None, max_edge_gap=None, include_unlabelled=True
+    ).fill_report
+    entries = getattr(report, "gaps", None) or []
+    parts: dict[int, list[tuple[int, int, float | None]]] = {}
     for g in entries:
-        get = g.get if isinstance(g, dict) else lambda k, g=g: getattr(g, k, None)
-        value = get("predicted_rmse_mm")
-        point = get("point")
-        start = get("start")
-        if value is not None and point is not None and start is not None:
-            name = point if isinstance(point, str) else motion.point_names[int(point)]
-            found[(name, int(start))] = float(value)
-    if not found:
+        pred = g.predicted_rmse_mm
+        parts.setdefault(int(g.point_index), []).append(
+            (int(g.start), int(g.stop), None if pred is None else float(pred))
+        )
+    if not any(p[2] is not None for ps in parts.values() for p in ps):
         return False
+    empty = np.asarray(motion.missing.all(axis=1))  # no point seen: no fill holds them
     for r in rows:
-        r["predicted_rmse_mm"] = found.get((r["point"], r["first_frame"] - motion.first_frame))
+        a = int(r["first_frame"]) - motion.first_frame
+        b = a + int(r["n_frames"])
+        weighted, covered = 0.0, 0
+        for lo, hi, pred in parts.get(int(r["point_index"]), []):
+            n = min(b, hi) - max(a, lo)
+            if n > 0 and pred is not None:
+                weighted += n * pred * pred
+                covered += n
+        fillable = int((~empty[a:b]).sum())
+        r["predicted_rmse_mm"] = (
+            float(np.sqrt(weighted / covered)) if covered and covered == fillable else None
+        )
     return True
 
 
