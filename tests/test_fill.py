@@ -849,3 +849,18 @@ def test_a_rigid_second_fill_counts_the_errors_of_its_own_donors_only() -> None:
     assert fingers.predicted_rmse_mm is not None
     assert fingers.predicted_rmse_mm < min(own, 0.5 * theirs)
     assert fingers.predicted_rmse_mm >= 0.5 * hand - 1e-12
+
+
+def test_unfilled_samples_do_not_count_earlier_fills_given_back() -> None:
+    """A run of an earlier fill's samples and missing ones is one gap; left missing (here an
+    extrapolation of 2 s), the earlier fill's samples are given back, and were counted in
+    n_unfilled_samples all the same (an audit: 03_rolling, 25536 against 25534 missing)."""
+    pos = _smooth(480, 6)
+    pos[242:, 0] = np.nan
+    filled = np.zeros(pos.shape[:2], dtype=bool)
+    filled[240:242, 0] = True  # an earlier tool's interpolation, at the edge of the gap
+    out = rankfill.fill(_motion(pos).replace(filled=filled))
+    rep = out.fill_report.as_dict()
+    assert [u["start"] for u in rep["unfilled"]] == [240]
+    assert rep["n_unfilled_samples"] == int(out.missing.sum()) == 480 - 242
+    np.testing.assert_array_equal(out.positions[240:242, 0], pos[240:242, 0])

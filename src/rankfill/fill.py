@@ -276,6 +276,9 @@ class UnfilledGap:
     point_index: int = -1
     first_frame: int = 0
     last_frame: int = 0
+    #: Samples of it missing in the result: fewer than its frames where an earlier fill's
+    #: samples inside it are given back (None: all of them).
+    n_missing: int | None = None
 
     @property
     def n_frames(self) -> int:
@@ -354,7 +357,9 @@ class FillReport:
             "filled_points": self.filled_points,
             "longest_gap_filled_frames": self.longest_gap_filled_frames,
             "longest_gap_filled_seconds": self.longest_gap_filled_seconds,
-            "n_unfilled_samples": sum(g.n_frames for g in self.unfilled),
+            "n_unfilled_samples": sum(
+                g.n_frames if g.n_missing is None else g.n_missing for g in self.unfilled
+            ),
             "unfilled": [
                 {
                     "point": g.point,
@@ -1254,6 +1259,8 @@ def _with_earlier_fills(out: Motion, motion: Motion, earlier: NDArray[np.bool_])
     result = out.replace(positions=pos, filled=out.filled | back)
     report.gaps = [g for g in report.gaps if new(g)]
     report.unfilled = [u for u in report.unfilled if new(u)]
+    for u in report.unfilled:  # the earlier fills given back inside it are not missing
+        u.n_missing = int(np.isnan(pos[u.start : u.stop, u.point_index]).any(axis=1).sum())
     _count_second_pass(report)
     fresh = result.filled & missing
     report.n_filled_samples = int(fresh.sum())
